@@ -1,0 +1,30 @@
+"""ament_python package siamsa_ros, installing the siamsa_core engine and the ROS 2 node."""
+
+from setuptools import find_packages, setup
+
+PACKAGE_NAME = 'siamsa_ros'
+
+setup(
+    name=PACKAGE_NAME,
+    version='0.1.0',
+    packages=find_packages(include=['siamsa_core', 'siamsa_core.*',
+                                    'siamsa_ros', 'siamsa_ros.*']),
+    package_data={'siamsa_core': ['weights/*.pt', 'weights/*.md']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
+        ('share/' + PACKAGE_NAME, ['package.xml']),
+    ],
+    # torch is deliberately not listed: install the build for your platform first (README).
+    install_requires=['numpy', 'opencv-python-headless', 'tqdm'],
+    extras_require={'test': ['pytest', 'flake8', 'pep257']},
+    zip_safe=True,
+    maintainer='SiamSA ROS maintainers',
+    maintainer_email='siamsa-ros@example.org',
+    description='SiamSA tracker engine (siamsa_core) and ROS 2 Jazzy node (siamsa_ros).',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'siamsa = siamsa_core.cli:main',
+        ],
+    },
+)

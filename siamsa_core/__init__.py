@@ -1,0 +1,30 @@
+"""siamsa_core: the SiamSA tracker (IROS 2022 / TII 2022) as a pure-Python engine.
+
+Never imports ROS. The public API::
+
+    model = siamsa_core.load_model('model.pth', variant='iros22')
+    tracker = siamsa_core.SiamSATracker(model, siamsa_core.TrackerConfig.preset('iros22'))
+    tracker.init(frame_bgr, (x, y, w, h))
+    result = tracker.update(frame_bgr)
+"""
+
+__version__ = '0.1.0'
+
+from siamsa_core.checkpoint import (convert_release_checkpoint, load_model,  # noqa: E402
+                                    read_checkpoint, save_checkpoint, to_release_state_dict)
+from siamsa_core.config import ModelConfig, TrackerConfig, TrackStatus  # noqa: E402
+from siamsa_core.errors import (ConfigError, DatasetError, ExportError,  # noqa: E402
+                                InvalidInputError, ModelLoadError, NotInitializedError,
+                                SiamSAError)
+from siamsa_core.network import SiamSA, TemplateFeatures, build_model  # noqa: E402
+
+__all__ = [
+    'ConfigError', 'DatasetError', 'ExportError', 'InvalidInputError', 'ModelConfig',
+    'ModelLoadError', 'SiamSA', 'SiamSAError', 'TemplateFeatures', 'TrackStatus',
+    'TrackerConfig', 'build_model', 'convert_release_checkpoint', 'load_model',
+    'read_checkpoint', 'save_checkpoint', 'to_release_state_dict',
+]
+
+from siamsa_core.tracker import SiamSATracker, TrackerState, TrackResult  # noqa: E402
+
+__all__ += ['SiamSATracker', 'TrackResult', 'TrackerState']

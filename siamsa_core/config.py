@@ -1,0 +1,236 @@
+"""Typed configuration of the SiamSA network and tracker, with the released presets.
+
+Variants are presets of one config (never copied code): ``iros22`` is the seed paper's model,
+``tii22`` its journal version with spatial (HW) attention in the PSAN head. A width multiplier
+derives width-reduced models from either preset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any, Mapping, Tuple
+
+from siamsa_core.errors import ConfigError
+
+VARIANTS = ('iros22', 'tii22')
+
+# AlexNet channel plan of the release (conv1..conv5 outputs) at width 1.
+_FULL_BACKBONE_CHANNELS = (96, 256, 384, 384, 256)
+_FULL_HEAD_CHANNELS = 256
+# Scales of the scale-equivariant convolutions as released.
+_RELEASE_SCALES = (0.833, 1.0, 1.2)
+# Score-fusion weights (w1, w2, w3) of the released tracker configs.
+_SCORE_WEIGHTS = {'iros22': (1.7, 1.26, 0.9), 'tii22': (1.8, 1.3, 1.1)}
+
+
+def _check_variant(variant: str) -> str:
+    if variant not in VARIANTS:
+        raise ConfigError(f'unknown SiamSA variant {variant!r}; expected one of {VARIANTS}')
+    return variant
+
+
+def default_group_norm_groups(head_channels: int) -> int:
+    """Return the GroupNorm group count used for a head width.
+
+    The release uses 32 groups at 256 channels and its width-reduced reference model 16 groups at
+    64 channels; ``min(32, C // 4)`` gives both and keeps at least four channels per group.
+    """
+    return max(1, min(32, head_channels // 4))
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Architecture of a SiamSA network.
+
+    Attributes:
+        variant: ``'iros22'`` (scale-channel attention only) or ``'tii22'`` (adds HW attention).
+        backbone_channels: output channels of AlexNet layer1..layer5; layer4 gives ``f4``, layer5
+            ``f5``.
+        head_channels: channels of the SA-APN and PSAN feature maps (``Cr`` in the spec).
+        group_norm_groups: groups of the GroupNorm layers in the classification and regression
+            towers.
+        scales: scales of the scale-equivariant convolutions (``S = len(scales)``).
+        kernel_size: spatial size of the SE convolution kernels.
+        effective_size: effective size of the Hermite-Gaussian basis (``F = effective_size**2``).
+    """
+
+    variant: str = 'iros22'
+    backbone_channels: Tuple[int, int, int, int, int] = _FULL_BACKBONE_CHANNELS
+    head_channels: int = _FULL_HEAD_CHANNELS
+    group_norm_groups: int = 32
+    scales: Tuple[float, ...] = _RELEASE_SCALES
+    kernel_size: int = 3
+    effective_size: int = 3
+
+    def __post_init__(self) -> None:
+        _check_variant(self.variant)
+        object.__setattr__(self, 'backbone_channels', tuple(int(c) for c in self.backbone_channels))
+        object.__setattr__(self, 'scales', tuple(float(s) for s in self.scales))
+        if len(self.backbone_channels) != 5 or min(self.backbone_channels) < 1:
+            raise ConfigError(
+                f'backbone_channels must be 5 positive ints, got {self.backbone_channels}')
+        if self.head_channels < 1:
+            raise ConfigError(f'head_channels must be positive, got {self.head_channels}')
+        groups = self.group_norm_groups
+        if groups < 1 or self.head_channels % groups:
+            raise ConfigError(
+                f'group_norm_groups={groups} does not divide head_channels={self.head_channels}')
+        if not self.scales or any(not math.isfinite(s) or s <= 0 for s in self.scales):
+            raise ConfigError(f'scales must be positive finite numbers, got {self.scales}')
+        if self.kernel_size < 1 or self.kernel_size % 2 == 0:
+            raise ConfigError(f'kernel_size must be odd and positive, got {self.kernel_size}')
+        if not 1 <= self.effective_size <= self.kernel_size:
+            raise ConfigError(
+                f'effective_size must be in [1, kernel_size], got {self.effective_size}')
+
+    @property
+    def spatial_attention(self) -> bool:
+        """Whether the PSAN head applies the HW (spatial) attention step (tii22 only)."""
+        return self.variant == 'tii22'
+
+    @property
+    def num_scales(self) -> int:
+        """Number of scales ``S`` on the scale axis of the SE feature maps."""
+        return len(self.scales)
+
+    @property
+    def num_basis_functions(self) -> int:
+        """Number ``F`` of Hermite-Gaussian basis functions per SE kernel."""
+        return self.effective_size ** 2
+
+    @classmethod
+    def preset(cls, variant: str, width: float = 1.0) -> 'ModelConfig':
+        """Build the released architecture of ``variant``, optionally width-reduced.
+
+        Args:
+            variant: ``'iros22'`` or ``'tii22'``.
+            width: multiplier of every channel count (truncated to int, as the release does for
+                the backbone); 1.0 gives the paper-size model.
+        """
+        _check_variant(variant)
+        if not (isinstance(width, (int, float)) and math.isfinite(width) and width > 0):
+            raise ConfigError(f'width must be a positive number, got {width!r}')
+        backbone = tuple(int(c * width) for c in _FULL_BACKBONE_CHANNELS)
+        head = int(_FULL_HEAD_CHANNELS * width)
+        if min(backbone) < 1 or head < 4:
+            raise ConfigError(f'width {width} leaves a layer without channels')
+        return cls(variant=variant, backbone_channels=backbone, head_channels=head,
+                   group_norm_groups=default_group_norm_groups(head))
+
+    def to_dict(self) -> dict:
+        """Return the config as JSON-compatible plain data (for checkpoint metadata)."""
+        data = dataclasses.asdict(self)
+        data['backbone_channels'] = list(self.backbone_channels)
+        data['scales'] = list(self.scales)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> 'ModelConfig':
+        """Rebuild a config written by :meth:`to_dict`; unknown keys are an error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError(f'unknown model config keys: {unknown}')
+        values = dict(data)
+        for key in ('backbone_channels', 'scales'):
+            if key in values:
+                values[key] = tuple(values[key])
+        return cls(**values)
+
+
+class TrackStatus(str, Enum):
+    """Tracking status reported with every box (the box itself is never changed by it)."""
+
+    TRACKING = 'tracking'
+    LOW_CONFIDENCE = 'low_confidence'
+    LOST = 'lost'
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Hyper-parameters of the SiamSA tracker (section 7 of the spec).
+
+    Attributes:
+        exemplar_size: side of the template crop, px.
+        instance_size: side of the search-region crop, px.
+        context_amount: context margin added around the target when cropping, fraction of
+            ``w + h``.
+        stride: stride of the score map on the search crop, px.
+        penalty_k: strength of the scale / aspect-ratio change penalty.
+        window_influence: weight of the cosine window in the final score.
+        lr: size-update rate as released (multiplied by penalty * score of the chosen anchor).
+        score_weights: weights ``(w1, w2, w3)`` of ``cls1``, ``cls2`` and ``cls3`` in the score.
+        clamp_lr: clamp the size-update rate to [0, 1]. Off by default: the release lets it
+            leave that range (``cls3`` is a raw logit), and an exact reproduction must too.
+        min_size_px: smallest box side after clipping, px.
+        low_confidence_score: a score below this makes the status ``low_confidence``.
+        lost_score: a score below this for ``lost_patience`` consecutive frames makes the status
+            ``lost``.
+        lost_patience: consecutive frames below ``lost_score`` before the status is ``lost``.
+    """
+
+    exemplar_size: int = 127
+    instance_size: int = 287
+    context_amount: float = 0.5
+    stride: int = 8
+    penalty_k: float = 0.079
+    window_influence: float = 0.44
+    lr: float = 0.31
+    score_weights: Tuple[float, float, float] = _SCORE_WEIGHTS['iros22']
+    clamp_lr: bool = False
+    min_size_px: float = 10.0
+    low_confidence_score: float = 0.3
+    lost_score: float = 0.15
+    lost_patience: int = 3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))
+        if len(self.score_weights) != 3:
+            raise ConfigError(f'score_weights needs 3 values, got {self.score_weights}')
+        if self.exemplar_size < 1 or self.instance_size <= self.exemplar_size:
+            raise ConfigError('instance_size must exceed exemplar_size, both positive')
+        if self.stride < 1 or (self.instance_size - self.exemplar_size) % self.stride:
+            raise ConfigError('instance_size - exemplar_size must be a multiple of stride')
+        for name in ('context_amount', 'penalty_k', 'lr', 'min_size_px'):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ConfigError(f'{name} must be a finite non-negative number, got {value}')
+        if not 0.0 <= self.window_influence <= 1.0:
+            raise ConfigError(f'window_influence must be in [0, 1], got {self.window_influence}')
+        if self.lost_score > self.low_confidence_score:
+            raise ConfigError('lost_score must not exceed low_confidence_score')
+        if self.lost_patience < 1:
+            raise ConfigError(f'lost_patience must be >= 1, got {self.lost_patience}')
+
+    @property
+    def score_size(self) -> int:
+        """Side of the score map: ``(instance - exemplar) // stride + 1`` (21 as released)."""
+        return (self.instance_size - self.exemplar_size) // self.stride + 1
+
+    @property
+    def anchor_scale_px(self) -> int:
+        """Scale of the APN shape output in search-crop px (``instance // 4``, 71 as released)."""
+        return self.instance_size // 4
+
+    @property
+    def grid_offset_px(self) -> int:
+        """Offset of score-map cell (0, 0) from the search-crop centre, px (-80 as released)."""
+        return self.exemplar_size // 2 - self.instance_size // 2
+
+    @classmethod
+    def preset(cls, variant: str, **overrides: Any) -> 'TrackerConfig':
+        """Return the released tracker settings of ``variant``, with optional overrides."""
+        _check_variant(variant)
+        try:
+            return cls(score_weights=_SCORE_WEIGHTS[variant], **overrides)
+        except TypeError as exc:
+            raise ConfigError(f'bad tracker config override: {exc}') from None
+
+    def to_dict(self) -> dict:
+        """Return the config as JSON-compatible plain data."""
+        data = dataclasses.asdict(self)
+        data['score_weights'] = list(self.score_weights)
+        return data

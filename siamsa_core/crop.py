@@ -1,0 +1,57 @@
+"""Square crops around the target, as the release computes them (spec section 7, ``subwindow``)."""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+
+def crop_window_px(center_xy: Sequence[float], crop_size: float):
+    """Return the inclusive pixel window ``(xmin, ymin, xmax, ymax)`` of a crop.
+
+    ``c = (crop_size + 1) / 2``, ``xmin = floor(cx - c + 0.5)``, ``xmax = xmin + crop_size - 1``.
+    """
+    half = (crop_size + 1) / 2
+    xmin = math.floor(center_xy[0] - half + 0.5)
+    ymin = math.floor(center_xy[1] - half + 0.5)
+    return xmin, ymin, xmin + crop_size - 1, ymin + crop_size - 1
+
+
+def crop_subwindow(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: int,
+                   crop_size: float, pad_color_bgr: np.ndarray) -> np.ndarray:
+    """Crop a ``crop_size`` square centred on ``center_xy`` and resize it to ``out_size``.
+
+    Pixels outside the image take ``pad_color_bgr`` written into a uint8 canvas (so a fractional
+    mean is truncated, as in the release). Only the crop-sized canvas is allocated, not the whole
+    padded image; the pixels are the same.
+
+    Args:
+        image_bgr: ``(H, W, 3)`` uint8 image.
+        center_xy: crop centre ``(cx, cy)`` in image px.
+        out_size: side of the returned crop, px.
+        crop_size: side of the crop in image px (an integer value; may exceed the image).
+        pad_color_bgr: ``(3,)`` fill colour, BGR.
+
+    Returns:
+        ``(1, 3, out_size, out_size)`` float32 crop, BGR, values 0..255.
+    """
+    height, width = image_bgr.shape[:2]
+    xmin, ymin, xmax, ymax = crop_window_px(center_xy, crop_size)
+    xmin, ymin, xmax, ymax = int(xmin), int(ymin), int(xmax), int(ymax)
+    inside = xmin >= 0 and ymin >= 0 and xmax < width and ymax < height
+    if inside:
+        patch = image_bgr[ymin:ymax + 1, xmin:xmax + 1]
+    else:
+        side_y, side_x = ymax - ymin + 1, xmax - xmin + 1
+        patch = np.empty((side_y, side_x, 3), np.uint8)
+        patch[:] = np.asarray(pad_color_bgr, dtype=np.float64)  # truncated into uint8
+        x0, y0 = max(xmin, 0), max(ymin, 0)
+        x1, y1 = min(xmax + 1, width), min(ymax + 1, height)
+        if x0 < x1 and y0 < y1:
+            patch[y0 - ymin:y1 - ymin, x0 - xmin:x1 - xmin] = image_bgr[y0:y1, x0:x1]
+    if patch.shape[0] != out_size or patch.shape[1] != out_size:
+        patch = cv2.resize(patch, (out_size, out_size))
+    return np.ascontiguousarray(patch.transpose(2, 0, 1)[np.newaxis], dtype=np.float32)

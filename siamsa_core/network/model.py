@@ -1,0 +1,91 @@
+"""The SiamSA network: tensors in, tensors out; no tracker state lives here."""
+
+from __future__ import annotations
+
+from typing import Dict, NamedTuple
+
+import torch
+from torch import nn
+
+from siamsa_core.config import ModelConfig
+from siamsa_core.errors import InvalidInputError
+from siamsa_core.network.backbone import AlexNetBackbone
+from siamsa_core.network.heads import PairwiseScaleChannelAttention, ScaleAwareAnchorProposal
+
+OUTPUT_NAMES = ('cls1', 'cls2', 'cls3', 'loc', 'shape')
+
+
+class TemplateFeatures(NamedTuple):
+    """Everything the per-frame step needs from the template, computed once per target.
+
+    Attributes:
+        z4: backbone layer4 features of the template, ``(N, c4, 8, 8)``.
+        apn_kernel: SA-APN template branch ``maxproj(conv(z5))``, ``(N, Cr, 6, 6)``.
+        psan_kernel: PSAN template branch ``maxproj(conv(z5))``, ``(N, Cr, 6, 6)``.
+    """
+
+    z4: torch.Tensor
+    apn_kernel: torch.Tensor
+    psan_kernel: torch.Tensor
+
+
+def _check_crop(name: str, crop: torch.Tensor, size: int) -> None:
+    if not isinstance(crop, torch.Tensor):
+        raise InvalidInputError(f'{name} must be a torch.Tensor, got {type(crop).__name__}')
+    if crop.dim() != 4 or crop.shape[1] != 3 or crop.shape[2] != size or crop.shape[3] != size:
+        raise InvalidInputError(
+            f'{name} must have shape (N, 3, {size}, {size}), got {tuple(crop.shape)}')
+    if not crop.is_floating_point():
+        raise InvalidInputError(f'{name} must be a floating-point tensor, got {crop.dtype}')
+
+
+class SiamSA(nn.Module):
+    """SiamSA: AlexNet-BN backbone, SA-APN and PSAN heads.
+
+    Inputs are BGR crops with raw 0..255 values (no normalisation): the template
+    ``(N, 3, 127, 127)`` and the search region ``(N, 3, 287, 287)``.
+    """
+
+    template_size = 127
+    search_size = 287
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        # Provenance of the checkpoint this model was loaded from (empty for a fresh model).
+        self.checkpoint_metadata: dict = {}
+        self.backbone = AlexNetBackbone(config.backbone_channels)
+        self.apn = ScaleAwareAnchorProposal(config)
+        self.psan = PairwiseScaleChannelAttention(config)
+
+    def template(self, z: torch.Tensor) -> TemplateFeatures:
+        """Encode a template crop ``(N, 3, 127, 127)`` into :class:`TemplateFeatures`."""
+        _check_crop('template crop', z, self.template_size)
+        z4, z5 = self.backbone(z)
+        return TemplateFeatures(z4, self.apn.template_kernel(z5), self.psan.template_kernel(z5))
+
+    def track(self, x: torch.Tensor, features: TemplateFeatures) -> Dict[str, torch.Tensor]:
+        """Run the per-frame network on a search crop ``(N, 3, 287, 287)``.
+
+        Returns:
+            ``cls1 (N, 2, 21, 21)`` and ``cls2 (N, 2, 21, 21)`` two-class logits (channel 1 is
+            foreground), ``cls3 (N, 1, 21, 21)`` a centre-ness logit, ``loc (N, 4, 21, 21)`` box
+            offsets ``(dx, dy, log dw, log dh)`` relative to the anchors, and
+            ``shape (N, 4, 21, 21)`` the SA-APN anchor distances (left, right, top, bottom) in
+            units of ``287 // 4`` px.
+        """
+        _check_crop('search crop', x, self.search_size)
+        x4, x5 = self.backbone(x)
+        shape, apn = self.apn(x4, x5, features.z4, features.apn_kernel)
+        outputs = self.psan(x5, features.psan_kernel, apn)
+        outputs['shape'] = shape
+        return outputs
+
+    def forward(self, z: torch.Tensor, x: torch.Tensor) -> Dict[str, torch.Tensor]:
+        """Template and search in one call (training): ``track(x, template(z))``."""
+        return self.track(x, self.template(z))
+
+
+def build_model(config: ModelConfig) -> SiamSA:
+    """Build a randomly initialised SiamSA network in eval mode on the CPU."""
+    return SiamSA(config).eval()
