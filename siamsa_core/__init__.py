@@ -20,8 +20,8 @@ from siamsa_core.network import SiamSA, TemplateFeatures, build_model  # noqa: E
 
 __all__ = [
     'ConfigError', 'DatasetError', 'ExportError', 'InvalidInputError', 'ModelConfig',
-    'ModelLoadError', 'SiamSA', 'SiamSAError', 'TemplateFeatures', 'TrackStatus',
-    'TrackerConfig', 'build_model', 'convert_release_checkpoint', 'load_model',
+    'ModelLoadError', 'NotInitializedError', 'SiamSA', 'SiamSAError', 'TemplateFeatures',
+    'TrackStatus', 'TrackerConfig', 'build_model', 'convert_release_checkpoint', 'load_model',
     'read_checkpoint', 'save_checkpoint', 'to_release_state_dict',
 ]
 

@@ -328,4 +328,3 @@ def convert_release_checkpoint(source: str, destination: str, variant: str,
         provenance['note'] = note
     save_checkpoint(model, destination, provenance)
     return model
-

@@ -67,7 +67,8 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         _check_variant(self.variant)
-        object.__setattr__(self, 'backbone_channels', tuple(int(c) for c in self.backbone_channels))
+        channels = tuple(int(c) for c in self.backbone_channels)
+        object.__setattr__(self, 'backbone_channels', channels)
         object.__setattr__(self, 'scales', tuple(float(s) for s in self.scales))
         if len(self.backbone_channels) != 5 or min(self.backbone_channels) < 1:
             raise ConfigError(

@@ -6,6 +6,11 @@ import numpy as np
 import pytest
 import torch
 
+# The reference vectors were made at 2 threads on an AVX-512 CPU. oneDNN's summation order in
+# the template convolutions depends on the thread count, and the tii22 HW attention amplifies
+# last-ulp differences on real frames, so the exact-match tests pin the count (README).
+torch.set_num_threads(2)
+
 REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHARED = os.environ.get('SIAMSA_SHARED', os.path.join(os.path.dirname(REPO_ROOT), 'shared'))
 REFERENCE = os.path.join(SHARED, 'reference')

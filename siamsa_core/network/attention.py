@@ -6,14 +6,25 @@ All maps are scale maps ``(N, C, S, H, W)``. See spec section 4.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from siamsa_core.network.se_conv import SEConv1x1
 
 
-def _pooled(x: torch.Tensor, dims) -> torch.Tensor:
-    """Mean plus max over ``dims`` (kept as size-1 dims)."""
-    return x.mean(dim=dims, keepdim=True) + x.amax(dim=dims, keepdim=True)
+# Both poolings use adaptive 3-D pooling over the last two dims, as the release does: its
+# average sums in another order than ``Tensor.mean``, and on real frames the HW attention's
+# energies (in the thousands) amplify that last-ulp difference into visible box changes.
+
+
+def _pool_spatial(x: torch.Tensor) -> torch.Tensor:
+    """Mean plus max over H, W: ``(N, C, S, H, W) -> (N, C, S, 1, 1)``."""
+    return F.adaptive_avg_pool3d(x, (None, 1, 1)) + F.adaptive_max_pool3d(x, (None, 1, 1))
+
+
+def _pool_channels_scales(x: torch.Tensor) -> torch.Tensor:
+    """Mean plus max over C, S: ``(N, C, S, H, W) -> (N, 1, 1, H, W)``."""
+    return _pool_spatial(x.permute(0, 3, 4, 1, 2)).permute(0, 3, 4, 1, 2)
 
 
 class ScaleChannelAttentionMap(nn.Module):
@@ -31,7 +42,7 @@ class ScaleChannelAttentionMap(nn.Module):
         self.gamma_unused = nn.Parameter(torch.zeros(1))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        pooled = _pooled(x, (3, 4))
+        pooled = _pool_spatial(x)
         n = x.shape[0]
         query = self.query(pooled).reshape(n, -1, 1)
         key = self.key(pooled).reshape(n, 1, -1)
@@ -71,7 +82,7 @@ class SpatialAttention(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         n, c, s, h, w = x.shape
-        pooled = _pooled(x, (1, 2))
+        pooled = _pool_channels_scales(x)
         query = self.query(pooled).reshape(n, h * w, 1)
         key = self.key(pooled).reshape(n, 1, h * w)
         energy = torch.softmax(query * key, dim=-1)

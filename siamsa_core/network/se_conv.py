@@ -54,7 +54,7 @@ def hermite_gaussian_basis(kernel_size: int, scales: Sequence[float],
 
 
 class SEConvZ2H(nn.Module):
-    """SE convolution from a plain map to a scale map: ``(N, Cin, H, W) -> (N, Cout, S, H', W')``.
+    """SE convolution from a plain map to a scale map: ``(N, Cin, H, W) -> (N, Cout, S, H, W)``.
 
     The learnable weight ``(Cout, Cin, F)`` is combined with the basis into one kernel per scale;
     all scales are computed by a single conv2d with ``Cout * S`` output channels. No bias.
@@ -86,7 +86,7 @@ class SEConvZ2H(nn.Module):
 
 
 class SEConvHH(nn.Module):
-    """SE convolution between scale maps with scale_size 1: ``(N, Cin, S, H, W) -> (N, Cout, S, H, W)``.
+    """SE conv between scale maps (scale_size 1): ``(N, Cin, S, H, W) -> (N, Cout, S, H, W)``.
 
     Scale ``s`` of the output is scale ``s`` of the input convolved with that scale's kernel
     (a conv2d grouped over scales). Weight ``(Cout, Cin, 1, F)``; no bias.
@@ -116,11 +116,13 @@ class SEConvHH(nn.Module):
         x = x.permute(0, 2, 1, 3, 4).reshape(n, s * c, h, w)
         y = F.conv2d(x, self.combined_kernel(), padding=self.padding, groups=s)
         _, _, h2, w2 = y.shape
-        return y.view(n, s, self.out_channels, h2, w2).permute(0, 2, 1, 3, 4)
+        # contiguous() as in the release: the memory layout fixes the summation order of the
+        # BatchNorm3d and attention that follow (see attention.py on why the last ulp matters).
+        return y.view(n, s, self.out_channels, h2, w2).permute(0, 2, 1, 3, 4).contiguous()
 
 
 class SEConv1x1(nn.Module):
-    """The same 1x1 convolution applied to every scale: ``(N, Cin, S, H, W) -> (N, Cout, S, H, W)``.
+    """The same 1x1 convolution on every scale: ``(N, Cin, S, H, W) -> (N, Cout, S, H, W)``.
 
     Weight ``(Cout, Cin, 1, 1)`` as in the release; no bias.
     """

@@ -1,0 +1,106 @@
+"""The ``siamsa`` command end to end, in subprocesses, as a user runs it."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from siamsa_core import ModelConfig
+from siamsa_core.checkpoint import to_release_state_dict
+from siamsa_core.datasets import UAMTDataset, read_boxes_xywh
+from siamsa_core.harness import release_init_box
+from siamsa_core.random_model import build_random_model
+from test.conftest import VAL_DATASET
+from test.siamsa_core.test_datasets import make_dataset
+
+
+def siamsa(*args, check=True):
+    proc = subprocess.run([sys.executable, '-m', 'siamsa_core.cli', *args],
+                          capture_output=True, text=True, timeout=900)
+    if check and proc.returncode != 0:
+        raise AssertionError(f'siamsa {args} failed ({proc.returncode}):\n{proc.stderr}')
+    return proc
+
+
+@pytest.fixture(scope='module')
+def converted_checkpoint(tmp_path_factory):
+    """A random width-0.25 model saved in the release layout, then converted by the CLI."""
+    folder = tmp_path_factory.mktemp('ckpt')
+    release = str(folder / 'model.pth')
+    model = build_random_model(ModelConfig.preset('iros22', 0.25), seed=5)
+    torch.save({'epoch': 0, 'state_dict': to_release_state_dict(model)}, release)
+    converted = str(folder / 'model.pt')
+    proc = siamsa('convert', '--input', release, '--variant', 'iros22', '--out', converted)
+    assert 'head 64' in proc.stdout
+    return converted
+
+
+def test_run_ope_on_the_val_set(converted_checkpoint, val_dataset_root, tmp_path):
+    out = str(tmp_path / 'ope')
+    proc = siamsa('run-ope', '--dataset', val_dataset_root, '--out', out,
+                  '--checkpoint', converted_checkpoint, '--no-progress')
+    dataset = UAMTDataset(val_dataset_root)
+    assert len(dataset) == 8
+    for name in dataset.video_names:
+        video = dataset.video(name)
+        boxes = read_boxes_xywh(os.path.join(out, name + '.txt'))
+        assert boxes.shape == (len(video), 4), name
+        np.testing.assert_array_equal(boxes[0], release_init_box(video.gt_xywh[0]))
+        assert np.isfinite(boxes).all() and (boxes[1:, 2:] >= 10).all()
+        assert name in proc.stdout
+    assert os.path.isfile(os.path.join(out, 'speed.json'))
+
+
+def test_run_ope_without_weights_says_none_are_bundled(val_dataset_root, tmp_path):
+    proc = siamsa('run-ope', '--dataset', val_dataset_root, '--out', str(tmp_path),
+                  '--videos', 'VOT_ball1', check=False)
+    assert proc.returncode == 2
+    assert 'no default weights are bundled' in proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+def test_track_folder_writes_boxes_and_video(converted_checkpoint, tmp_path):
+    root = make_dataset(tmp_path / 'data', {'clip': 6})
+    boxes_file, video_file = str(tmp_path / 'boxes.txt'), str(tmp_path / 'clip.mp4')
+    siamsa('track', '--input', os.path.join(root, 'data_seq', 'clip'), '--init', '10,12,16,16',
+           '--checkpoint', converted_checkpoint, '--out', boxes_file, '--video-out', video_file)
+    boxes = read_boxes_xywh(boxes_file)
+    assert boxes.shape == (6, 4) and boxes[0].tolist() == [10, 12, 16, 16]
+    import cv2
+    capture = cv2.VideoCapture(video_file)
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 6
+    capture.release()
+
+
+def test_random_weights_and_info(converted_checkpoint, tmp_path):
+    root = make_dataset(tmp_path / 'data', {'clip': 3})
+    proc = siamsa('run-ope', '--dataset', root, '--out', str(tmp_path / 'r'), '--random-weights',
+                  '--width', '0.25', '--no-progress')
+    assert 'untrained' in proc.stderr
+    info = siamsa('info', converted_checkpoint)
+    assert '"layout": "siamsa"' in info.stdout and 'source_sha256' in info.stdout
+
+
+@pytest.mark.parametrize('args,message', [
+    (['run-ope', '--dataset', '/nonexistent', '--out', '/tmp/x', '--random-weights'],
+     'not in the UAMT layout'),
+    (['track', '--input', '/nonexistent.mp4', '--init', '1,2,3,4', '--random-weights',
+      '--width', '0.25'], 'input not found'),
+    (['convert', '--input', '/nonexistent.pth', '--variant', 'iros22', '--out', '/tmp/o.pt'],
+     'checkpoint not found'),
+    (['run-ope', '--dataset', VAL_DATASET, '--out', '/tmp/x', '--random-weights', '--device',
+      'cuda:7'], 'cuda'),
+])
+def test_clear_errors(args, message):
+    proc = siamsa(*args, check=False)
+    assert proc.returncode == 2
+    assert message in proc.stderr.lower() or message in proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+def test_bad_init_box_on_the_command_line(tmp_path):
+    proc = siamsa('track', '--input', '.', '--init', '1,2,3', check=False)
+    assert proc.returncode == 2 and 'x,y,w,h' in proc.stderr
