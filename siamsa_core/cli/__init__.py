@@ -1,0 +1,49 @@
+"""The ``siamsa`` command line: ``siamsa <command> ...`` (``siamsa --help`` lists them).
+
+Each subcommand lives in its own module with a ``register(subparsers)`` function; add new ones
+to :data:`COMMAND_MODULES`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import List, Optional
+
+from siamsa_core.errors import SiamSAError
+
+COMMAND_MODULES = (
+    'siamsa_core.cli.ope',
+    'siamsa_core.cli.track',
+    'siamsa_core.cli.checkpoints',
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser of the ``siamsa`` command."""
+    from siamsa_core import __version__
+
+    parser = argparse.ArgumentParser(prog='siamsa', description='SiamSA tracker tools.')
+    parser.add_argument('--version', action='version', version=f'siamsa {__version__}')
+    commands = parser.add_subparsers(dest='command', metavar='COMMAND')
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(commands)
+    return parser
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Entry point of the ``siamsa`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, 'func', None):
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args)
+    except SiamSAError as exc:
+        print(f'siamsa {args.command}: error: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('interrupted', file=sys.stderr)
+        return 130

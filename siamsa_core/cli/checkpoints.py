@@ -1,0 +1,53 @@
+"""``siamsa convert`` and ``siamsa info``: checkpoint conversion and inspection."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(commands) -> None:
+    """Add the ``convert`` and ``info`` subcommands."""
+    convert = commands.add_parser('convert', help='release checkpoint -> project format')
+    convert.add_argument('--input', required=True, help='the authors\' model.pth')
+    convert.add_argument('--variant', required=True, choices=('iros22', 'tii22'))
+    convert.add_argument('--out', required=True, help='output checkpoint (.pt)')
+    convert.add_argument('--group-norm-groups', type=int, default=None,
+                         help='GroupNorm groups of a width-reduced checkpoint (default: '
+                         'min(32, channels // 4))')
+    convert.add_argument('--note', help='free text stored in the provenance')
+    convert.set_defaults(func=run_convert)
+
+    info = commands.add_parser('info', help='print a checkpoint\'s layout, config, provenance')
+    info.add_argument('checkpoint')
+    info.set_defaults(func=run_info)
+
+
+def run_convert(args: argparse.Namespace) -> int:
+    """Run ``siamsa convert``."""
+    from siamsa_core.checkpoint import convert_release_checkpoint
+
+    model = convert_release_checkpoint(args.input, args.out, args.variant,
+                                       group_norm_groups=args.group_norm_groups,
+                                       note=args.note)
+    config = model.config
+    print(f'converted {args.input} -> {args.out}: {config.variant}, backbone '
+          f'{list(config.backbone_channels)}, head {config.head_channels}, '
+          f'GroupNorm {config.group_norm_groups} groups')
+    return 0
+
+
+def run_info(args: argparse.Namespace) -> int:
+    """Run ``siamsa info``."""
+    from siamsa_core.checkpoint import read_checkpoint
+
+    contents = read_checkpoint(args.checkpoint)
+    info = {'layout': contents.layout, 'tensors': len(contents.state_dict),
+            'parameters': int(sum(t.numel() for k, t in contents.state_dict.items()
+                                  if not k.endswith(('running_mean', 'running_var',
+                                                     'num_batches_tracked', 'basis'))))}
+    if contents.model_config is not None:
+        info['model_config'] = contents.model_config.to_dict()
+    info.update(contents.metadata)
+    print(json.dumps(info, indent=2, default=str))
+    return 0

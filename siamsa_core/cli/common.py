@@ -1,0 +1,70 @@
+"""Arguments and helpers shared by the ``siamsa`` subcommands."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from siamsa_core.errors import ConfigError
+
+DEFAULT_WEIGHTS = os.path.join(os.path.dirname(os.path.dirname(__file__)), 'weights',
+                               'default.pt')
+
+
+def parse_box(text: str):
+    """Parse ``x,y,w,h`` into four floats (an argparse type)."""
+    try:
+        values = [float(v) for v in text.replace(' ', '').split(',')]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'box must be x,y,w,h numbers, got {text!r}') from None
+    if len(values) != 4:
+        raise argparse.ArgumentTypeError(f'box must be 4 numbers x,y,w,h, got {text!r}')
+    return values
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options that choose the model (checkpoint, variant, device, threads)."""
+    group = parser.add_argument_group('model')
+    group.add_argument('--checkpoint', help='checkpoint: the authors\' release layout (needs '
+                       '--variant) or this project\'s format; default: the bundled weights')
+    group.add_argument('--variant', choices=('iros22', 'tii22'),
+                       help='SiamSA variant (required for release-layout checkpoints)')
+    group.add_argument('--device', default='cpu', help='cpu (default), cuda, cuda:N or auto')
+    group.add_argument('--threads', type=int, default=None,
+                       help='torch CPU threads (default: all cores)')
+    group.add_argument('--random-weights', action='store_true',
+                       help='use a seeded UNTRAINED model (pipeline check only: its boxes '
+                       'mean nothing)')
+    group.add_argument('--width', type=float, default=1.0,
+                       help='width multiplier of the --random-weights model (default 1.0)')
+    group.add_argument('--seed', type=int, default=0, help='seed of the --random-weights model')
+
+
+def load_cli_model(args: argparse.Namespace):
+    """Return the model that the model arguments select, explaining what was chosen."""
+    import siamsa_core
+    from siamsa_core.runtime import configure_threads, resolve_device
+
+    configure_threads(args.threads)
+    if args.checkpoint and args.random_weights:
+        raise ConfigError('--checkpoint and --random-weights exclude each other')
+    if args.random_weights:
+        from siamsa_core.random_model import build_random_model
+
+        variant = args.variant or 'iros22'
+        config = siamsa_core.ModelConfig.preset(variant, args.width)
+        print(f'WARNING: untrained {variant} model (width {args.width}, seed {args.seed}): '
+              'boxes are meaningless; this only checks the pipeline.', file=sys.stderr)
+        return build_random_model(config, args.seed).to(resolve_device(args.device))
+    path = args.checkpoint
+    if path is None:
+        if not os.path.isfile(DEFAULT_WEIGHTS):
+            raise ConfigError(
+                'no default weights are bundled with this version of siamsa yet: pass '
+                '--checkpoint PATH (e.g. the authors\' model.pth with --variant iros22|tii22), '
+                'or --random-weights for an untrained pipeline check')
+        path = DEFAULT_WEIGHTS
+    model = siamsa_core.load_model(path, variant=args.variant, device=args.device)
+    print(f'model: {model.config.variant} from {path}', file=sys.stderr)
+    return model

@@ -1,0 +1,35 @@
+"""``siamsa run-ope``: one-pass evaluation over a UAMT-layout dataset."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from siamsa_core.cli.common import add_model_arguments, load_cli_model
+
+
+def register(commands) -> None:
+    """Add the ``run-ope`` subcommand."""
+    ope = commands.add_parser('run-ope', help='one-pass evaluation over a UAMT-layout dataset')
+    ope.add_argument('--dataset', required=True, help='dataset root (data_seq/ and anno/)')
+    ope.add_argument('--out', required=True, help='folder for <video>.txt result files')
+    ope.add_argument('--videos', help='comma-separated subset of videos')
+    ope.add_argument('--no-progress', action='store_true', help='no progress bars')
+    add_model_arguments(ope)
+    ope.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the command."""
+    import siamsa_core
+    from siamsa_core.datasets import UAMTDataset
+    from siamsa_core.harness import run_ope
+
+    videos = [v for v in args.videos.split(',') if v] if args.videos else None
+    dataset = UAMTDataset(args.dataset, videos)
+    model = load_cli_model(args)
+    config = siamsa_core.TrackerConfig.preset(model.config.variant)
+    print(f'OPE on {dataset.root}: {len(dataset)} videos -> {args.out}', file=sys.stderr)
+    run_ope(lambda: siamsa_core.SiamSATracker(model, config), dataset, args.out,
+            progress=not args.no_progress)
+    return 0
