@@ -1,18 +1,21 @@
 """The ``siamsa`` command line: ``siamsa <command> ...`` (``siamsa --help`` lists them).
 
 Each subcommand lives in its own module with a ``register(subparsers)`` function; add new ones
-to :data:`COMMAND_MODULES`.
+to :data:`COMMAND_MODULES`. Packages that build on siamsa_core (the ROS package) add commands
+through the ``siamsa.commands`` entry-point group, so siamsa_core never imports them.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.metadata
 import sys
 from typing import List, Optional
 
 from siamsa_core.errors import SiamSAError
 
+PLUGIN_GROUP = 'siamsa.commands'
 COMMAND_MODULES = (
     'siamsa_core.cli.ope',
     'siamsa_core.cli.track',
@@ -29,6 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest='command', metavar='COMMAND')
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(commands)
+    for entry_point in importlib.metadata.entry_points(group=PLUGIN_GROUP):
+        entry_point.load()(commands)
     return parser
 
 

@@ -104,3 +104,18 @@ def test_clear_errors(args, message):
 def test_bad_init_box_on_the_command_line(tmp_path):
     proc = siamsa('track', '--input', '.', '--init', '1,2,3', check=False)
     assert proc.returncode == 2 and 'x,y,w,h' in proc.stderr
+
+
+def test_track_video_file(converted_checkpoint, tmp_path):
+    import cv2
+    video = str(tmp_path / 'in.avi')
+    writer = cv2.VideoWriter(video, cv2.VideoWriter_fourcc(*'MJPG'), 10, (64, 48))
+    for i in range(5):
+        frame = np.full((48, 64, 3), 40, np.uint8)
+        frame[12:28, 10 + 2 * i:26 + 2 * i] = 220
+        writer.write(frame)
+    writer.release()
+    proc = siamsa('track', '--input', video, '--init', '10,12,16,16',
+                  '--checkpoint', converted_checkpoint)
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 5 and lines[0] == '10.0,12.0,16.0,16.0'
