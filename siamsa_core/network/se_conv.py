@@ -7,7 +7,7 @@ The basis and the kernel combination follow the SESN formulation used by the rel
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Sequence, Tuple
 
 import numpy as np
 import torch
@@ -53,12 +53,13 @@ def hermite_gaussian_basis(kernel_size: int, scales: Sequence[float],
     return basis / norm
 
 
-class SEConvZ2H(nn.Module):
-    """SE convolution from a plain map to a scale map: ``(N, Cin, H, W) -> (N, Cout, S, H, W)``.
+class _SEConv(nn.Module):
+    """Shared parts of the SE convolutions: the basis buffer and the basis-coefficient weight.
 
-    The learnable weight ``(Cout, Cin, F)`` is combined with the basis into one kernel per scale;
-    all scales are computed by a single conv2d with ``Cout * S`` output channels. No bias.
+    The weight is ``(Cout, Cin, *weight_scale_dims, F)``; ``basis`` is ``(F, S, k, k)``.
     """
+
+    weight_scale_dims: Tuple[int, ...] = ()
 
     def __init__(self, in_channels: int, out_channels: int, scales: Sequence[float],
                  kernel_size: int = 3, effective_size: int = 3, padding: int = 1) -> None:
@@ -67,10 +68,21 @@ class SEConvZ2H(nn.Module):
         self.out_channels = out_channels
         self.kernel_size = kernel_size
         self.padding = padding
-        self.register_buffer('basis', hermite_gaussian_basis(kernel_size, scales, effective_size))
         self.num_scales = len(scales)
-        self.weight = nn.Parameter(torch.empty(out_channels, in_channels, self.basis.shape[0]))
+        self.register_buffer('basis', hermite_gaussian_basis(kernel_size, scales, effective_size))
+        self.weight = nn.Parameter(torch.empty(out_channels, in_channels, *self.weight_scale_dims,
+                                               self.basis.shape[0]))
         nn.init.kaiming_uniform_(self.weight, a=5 ** 0.5)
+
+
+class SEConvZ2H(_SEConv):
+    """SE convolution from a plain map to a scale map: ``(N, Cin, H, W) -> (N, Cout, S, H, W)``.
+
+    The learnable weight ``(Cout, Cin, F)`` is combined with the basis into one kernel per scale;
+    all scales are computed by a single conv2d with ``Cout * S`` output channels. No bias.
+    """
+
+    weight_scale_dims = ()
 
     def combined_kernel(self) -> torch.Tensor:
         """Return the conv2d kernel ``(Cout * S, Cin, k, k)``, output channel = ``o * S + s``."""
@@ -85,24 +97,14 @@ class SEConvZ2H(nn.Module):
         return y.view(n, self.out_channels, self.num_scales, h, w)
 
 
-class SEConvHH(nn.Module):
+class SEConvHH(_SEConv):
     """SE conv between scale maps (scale_size 1): ``(N, Cin, S, H, W) -> (N, Cout, S, H, W)``.
 
     Scale ``s`` of the output is scale ``s`` of the input convolved with that scale's kernel
     (a conv2d grouped over scales). Weight ``(Cout, Cin, 1, F)``; no bias.
     """
 
-    def __init__(self, in_channels: int, out_channels: int, scales: Sequence[float],
-                 kernel_size: int = 3, effective_size: int = 3, padding: int = 1) -> None:
-        super().__init__()
-        self.in_channels = in_channels
-        self.out_channels = out_channels
-        self.kernel_size = kernel_size
-        self.padding = padding
-        self.register_buffer('basis', hermite_gaussian_basis(kernel_size, scales, effective_size))
-        self.num_scales = len(scales)
-        self.weight = nn.Parameter(torch.empty(out_channels, in_channels, 1, self.basis.shape[0]))
-        nn.init.kaiming_uniform_(self.weight, a=5 ** 0.5)
+    weight_scale_dims = (1,)
 
     def combined_kernel(self) -> torch.Tensor:
         """Return the grouped conv2d kernel ``(S * Cout, Cin, k, k)``, scale-major."""
