@@ -64,3 +64,67 @@ def as_backend(model_or_backend) -> InferenceBackend:
             raise TypeError(f'{type(model_or_backend).__name__} is neither a SiamSA model nor '
                             f'an inference backend (no {attribute!r})')
     return model_or_backend
+
+
+class OnnxBackend:
+    """Runs the two exported ONNX graphs with ONNX Runtime.
+
+    Args:
+        export_dir: a folder written by :func:`siamsa_core.export.export_onnx`.
+        providers: ONNX Runtime execution providers in order of preference; default: CUDA and
+            TensorRT when this onnxruntime build has them, then the CPU.
+        num_threads: intra-op threads of the CPU provider (default: all cores).
+    """
+
+    def __init__(self, export_dir: str, providers=None, num_threads=None) -> None:
+        import json
+        import os
+
+        from siamsa_core.errors import ExportError
+        from siamsa_core.export import TEMPLATE_FILE, TRACK_FILE, _require_onnx
+
+        _, ort = _require_onnx()
+        available = ort.get_available_providers()
+        if providers is None:
+            providers = [p for p in ('TensorrtExecutionProvider', 'CUDAExecutionProvider')
+                         if p in available] + ['CPUExecutionProvider']
+        missing = [p for p in providers if p not in available]
+        if missing:
+            raise ExportError(f'ONNX Runtime providers not available here: {missing} '
+                              f'(available: {available})')
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = num_threads or (os.cpu_count() or 1)
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        sessions = {}
+        for kind, name in (('template', TEMPLATE_FILE), ('track', TRACK_FILE)):
+            path = os.path.join(export_dir, name)
+            if not os.path.isfile(path):
+                raise ExportError(f'{path} not found: export the model with `siamsa export`')
+            try:
+                sessions[kind] = ort.InferenceSession(path, options, providers=providers)
+            except Exception as exc:
+                raise ExportError(f'ONNX Runtime cannot load {path}: {exc}') from None
+            meta = sessions[kind].get_modelmeta().custom_metadata_map
+            if meta.get('siamsa.graph') != kind:
+                raise ExportError(f'{path} is not a SiamSA {kind} graph (metadata '
+                                  f'siamsa.graph={meta.get("siamsa.graph")!r})')
+        meta_t = sessions['template'].get_modelmeta().custom_metadata_map
+        meta_k = sessions['track'].get_modelmeta().custom_metadata_map
+        if meta_t.get('siamsa.weights_sha256') != meta_k.get('siamsa.weights_sha256'):
+            raise ExportError(f'{export_dir}: template and track graphs come from different '
+                              'weights')
+        self._template, self._track = sessions['template'], sessions['track']
+        self.metadata = dict(meta_k)
+        self.variant = meta_k['siamsa.variant']
+        contract = json.loads(meta_k['siamsa.input_contract'])
+        self.template_size = contract['template']['template'][-1]
+        self.search_size = contract['track']['search'][-1]
+        self.providers = self._track.get_providers()
+        self._feature_names = [i.name for i in self._track.get_inputs()][1:]
+
+    def template(self, z_crop: np.ndarray):
+        return tuple(self._template.run(None, {'template': z_crop}))
+
+    def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
+        feeds = {'search': x_crop, **dict(zip(self._feature_names, features))}
+        return dict(zip(OUTPUT_NAMES, self._track.run(list(OUTPUT_NAMES), feeds)))
