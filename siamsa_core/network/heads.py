@@ -39,7 +39,12 @@ class ScaleFusion(nn.Module):
         self.proj = nn.ConvTranspose3d(2 * channels, channels, kernel_size=1)
 
     def forward(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-        return F.relu(self.proj(torch.cat((a, b), dim=1)))
+        x = torch.cat((a, b), dim=1)
+        n, c, s, h, w = x.shape
+        # The 1x1x1 transposed conv as a 1x1 transposed conv2d over (S*H, W).
+        y = F.conv_transpose2d(x.reshape(n, c, s * h, w), self.proj.weight.squeeze(-1),
+                               self.proj.bias)
+        return F.relu(y.view(n, -1, s, h, w))
 
 
 class ConvNormReLU(nn.Sequential):

@@ -73,6 +73,29 @@ class _SEConv(nn.Module):
         self.weight = nn.Parameter(torch.empty(out_channels, in_channels, *self.weight_scale_dims,
                                                self.basis.shape[0]))
         nn.init.kaiming_uniform_(self.weight, a=5 ** 0.5)
+        self._kernel_cache = None
+        self._kernel_key = None
+
+    def combined_kernel(self) -> torch.Tensor:
+        """Return the conv2d kernel combined from the weight and the basis."""
+        raise NotImplementedError
+
+    def kernel(self) -> torch.Tensor:
+        """The combined kernel, computed once and reused while weight and basis are unchanged.
+
+        Without autograd (inference) the kernel is derived state of the parameters: it is cached
+        under a key of their storage and version counters, so an in-place update, ``.to()`` or a
+        checkpoint load recomputes it. With autograd it is recomputed every call (training).
+        """
+        if (torch.is_grad_enabled() and self.weight.requires_grad) or self.weight.is_inference():
+            # Inference tensors have no version counter to key a cache on.
+            return self.combined_kernel()
+        key = (self.weight.data_ptr(), self.weight._version, self.basis.data_ptr(),
+               self.basis._version, self.weight.dtype, self.weight.device)
+        if key != self._kernel_key:
+            self._kernel_cache = self.combined_kernel()
+            self._kernel_key = key
+        return self._kernel_cache
 
 
 class SEConvZ2H(_SEConv):
@@ -92,7 +115,7 @@ class SEConvZ2H(_SEConv):
         return kernel.permute(0, 2, 1, 3, 4).reshape(-1, self.in_channels, k, k)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = F.conv2d(x, self.combined_kernel(), padding=self.padding)
+        y = F.conv2d(x, self.kernel(), padding=self.padding)
         n, _, h, w = y.shape
         return y.view(n, self.out_channels, self.num_scales, h, w)
 
@@ -116,7 +139,7 @@ class SEConvHH(_SEConv):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         n, c, s, h, w = x.shape
         x = x.permute(0, 2, 1, 3, 4).reshape(n, s * c, h, w)
-        y = F.conv2d(x, self.combined_kernel(), padding=self.padding, groups=s)
+        y = F.conv2d(x, self.kernel(), padding=self.padding, groups=s)
         _, _, h2, w2 = y.shape
         # contiguous() as in the release: the memory layout fixes the summation order of the
         # BatchNorm3d and attention that follow (see attention.py on why the last ulp matters).
@@ -135,7 +158,11 @@ class SEConv1x1(nn.Module):
         nn.init.kaiming_uniform_(self.weight, a=5 ** 0.5)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return F.conv3d(x, self.weight.unsqueeze(2))
+        # A 1x1 conv2d over the flattened (S*H, W) plane: same sums as a 1x1x1 conv3d, and
+        # oneDNN runs it far faster than the CPU's generic conv3d.
+        n, c, s, h, w = x.shape
+        y = F.conv2d(x.reshape(n, c, s * h, w), self.weight)
+        return y.view(n, -1, s, h, w)
 
 
 class SEBlock(nn.Module):

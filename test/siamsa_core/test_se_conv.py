@@ -93,3 +93,18 @@ def test_depthwise_xcorr_and_max_projection():
     assert abs(out[n, c, i, j].item() - expected.item()) < 1e-5
     stack = torch.randn(2, 3, 4, 5, 5)
     torch.testing.assert_close(max_projection(stack), stack.max(dim=2).values)
+
+
+def test_kernel_cache_follows_the_weights():
+    conv = SEConvZ2H(4, 3, SCALES)
+    x = torch.randn(1, 4, 7, 7)
+    with torch.no_grad():
+        first = conv(x)
+        assert conv.kernel() is conv.kernel()  # cached between frames
+        conv.weight.mul_(2.0)  # in-place update: new version, new kernel
+        torch.testing.assert_close(conv(x), 2 * first)
+        conv.load_state_dict({'weight': torch.zeros_like(conv.weight), 'basis': conv.basis})
+        assert torch.count_nonzero(conv(x)) == 0
+    y = conv(x)  # with autograd: recomputed, and gradients reach the weight
+    y.sum().backward()
+    assert conv.weight.grad is not None
