@@ -6,6 +6,7 @@ interface, so torch and other runtimes (ONNX Runtime) are interchangeable behind
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any, Dict, Protocol
 
 import numpy as np
@@ -28,11 +29,26 @@ class InferenceBackend(Protocol):
         """Map a ``(1, 3, 287, 287)`` float32 crop to float32 outputs ``cls1..shape``."""
 
 
-class TorchBackend:
-    """Runs a :class:`SiamSA` module with torch on the model's device, without autograd."""
+PRECISIONS = ('fp32', 'bf16')
 
-    def __init__(self, model: SiamSA) -> None:
+
+class TorchBackend:
+    """Runs a :class:`SiamSA` module with torch on the model's device, without autograd.
+
+    Args:
+        model: the network.
+        precision: ``'fp32'`` (default, the release's numbers) or ``'bf16'`` (autocast to
+            bfloat16: oneDNN uses AMX / AVX-512-BF16 where the CPU has them; outputs change at
+            the 1e-2 level, so measure accuracy before relying on it).
+    """
+
+    def __init__(self, model: SiamSA, precision: str = 'fp32') -> None:
+        from siamsa_core.errors import ConfigError
+
+        if precision not in PRECISIONS:
+            raise ConfigError(f'precision must be one of {PRECISIONS}, got {precision!r}')
         self.model = model.eval()
+        self.precision = precision
         self.variant = model.config.variant
         self.template_size = model.template_size
         self.search_size = model.search_size
@@ -45,12 +61,17 @@ class TorchBackend:
     def _tensor(self, crop: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(crop).to(self.device)
 
+    def _context(self):
+        if self.precision == 'bf16':
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
     def template(self, z_crop: np.ndarray):
-        with torch.inference_mode():
+        with torch.no_grad(), self._context():
             return self.model.template(self._tensor(z_crop))
 
     def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
-        with torch.inference_mode():
+        with torch.no_grad(), self._context():
             outputs = self.model.track(self._tensor(x_crop), features)
         return {name: outputs[name].float().cpu().numpy() for name in OUTPUT_NAMES}
 

@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     'siamsa_core.cli.track',
     'siamsa_core.cli.checkpoints',
     'siamsa_core.cli.export',
+    'siamsa_core.cli.bench',
 )
 
 

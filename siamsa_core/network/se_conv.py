@@ -7,6 +7,7 @@ The basis and the kernel combination follow the SESN formulation used by the rel
 
 from __future__ import annotations
 
+import contextlib
 from typing import Sequence, Tuple
 
 import numpy as np
@@ -53,6 +54,23 @@ def hermite_gaussian_basis(kernel_size: int, scales: Sequence[float],
     return basis / norm
 
 
+_KERNEL_CACHE = {'enabled': True}
+
+
+@contextlib.contextmanager
+def kernel_cache(enabled: bool):
+    """Enable or disable the combined-kernel cache of all SE convolutions inside the block.
+
+    For benchmarks that measure the release's behaviour (kernels recombined every frame).
+    """
+    previous = _KERNEL_CACHE['enabled']
+    _KERNEL_CACHE['enabled'] = enabled
+    try:
+        yield
+    finally:
+        _KERNEL_CACHE['enabled'] = previous
+
+
 class _SEConv(nn.Module):
     """Shared parts of the SE convolutions: the basis buffer and the basis-coefficient weight.
 
@@ -87,7 +105,8 @@ class _SEConv(nn.Module):
         under a key of their storage and version counters, so an in-place update, ``.to()`` or a
         checkpoint load recomputes it. With autograd it is recomputed every call (training).
         """
-        if (torch.is_grad_enabled() and self.weight.requires_grad) or self.weight.is_inference():
+        if (not _KERNEL_CACHE['enabled'] or (torch.is_grad_enabled() and self.weight.requires_grad)
+                or self.weight.is_inference()):
             # Inference tensors have no version counter to key a cache on.
             return self.combined_kernel()
         key = (self.weight.data_ptr(), self.weight._version, self.basis.data_ptr(),

@@ -1,0 +1,78 @@
+"""``siamsa bench``: tracker-step latency on real frames, with the release-style baseline."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+from siamsa_core.cli.common import add_model_arguments, load_cli_model
+from siamsa_core.errors import ConfigError
+
+DEMO_SEQUENCE = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
+    os.path.abspath(__file__)))), 'bags', 'demo_sequence')
+
+
+def register(commands) -> None:
+    """Add the ``bench`` subcommand."""
+    bench = commands.add_parser('bench', help='latency of the tracker step (p50/p90/p99, FPS)')
+    bench.add_argument('--backend', choices=('torch', 'onnx'), default='torch')
+    bench.add_argument('--precision', choices=('fp32', 'bf16'), default='fp32',
+                       help='torch backend precision (default fp32)')
+    bench.add_argument('--onnx-dir', help='exported graphs for --backend onnx (default: export '
+                       'the selected model to a temporary folder)')
+    bench.add_argument('--dataset', default=DEMO_SEQUENCE,
+                       help='UAMT-layout dataset with the frames (default: the bundled demo)')
+    bench.add_argument('--video', help='video of --dataset (default: its first)')
+    bench.add_argument('--steps', type=int, default=50, help='timed tracker steps (default 50)')
+    bench.add_argument('--no-baseline', action='store_true', help='skip the release baseline')
+    bench.add_argument('--json', help='write the figures as JSON here')
+    add_model_arguments(bench)
+    bench.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the command."""
+    import tempfile
+
+    from siamsa_core.backends import OnnxBackend, TorchBackend
+    from siamsa_core.bench import run_bench
+    from siamsa_core.datasets import UAMTDataset, read_image_bgr
+    from siamsa_core.harness import release_init_box
+
+    if args.steps < 1:
+        raise ConfigError('--steps must be >= 1')
+    if not args.checkpoint and not args.random_weights:
+        args.random_weights = True  # speed does not depend on the weights' values
+    model = load_cli_model(args)
+    dataset = UAMTDataset(args.dataset, [args.video] if args.video else None)
+    video = dataset.video(dataset.video_names[0])
+    frames = [read_image_bgr(p) for p in video.frame_paths[:min(len(video), 101)]]
+    if len(frames) < 2:
+        raise ConfigError(f'{video.name} needs at least 2 frames')
+    if args.backend == 'onnx':
+        from siamsa_core.export import export_onnx
+
+        onnx_dir = args.onnx_dir or tempfile.mkdtemp(prefix='siamsa_onnx_')
+        if not args.onnx_dir:
+            export_onnx(model.cpu(), onnx_dir)
+        backend, label = OnnxBackend(onnx_dir, num_threads=args.threads), 'onnxruntime'
+    else:
+        backend, label = TorchBackend(model, args.precision), f'torch-{args.precision}'
+    report = run_bench(model, frames, release_init_box(video.gt_xywh[0]), args.steps, backend,
+                       baseline=not args.no_baseline, label=label)
+    report['video'] = video.name
+    print(f'{label} {report["variant"]} widths {report["backbone_channels"]} on '
+          f'{video.name} {report["frame_size"][0]}x{report["frame_size"][1]}, '
+          f'{report["steps"]} steps, {report["torch_threads"]} threads')
+    print(f'  tracker step  p50 {report["ms_p50"]:7.1f} ms  p90 {report["ms_p90"]:7.1f}  '
+          f'p99 {report["ms_p99"]:7.1f}  {report["fps"]:6.1f} FPS')
+    if 'baseline_ms_p50' in report:
+        print(f'  release-style p50 {report["baseline_ms_p50"]:7.1f} ms  p90 '
+              f'{report["baseline_ms_p90"]:7.1f}  p99 {report["baseline_ms_p99"]:7.1f}  '
+              f'{report["baseline_fps"]:6.1f} FPS  -> speed-up {report["speedup_p50"]:.2f}x')
+    print(f'  peak RSS {report["peak_rss_mb"]:.0f} MB')
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as handle:
+            json.dump(report, handle, indent=2)
+    return 0
