@@ -8,6 +8,14 @@ Never imports ROS. The public API::
     result = tracker.update(frame_bgr)
 """
 
+import os as _os
+
+# OpenMP threads that spin while waiting starve when other processes share the cores (a ROS
+# graph on the robot's computer): measured here, a busy second process made a tracker step
+# 40x slower with spinning threads and left it unchanged with passive waits. Set before torch
+# loads its OpenMP runtime; an explicit OMP_WAIT_POLICY in the environment wins.
+_os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
+
 __version__ = '0.1.0'
 
 from siamsa_core.checkpoint import (convert_release_checkpoint, load_model,  # noqa: E402

@@ -6,7 +6,7 @@ import argparse
 import json
 import os
 
-from siamsa_core.cli.common import add_model_arguments, load_cli_model
+from siamsa_core.cli.common import add_model_arguments, load_cli_backend
 from siamsa_core.errors import ConfigError
 
 DEMO_SEQUENCE = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
@@ -16,11 +16,6 @@ DEMO_SEQUENCE = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
 def register(commands) -> None:
     """Add the ``bench`` subcommand."""
     bench = commands.add_parser('bench', help='latency of the tracker step (p50/p90/p99, FPS)')
-    bench.add_argument('--backend', choices=('torch', 'onnx'), default='torch')
-    bench.add_argument('--precision', choices=('fp32', 'bf16'), default='fp32',
-                       help='torch backend precision (default fp32)')
-    bench.add_argument('--onnx-dir', help='exported graphs for --backend onnx (default: export '
-                       'the selected model to a temporary folder)')
     bench.add_argument('--dataset', default=DEMO_SEQUENCE,
                        help='UAMT-layout dataset with the frames (default: the bundled demo)')
     bench.add_argument('--video', help='video of --dataset (default: its first)')
@@ -33,9 +28,6 @@ def register(commands) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the command."""
-    import tempfile
-
-    from siamsa_core.backends import OnnxBackend, TorchBackend
     from siamsa_core.bench import run_bench
     from siamsa_core.datasets import UAMTDataset, read_image_bgr
     from siamsa_core.harness import release_init_box
@@ -44,21 +36,15 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError('--steps must be >= 1')
     if not args.checkpoint and not args.random_weights:
         args.random_weights = True  # speed does not depend on the weights' values
-    model = load_cli_model(args)
+    if args.onnx_dir and not args.checkpoint:
+        raise ConfigError('bench needs the model too (for the baseline): pass --checkpoint')
+    model, backend = load_cli_backend(args)
+    label = 'onnxruntime' if args.backend == 'onnx' else f'torch-{args.precision}'
     dataset = UAMTDataset(args.dataset, [args.video] if args.video else None)
     video = dataset.video(dataset.video_names[0])
     frames = [read_image_bgr(p) for p in video.frame_paths[:min(len(video), 101)]]
     if len(frames) < 2:
         raise ConfigError(f'{video.name} needs at least 2 frames')
-    if args.backend == 'onnx':
-        from siamsa_core.export import export_onnx
-
-        onnx_dir = args.onnx_dir or tempfile.mkdtemp(prefix='siamsa_onnx_')
-        if not args.onnx_dir:
-            export_onnx(model.cpu(), onnx_dir)
-        backend, label = OnnxBackend(onnx_dir, num_threads=args.threads), 'onnxruntime'
-    else:
-        backend, label = TorchBackend(model, args.precision), f'torch-{args.precision}'
     report = run_bench(model, frames, release_init_box(video.gt_xywh[0]), args.steps, backend,
                        baseline=not args.no_baseline, label=label)
     report['video'] = video.name

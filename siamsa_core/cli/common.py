@@ -39,6 +39,12 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--width', type=float, default=1.0,
                        help='width multiplier of the --random-weights model (default 1.0)')
     group.add_argument('--seed', type=int, default=0, help='seed of the --random-weights model')
+    group.add_argument('--backend', choices=('torch', 'onnx'), default='torch',
+                       help='inference backend (default torch; onnx = ONNX Runtime)')
+    group.add_argument('--precision', choices=('fp32', 'bf16'), default='fp32',
+                       help='torch backend precision (default fp32, the release\'s numbers)')
+    group.add_argument('--onnx-dir', help='graphs from `siamsa export` for --backend onnx '
+                       '(default: export the selected model to a temporary folder)')
 
 
 def load_cli_model(args: argparse.Namespace):
@@ -68,3 +74,30 @@ def load_cli_model(args: argparse.Namespace):
     model = siamsa_core.load_model(path, variant=args.variant, device=args.device)
     print(f'model: {model.config.variant} from {path}', file=sys.stderr)
     return model
+
+
+def load_cli_backend(args: argparse.Namespace):
+    """Return ``(model, backend)`` for the model and backend options.
+
+    ``model`` is None when ``--backend onnx --onnx-dir`` runs exported graphs alone.
+    """
+    from siamsa_core.backends import OnnxBackend, TorchBackend
+
+    if args.backend == 'torch':
+        model = load_cli_model(args)
+        return model, TorchBackend(model, args.precision)
+    if args.precision != 'fp32':
+        raise ConfigError('--precision applies to the torch backend only')
+    if args.onnx_dir and not (args.checkpoint or args.random_weights):
+        from siamsa_core.runtime import configure_threads
+
+        configure_threads(args.threads)
+        return None, OnnxBackend(args.onnx_dir, num_threads=args.threads)
+    import tempfile
+
+    from siamsa_core.export import export_onnx
+
+    model = load_cli_model(args).cpu()
+    directory = args.onnx_dir or tempfile.mkdtemp(prefix='siamsa_onnx_')
+    export_onnx(model, directory)
+    return model, OnnxBackend(directory, num_threads=args.threads)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from siamsa_core.cli.common import add_model_arguments, load_cli_model
+from siamsa_core.cli.common import add_model_arguments, load_cli_backend
 
 
 def register(commands) -> None:
@@ -27,9 +27,9 @@ def run(args: argparse.Namespace) -> int:
 
     videos = [v for v in args.videos.split(',') if v] if args.videos else None
     dataset = UAMTDataset(args.dataset, videos)
-    model = load_cli_model(args)
-    config = siamsa_core.TrackerConfig.preset(model.config.variant)
+    _, backend = load_cli_backend(args)
+    config = siamsa_core.TrackerConfig.preset(backend.variant)
     print(f'OPE on {dataset.root}: {len(dataset)} videos -> {args.out}', file=sys.stderr)
-    run_ope(lambda: siamsa_core.SiamSATracker(model, config), dataset, args.out,
+    run_ope(lambda: siamsa_core.SiamSATracker(backend, config), dataset, args.out,
             progress=not args.no_progress)
     return 0

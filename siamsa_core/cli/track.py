@@ -7,7 +7,7 @@ import os
 import sys
 import time
 
-from siamsa_core.cli.common import add_model_arguments, load_cli_model, parse_box
+from siamsa_core.cli.common import add_model_arguments, load_cli_backend, parse_box
 from siamsa_core.errors import ConfigError
 
 
@@ -56,9 +56,9 @@ def run(args: argparse.Namespace) -> int:
     import siamsa_core
     from siamsa_core.harness import format_box_line
 
-    model = load_cli_model(args)
-    tracker = siamsa_core.SiamSATracker(model, siamsa_core.TrackerConfig.preset(
-        model.config.variant))
+    _, backend = load_cli_backend(args)
+    tracker = siamsa_core.SiamSATracker(backend, siamsa_core.TrackerConfig.preset(
+        backend.variant))
     writer = None
     lines, step_s = [], []
     colors = {'tracking': (0, 255, 0), 'low_confidence': (0, 200, 255), 'lost': (0, 0, 255)}
