@@ -119,3 +119,22 @@ def test_track_video_file(converted_checkpoint, tmp_path):
                   '--checkpoint', converted_checkpoint)
     lines = proc.stdout.strip().splitlines()
     assert len(lines) == 5 and lines[0] == '10.0,12.0,16.0,16.0'
+
+
+def test_export_then_onnx_backend_matches_torch(converted_checkpoint, tmp_path):
+    onnx_dir = str(tmp_path / 'onnx')
+    proc = siamsa('export', '--checkpoint', converted_checkpoint, '--out', onnx_dir)
+    assert 'parity ok' in proc.stderr
+    root = make_dataset(tmp_path / 'data', {'clip': 5})
+    outs = {}
+    for backend, extra in (('torch', ['--checkpoint', converted_checkpoint]),
+                           ('onnx', ['--onnx-dir', onnx_dir])):
+        outs[backend] = str(tmp_path / backend)
+        siamsa('run-ope', '--dataset', root, '--out', outs[backend], '--backend', backend,
+               '--no-progress', *extra)
+    torch_boxes = read_boxes_xywh(os.path.join(outs['torch'], 'clip.txt'))
+    onnx_boxes = read_boxes_xywh(os.path.join(outs['onnx'], 'clip.txt'))
+    np.testing.assert_allclose(onnx_boxes, torch_boxes, atol=1e-2)
+    bench = siamsa('bench', '--checkpoint', converted_checkpoint, '--steps', '2',
+                   '--json', str(tmp_path / 'bench.json'))
+    assert 'speed-up' in bench.stdout
