@@ -1,0 +1,8 @@
+"""Synthetic UAM approach sequences with exact 3-D ground truth (pure numpy / OpenCV)."""
+
+from siamsa_core.sim.approach import (ApproachConfig, CameraIntrinsics, Disturbances, SimFrame,
+                                      box_from_position, position_from_box, render_approach)
+from siamsa_core.sim.export import export_uamt
+
+__all__ = ['ApproachConfig', 'CameraIntrinsics', 'Disturbances', 'SimFrame',
+           'box_from_position', 'export_uamt', 'position_from_box', 'render_approach']

@@ -1,0 +1,96 @@
+"""The approach simulator: exact pinhole geometry, determinism, switchable disturbances."""
+
+import dataclasses
+import os
+
+import numpy as np
+import pytest
+
+from siamsa_core.datasets import UAMTDataset
+from siamsa_core.sim import (ApproachConfig, CameraIntrinsics, Disturbances, box_from_position,
+                             export_uamt, position_from_box, render_approach)
+
+CAMERA = CameraIntrinsics(320, 240, 250.0, 260.0, 159.5, 119.5)
+
+
+def _config(**kwargs):
+    values = dict(camera=CAMERA, frames=12, disturbances=Disturbances.none(), seed=4)
+    values.update(kwargs)
+    return ApproachConfig(**values)
+
+
+@pytest.mark.parametrize('position', [(0.0, 0.0, 2.0), (0.3, -0.1, 1.5), (-0.2, 0.25, 0.8)])
+def test_box_and_position_round_trip(position):
+    box = box_from_position(position, (0.3, 0.2), CAMERA)
+    np.testing.assert_allclose(position_from_box(box, 0.3, CAMERA), position, rtol=1e-12)
+    # Centre convention: the box centre x + (w - 1) / 2 is the projected point.
+    assert box[0] + (box[2] - 1) / 2 == pytest.approx(CAMERA.fx * position[0] / position[2]
+                                                      + CAMERA.cx)
+
+
+def test_rendered_truth_matches_the_projection():
+    frames = list(render_approach(_config()))
+    assert len(frames) == 12
+    for frame in frames:
+        assert frame.image_bgr.shape == (240, 320, 3) and frame.image_bgr.dtype == np.uint8
+        if frame.visible_fraction == 1.0:
+            # Fronto-parallel, fully visible: the box gives back the exact 3-D position.
+            np.testing.assert_allclose(position_from_box(frame.box_xywh, 0.3, CAMERA),
+                                       frame.position_m, rtol=1e-9, atol=1e-12)
+    ranges = [f.position_m[2] for f in frames]
+    assert ranges[0] == pytest.approx(4.0) and ranges[-1] == pytest.approx(0.45)
+    assert all(a > b for a, b in zip(ranges, ranges[1:]))
+    areas = [f.box_xywh[2] * f.box_xywh[3] for f in frames if f.visible_fraction == 1.0]
+    assert areas[-1] / areas[0] > 8  # severe scale variation (|log2 R| > 3)
+
+
+def test_object_is_drawn_where_the_box_says():
+    frame = next(render_approach(_config(frames=2)))
+    x, y, w, h = frame.box_xywh
+    inside = frame.image_bgr[int(y) + 2:int(y + h) - 2, int(x) + 2:int(x + w) - 2]
+    assert inside.size and np.abs(inside.astype(float) - frame.image_bgr.mean()).mean() > 5
+
+
+def test_deterministic_per_seed():
+    a = [f.image_bgr for f in render_approach(_config(disturbances=Disturbances.everything()))]
+    b = [f.image_bgr for f in render_approach(_config(disturbances=Disturbances.everything()))]
+    c = [f.image_bgr for f in render_approach(_config(disturbances=Disturbances.everything(),
+                                                      seed=5))]
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c))
+
+
+@pytest.mark.parametrize('name', [f.name for f in dataclasses.fields(Disturbances)])
+def test_each_disturbance_is_switchable(name):
+    base = list(render_approach(_config(frames=40)))
+    changed = list(render_approach(_config(
+        frames=40, disturbances=dataclasses.replace(Disturbances.none(), **{name: True}))))
+    differs = any(not np.array_equal(a.image_bgr, b.image_bgr) for a, b in zip(base, changed))
+    assert differs, name
+
+
+def test_out_of_view_gives_nan_boxes_and_export(tmp_path):
+    config = _config(frames=40, disturbances=dataclasses.replace(Disturbances.none(),
+                                                                 out_of_view=True))
+    frames = list(render_approach(config))
+    assert any(f.visible_fraction == 0 and np.isnan(f.box_xywh).all() for f in frames)
+    root = str(tmp_path / 'sim')
+    assert export_uamt(frames, config, root, 'clip') == 40
+    video = UAMTDataset(root).video('clip')
+    assert len(video) == 40 and np.isnan(video.gt_xywh).any()
+    assert video.attributes == ['SV', 'OV']
+    with open(os.path.join(root, 'truth', 'clip.csv')) as handle:
+        assert handle.readline().strip() == 'frame,stamp_s,x_m,y_m,z_m,visible_fraction'
+
+
+def test_sim_command_feeds_run_ope(tmp_path):
+    from test.siamsa_core.test_cli import siamsa
+
+    root = str(tmp_path / 'sim')
+    proc = siamsa('sim', 'approach', '--out', root, '--frames', '6', '--size', '160x120',
+                  '--profile', 'calm', '--stick-attack', 'on', '--name', 'a')
+    assert 'UAM-A' in proc.stdout
+    assert len(UAMTDataset(root).video('a')) == 6
+    siamsa('run-ope', '--dataset', root, '--out', str(tmp_path / 'r'), '--random-weights',
+           '--width', '0.25', '--no-progress')
+    assert os.path.isfile(str(tmp_path / 'r' / 'a.txt'))
