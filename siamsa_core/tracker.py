@@ -15,6 +15,7 @@ from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
+from siamsa_core.anchors import anchors_from_shape, decode_boxes, grid_xy_px
 from siamsa_core.backends import InferenceBackend, as_backend
 from siamsa_core.config import TrackerConfig, TrackStatus
 from siamsa_core.crop import crop_subwindow
@@ -119,9 +120,7 @@ class SiamSATracker:
         hanning = np.hanning(size)
         self._window = np.outer(hanning, hanning).reshape(-1)
         # Score-map cell centres relative to the search-crop centre, px, row-major.
-        offsets = cfg.stride * np.linspace(0, size - 1, size) + cfg.grid_offset_px
-        self._grid_x = np.tile(offsets, size)
-        self._grid_y = np.repeat(offsets, size)
+        self._grid_x, self._grid_y = grid_xy_px(size, cfg.stride, cfg.grid_offset_px)
         self.state: Optional[TrackerState] = None
 
     # -- functional interface -------------------------------------------------------------
@@ -242,10 +241,8 @@ class SiamSATracker:
         ``shape`` is ``(4, S, S)`` left/right/top/bottom distances in units of
         ``instance // 4`` px; the anchor centre is offset from its grid cell by them.
         """
-        dist = shape.reshape(4, -1) * self.config.anchor_scale_px
-        width, height = dist[0] + dist[1], dist[2] + dist[3]
-        return np.stack([self._grid_x - dist[0] + width / 2,
-                         self._grid_y - dist[2] + height / 2, width, height])
+        return anchors_from_shape(shape.reshape(4, -1), self._grid_x, self._grid_y,
+                                  self.config.anchor_scale_px)
 
     @staticmethod
     def _decode(loc: np.ndarray, anchors: np.ndarray) -> np.ndarray:
@@ -253,13 +250,7 @@ class SiamSATracker:
 
         Stored in float32, as the release's in-place decoding into the float32 output does.
         """
-        delta = loc.reshape(4, -1)
-        boxes = np.empty_like(delta)
-        boxes[0] = delta[0] * anchors[2] + anchors[0]
-        boxes[1] = delta[1] * anchors[3] + anchors[1]
-        boxes[2] = np.exp(delta[2]) * anchors[2]
-        boxes[3] = np.exp(delta[3]) * anchors[3]
-        return boxes
+        return decode_boxes(loc.reshape(4, -1), anchors)
 
 
 __all__ = ['SiamSATracker', 'TrackResult', 'TrackerState']
