@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     'siamsa_core.cli.checkpoints',
     'siamsa_core.cli.export',
     'siamsa_core.cli.bench',
+    'siamsa_core.cli.train',
 )
 
 

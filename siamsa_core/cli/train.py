@@ -1,0 +1,64 @@
+"""``siamsa train``: train a SiamSA model from a config file (see ``configs/``).
+
+Distributed: ``torchrun --nproc_per_node N -m siamsa_core.cli train --config FILE``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(commands) -> None:
+    """Add the ``train`` subcommand."""
+    train = commands.add_parser('train', help='train a SiamSA model (config file: JSON/YAML)')
+    train.add_argument('--config', required=True, help='training config (.json, or .yaml with '
+                       'PyYAML installed); see configs/train_uamt.json')
+    train.add_argument('--resume', action='store_true',
+                       help='continue from output_dir/train_state.pt (after its last epoch)')
+    train.add_argument('--set', action='append', default=[], metavar='KEY=JSON',
+                       help='override a config value, e.g. --set epochs=2 --set optim.base_lr='
+                       '0.005 (repeatable)')
+    train.set_defaults(func=run)
+
+
+def parse_overrides(items) -> dict:
+    """``['a.b=1', 'c="x"']`` -> ``{'a': {'b': 1}, 'c': 'x'}`` (values are JSON, else text)."""
+    from siamsa_core.errors import ConfigError
+
+    out: dict = {}
+    for item in items:
+        key, sep, text = item.partition('=')
+        if not sep or not key:
+            raise ConfigError(f'--set expects KEY=VALUE, got {item!r}')
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        node = out
+        parts = key.split('.')
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the command."""
+    import cv2
+
+    from siamsa_core.training.config import load_config
+    from siamsa_core.training.engine import Trainer
+
+    cv2.setNumThreads(1)
+    config = load_config(args.config, parse_overrides(args.set))
+    trainer = Trainer(config, resume=args.resume)
+    try:
+        history = trainer.run()
+    finally:
+        trainer.close()
+    if trainer.rank == 0 and history:
+        last = history[-1]
+        print(f'done: {last["epoch"]} epochs, {last["step"]} steps; checkpoint '
+              f'{trainer.checkpoint_path(last["epoch"])}')
+    return 0

@@ -1,0 +1,262 @@
+"""Typed training configuration, loaded from JSON (or YAML when PyYAML is installed).
+
+A config file names a ``preset`` (``paper`` or ``smoke``) and overrides any field of it; nested
+sections are merged key by key, unknown keys are an error. The model comes from
+:meth:`siamsa_core.config.ModelConfig.preset` (``variant``, ``width``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any, Dict, Mapping, Optional, Tuple
+
+from siamsa_core.config import ModelConfig
+from siamsa_core.errors import ConfigError
+
+SOURCE_KINDS = ('uamt', 'images', 'crop511')
+
+
+@dataclass(frozen=True)
+class SourceConfig:
+    """One training data source.
+
+    Attributes:
+        kind: ``'uamt'`` (``data_seq/`` + ``anno/`` sequences), ``'images'`` (still images and a
+            ``boxes.json`` of ``[x, y, w, h, class]`` lists: template and search from the same
+            image, as the release does with COCO) or ``'crop511'`` (pysot pre-cropped layout).
+        root: dataset folder.
+        frame_range: largest frame distance between template and search, in stored frames
+            (the release: VID 100, YTBB 3, COCO 1, GOT 50).
+        weight: relative share of the pairs drawn from this source.
+        reverse_shrinking: (uamt) also play every track whose area shrinks by more than
+            ``shrink_ratio`` backwards, as an extra approach (growing target) track.
+        shrink_ratio: area ratio last / first below which a track counts as shrinking.
+        anno_file: (crop511) name of the JSON index in ``root`` (default ``train.json``).
+        videos: optional subset of video names (uamt).
+    """
+
+    kind: str
+    root: str
+    frame_range: int = 100
+    weight: float = 1.0
+    reverse_shrinking: bool = False
+    shrink_ratio: float = 0.5
+    anno_file: str = 'train.json'
+    videos: Tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.kind not in SOURCE_KINDS:
+            raise ConfigError(f'source kind {self.kind!r} is not one of {SOURCE_KINDS}')
+        if self.frame_range < 0 or self.weight <= 0:
+            raise ConfigError('frame_range must be >= 0 and weight > 0')
+        object.__setattr__(self, 'videos', tuple(self.videos))
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Crop augmentation of the release (pysot ``Augmentation``): shift in output px, scale as
+    a relative jitter ``1 +- scale``, blur and colour probabilities."""
+
+    template_shift: float = 4
+    template_scale: float = 0.05
+    template_blur: float = 0.0
+    template_color: float = 1.0
+    search_shift: float = 64
+    search_scale: float = 0.18
+    search_blur: float = 0.2
+    search_color: float = 1.0
+    gray: float = 0.0
+    negative: float = 0.05
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Label thresholds and loss weights (iros22 release values).
+
+    ``total = loc_weight * (l1_weight * L1 + iou_weight * IoU) + cls_weight * (cls1_weight *
+    cls1 + cls2_weight * cls2 + cls3_weight * cls3) + shape_weight * shape``.
+    """
+
+    positive_iou: float = 0.86
+    negative_iou: float = 0.6
+    positives: int = 16
+    negatives: int = 48
+    center_region: float = 0.5
+    shape_region: float = 1.0
+    loc_weight: float = 2.2
+    cls_weight: float = 1.0
+    shape_weight: float = 1.8
+    cls1_weight: float = 0.8
+    cls2_weight: float = 1.3
+    cls3_weight: float = 1.1
+    l1_weight: float = 1.5
+    iou_weight: float = 1.0
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """SGD with a warm-up then a log-decaying learning rate (per step), gradient clipping."""
+
+    base_lr: float = 0.01
+    end_lr: float = 0.0005
+    warmup_lr: float = 0.001
+    warmup_epochs: int = 5
+    momentum: float = 0.9
+    weight_decay: float = 1e-4
+    grad_clip: float = 10.0
+    frozen_layers: Tuple[str, ...] = ('layer1', 'layer2')
+
+
+@dataclass(frozen=True)
+class ValidationConfig:
+    """Held-back sequences scored with an OPE after every epoch (never ``datasets/val``).
+
+    ``videos`` are taken out of the uamt training source with the same ``root``.
+    """
+
+    root: str = ''
+    videos: Tuple[str, ...] = ()
+    max_frames: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'videos', tuple(self.videos))
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything ``siamsa train`` needs; see ``configs/train_uamt.json``."""
+
+    variant: str = 'iros22'
+    width: float = 1.0
+    init_checkpoint: str = ''
+    sources: Tuple[SourceConfig, ...] = ()
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    validation: ValidationConfig = field(default_factory=ValidationConfig)
+    epochs: int = 10
+    pairs_per_epoch: int = 600000
+    batch_size: int = 32
+    num_workers: int = 4
+    seed: int = 0
+    device: str = 'auto'
+    bf16: bool = False
+    threads: int = 0
+    output_dir: str = 'runs/train'
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1 or self.pairs_per_epoch < 1 or self.batch_size < 1:
+            raise ConfigError('epochs, pairs_per_epoch and batch_size must be >= 1')
+        if not self.sources:
+            raise ConfigError('a training config needs at least one source')
+        self.model_config()
+
+    def model_config(self) -> ModelConfig:
+        """The network architecture: the variant's preset at ``width``."""
+        return ModelConfig.preset(self.variant, self.width)
+
+    @property
+    def steps_per_epoch(self) -> int:
+        """Optimiser steps per epoch (global batch = ``batch_size`` over all processes)."""
+        return max(1, self.pairs_per_epoch // self.batch_size)
+
+    def to_dict(self) -> Dict[str, Any]:
+        """Plain JSON-compatible data (written to the run folder and the checkpoints)."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+
+PRESETS: Dict[str, Dict[str, Any]] = {
+    # The iros22 release recipe (section 8): 10 epochs of 600k pairs, batch 32.
+    'paper': {},
+    # A few tiny steps for tests and pipeline checks.
+    'smoke': {'width': 0.25, 'epochs': 1, 'pairs_per_epoch': 40, 'batch_size': 2,
+              'num_workers': 0, 'device': 'cpu', 'threads': 1,
+              'optim': {'warmup_epochs': 0}},
+}
+
+_NESTED = {'augment': AugmentConfig, 'loss': LossConfig, 'optim': OptimConfig,
+           'validation': ValidationConfig}
+
+
+def _merge(base: Dict[str, Any], override: Mapping[str, Any]) -> Dict[str, Any]:
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _build(cls, data: Mapping[str, Any], where: str):
+    # Keys starting with '_' are comments (JSON has none).
+    data = {k: v for k, v in data.items() if not str(k).startswith('_')}
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(f'unknown keys in {where}: {unknown}')
+    try:
+        return cls(**data)
+    except TypeError as exc:
+        raise ConfigError(f'bad {where}: {exc}') from None
+
+
+def config_from_dict(data: Mapping[str, Any], base_dir: str = '') -> TrainConfig:
+    """Build a :class:`TrainConfig` from plain data (``preset`` + overrides).
+
+    Relative paths (sources, validation root, output folder, init checkpoint) are taken relative
+    to ``base_dir`` (the config file's folder).
+    """
+    data = {k: v for k, v in data.items() if not str(k).startswith('_')}
+    preset = data.pop('preset', 'paper')
+    if preset not in PRESETS:
+        raise ConfigError(f'unknown training preset {preset!r}; expected one of {list(PRESETS)}')
+    merged = _merge(PRESETS[preset], data)
+
+    def path(value: str) -> str:
+        return value if not value or os.path.isabs(value) else os.path.normpath(
+            os.path.join(base_dir, value))
+
+    values: Dict[str, Any] = {}
+    for key, value in merged.items():
+        if key in _NESTED:
+            value = _build(_NESTED[key], value, key)
+        elif key == 'sources':
+            value = tuple(_build(SourceConfig, dict(s, root=path(s.get('root', ''))),
+                                 f'sources[{i}]') for i, s in enumerate(value))
+        values[key] = value
+    if 'validation' in values and values['validation'].root:
+        values['validation'] = dataclasses.replace(values['validation'],
+                                                   root=path(values['validation'].root))
+    for key in ('output_dir', 'init_checkpoint'):
+        if key in values:
+            values[key] = path(values[key])
+    return _build(TrainConfig, values, 'training config')
+
+
+def load_config(path: str, overrides: Optional[Mapping[str, Any]] = None) -> TrainConfig:
+    """Read a training config file (``.json``; ``.yaml``/``.yml`` needs PyYAML)."""
+    if not os.path.isfile(path):
+        raise ConfigError(f'training config not found: {path}')
+    with open(path, encoding='utf-8') as handle:
+        text = handle.read()
+    if path.endswith(('.yaml', '.yml')):
+        try:
+            import yaml
+        except ImportError:
+            raise ConfigError('YAML configs need PyYAML (pip install pyyaml); or use JSON'
+                              ) from None
+        data = yaml.safe_load(text)
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f'{path}: invalid JSON: {exc}') from None
+    if not isinstance(data, dict):
+        raise ConfigError(f'{path}: a training config is a mapping')
+    data = _merge(data, overrides or {})
+    return config_from_dict(data, os.path.dirname(os.path.abspath(path)))

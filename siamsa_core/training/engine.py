@@ -1,0 +1,405 @@
+"""The training loop: optimiser and schedule, (distributed) steps, checkpoints, resume, validation.
+
+Run one process (``siamsa train``) or several (``torchrun --nproc_per_node N -m siamsa_core.cli
+train ...``): with ``WORLD_SIZE > 1`` the model is wrapped in DistributedDataParallel (``nccl`` on
+GPUs, ``gloo`` on CPUs) and each process takes ``batch_size / N`` pairs of every global batch.
+Pairs depend on ``(seed, epoch, index)`` only, so a run gives the same batches whatever ``N``.
+
+Files in ``output_dir``: ``epoch_XXX.pt`` (the model in the project's checkpoint format with the
+training provenance), ``train_state.pt`` (optimiser, step, epoch: what ``--resume`` needs),
+``config.json``, ``steps.csv`` (one row per step), ``log.json`` (per-epoch summary and
+validation), ``val/epoch_XXX/`` (OPE result files).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import math
+import os
+import time
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+
+from siamsa_core.checkpoint import load_model, load_state_strict, save_checkpoint
+from siamsa_core.datasets import UAMTDataset, Video
+from siamsa_core.errors import ConfigError
+from siamsa_core.network.model import SiamSA
+from siamsa_core.random_model import build_random_model
+from siamsa_core.training.config import TrainConfig
+from siamsa_core.training.labels import Grid, build_targets
+from siamsa_core.training.losses import compute_losses
+from siamsa_core.training.pairs import PairDataset, PairSampler
+from siamsa_core.training.sources import load_tracks
+
+STATE_FILE = 'train_state.pt'
+STEP_FIELDS = ('step', 'epoch', 'lr', 'total', 'cls1', 'cls2', 'cls3', 'l1', 'iou', 'shape',
+               'grad_norm', 'seconds')
+
+
+def learning_rate(step: int, config: TrainConfig) -> float:
+    """LR of optimiser step ``step`` (0-based).
+
+    Warm-up: linear from ``warmup_lr`` to ``base_lr`` over ``warmup_epochs``; then log-decay
+    (geometric) from ``base_lr`` to ``end_lr`` at the last step. Per step rather than per epoch
+    (pysot's LogScheduler) so short runs see the schedule too.
+    """
+    opt = config.optim
+    per_epoch = config.steps_per_epoch
+    warm = min(opt.warmup_epochs, config.epochs) * per_epoch
+    if step < warm:
+        return opt.warmup_lr + (opt.base_lr - opt.warmup_lr) * step / warm
+    decay_steps = config.epochs * per_epoch - warm
+    progress = (step - warm) / max(1, decay_steps - 1)
+    progress = min(max(progress, 0.0), 1.0)
+    return opt.base_lr * (opt.end_lr / opt.base_lr) ** progress
+
+
+def frozen_parameter(name: str, model: SiamSA, frozen_layers) -> bool:
+    """True for parameters that are not trained: the frozen backbone layers, and those that
+    never receive a gradient (``*_unused`` ones; the HW attention of an iros22 model)."""
+    if any(name.startswith(f'backbone.{layer}.') for layer in frozen_layers):
+        return True
+    if '_unused' in name:
+        return True
+    return not model.config.spatial_attention and name.startswith('psan.spatial_attention.')
+
+
+def set_train_mode(model: SiamSA, frozen_layers) -> None:
+    """Train mode, but frozen backbone layers keep their batch-norm statistics (eval)."""
+    model.train()
+    for layer in frozen_layers:
+        getattr(model.backbone, layer).eval()
+
+
+class StepIndexSampler(torch.utils.data.Sampler):
+    """Pair indices of one process: for each step, its share of the global batch."""
+
+    def __init__(self, first_step: int, steps: int, batch_size: int, rank: int,
+                 world: int) -> None:
+        self.first_step, self.steps = first_step, steps
+        self.batch_size, self.rank, self.world = batch_size, rank, world
+
+    def __iter__(self):
+        for step in range(self.first_step, self.first_step + self.steps):
+            base = step * self.batch_size
+            yield from range(base + self.rank, base + self.batch_size, self.world)
+
+    def __len__(self) -> int:
+        return self.steps * len(range(self.rank, self.batch_size, self.world))
+
+
+class _TruncatedDataset(UAMTDataset):
+    """A UAMT dataset whose videos stop after ``max_frames`` frames (0: whole videos)."""
+
+    def __init__(self, root: str, videos, max_frames: int) -> None:
+        super().__init__(root, list(videos) or None)
+        self.max_frames = max_frames
+
+    def video(self, name: str) -> Video:
+        video = super().video(name)
+        if self.max_frames:
+            video = Video(video.name, video.frame_paths[:self.max_frames],
+                          video.gt_xywh[:self.max_frames], video.attributes)
+        return video
+
+
+def success_auc(gt_xywh: np.ndarray, pred_xywh: np.ndarray) -> float:
+    """Success AUC of one video (evaluation.md, release mode).
+
+    Uses ``siamsa_core.evaluation.evaluate_video`` where that module exists.
+    """
+    try:
+        from siamsa_core.evaluation import evaluate_video
+    except ImportError:
+        return _local_success_auc(gt_xywh, pred_xywh)
+    return float(evaluate_video(gt_xywh, pred_xywh, mode='release')['auc'])
+
+
+def _local_success_auc(gt_xywh: np.ndarray, pred_xywh: np.ndarray) -> float:
+    """Release-mode success AUC (21 thresholds, strict ``>``, invalid gt fails everywhere).
+
+    TODO(after merge of siamsa_core.evaluation): delete; success_auc then always uses it.
+    """
+    gt = np.asarray(gt_xywh, np.float64)
+    pred = np.asarray(pred_xywh, np.float64)[:len(gt)]
+    x1 = np.maximum(gt[:, 0], pred[:, 0])
+    y1 = np.maximum(gt[:, 1], pred[:, 1])
+    x2 = np.minimum(gt[:, 0] + gt[:, 2], pred[:, 0] + pred[:, 2])
+    y2 = np.minimum(gt[:, 1] + gt[:, 3], pred[:, 1] + pred[:, 3])
+    with np.errstate(invalid='ignore', divide='ignore'):
+        inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+        union = gt[:, 2] * gt[:, 3] + pred[:, 2] * pred[:, 3] - inter
+        iou = np.clip(inter / union, 0, 1)
+    valid = np.isfinite(gt).all(axis=1) & (gt[:, 2] > 0) & (gt[:, 3] > 0)
+    iou = np.where(valid & np.isfinite(iou), iou, -1.0)
+    thresholds = np.arange(0, 1.05, 0.05)
+    return float(np.mean([(iou > t).sum() / len(gt) for t in thresholds]))
+
+
+class Trainer:
+    """Trains a SiamSA model as ``config`` says; :meth:`run` does every remaining epoch.
+
+    Args:
+        config: the training config.
+        resume: continue from ``output_dir/train_state.pt`` (error if it does not exist).
+        log: where messages go (rank 0 only).
+    """
+
+    def __init__(self, config: TrainConfig, resume: bool = False,
+                 log: Callable[[str], None] = print) -> None:
+        self.config = config
+        self.world = int(os.environ.get('WORLD_SIZE', '1'))
+        self.rank = int(os.environ.get('RANK', '0'))
+        self.local_rank = int(os.environ.get('LOCAL_RANK', '0'))
+        if config.batch_size % self.world:
+            raise ConfigError(f'batch_size {config.batch_size} is not a multiple of the '
+                              f'{self.world} processes')
+        self.device = self._device(config.device)
+        if self.world > 1 and not dist.is_initialized():
+            dist.init_process_group('nccl' if self.device.type == 'cuda' else 'gloo')
+        self.log = log if self.rank == 0 else (lambda message: None)
+        if config.threads:
+            torch.set_num_threads(config.threads)
+        if config.bf16 and self.device.type == 'cuda' and not torch.cuda.is_bf16_supported():
+            raise ConfigError('bf16 was requested but this GPU does not support bfloat16')
+        torch.manual_seed(config.seed)
+        np.random.seed(config.seed)
+
+        self.model = self._build_model()
+        self.trainable = []
+        for name, param in self.model.named_parameters():
+            frozen = frozen_parameter(name, self.model, config.optim.frozen_layers)
+            param.requires_grad_(not frozen)
+            if not frozen:
+                self.trainable.append(param)
+        self.model.to(self.device)
+        self.optimizer = torch.optim.SGD(self.trainable, lr=config.optim.base_lr,
+                                         momentum=config.optim.momentum,
+                                         weight_decay=config.optim.weight_decay)
+        self.step = 0
+        self.epoch = 0
+        self.history: List[Dict] = []
+        if resume:
+            self._load_state()
+        self.network = self.model
+        if self.world > 1:
+            ids = [self.device.index] if self.device.type == 'cuda' else None
+            self.network = nn.parallel.DistributedDataParallel(self.model, device_ids=ids)
+        self.grid = Grid.from_config(device=self.device)
+        self.dataset = PairDataset(self._sampler(), config.augment, config.pairs_per_epoch)
+
+    # -- setup ----------------------------------------------------------------------------
+    def _device(self, name: str) -> torch.device:
+        if name == 'auto':
+            name = 'cuda' if torch.cuda.is_available() else 'cpu'
+        device = torch.device(name)
+        if device.type == 'cuda':
+            if not torch.cuda.is_available():
+                raise ConfigError('device cuda requested but no GPU is available')
+            device = torch.device('cuda', self.local_rank if device.index is None
+                                  else device.index)
+            torch.cuda.set_device(device)
+        return device
+
+    def _build_model(self) -> SiamSA:
+        cfg = self.config
+        if cfg.init_checkpoint:
+            model = load_model(cfg.init_checkpoint, variant=cfg.variant)
+            if model.config != cfg.model_config():
+                raise ConfigError(f'init_checkpoint {cfg.init_checkpoint} holds another '
+                                  f'architecture than {cfg.variant} width {cfg.width}')
+            return model
+        # Calibrated batch norms and near-zero heads: an untrained net fed 0..255 pixels would
+        # otherwise start with overflowing boxes.
+        return build_random_model(cfg.model_config(), seed=cfg.seed)
+
+    def _sampler(self) -> PairSampler:
+        cfg = self.config
+        held_back = set(cfg.validation.videos)
+        val_root = os.path.normpath(cfg.validation.root) if cfg.validation.root else None
+        groups = []
+        for source in cfg.sources:
+            exclude = held_back if (source.kind == 'uamt' and val_root
+                                    and os.path.normpath(source.root) == val_root) else ()
+            groups.append(load_tracks(source, exclude))
+        self.log('training data: ' + ', '.join(
+            f'{s.kind}:{os.path.basename(s.root)} {len(g)} tracks'
+            for s, g in zip(cfg.sources, groups)))
+        return PairSampler(groups, [s.weight for s in cfg.sources], cfg.augment.negative,
+                           cfg.seed)
+
+    # -- state ----------------------------------------------------------------------------
+    def checkpoint_path(self, epoch: int) -> str:
+        """Model checkpoint written after ``epoch`` (1-based)."""
+        return os.path.join(self.config.output_dir, f'epoch_{epoch:03d}.pt')
+
+    def _save(self) -> None:
+        cfg = self.config
+        path = self.checkpoint_path(self.epoch)
+        save_checkpoint(self.model, path, {
+            'source_layout': 'trained', 'variant': cfg.variant, 'width': cfg.width,
+            'epoch': self.epoch, 'step': self.step, 'seed': cfg.seed,
+            'processes': self.world, 'training_config': cfg.to_dict(),
+            'validation': self.history[-1].get('validation') if self.history else None})
+        state = {'epoch': self.epoch, 'step': self.step, 'checkpoint': os.path.basename(path),
+                 'optimizer': self.optimizer.state_dict(), 'history': self.history,
+                 'model_config': self.model.config.to_dict(),
+                 'torch_rng': torch.get_rng_state()}
+        tmp = os.path.join(cfg.output_dir, STATE_FILE + '.tmp')
+        torch.save(state, tmp)
+        os.replace(tmp, os.path.join(cfg.output_dir, STATE_FILE))
+
+    def _load_state(self) -> None:
+        path = os.path.join(self.config.output_dir, STATE_FILE)
+        if not os.path.isfile(path):
+            raise ConfigError(f'--resume: no {STATE_FILE} in {self.config.output_dir}')
+        state = torch.load(path, map_location='cpu', weights_only=True)
+        if state['model_config'] != self.model.config.to_dict():
+            raise ConfigError(f'--resume: {path} was written for another model architecture')
+        model = load_model(os.path.join(self.config.output_dir, state['checkpoint']))
+        load_state_strict(self.model, model.state_dict(), release_names=False,
+                          source=state['checkpoint'])
+        self.optimizer.load_state_dict(state['optimizer'])
+        self.epoch, self.step = int(state['epoch']), int(state['step'])
+        self.history = list(state['history'])
+        torch.set_rng_state(state['torch_rng'])
+        self.log(f'resumed after epoch {self.epoch} (step {self.step}) from {path}')
+
+    # -- loop -----------------------------------------------------------------------------
+    def _autocast(self):
+        if self.config.bf16:
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def train_step(self, batch: Dict[str, torch.Tensor]) -> Dict[str, float]:
+        """One optimiser step on a batch; returns the (process-averaged) losses and LR."""
+        cfg = self.config
+        lr = learning_rate(self.step, cfg)
+        for group in self.optimizer.param_groups:
+            group['lr'] = lr
+        batch = {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
+        with self._autocast():
+            outputs = self.network(batch['template'], batch['search'])
+        generator = torch.Generator().manual_seed(
+            (cfg.seed * 1_000_003 + self.step) * 64 + self.rank)
+        targets = build_targets(self.grid, outputs['shape'], batch['target'],
+                                batch['negative'], cfg.loss, generator)
+        losses = compute_losses(outputs, targets, batch['target'], cfg.loss)
+        self.optimizer.zero_grad(set_to_none=True)
+        losses['total'].backward()
+        grad_norm = nn.utils.clip_grad_norm_(self.trainable, cfg.optim.grad_clip)
+        self.optimizer.step()
+        names = ('total', 'cls1', 'cls2', 'cls3', 'l1', 'iou', 'shape')
+        values = torch.stack([losses[n].detach().float() for n in names])
+        if self.world > 1:
+            dist.all_reduce(values)
+            values /= self.world
+        row = {n: float(v) for n, v in zip(names, values.cpu())}
+        row.update(lr=lr, grad_norm=float(grad_norm))
+        self.step += 1
+        return row
+
+    def _loader(self, epoch_index: int):
+        cfg = self.config
+        self.dataset.set_epoch(epoch_index)
+        first = epoch_index * cfg.steps_per_epoch
+        sampler = StepIndexSampler(first, cfg.steps_per_epoch, cfg.batch_size, self.rank,
+                                   self.world)
+        return torch.utils.data.DataLoader(
+            self.dataset, batch_size=cfg.batch_size // self.world, sampler=sampler,
+            num_workers=cfg.num_workers, pin_memory=self.device.type == 'cuda',
+            persistent_workers=False, drop_last=True)
+
+    def run(self) -> List[Dict]:
+        """Train every epoch not done yet; returns the per-epoch history."""
+        cfg = self.config
+        if self.rank == 0:
+            os.makedirs(cfg.output_dir, exist_ok=True)
+            with open(os.path.join(cfg.output_dir, 'config.json'), 'w', encoding='utf-8') as f:
+                json.dump(cfg.to_dict(), f, indent=2)
+        while self.epoch < cfg.epochs:
+            self._run_epoch()
+        return self.history
+
+    def _run_epoch(self) -> None:
+        cfg = self.config
+        epoch_index = self.epoch
+        set_train_mode(self.model, cfg.optim.frozen_layers)
+        loader = self._loader(epoch_index)
+        if cfg.progress and self.rank == 0:
+            from tqdm import tqdm
+            loader = tqdm(loader, desc=f'epoch {epoch_index + 1}/{cfg.epochs}', unit='step')
+        rows = []
+        steps_path = os.path.join(cfg.output_dir, 'steps.csv')
+        started = time.perf_counter()
+        for batch in loader:
+            tick = time.perf_counter()
+            row = self.train_step(batch)
+            row.update(step=self.step, epoch=epoch_index + 1,
+                       seconds=time.perf_counter() - tick)
+            rows.append(row)
+            if not math.isfinite(row['total']):
+                raise FloatingPointError(f'loss is {row["total"]} at step {self.step}')
+            if hasattr(loader, 'set_postfix'):
+                loader.set_postfix(loss=f'{row["total"]:.3f}', lr=f'{row["lr"]:.2e}')
+        if self.rank == 0:
+            new_file = not os.path.isfile(steps_path)
+            with open(steps_path, 'a', newline='', encoding='utf-8') as handle:
+                writer = csv.DictWriter(handle, fieldnames=STEP_FIELDS)
+                if new_file:
+                    writer.writeheader()
+                for row in rows:
+                    writer.writerow({k: row[k] for k in STEP_FIELDS})
+        self.epoch = epoch_index + 1
+        summary = {'epoch': self.epoch, 'step': self.step,
+                   'seconds': time.perf_counter() - started,
+                   'loss': float(np.mean([r['total'] for r in rows])) if rows else None,
+                   'lr_last': rows[-1]['lr'] if rows else None}
+        if self.rank == 0:
+            summary['validation'] = self.validate()
+            self.history.append(summary)
+            self._save()
+            with open(os.path.join(cfg.output_dir, 'log.json'), 'w', encoding='utf-8') as f:
+                json.dump({'config': cfg.to_dict(), 'epochs': self.history}, f, indent=2)
+            val = summary['validation']
+            self.log(f'epoch {self.epoch}: mean loss {summary["loss"]:.4f}, '
+                     f'{summary["seconds"]:.1f} s' +
+                     (f', validation AUC {val["auc"]:.3f}' if val else ''))
+        else:
+            self.history.append(summary)
+        if self.world > 1:
+            dist.barrier()
+
+    def validate(self) -> Optional[Dict]:
+        """OPE on the held-back sequences with the current weights; None if none configured."""
+        from siamsa_core.harness import run_ope
+        from siamsa_core.tracker import SiamSATracker
+
+        cfg = self.config.validation
+        if not cfg.root or not cfg.videos:
+            return None
+        dataset = _TruncatedDataset(cfg.root, cfg.videos, cfg.max_frames)
+        self.model.eval()
+        out_dir = os.path.join(self.config.output_dir, 'val', f'epoch_{self.epoch:03d}')
+        try:
+            runs = run_ope(lambda: SiamSATracker(self.model), dataset, out_dir,
+                           progress=False, log=None)
+        finally:
+            set_train_mode(self.model, self.config.optim.frozen_layers)
+        per_video = {}
+        for name, run in runs.items():
+            pred = np.loadtxt(run.result_file, delimiter=',', ndmin=2)
+            per_video[name] = success_auc(dataset.video(name).gt_xywh, pred)
+        return {'auc': float(np.mean(list(per_video.values()))), 'videos': per_video,
+                'fps': float(np.mean([r.fps for r in runs.values()]))}
+
+    def close(self) -> None:
+        """Leave the process group (distributed runs)."""
+        if self.world > 1 and dist.is_initialized():
+            dist.destroy_process_group()

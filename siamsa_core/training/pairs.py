@@ -1,0 +1,210 @@
+"""Siamese pair sampling and crop augmentation (spec section 8, pysot's recipe).
+
+:class:`PairSampler` maps ``(epoch, index)`` to a pair deterministically (a numpy generator seeded
+with ``(seed, epoch, index)``), so every process of a distributed run and every resumed run sees
+the same pairs. :class:`PairDataset` crops and augments them on the fly from the stored frames
+(no pre-cropping needed; crop511 sources are read as stored).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import cv2
+import numpy as np
+import torch
+
+from siamsa_core.datasets import read_image_bgr
+from siamsa_core.errors import ConfigError
+from siamsa_core.training.config import AugmentConfig
+from siamsa_core.training.sources import Track
+
+TEMPLATE_SIZE = 127
+SEARCH_SIZE = 287
+CONTEXT_AMOUNT = 0.5
+# pysot's colour PCA (ImageNet RGB eigenvectors scaled by their eigenvalues), used reversed as BGR.
+_RGB_VAR = np.array([[-0.55919361, 0.98062831, -0.41940627],
+                     [1.72091413, 0.19879334, -1.82968581],
+                     [4.64467907, 4.73710203, 4.88324118]], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class PairSpec:
+    """One sampled pair: track and entry of the template and of the search frame."""
+
+    template_track: int
+    template_entry: int
+    search_track: int
+    search_entry: int
+    negative: bool
+
+
+class PairSampler:
+    """Draws template/search pairs from tracks of several sources.
+
+    Args:
+        sources: one list of tracks per source.
+        weights: relative share of each source.
+        negative: probability of a negative pair (search frame from a different video).
+        seed: base seed.
+    """
+
+    def __init__(self, sources: Sequence[Sequence[Track]], weights: Sequence[float],
+                 negative: float = 0.05, seed: int = 0) -> None:
+        if not sources or len(sources) != len(weights) or any(not s for s in sources):
+            raise ConfigError('PairSampler needs one non-empty track list per weight')
+        self.tracks: List[Track] = [t for s in sources for t in s]
+        starts = np.cumsum([0] + [len(s) for s in sources])
+        self._ranges = [(int(starts[i]), int(starts[i + 1])) for i in range(len(sources))]
+        w = np.asarray(weights, np.float64)
+        self._probs = w / w.sum()
+        self.negative = float(negative)
+        self.seed = int(seed)
+        keys = sorted({t.video_key for t in self.tracks})
+        self._key_of = np.array([keys.index(t.video_key) for t in self.tracks])
+        if self.negative > 0 and len(keys) < 2:
+            raise ConfigError('negative pairs need tracks from at least two videos')
+
+    def rng(self, epoch: int, index: int) -> np.random.Generator:
+        """The generator of pair ``index`` of ``epoch`` (also drives its augmentation)."""
+        return np.random.default_rng([self.seed, int(epoch), int(index)])
+
+    def sample(self, epoch: int, index: int,
+               rng: Optional[np.random.Generator] = None) -> PairSpec:
+        """Pair ``index`` of ``epoch``."""
+        rng = rng if rng is not None else self.rng(epoch, index)
+        source = int(rng.choice(len(self._ranges), p=self._probs))
+        lo, hi = self._ranges[source]
+        t_track = int(rng.integers(lo, hi))
+        track = self.tracks[t_track]
+        t_entry = int(rng.integers(len(track)))
+        if rng.random() < self.negative:
+            others = np.flatnonzero(self._key_of != self._key_of[t_track])
+            s_track = int(rng.choice(others))
+            s_entry = int(rng.integers(len(self.tracks[s_track])))
+            return PairSpec(t_track, t_entry, s_track, s_entry, True)
+        return PairSpec(t_track, t_entry, t_track, self._search_entry(track, t_entry, rng),
+                        False)
+
+    @staticmethod
+    def _search_entry(track: Track, t_entry: int, rng: np.random.Generator) -> int:
+        frames = np.asarray(track.frame_indices)
+        centre = frames[t_entry]
+        low = centre if track.forward_only else centre - track.frame_range
+        allowed = np.flatnonzero((frames >= low) & (frames <= centre + track.frame_range))
+        return int(rng.choice(allowed))
+
+
+def context_size(w: float, h: float, context_amount: float = CONTEXT_AMOUNT) -> float:
+    """Template context side ``sqrt((w + p)(h + p))``, ``p = context (w + h)``, px."""
+    pad = context_amount * (w + h)
+    return float(np.sqrt((w + pad) * (h + pad)))
+
+
+def crop_around(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,
+                crop_side: float, shift_px: Tuple[float, float], pad_color) -> Tuple[
+                    np.ndarray, np.ndarray]:
+    """Crop a ``crop_side`` square around the target (moved by ``shift_px``), resized.
+
+    The pixel mapping equals ``cv2.resize`` of the window (half-pixel centres), pixels beyond
+    the image take ``pad_color``.
+
+    Args:
+        image_bgr: ``(H, W, 3)`` uint8.
+        box_xywh: target box, image px (``cx = x + (w - 1) / 2`` as the tracker uses).
+        out_size: side of the output crop, px.
+        crop_side: side of the window in image px.
+        shift_px: ``(sx, sy)`` displacement of the target from the crop centre, output px.
+        pad_color: BGR fill colour.
+
+    Returns:
+        ``(out_size, out_size, 3)`` uint8 crop and the target ``(cx, cy, w, h)`` relative to
+        the crop centre, output px (the tracker's search-crop frame).
+    """
+    x, y, w, h = (float(v) for v in box_xywh)
+    cx, cy = x + (w - 1) / 2, y + (h - 1) / 2
+    scale = out_size / crop_side
+    centre_out = (out_size - 1) / 2
+    # Output pixel of image pixel u: scale * (u - cx) + centre_out + shift.
+    matrix = np.array([[scale, 0, centre_out + shift_px[0] - scale * cx],
+                       [0, scale, centre_out + shift_px[1] - scale * cy]], np.float64)
+    crop = cv2.warpAffine(image_bgr, matrix, (out_size, out_size), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_CONSTANT,
+                          borderValue=tuple(float(c) for c in pad_color))
+    target = np.array([shift_px[0], shift_px[1], w * scale, h * scale], np.float64)
+    return crop, target
+
+
+def _augment_colour(crop: np.ndarray, rng: np.random.Generator, cfg_color: float,
+                    blur: float, gray: float) -> np.ndarray:
+    out = crop
+    if cfg_color > rng.random():
+        offset = (_RGB_VAR @ rng.standard_normal(3).astype(np.float32))[::-1]
+        out = np.clip(out.astype(np.float32) - offset, 0, 255).astype(np.uint8)
+    if blur > rng.random():
+        sigma = float(rng.uniform(0.5, 2.5))
+        out = cv2.GaussianBlur(out, (0, 0), sigma)
+    if gray > rng.random():
+        out = cv2.cvtColor(cv2.cvtColor(out, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
+    return out
+
+
+def augmented_crop(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,
+                   shift: float, scale: float, color: float, blur: float, gray: float,
+                   rng: np.random.Generator):
+    """Template (``out_size`` 127) or search (287) crop with the release's jitter.
+
+    The crop side is the context square scaled to ``out_size / 127`` and jittered by
+    ``1 +- scale``; the target moves up to ``shift`` output px from the centre (kept inside).
+    """
+    w, h = float(box_xywh[2]), float(box_xywh[3])
+    side = context_size(w, h) * out_size / TEMPLATE_SIZE
+    side /= 1.0 + float(rng.uniform(-scale, scale))
+    limit = out_size / 2 - 1
+    shift_xy = tuple(float(np.clip(rng.uniform(-shift, shift), -limit, limit)) for _ in 'xy')
+    pad = image_bgr.mean(axis=(0, 1))
+    crop, target = crop_around(image_bgr, box_xywh, out_size, side, shift_xy, pad)
+    return _augment_colour(crop, rng, color, blur, gray), target
+
+
+class PairDataset(torch.utils.data.Dataset):
+    """``pairs_per_epoch`` augmented pairs of one epoch; call :meth:`set_epoch` between epochs.
+
+    Items are dicts: ``template (3, 127, 127)`` and ``search (3, 287, 287)`` float32 BGR 0..255,
+    ``target (4,)`` float32 ``(cx, cy, w, h)`` relative to the search-crop centre, px, and
+    ``negative`` (bool; its target is that of the other video's object and carries no label).
+    """
+
+    def __init__(self, sampler: PairSampler, augment: AugmentConfig,
+                 pairs_per_epoch: int) -> None:
+        self.sampler = sampler
+        self.augment = augment
+        self.pairs_per_epoch = int(pairs_per_epoch)
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        """Select the epoch whose pairs ``__getitem__`` returns."""
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return self.pairs_per_epoch
+
+    def __getitem__(self, index: int) -> Dict[str, torch.Tensor]:
+        rng = self.sampler.rng(self.epoch, index)
+        spec = self.sampler.sample(self.epoch, index, rng)
+        aug = self.augment
+        t_track = self.sampler.tracks[spec.template_track]
+        s_track = self.sampler.tracks[spec.search_track]
+        t_image = read_image_bgr(t_track.image_paths[spec.template_entry])
+        s_image = read_image_bgr(s_track.image_paths[spec.search_entry])
+        template, _ = augmented_crop(t_image, t_track.boxes_xywh[spec.template_entry],
+                                     TEMPLATE_SIZE, aug.template_shift, aug.template_scale,
+                                     aug.template_color, aug.template_blur, aug.gray, rng)
+        search, target = augmented_crop(s_image, s_track.boxes_xywh[spec.search_entry],
+                                        SEARCH_SIZE, aug.search_shift, aug.search_scale,
+                                        aug.search_color, aug.search_blur, aug.gray, rng)
+        return {'template': torch.from_numpy(template.transpose(2, 0, 1).astype(np.float32)),
+                'search': torch.from_numpy(search.transpose(2, 0, 1).astype(np.float32)),
+                'target': torch.from_numpy(target.astype(np.float32)),
+                'negative': torch.tensor(spec.negative)}

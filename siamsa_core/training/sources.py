@@ -1,0 +1,186 @@
+"""Training data sources: every one becomes a list of :class:`Track` values.
+
+A track is the life of one target: frames (image path + box ``x, y, w, h`` px in that image)
+with their index in the stored sequence (frame distances are counted in stored frames).
+``video_key`` identifies the video / image a track comes from, so negative pairs can be drawn
+from *different* videos.
+
+Readers:
+- :func:`uamt_tracks` — the UAMT layout (``data_seq/`` + ``anno/``), e.g. ``datasets/train`` and
+  ``datasets/train_extra``; optionally shrinking tracks played backwards as approach tracks.
+- :func:`image_tracks` — still images with ``boxes.json`` (``{image: [[x, y, w, h, class]...]}``):
+  one single-frame track per box, template and search from the same image (COCO-style).
+- :func:`crop511_tracks` — pysot's pre-cropped layout: ``<root>/<video>/<frame:06d>.<track:02d>
+  .x.jpg`` 511x511 crops centred on the target and a JSON index ``{video: {track: {frame:
+  [x1, y1, x2, y2]}}}`` of boxes in the *original* frame; the box in the crop is recovered as
+  pysot does (target centred, scaled by ``127 / s_z``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from typing import List, Sequence, Tuple
+
+import numpy as np
+
+from siamsa_core.datasets import UAMTDataset
+from siamsa_core.errors import DatasetError
+from siamsa_core.training.config import SourceConfig
+
+CROP511_SIZE = 511
+MIN_BOX_PX = 4.0
+
+
+@dataclass(frozen=True)
+class Track:
+    """One target's frames.
+
+    Attributes:
+        name: ``source/video/track`` (unique).
+        video_key: the video or image it comes from (negative pairs use another key).
+        frame_indices: stored-frame index of each entry (increasing; reversed tracks count
+            their playback order).
+        image_paths: image file of each entry.
+        boxes_xywh: ``(n, 4)`` float64 box of each entry, px in its image.
+        frame_range: largest ``|search index - template index|`` of a positive pair.
+        forward_only: search frames only *after* the template (approach tracks: the target grows).
+    """
+
+    name: str
+    video_key: str
+    frame_indices: Tuple[int, ...]
+    image_paths: Tuple[str, ...]
+    boxes_xywh: np.ndarray
+    frame_range: int
+    forward_only: bool = False
+
+    def __len__(self) -> int:
+        return len(self.frame_indices)
+
+
+def valid_box(box: Sequence[float]) -> bool:
+    """True for a finite box whose sides are at least :data:`MIN_BOX_PX`."""
+    return bool(np.all(np.isfinite(box)) and box[2] >= MIN_BOX_PX and box[3] >= MIN_BOX_PX)
+
+
+def _track(name, key, indices, paths, boxes, frame_range, forward_only=False):
+    keep = [i for i, b in enumerate(boxes) if valid_box(b)]
+    if not keep:
+        return None
+    return Track(name, key, tuple(int(indices[i]) for i in keep),
+                 tuple(paths[i] for i in keep), np.asarray([boxes[i] for i in keep], np.float64),
+                 frame_range, forward_only)
+
+
+def uamt_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
+    """Tracks of a UAMT-layout dataset (one per video), minus the ``exclude`` videos."""
+    dataset = UAMTDataset(source.root, list(source.videos) or None)
+    prefix = dataset.name
+    tracks = []
+    for name in dataset.video_names:
+        if name in exclude:
+            continue
+        video = dataset.video(name)
+        indices = list(range(len(video)))
+        track = _track(f'{prefix}/{name}', f'{prefix}/{name}', indices, video.frame_paths,
+                       list(video.gt_xywh), source.frame_range)
+        if track is None:
+            continue
+        tracks.append(track)
+        if source.reverse_shrinking and len(track) > 1:
+            area = track.boxes_xywh[:, 2] * track.boxes_xywh[:, 3]
+            if area[-1] / area[0] < source.shrink_ratio:
+                # Played backwards, a shrinking target grows as in a UAM approach; search frames
+                # only after the template keep the growth direction of the pair.
+                count = len(track)
+                tracks.append(Track(f'{prefix}/{name}/reversed', track.video_key,
+                                    tuple(range(count)),
+                                    tuple(reversed(track.image_paths)),
+                                    track.boxes_xywh[::-1].copy(),
+                                    source.frame_range, forward_only=True))
+    return tracks
+
+
+def image_tracks(source: SourceConfig) -> List[Track]:
+    """One single-frame track per box of a still-image collection (``boxes.json``)."""
+    index_path = os.path.join(source.root, 'boxes.json')
+    if not os.path.isfile(index_path):
+        raise DatasetError(f'{source.root}: no boxes.json')
+    with open(index_path, encoding='utf-8') as handle:
+        index = json.load(handle)
+    prefix = os.path.basename(os.path.normpath(source.root))
+    tracks = []
+    for image in sorted(index):
+        for number, entry in enumerate(index[image]):
+            box = [float(v) for v in entry[:4]]
+            track = _track(f'{prefix}/{image}/{number}', f'{prefix}/{image}', [0],
+                           [os.path.join(source.root, image)], [box], 0)
+            if track is not None:
+                tracks.append(track)
+    return tracks
+
+
+def crop511_box_xywh(box_xyxy: Sequence[float], context_amount: float = 0.5,
+                     exemplar_size: int = 127) -> List[float]:
+    """The target box inside a 511 crop made by pysot's ``par_crop.py`` (pysot ``_get_bbox``).
+
+    The crop is centred on the target and scaled so that the template context ``s_z`` becomes
+    ``exemplar_size`` px.
+    """
+    x1, y1, x2, y2 = (float(v) for v in box_xyxy)
+    w, h = x2 - x1, y2 - y1
+    context = context_amount * (w + h)
+    scale = exemplar_size / math.sqrt((w + context) * (h + context))
+    w, h = w * scale, h * scale
+    centre = (CROP511_SIZE - 1) / 2
+    return [centre - (w - 1) / 2, centre - (h - 1) / 2, w, h]
+
+
+def crop511_tracks(source: SourceConfig) -> List[Track]:
+    """Tracks of a pysot crop511 dataset (VID, YTBB, COCO, GOT-10k, DET as pysot prepares them).
+
+    A track whose frames are ``{'000000': box}`` only (COCO, DET) is a still image.
+    """
+    index_path = os.path.join(source.root, source.anno_file)
+    if not os.path.isfile(index_path):
+        raise DatasetError(f'{source.root}: no index {source.anno_file}')
+    with open(index_path, encoding='utf-8') as handle:
+        index = json.load(handle)
+    prefix = os.path.basename(os.path.normpath(source.root))
+    tracks = []
+    for video in sorted(index):
+        for track_id in sorted(index[video]):
+            frames = index[video][track_id]
+            names = sorted(f for f in frames if f.isdigit())
+            boxes, paths, indices = [], [], []
+            for frame in names:
+                box = frames[frame]
+                if len(box) != 4:
+                    continue
+                if box[2] <= box[0] or box[3] <= box[1]:
+                    continue
+                boxes.append(crop511_box_xywh(box))
+                paths.append(os.path.join(source.root, video,
+                                          f'{frame}.{int(track_id):02d}.x.jpg'))
+                indices.append(int(frame))
+            track = _track(f'{prefix}/{video}/{track_id}', f'{prefix}/{video}', indices, paths,
+                           boxes, source.frame_range)
+            if track is not None:
+                tracks.append(track)
+    return tracks
+
+
+def load_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
+    """Read one source; ``exclude`` names held-back videos (uamt only)."""
+    if source.kind == 'uamt':
+        tracks = uamt_tracks(source, exclude)
+    elif source.kind == 'images':
+        tracks = image_tracks(source)
+    else:
+        tracks = crop511_tracks(source)
+    if not tracks:
+        raise DatasetError(f'source {source.kind} {source.root} has no usable track')
+    return tracks
