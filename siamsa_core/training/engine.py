@@ -316,14 +316,16 @@ class Trainer:
             num_workers=cfg.num_workers, pin_memory=self.device.type == 'cuda',
             persistent_workers=False, drop_last=True)
 
-    def run(self) -> List[Dict]:
-        """Train every epoch not done yet; returns the per-epoch history."""
+    def run(self, stop_after_epoch: Optional[int] = None) -> List[Dict]:
+        """Train every epoch not done yet (or up to ``stop_after_epoch``); returns the history.
+        """
         cfg = self.config
+        last = cfg.epochs if stop_after_epoch is None else min(stop_after_epoch, cfg.epochs)
         if self.rank == 0:
             os.makedirs(cfg.output_dir, exist_ok=True)
             with open(os.path.join(cfg.output_dir, 'config.json'), 'w', encoding='utf-8') as f:
                 json.dump(cfg.to_dict(), f, indent=2)
-        while self.epoch < cfg.epochs:
+        while self.epoch < last:
             self._run_epoch()
         return self.history
 

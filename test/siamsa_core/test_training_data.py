@@ -1,0 +1,163 @@
+"""Pair sampling, data sources, crops, the training config and the LR schedule."""
+
+import json
+import os
+
+import cv2
+import numpy as np
+import pytest
+
+from siamsa_core.errors import ConfigError
+from siamsa_core.training.config import SourceConfig, config_from_dict, load_config
+from siamsa_core.training.engine import learning_rate
+from siamsa_core.training.pairs import PairSampler, crop_around
+from siamsa_core.training.sources import (Track, crop511_box_xywh, crop511_tracks,
+                                          image_tracks, uamt_tracks)
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def _track(name, key, n, frame_range, forward_only=False, step=1):
+    return Track(name, key, tuple(range(0, n * step, step)), tuple(f'{name}/{i}' for i in
+                                                                   range(n)),
+                 np.tile([10.0, 10.0, 20.0, 20.0], (n, 1)), frame_range, forward_only)
+
+
+def _sampler(seed=0, negative=0.2):
+    a = [_track('a/1', 'a', 50, 3), _track('a/2', 'a2', 30, 5, forward_only=True)]
+    b = [_track('b/1', 'b', 1, 0)]
+    return PairSampler([a, b], [3.0, 1.0], negative=negative, seed=seed)
+
+
+def test_sampler_is_deterministic_per_seed():
+    first = [_sampler(1).sample(0, i) for i in range(200)]
+    assert first == [_sampler(1).sample(0, i) for i in range(200)]
+    assert first != [_sampler(2).sample(0, i) for i in range(200)]
+    assert first != [_sampler(1).sample(1, i) for i in range(200)]  # epochs differ
+
+
+def test_positive_pairs_respect_the_frame_range_and_direction():
+    sampler = _sampler(0)
+    seen_gap = set()
+    for i in range(3000):
+        spec = sampler.sample(0, i)
+        if spec.negative:
+            continue
+        assert spec.search_track == spec.template_track
+        track = sampler.tracks[spec.template_track]
+        gap = track.frame_indices[spec.search_entry] - track.frame_indices[spec.template_entry]
+        assert abs(gap) <= track.frame_range
+        if track.forward_only:
+            assert gap >= 0
+        seen_gap.add((track.name, gap))
+    assert ('a/1', -3) in seen_gap and ('a/1', 3) in seen_gap
+
+
+def test_negative_pairs_come_from_different_videos():
+    sampler = _sampler(0, negative=0.3)
+    specs = [sampler.sample(0, i) for i in range(2000)]
+    negatives = [s for s in specs if s.negative]
+    assert 0.25 < len(negatives) / len(specs) < 0.35
+    for s in negatives:
+        assert (sampler.tracks[s.template_track].video_key
+                != sampler.tracks[s.search_track].video_key)
+
+
+def test_negatives_need_two_videos():
+    with pytest.raises(ConfigError):
+        PairSampler([[_track('a', 'a', 5, 1)]], [1.0], negative=0.05)
+
+
+def test_crop_puts_the_target_where_it_says():
+    image = np.zeros((200, 300, 3), np.uint8)
+    image[50:90, 100:160] = 255  # box x=100, y=50, w=60, h=40
+    crop, target = crop_around(image, [100, 50, 60, 40], 287, 143.5, (20.0, -10.0), (0, 0, 0))
+    assert target.tolist() == [20.0, -10.0, 120.0, 80.0]
+    ys, xs = np.nonzero(crop[:, :, 0] > 127)
+    centre = (287 - 1) / 2
+    assert abs((xs.min() + xs.max()) / 2 - centre - 20) <= 1
+    assert abs((ys.min() + ys.max()) / 2 - centre + 10) <= 1
+    assert abs(xs.max() - xs.min() + 1 - 120) <= 2 and abs(ys.max() - ys.min() + 1 - 80) <= 2
+
+
+def test_uamt_reverse_shrinking(tmp_path):
+    root = tmp_path / 'seqs'
+    (root / 'anno').mkdir(parents=True)
+    for name, sizes in (('shrink', [80, 60, 40, 20]), ('steady', [30, 30, 30, 30])):
+        (root / 'data_seq' / name).mkdir(parents=True)
+        lines = []
+        for i, s in enumerate(sizes):
+            cv2.imwrite(str(root / 'data_seq' / name / f'{i + 1:06d}.jpg'),
+                        np.zeros((120, 120, 3), np.uint8))
+            lines.append(f'10,10,{s},{s}')
+        lines[1] = 'nan,nan,nan,nan'
+        (root / 'anno' / f'{name}.txt').write_text('\n'.join(lines) + '\n')
+    source = SourceConfig('uamt', str(root), frame_range=2, reverse_shrinking=True)
+    tracks = {t.name: t for t in uamt_tracks(source)}
+    assert set(tracks) == {'seqs/shrink', 'seqs/shrink/reversed', 'seqs/steady'}
+    assert tracks['seqs/shrink'].frame_indices == (0, 2, 3)  # the nan frame is dropped
+    reversed_track = tracks['seqs/shrink/reversed']
+    assert reversed_track.forward_only
+    assert reversed_track.boxes_xywh[:, 2].tolist() == [20, 40, 80]
+    assert uamt_tracks(source, exclude=['steady'])[-1].name != 'seqs/steady'
+
+
+def test_image_and_crop511_readers(tmp_path):
+    images = tmp_path / 'imgs'
+    images.mkdir()
+    (images / 'boxes.json').write_text(json.dumps(
+        {'g/a.jpg': [[1, 2, 30, 40, 'dog'], [0, 0, 1, 1, 'tiny']], 'g/b.jpg': [[5, 5, 9, 9, 'x']]}))
+    tracks = image_tracks(SourceConfig('images', str(images), frame_range=0))
+    assert [t.name for t in tracks] == ['imgs/g/a.jpg/0', 'imgs/g/b.jpg/0']  # tiny box dropped
+    assert tracks[0].boxes_xywh.tolist() == [[1, 2, 30, 40]]
+
+    crops = tmp_path / 'crop511'
+    crops.mkdir()
+    (crops / 'train.json').write_text(json.dumps(
+        {'vid1': {'00': {'000000': [10, 10, 50, 30], '000004': [12, 10, 52, 30]},
+                  '01': {'000000': [0, 0, 20, 20]}},
+         'vid2': {'00': {'000000': [0, 0, 40, 40]}}}))
+    tracks = crop511_tracks(SourceConfig('crop511', str(crops), frame_range=100))
+    assert [t.name for t in tracks] == ['crop511/vid1/00', 'crop511/vid1/01', 'crop511/vid2/00']
+    assert tracks[0].frame_indices == (0, 4)
+    assert tracks[0].image_paths[1].endswith(os.path.join('vid1', '000004.00.x.jpg'))
+    assert tracks[0].video_key == tracks[1].video_key != tracks[2].video_key
+    # A 40x40 target: context side sqrt(80 * 80) = 80 -> scale 127 / 80, centred in 511.
+    x, y, w, h = crop511_box_xywh([0, 0, 40, 40])
+    assert abs(w - 63.5) < 1e-9 and abs(x + (w - 1) / 2 - 255) < 1e-9
+
+
+def test_config_presets_overrides_and_errors(tmp_path):
+    cfg = config_from_dict({'preset': 'smoke', 'sources': [{'kind': 'uamt', 'root': 'd'}],
+                            'optim': {'base_lr': 0.005}}, str(tmp_path))
+    assert cfg.width == 0.25 and cfg.optim.base_lr == 0.005 and cfg.optim.momentum == 0.9
+    assert cfg.sources[0].root == str(tmp_path / 'd')
+    assert cfg.model_config().head_channels == 64
+    with pytest.raises(ConfigError, match='unknown keys'):
+        config_from_dict({'sources': [{'kind': 'uamt', 'root': 'd'}], 'epoch': 3})
+    with pytest.raises(ConfigError):
+        config_from_dict({'sources': [{'kind': 'vot', 'root': 'd'}]})
+    with pytest.raises(ConfigError):
+        config_from_dict({'sources': []})
+
+
+@pytest.mark.parametrize('name', sorted(os.listdir(os.path.join(REPO, 'configs'))))
+def test_shipped_configs_parse(name):
+    cfg = load_config(os.path.join(REPO, 'configs', name))
+    assert cfg.sources
+    for source in cfg.sources:
+        assert os.path.basename(os.path.normpath(source.root)) != 'val'
+
+
+def test_learning_rate_schedule():
+    cfg = config_from_dict({'sources': [{'kind': 'uamt', 'root': 'd'}], 'epochs': 10,
+                            'pairs_per_epoch': 320, 'batch_size': 32})
+    assert cfg.steps_per_epoch == 10
+    lrs = [learning_rate(s, cfg) for s in range(100)]
+    assert lrs[0] == pytest.approx(0.001)
+    assert lrs[50] == pytest.approx(0.01)  # end of the 5 warm-up epochs
+    assert lrs[99] == pytest.approx(0.0005)
+    assert all(a < b for a, b in zip(lrs[:50], lrs[1:51]))
+    assert all(a > b for a, b in zip(lrs[50:], lrs[51:]))
+    # Log decay: the LR halfway through the decay is the geometric mean.
+    assert learning_rate(50 + 24.5, cfg) == pytest.approx((0.01 * 0.0005) ** 0.5)
