@@ -106,7 +106,8 @@ def test_image_and_crop511_readers(tmp_path):
     images = tmp_path / 'imgs'
     images.mkdir()
     (images / 'boxes.json').write_text(json.dumps(
-        {'g/a.jpg': [[1, 2, 30, 40, 'dog'], [0, 0, 1, 1, 'tiny']], 'g/b.jpg': [[5, 5, 9, 9, 'x']]}))
+        {'g/a.jpg': [[1, 2, 30, 40, 'dog'], [0, 0, 1, 1, 'tiny']],
+         'g/b.jpg': [[5, 5, 9, 9, 'x']]}))
     tracks = image_tracks(SourceConfig('images', str(images), frame_range=0))
     assert [t.name for t in tracks] == ['imgs/g/a.jpg/0', 'imgs/g/b.jpg/0']  # tiny box dropped
     assert tracks[0].boxes_xywh.tolist() == [[1, 2, 30, 40]]

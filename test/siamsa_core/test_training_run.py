@@ -61,7 +61,8 @@ def test_smoke_run_20_steps_writes_checkpoint_logs_and_validation(tmp_path):
     # Frozen layers did not move; a trained layer did.
     fresh = Trainer(cfg, log=lambda m: None).model.state_dict()
     trained = model.state_dict()
-    assert torch.equal(fresh['backbone.layer1.conv.weight'], trained['backbone.layer1.conv.weight'])
+    frozen = 'backbone.layer1.conv.weight'
+    assert torch.equal(fresh[frozen], trained[frozen])
     assert not torch.equal(fresh['backbone.layer3.conv.weight'],
                            trained['backbone.layer3.conv.weight'])
 
