@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     'siamsa_core.cli.export',
     'siamsa_core.cli.bench',
     'siamsa_core.cli.train',
+    'siamsa_core.cli.prepare',
 )
 
 

@@ -31,7 +31,7 @@ class SourceConfig:
         frame_range: largest frame distance between template and search, in stored frames
             (the release: VID 100, YTBB 3, COCO 1, GOT 50).
         weight: relative share of the pairs drawn from this source.
-        reverse_shrinking: (uamt) also play every track whose area shrinks by more than
+        reverse_shrinking: (uamt, crop511) also play every track whose area shrinks by more than
             ``shrink_ratio`` backwards, as an extra approach (growing target) track.
         shrink_ratio: area ratio last / first below which a track counts as shrinking.
         anno_file: (crop511) name of the JSON index in ``root`` (default ``train.json``).

@@ -75,6 +75,22 @@ def _track(name, key, indices, paths, boxes, frame_range, forward_only=False):
                  frame_range, forward_only)
 
 
+def _reversed_if_shrinking(track: Track, source: SourceConfig) -> List[Track]:
+    """``[track played backwards]`` if ``source.reverse_shrinking`` and its area shrinks."""
+    if not source.reverse_shrinking or len(track) < 2:
+        return []
+    area = track.boxes_xywh[:, 2] * track.boxes_xywh[:, 3]
+    if area[-1] / area[0] >= source.shrink_ratio:
+        return []
+    # Played backwards, a shrinking target grows as in a UAM approach; search frames only after
+    # the template keep the growth direction of the pair.
+    last = track.frame_indices[-1]
+    return [Track(f'{track.name}/reversed', track.video_key,
+                  tuple(last - i for i in reversed(track.frame_indices)),
+                  tuple(reversed(track.image_paths)), track.boxes_xywh[::-1].copy(),
+                  track.frame_range, forward_only=True)]
+
+
 def uamt_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
     """Tracks of a UAMT-layout dataset (one per video), minus the ``exclude`` videos."""
     dataset = UAMTDataset(source.root, list(source.videos) or None)
@@ -90,17 +106,7 @@ def uamt_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track
         if track is None:
             continue
         tracks.append(track)
-        if source.reverse_shrinking and len(track) > 1:
-            area = track.boxes_xywh[:, 2] * track.boxes_xywh[:, 3]
-            if area[-1] / area[0] < source.shrink_ratio:
-                # Played backwards, a shrinking target grows as in a UAM approach; search frames
-                # only after the template keep the growth direction of the pair.
-                count = len(track)
-                tracks.append(Track(f'{prefix}/{name}/reversed', track.video_key,
-                                    tuple(range(count)),
-                                    tuple(reversed(track.image_paths)),
-                                    track.boxes_xywh[::-1].copy(),
-                                    source.frame_range, forward_only=True))
+        tracks.extend(_reversed_if_shrinking(track, source))
     return tracks
 
 
@@ -170,6 +176,7 @@ def crop511_tracks(source: SourceConfig) -> List[Track]:
                            boxes, source.frame_range)
             if track is not None:
                 tracks.append(track)
+                tracks.extend(_reversed_if_shrinking(track, source))
     return tracks
 
 

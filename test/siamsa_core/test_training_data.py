@@ -162,3 +162,30 @@ def test_learning_rate_schedule():
     assert all(a > b for a, b in zip(lrs[50:], lrs[51:]))
     # Log decay: the LR halfway through the decay is the geometric mean.
     assert learning_rate(50 + 24.5, cfg) == pytest.approx((0.01 * 0.0005) ** 0.5)
+
+
+def test_prepare_crop511_round_trip(tmp_path):
+    from siamsa_core.training.prepare import prepare_crop511
+
+    root = tmp_path / 'seqs'
+    (root / 'anno').mkdir(parents=True)
+    (root / 'data_seq' / 'v').mkdir(parents=True)
+    lines = []
+    for i in range(3):
+        image = np.zeros((240, 320, 3), np.uint8)
+        x = 100 + 10 * i
+        image[60:100, x:x + 50] = 255
+        cv2.imwrite(str(root / 'data_seq' / 'v' / f'{i + 1:06d}.png'), image)
+        lines.append(f'{x},60,50,40')
+    (root / 'anno' / 'v.txt').write_text('\n'.join(lines) + '\n')
+    counts = prepare_crop511(SourceConfig('uamt', str(root)), str(tmp_path / 'out'),
+                             progress=False)
+    assert counts == {'videos': 1, 'crops': 3}
+    tracks = crop511_tracks(SourceConfig('crop511', str(tmp_path / 'out'), frame_range=5))
+    assert len(tracks) == 1 and tracks[0].frame_indices == (0, 1, 2)
+    crop = cv2.imread(tracks[0].image_paths[1])
+    assert crop.shape == (511, 511, 3)
+    bx, by, bw, bh = tracks[0].boxes_xywh[1]
+    ys, xs = np.nonzero(crop[:, :, 0] > 127)
+    assert abs(xs.min() - bx) <= 2 and abs(xs.max() + 1 - (bx + bw)) <= 2
+    assert abs(ys.min() - by) <= 2 and abs(ys.max() + 1 - (by + bh)) <= 2
