@@ -22,7 +22,7 @@ import json
 import math
 import os
 from dataclasses import dataclass
-from typing import List, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -75,11 +75,17 @@ def _track(name, key, indices, paths, boxes, frame_range, forward_only=False):
                  frame_range, forward_only)
 
 
-def _reversed_if_shrinking(track: Track, source: SourceConfig) -> List[Track]:
-    """``[track played backwards]`` if ``source.reverse_shrinking`` and its area shrinks."""
+def _reversed_if_shrinking(track: Track, source: SourceConfig,
+                           area: Optional[np.ndarray] = None) -> List[Track]:
+    """``[track played backwards]`` if ``source.reverse_shrinking`` and its area shrinks.
+
+    ``area`` is the target area per entry in the original frames (default: from the boxes; a
+    crop511 track's boxes are normalised to one scale, so its caller passes the originals).
+    """
     if not source.reverse_shrinking or len(track) < 2:
         return []
-    area = track.boxes_xywh[:, 2] * track.boxes_xywh[:, 3]
+    if area is None:
+        area = track.boxes_xywh[:, 2] * track.boxes_xywh[:, 3]
     if area[-1] / area[0] >= source.shrink_ratio:
         return []
     # Played backwards, a shrinking target grows as in a UAM approach; search frames only after
@@ -161,7 +167,7 @@ def crop511_tracks(source: SourceConfig) -> List[Track]:
         for track_id in sorted(index[video]):
             frames = index[video][track_id]
             names = sorted(f for f in frames if f.isdigit())
-            boxes, paths, indices = [], [], []
+            boxes, paths, indices, areas = [], [], [], []
             for frame in names:
                 box = frames[frame]
                 if len(box) != 4:
@@ -169,6 +175,7 @@ def crop511_tracks(source: SourceConfig) -> List[Track]:
                 if box[2] <= box[0] or box[3] <= box[1]:
                     continue
                 boxes.append(crop511_box_xywh(box))
+                areas.append((box[2] - box[0]) * (box[3] - box[1]))
                 paths.append(os.path.join(source.root, video,
                                           f'{frame}.{int(track_id):02d}.x.jpg'))
                 indices.append(int(frame))
@@ -176,7 +183,8 @@ def crop511_tracks(source: SourceConfig) -> List[Track]:
                            boxes, source.frame_range)
             if track is not None:
                 tracks.append(track)
-                tracks.extend(_reversed_if_shrinking(track, source))
+                kept = [areas[i] for i, b in enumerate(boxes) if valid_box(b)]
+                tracks.extend(_reversed_if_shrinking(track, source, np.asarray(kept)))
     return tracks
 
 

@@ -124,6 +124,14 @@ def test_image_and_crop511_readers(tmp_path):
     assert tracks[0].image_paths[1].endswith(os.path.join('vid1', '000004.00.x.jpg'))
     assert tracks[0].video_key == tracks[1].video_key != tracks[2].video_key
     # A 40x40 target: context side sqrt(80 * 80) = 80 -> scale 127 / 80, centred in 511.
+    # Shrinking is judged on the original boxes (crop boxes all have one scale).
+    (crops / 'shrink.json').write_text(json.dumps(
+        {'v': {'00': {'000000': [0, 0, 80, 80], '000001': [0, 0, 50, 50],
+                      '000002': [0, 0, 20, 20]}}}))
+    tracks = crop511_tracks(SourceConfig('crop511', str(crops), anno_file='shrink.json',
+                                         reverse_shrinking=True))
+    assert [t.name for t in tracks] == ['crop511/v/00', 'crop511/v/00/reversed']
+    assert tracks[1].forward_only and tracks[1].frame_indices == (0, 1, 2)
     x, y, w, h = crop511_box_xywh([0, 0, 40, 40])
     assert abs(w - 63.5) < 1e-9 and abs(x + (w - 1) / 2 - 255) < 1e-9
 
