@@ -38,8 +38,10 @@ from siamsa_core.training.pairs import PairDataset, PairSampler
 from siamsa_core.training.sources import load_tracks
 
 STATE_FILE = 'train_state.pt'
+# seconds: the optimiser step (forward, labels, backward, update); data_seconds: waiting for
+# the batch (decoding, cropping, augmentation).
 STEP_FIELDS = ('step', 'epoch', 'lr', 'total', 'cls1', 'cls2', 'cls3', 'l1', 'iou', 'shape',
-               'grad_norm', 'seconds')
+               'grad_norm', 'seconds', 'data_seconds')
 
 
 def learning_rate(step: int, config: TrainConfig) -> float:
@@ -269,7 +271,21 @@ class Trainer:
         self.epoch, self.step = int(state['epoch']), int(state['step'])
         self.history = list(state['history'])
         torch.set_rng_state(state['torch_rng'])
+        if self.rank == 0:
+            self._truncate_step_log()
         self.log(f'resumed after epoch {self.epoch} (step {self.step}) from {path}')
+
+    def _truncate_step_log(self) -> None:
+        """Drop step rows after the resumed step (a run stopped inside an epoch logged them)."""
+        path = os.path.join(self.config.output_dir, 'steps.csv')
+        if not os.path.isfile(path):
+            return
+        with open(path, newline='', encoding='utf-8') as handle:
+            rows = [r for r in csv.DictReader(handle) if int(r['step']) <= self.step]
+        with open(path, 'w', newline='', encoding='utf-8') as handle:
+            writer = csv.DictWriter(handle, fieldnames=STEP_FIELDS)
+            writer.writeheader()
+            writer.writerows(rows)
 
     # -- loop -----------------------------------------------------------------------------
     def _autocast(self):
@@ -321,8 +337,8 @@ class Trainer:
         """
         cfg = self.config
         last = cfg.epochs if stop_after_epoch is None else min(stop_after_epoch, cfg.epochs)
+        os.makedirs(cfg.output_dir, exist_ok=True)
         if self.rank == 0:
-            os.makedirs(cfg.output_dir, exist_ok=True)
             with open(os.path.join(cfg.output_dir, 'config.json'), 'w', encoding='utf-8') as f:
                 json.dump(cfg.to_dict(), f, indent=2)
         while self.epoch < last:
@@ -339,25 +355,34 @@ class Trainer:
             loader = tqdm(loader, desc=f'epoch {epoch_index + 1}/{cfg.epochs}', unit='step')
         rows = []
         steps_path = os.path.join(cfg.output_dir, 'steps.csv')
-        started = time.perf_counter()
-        for batch in loader:
-            tick = time.perf_counter()
-            row = self.train_step(batch)
-            row.update(step=self.step, epoch=epoch_index + 1,
-                       seconds=time.perf_counter() - tick)
-            rows.append(row)
-            if not math.isfinite(row['total']):
-                raise FloatingPointError(f'loss is {row["total"]} at step {self.step}')
-            if hasattr(loader, 'set_postfix'):
-                loader.set_postfix(loss=f'{row["total"]:.3f}', lr=f'{row["lr"]:.2e}')
+        log_file = None
         if self.rank == 0:
             new_file = not os.path.isfile(steps_path)
-            with open(steps_path, 'a', newline='', encoding='utf-8') as handle:
-                writer = csv.DictWriter(handle, fieldnames=STEP_FIELDS)
-                if new_file:
-                    writer.writeheader()
-                for row in rows:
+            log_file = open(steps_path, 'a', newline='', encoding='utf-8')
+            writer = csv.DictWriter(log_file, fieldnames=STEP_FIELDS)
+            if new_file:
+                writer.writeheader()
+        started = time.perf_counter()
+        waited_from = started
+        try:
+            for batch in loader:
+                tick = time.perf_counter()
+                row = self.train_step(batch)
+                done = time.perf_counter()
+                row.update(step=self.step, epoch=epoch_index + 1, seconds=done - tick,
+                           data_seconds=tick - waited_from)
+                waited_from = done
+                rows.append(row)
+                if log_file is not None:
                     writer.writerow({k: row[k] for k in STEP_FIELDS})
+                    log_file.flush()
+                if not math.isfinite(row['total']):
+                    raise FloatingPointError(f'loss is {row["total"]} at step {self.step}')
+                if hasattr(loader, 'set_postfix'):
+                    loader.set_postfix(loss=f'{row["total"]:.3f}', lr=f'{row["lr"]:.2e}')
+        finally:
+            if log_file is not None:
+                log_file.close()
         self.epoch = epoch_index + 1
         summary = {'epoch': self.epoch, 'step': self.step,
                    'seconds': time.perf_counter() - started,

@@ -13,7 +13,6 @@ from siamsa_core.training.config import LossConfig
 from siamsa_core.training.labels import (IGNORE, Grid, box_iou, build_targets, centerness,
                                          edge_distances, sample_labels)
 
-torch.set_num_threads(1)
 CENTRE = 10 * 21 + 10  # cell (row 10, column 10): the search-crop centre
 
 

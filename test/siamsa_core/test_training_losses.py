@@ -9,8 +9,6 @@ from siamsa_core.training.labels import IGNORE, Targets
 from siamsa_core.training.losses import (balanced_cross_entropy, centre_bce, compute_losses,
                                          iou_loss, shape_loss, weighted_l1)
 
-torch.set_num_threads(1)
-
 
 def test_balanced_cross_entropy_values():
     logits = torch.zeros(1, 2, 2, 2, requires_grad=True)

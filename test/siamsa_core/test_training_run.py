@@ -82,6 +82,9 @@ def test_resume_continues_steps_lr_and_pairs(tmp_path):
     Trainer(_config(straight, **overrides), log=lambda m: None).run()
     Trainer(_config(split, **overrides), log=lambda m: None).run(stop_after_epoch=1)
     assert len(_steps(split)) == 3
+    # A run stopped inside epoch 2 has logged steps the resumed run will redo.
+    with open(split / 'steps.csv', 'a') as handle:
+        handle.write('4,2,0.001,9.9,0,0,0,0,0,0,0,0.1,0.1\n')
     resumed = Trainer(_config(split, **overrides), resume=True, log=lambda m: None)
     assert (resumed.epoch, resumed.step) == (1, 3)
     resumed.run()
