@@ -197,3 +197,18 @@ def test_prepare_crop511_round_trip(tmp_path):
     ys, xs = np.nonzero(crop[:, :, 0] > 127)
     assert abs(xs.min() - bx) <= 2 and abs(xs.max() + 1 - (bx + bw)) <= 2
     assert abs(ys.min() - by) <= 2 and abs(ys.max() + 1 - (by + bh)) <= 2
+
+
+def test_cli_registers_train_and_prepare_and_parses_overrides():
+    from siamsa_core.cli import build_parser
+    from siamsa_core.cli.train import parse_overrides
+
+    args = build_parser().parse_args(['train', '--config', 'c.json', '--resume',
+                                      '--set', 'epochs=2', '--set', 'optim.base_lr=0.005'])
+    assert args.resume
+    assert parse_overrides(args.set) == {'epochs': 2, 'optim': {'base_lr': 0.005}}
+    assert parse_overrides(['output_dir=runs/x']) == {'output_dir': 'runs/x'}
+    with pytest.raises(ConfigError):
+        parse_overrides(['epochs'])
+    assert build_parser().parse_args(['prepare', '--kind', 'uamt', '--root', 'a',
+                                      '--out', 'b']).kind == 'uamt'
