@@ -5,12 +5,17 @@ Layout::
     <root>/data_seq/<video>/<frame>.jpg    frames, sorted as strings
     <root>/anno/<video>.txt                one ``x,y,w,h`` line per frame (``nan`` allowed)
     <root>/attr/<video>.txt                optional attribute list (names or 0/1 flags)
+    <root>/attr/names.txt                  names of the 0/1 flags, in order (default: UAV123's)
+
+Also read: the pysot-toolkit JSON index (:class:`JSONIndexDataset`) and plain image folders with a
+``groundtruth_rect.txt`` (:class:`FolderDataset`); :func:`open_dataset` picks the reader.
 
 Boxes are top-left corner and size in px, used as written (no 1-based shift).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 from dataclasses import dataclass, field
@@ -22,6 +27,9 @@ import numpy as np
 from siamsa_core.errors import DatasetError
 
 IMAGE_EXTENSIONS = ('.jpg', '.jpeg', '.png', '.bmp')
+# The order of the 0/1 flags in UAV123's att/<video>.txt files.
+UAV123_ATTRIBUTES = ('SV', 'ARC', 'LR', 'FM', 'FOC', 'POC', 'OV', 'BC', 'IV', 'VC', 'CM', 'SOB')
+GROUNDTRUTH_FILE = 'groundtruth_rect.txt'
 
 
 def read_boxes_xywh(path: str) -> np.ndarray:
@@ -121,9 +129,7 @@ class UAMTDataset:
         """Load one video's frame list, ground truth and attributes (frames stay on disk)."""
         frames = list_frames(os.path.join(self.root, 'data_seq', name))
         gt = read_boxes_xywh(os.path.join(self.root, 'anno', name + '.txt'))
-        if len(gt) != len(frames):
-            raise DatasetError(f'video {name}: {len(frames)} frames but {len(gt)} '
-                               'ground-truth lines')
+        check_frame_count(name, frames, gt)
         return Video(name, frames, gt, self._attributes(name))
 
     def _attributes(self, name: str) -> List[str]:
@@ -132,9 +138,165 @@ class UAMTDataset:
             return []
         with open(path, encoding='utf-8') as handle:
             tokens = [t for t in re.split(r'[,\s]+', handle.read()) if t]
+        if tokens and all(t in ('0', '1') for t in tokens):
+            names = self._flag_names()
+            if len(names) != len(tokens):
+                raise DatasetError(f'{path}: {len(tokens)} attribute flags but {len(names)} '
+                                   'attribute names (attr/names.txt, default: UAV123\'s 12)')
+            return [n for n, t in zip(names, tokens) if t == '1']
         return tokens
+
+    def _flag_names(self) -> List[str]:
+        path = os.path.join(self.root, 'attr', 'names.txt')
+        if not os.path.isfile(path):
+            return list(UAV123_ATTRIBUTES)
+        with open(path, encoding='utf-8') as handle:
+            return [t for t in re.split(r'[,\s]+', handle.read()) if t]
 
     def describe(self) -> Dict[str, int]:
         """Return ``{video: number of annotation lines}`` without listing frames."""
         return {v: len(read_boxes_xywh(os.path.join(self.root, 'anno', v + '.txt')))
                 for v in self.video_names}
+
+
+def check_frame_count(name: str, frame_paths: Sequence[str], gt_xywh: np.ndarray) -> None:
+    """Raise :class:`DatasetError` unless there is one gt row per frame; names a missing frame."""
+    if len(gt_xywh) == len(frame_paths):
+        return
+    message = f'video {name}: {len(frame_paths)} frames but {len(gt_xywh)} ground-truth lines'
+    numbers = []
+    for path in frame_paths:
+        stem = os.path.splitext(os.path.basename(path))[0]
+        if not stem.isdigit():
+            numbers = []
+            break
+        numbers.append(int(stem))
+    gaps = [a + 1 for a, b in zip(numbers, numbers[1:]) if b != a + 1]
+    if gaps:
+        message += f' (frame number {gaps[0]} is missing)'
+    raise DatasetError(message)
+
+
+def _select(available: List[str], videos: Optional[Sequence[str]], root: str) -> List[str]:
+    if not videos:
+        return available
+    unknown = [v for v in videos if v not in available]
+    if unknown:
+        raise DatasetError(f'videos not in {root}: {unknown}; available: {available}')
+    return list(videos)
+
+
+class JSONIndexDataset:
+    """A dataset described by a pysot-toolkit JSON index.
+
+    The index is ``{video: {video_dir, init_rect, img_names, gt_rect, attr}}`` with image names
+    relative to the dataset root (``root`` is the folder of the JSON file unless given).
+    """
+
+    def __init__(self, index_file: str, videos: Optional[Sequence[str]] = None,
+                 root: Optional[str] = None) -> None:
+        if not os.path.isfile(index_file):
+            raise DatasetError(f'JSON index not found: {index_file}')
+        try:
+            with open(index_file, encoding='utf-8') as handle:
+                self._index = json.load(handle)
+        except (OSError, ValueError) as exc:
+            raise DatasetError(f'cannot read JSON index {index_file}: {exc}') from None
+        if not isinstance(self._index, dict) or not self._index:
+            raise DatasetError(f'{index_file}: expected a non-empty {{video: {{...}}}} object')
+        self.index_file = index_file
+        self.root = os.fspath(root) if root else os.path.dirname(os.path.abspath(index_file))
+        self.name = os.path.splitext(os.path.basename(index_file))[0]
+        self.video_names: List[str] = _select(sorted(self._index), videos, index_file)
+
+    def __len__(self) -> int:
+        return len(self.video_names)
+
+    def __iter__(self) -> Iterator[Video]:
+        for name in self.video_names:
+            yield self.video(name)
+
+    def video(self, name: str) -> Video:
+        """Load one video's frame list, ground truth and attributes from the index."""
+        entry = self._index.get(name)
+        where = f'{self.index_file}: video {name}'
+        if not isinstance(entry, dict):
+            raise DatasetError(f'{where}: not in the index or not an object')
+        missing = [k for k in ('img_names', 'gt_rect') if k not in entry]
+        if missing:
+            raise DatasetError(f'{where}: missing keys {missing}')
+        try:
+            gt = np.array([[float(v) for v in row] for row in entry['gt_rect']],
+                          dtype=np.float64).reshape(-1, 4)
+        except (TypeError, ValueError):
+            raise DatasetError(f'{where}: gt_rect is not a list of x,y,w,h boxes') from None
+        frames = [os.path.join(self.root, n) for n in entry['img_names']]
+        absent = [p for p in frames if not os.path.isfile(p)]
+        if absent:
+            raise DatasetError(f'{where}: {len(absent)} frame(s) missing, e.g. {absent[0]}')
+        check_frame_count(name, frames, gt)
+        attributes = entry.get('attr') or []
+        return Video(name, frames, gt, [str(a) for a in attributes])
+
+
+class FolderDataset:
+    """Plain image folders, each with a ``groundtruth_rect.txt`` (OTB style).
+
+    ``<root>/<video>/groundtruth_rect.txt`` with the frames in ``<root>/<video>/img/`` or in
+    ``<root>/<video>/`` itself; an optional ``<root>/<video>/attributes.txt`` lists attributes.
+    """
+
+    def __init__(self, root: str, videos: Optional[Sequence[str]] = None) -> None:
+        self.root = os.fspath(root)
+        self.name = os.path.basename(os.path.normpath(self.root))
+        if not os.path.isdir(self.root):
+            raise DatasetError(f'dataset folder not found: {self.root}')
+        available = sorted(n for n in os.listdir(self.root)
+                           if os.path.isfile(os.path.join(self.root, n, GROUNDTRUTH_FILE)))
+        if not available:
+            raise DatasetError(f'no <video>/{GROUNDTRUTH_FILE} in {self.root}')
+        self.video_names: List[str] = _select(available, videos, self.root)
+
+    def __len__(self) -> int:
+        return len(self.video_names)
+
+    def __iter__(self) -> Iterator[Video]:
+        for name in self.video_names:
+            yield self.video(name)
+
+    def video(self, name: str) -> Video:
+        """Load one video's frame list, ground truth and attributes."""
+        folder = os.path.join(self.root, name)
+        image_dir = os.path.join(folder, 'img')
+        frames = list_frames(image_dir if os.path.isdir(image_dir) else folder)
+        gt = read_boxes_xywh(os.path.join(folder, GROUNDTRUTH_FILE))
+        check_frame_count(name, frames, gt)
+        attributes = []
+        path = os.path.join(folder, 'attributes.txt')
+        if os.path.isfile(path):
+            with open(path, encoding='utf-8') as handle:
+                attributes = [t for t in re.split(r'[,\s]+', handle.read()) if t]
+        return Video(name, frames, gt, attributes)
+
+
+def open_dataset(root: str, videos: Optional[Sequence[str]] = None):
+    """Open ``root`` with the reader its layout needs.
+
+    A ``.json`` file is a pysot-toolkit index; a folder with ``data_seq/`` and ``anno/`` is the
+    UAMT layout; a folder holding exactly one ``.json`` index is read through it; a folder of
+    ``<video>/groundtruth_rect.txt`` is read as plain image folders.
+    """
+    root = os.fspath(root)
+    if os.path.isfile(root) and root.endswith('.json'):
+        return JSONIndexDataset(root, videos)
+    if not os.path.isdir(root):
+        raise DatasetError(f'dataset not found: {root}')
+    if os.path.isdir(os.path.join(root, 'anno')) and os.path.isdir(os.path.join(root, 'data_seq')):
+        return UAMTDataset(root, videos)
+    indexes = [n for n in os.listdir(root) if n.endswith('.json')]
+    if len(indexes) == 1:
+        return JSONIndexDataset(os.path.join(root, indexes[0]), videos)
+    if any(os.path.isfile(os.path.join(root, n, GROUNDTRUTH_FILE)) for n in os.listdir(root)):
+        return FolderDataset(root, videos)
+    raise DatasetError(f'{root}: unknown dataset layout (expected data_seq/ + anno/, a pysot '
+                       f'JSON index, or <video>/{GROUNDTRUTH_FILE} folders)')

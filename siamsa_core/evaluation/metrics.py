@@ -1,0 +1,235 @@
+"""One-pass evaluation (OPE) metrics as pure numpy functions, in two scoring modes.
+
+Boxes are ``(n, 4)`` float arrays of ``x, y, w, h`` in px (top-left corner and size), one row per
+frame, the first frame included. Nothing here mutates its inputs.
+
+Modes (``../shared/docs/evaluation.md``):
+
+``release``
+    The authors' Python toolkit (pysot-toolkit's OPE benchmark), reproduced operation for
+    operation in float64 so that its figures come out bit for bit: IoU with continuous corners,
+    ``S(t) = #{iou > t} / n`` over ``np.arange(0, 1.05, 0.05)``; a gt row with ``w <= 0`` or
+    ``h <= 0`` (or NaN) gets iou -1 and fails every threshold; centres ``x + (w - 1) / 2``;
+    ``P(t) = #{d <= t} / n`` over 0..50 px, a gt centre with a coordinate ``<= 0`` (or NaN) gets
+    d = -1 and passes every threshold; normalised precision divides both centres by the gt
+    ``(w, h) + 1e-16`` and uses ``np.arange(0, 51) / 100``. The result file is scored as
+    written, its line 1 (the init box) included. A NaN prediction gives a NaN iou / distance,
+    which fails every threshold (NaN compares false).
+``matlab``
+    The OTB / UAV123 MATLAB convention of the published figures: a frame is valid only if all of
+    the gt ``x, y, w, h`` are ``> 0``; invalid frames get iou -1 (fail) and centre error -1
+    (pass); a prediction with a NaN or a non-positive size is replaced by the previous frame's
+    (already repaired) prediction, from frame 2 on; then the first prediction is replaced by the
+    gt; counts are divided by ``n + eps`` as the toolkit does. The headline NP is NP-AUC.
+"""
+
+from __future__ import annotations
+
+from typing import Dict
+
+import numpy as np
+
+from siamsa_core.errors import InvalidInputError
+
+MODES = ('release', 'matlab')
+# np.arange(0, 1.05, 0.05) keeps numpy's float values (0.15000000000000002, ...) on purpose:
+# the release compares against exactly these.
+SUCCESS_THRESHOLDS = np.arange(0, 1.05, 0.05)
+PRECISION_THRESHOLDS_PX = np.arange(0, 51, 1)
+NORM_PRECISION_THRESHOLDS = np.arange(0, 51, 1) / 100
+# MATLAB's 0:0.05:1 and 0:0.01:0.5 are symmetric colon ranges; linspace gives the same values.
+MATLAB_SUCCESS_THRESHOLDS = np.linspace(0, 1, 21)
+MATLAB_NORM_PRECISION_THRESHOLDS = np.linspace(0, 0.5, 51)
+P20_INDEX = 20
+NP20_INDEX = 20
+
+
+def _check_boxes(gt_xywh, pred_xywh):
+    gt = np.array(gt_xywh, dtype=np.float64)
+    pred = np.array(pred_xywh, dtype=np.float64)
+    for name, boxes in (('gt_xywh', gt), ('pred_xywh', pred)):
+        if boxes.ndim != 2 or boxes.shape[1] != 4:
+            raise InvalidInputError(f'{name} must have shape (n, 4), got {boxes.shape}')
+    if len(gt) != len(pred):
+        raise InvalidInputError(f'{len(gt)} ground-truth rows but {len(pred)} predictions')
+    if len(gt) == 0:
+        raise InvalidInputError('no frames to evaluate')
+    return gt, pred
+
+
+def check_mode(mode: str) -> str:
+    """Return ``mode`` if it is a known scoring mode, else raise :class:`InvalidInputError`."""
+    if mode not in MODES:
+        raise InvalidInputError(f'unknown evaluation mode {mode!r}; use one of {MODES}')
+    return mode
+
+
+def overlap_ratio(rect1_xywh: np.ndarray, rect2_xywh: np.ndarray) -> np.ndarray:
+    """IoU of row-paired boxes ``(m, 4)`` ``x, y, w, h``; continuous corners, clipped to [0, 1].
+
+    The release's formula and operation order. A NaN input gives NaN (``np.minimum`` keeps it);
+    an empty union gives NaN (0 / 0), which then fails every threshold.
+    """
+    left = np.maximum(rect1_xywh[:, 0], rect2_xywh[:, 0])
+    right = np.minimum(rect1_xywh[:, 0] + rect1_xywh[:, 2], rect2_xywh[:, 0] + rect2_xywh[:, 2])
+    top = np.maximum(rect1_xywh[:, 1], rect2_xywh[:, 1])
+    bottom = np.minimum(rect1_xywh[:, 1] + rect1_xywh[:, 3],
+                        rect2_xywh[:, 1] + rect2_xywh[:, 3])
+    intersect = np.maximum(0, right - left) * np.maximum(0, bottom - top)
+    union = rect1_xywh[:, 2] * rect1_xywh[:, 3] + rect2_xywh[:, 2] * rect2_xywh[:, 3] - intersect
+    with np.errstate(divide='ignore', invalid='ignore'):
+        iou = intersect / union
+    return np.maximum(np.minimum(1, iou), 0)
+
+
+def centers_xy(boxes_xywh: np.ndarray) -> np.ndarray:
+    """Box centres ``(n, 2)`` px in the toolkit's convention ``(x + (w-1)/2, y + (h-1)/2)``."""
+    return np.array([(boxes_xywh[:, 0] + (boxes_xywh[:, 2] - 1) / 2),
+                     (boxes_xywh[:, 1] + (boxes_xywh[:, 3] - 1) / 2)]).T
+
+
+def normalized_centers(boxes_xywh: np.ndarray, gt_wh: np.ndarray) -> np.ndarray:
+    """Centres ``(n, 2)`` divided element-wise by the gt size ``(n, 2)`` plus 1e-16."""
+    with np.errstate(divide='ignore', invalid='ignore'):
+        return centers_xy(boxes_xywh) / (gt_wh + 1e-16)
+
+
+def _success_from_iou(iou, thresholds, denominator):
+    success = np.zeros(len(thresholds))
+    for i in range(len(thresholds)):
+        success[i] = np.sum(iou > thresholds[i]) / denominator
+    return success
+
+
+def _precision_from_distance(dist, thresholds, denominator):
+    precision = np.zeros(len(thresholds))
+    for i in range(len(thresholds)):
+        precision[i] = np.sum(dist <= thresholds[i]) / denominator
+    return precision
+
+
+def _center_distance(gt_center, pred_center, mask):
+    dist = np.ones(len(gt_center)) * (-1)
+    with np.errstate(invalid='ignore', over='ignore'):
+        dist[mask] = np.sqrt(np.sum(np.power(gt_center[mask] - pred_center[mask], 2), axis=1))
+    return dist
+
+
+def iou_per_frame(gt_xywh, pred_xywh, mode: str = 'release') -> np.ndarray:
+    """Per-frame IoU ``(n,)`` as the mode scores it; -1 marks a frame with invalid gt."""
+    check_mode(mode)
+    gt, pred = _check_boxes(gt_xywh, pred_xywh)
+    if mode == 'matlab':
+        pred = repair_predictions_matlab(gt, pred)
+        mask = np.sum(gt > 0, axis=1) == 4
+    else:
+        mask = np.sum(gt[:, 2:] > 0, axis=1) == 2
+    iou = np.ones(len(gt)) * (-1)
+    iou[mask] = overlap_ratio(gt[mask], pred[mask])
+    return iou
+
+
+def repair_predictions_matlab(gt_xywh: np.ndarray, pred_xywh: np.ndarray) -> np.ndarray:
+    """The MATLAB toolkit's prediction repair; returns a new ``(n, 4)`` array.
+
+    From frame 2 on, a prediction with a NaN or ``w <= 0`` or ``h <= 0`` takes the previous
+    frame's (already repaired) prediction; afterwards frame 1 takes the gt box.
+    """
+    pred = np.array(pred_xywh, dtype=np.float64)
+    for i in range(1, len(pred)):
+        row = pred[i]
+        if np.isnan(row).any() or row[2] <= 0 or row[3] <= 0:
+            pred[i] = pred[i - 1]
+    pred[0] = gt_xywh[0]
+    return pred
+
+
+def evaluate_video(gt_xywh: np.ndarray, pred_xywh: np.ndarray,
+                   mode: str = 'release') -> Dict[str, object]:
+    """Score one video.
+
+    Args:
+        gt_xywh: ``(n, 4)`` ground truth, ``x, y, w, h`` px; NaN rows allowed.
+        pred_xywh: ``(n, 4)`` predictions of the same frames (line 1 = the init box).
+        mode: ``'release'`` or ``'matlab'`` (module docstring).
+
+    Returns:
+        ``auc`` (mean of the success curve), ``p20`` (precision at 20 px), ``np20``
+        (normalised precision at 0.2), ``np_auc`` (mean of the normalised-precision curve),
+        ``frames``, the curves ``success_curve`` (21), ``precision_curve`` (51),
+        ``norm_precision_curve`` (51) as lists of floats, and their ``*_thresholds``.
+    """
+    check_mode(mode)
+    gt, pred = _check_boxes(gt_xywh, pred_xywh)
+    n_frame = len(gt)
+    if mode == 'release':
+        success_thresholds = SUCCESS_THRESHOLDS
+        norm_thresholds = NORM_PRECISION_THRESHOLDS
+        denominator = float(n_frame)
+        iou_mask = np.sum(gt[:, 2:] > 0, axis=1) == 2
+        center_mask = None
+    else:
+        pred = repair_predictions_matlab(gt, pred)
+        success_thresholds = MATLAB_SUCCESS_THRESHOLDS
+        norm_thresholds = MATLAB_NORM_PRECISION_THRESHOLDS
+        denominator = n_frame + np.finfo(np.float64).eps
+        iou_mask = np.sum(gt > 0, axis=1) == 4
+        center_mask = iou_mask
+    iou = np.ones(n_frame) * (-1)
+    iou[iou_mask] = overlap_ratio(gt[iou_mask], pred[iou_mask])
+    success = _success_from_iou(iou, success_thresholds, denominator)
+
+    gt_center, pred_center = centers_xy(gt), centers_xy(pred)
+    mask = center_mask if center_mask is not None else np.sum(gt_center > 0, axis=1) == 2
+    precision = _precision_from_distance(_center_distance(gt_center, pred_center, mask),
+                                         PRECISION_THRESHOLDS_PX, denominator)
+
+    gt_norm = normalized_centers(gt, gt[:, 2:4])
+    pred_norm = normalized_centers(pred, gt[:, 2:4])
+    mask = center_mask if center_mask is not None else np.sum(gt_norm > 0, axis=1) == 2
+    norm_precision = _precision_from_distance(_center_distance(gt_norm, pred_norm, mask),
+                                              norm_thresholds, denominator)
+    return {
+        'frames': n_frame,
+        'auc': float(np.mean(success)),
+        'p20': float(precision[P20_INDEX]),
+        'np20': float(norm_precision[NP20_INDEX]),
+        'np_auc': float(np.mean(norm_precision)),
+        'success_curve': success.tolist(),
+        'precision_curve': precision.tolist(),
+        'norm_precision_curve': norm_precision.tolist(),
+        'success_thresholds': success_thresholds.tolist(),
+        'precision_thresholds_px': PRECISION_THRESHOLDS_PX.astype(np.float64).tolist(),
+        'norm_precision_thresholds': norm_thresholds.tolist(),
+    }
+
+
+def summarize_videos(per_video: Dict[str, Dict[str, object]]) -> Dict[str, object]:
+    """Dataset figures from per-video results: unweighted means, curves averaged pointwise.
+
+    The release computes AUC as ``np.mean`` over the stacked per-video success curves and P@20 /
+    NP@0.2 as index 20 of the pointwise mean curves; the same operations are used here so that
+    the figures match bit for bit.
+    """
+    if not per_video:
+        raise InvalidInputError('no videos to summarize')
+    success = [np.asarray(r['success_curve']) for r in per_video.values()]
+    precision = [np.asarray(r['precision_curve']) for r in per_video.values()]
+    norm_precision = [np.asarray(r['norm_precision_curve']) for r in per_video.values()]
+    mean_precision = np.mean(precision, axis=0)
+    mean_norm_precision = np.mean(norm_precision, axis=0)
+    first = next(iter(per_video.values()))
+    return {
+        'auc': float(np.mean(success)),
+        'p20': float(mean_precision[P20_INDEX]),
+        'np20': float(mean_norm_precision[NP20_INDEX]),
+        'np_auc': float(np.mean(norm_precision)),
+        'num_videos': len(per_video),
+        'frames': int(sum(r['frames'] for r in per_video.values())),
+        'success_curve': np.mean(success, axis=0).tolist(),
+        'precision_curve': mean_precision.tolist(),
+        'norm_precision_curve': mean_norm_precision.tolist(),
+        'success_thresholds': first['success_thresholds'],
+        'precision_thresholds_px': first['precision_thresholds_px'],
+        'norm_precision_thresholds': first['norm_precision_thresholds'],
+    }
