@@ -20,6 +20,8 @@ COMMAND_MODULES = (
     'siamsa_core.cli.ope',
     'siamsa_core.cli.track',
     'siamsa_core.cli.checkpoints',
+    'siamsa_core.cli.eval',
+    'siamsa_core.cli.compare',
 )
 
 
