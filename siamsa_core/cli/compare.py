@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
 
     from siamsa_core.datasets import open_dataset
     from siamsa_core.evaluation import evaluate_trackers, scale_variation_profile
-    from siamsa_core.evaluation.peers import peer_factory
+    from siamsa_core.evaluation.peers import PeerUnavailableError, peer_factory
     from siamsa_core.evaluation.report import format_table, write_json, write_report
     from siamsa_core.harness import run_ope
     from siamsa_core.runtime import configure_threads
@@ -75,13 +75,22 @@ def run(args: argparse.Namespace) -> int:
     videos = [v for v in args.videos.split(',') if v] if args.videos else None
     dataset = open_dataset(args.dataset, videos)
     # Build every factory first, so a missing model or OpenCV module fails before any run.
-    factories = {}
+    # A peer that this OpenCV build lacks is skipped with a notice; a missing model file is an
+    # error.
+    factories, unavailable = {}, {}
     for name in names:
         if name == 'siamsa':
             label, factory = _siamsa_factory(args)
             factories[label] = (factory, None)
-        else:
+            continue
+        try:
             factories[name] = (peer_factory(name, args.peers), name)
+        except PeerUnavailableError as exc:
+            unavailable[name] = str(exc)
+            print(f'skipping {name}: {exc}', file=sys.stderr)
+    if not factories:
+        raise ConfigError('none of the requested trackers can run here: '
+                          + '; '.join(unavailable.values()))
     threads = configure_threads(args.threads)
     folders, speeds = {}, {}
     for label, (factory, peer) in factories.items():
@@ -97,6 +106,8 @@ def run(args: argparse.Namespace) -> int:
     results = evaluate_trackers(dataset, args.out, args.mode, folders)
     print(f'{dataset.name}: {len(dataset)} videos, mode {args.mode}, {threads} thread(s)')
     print(format_table(results, speeds, SPEED_COLUMNS))
+    for name in unavailable:
+        print(f'{name}: not run (unavailable in this OpenCV build)')
     profile = scale_variation_profile(dataset) if (args.json or args.report) else None
     if args.json:
         write_json(args.json, results, args.mode, dataset.name, profile, speeds)

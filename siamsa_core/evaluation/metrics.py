@@ -37,11 +37,28 @@ MODES = ('release', 'matlab')
 SUCCESS_THRESHOLDS = np.arange(0, 1.05, 0.05)
 PRECISION_THRESHOLDS_PX = np.arange(0, 51, 1)
 NORM_PRECISION_THRESHOLDS = np.arange(0, 51, 1) / 100
-# MATLAB's 0:0.05:1 and 0:0.01:0.5 are symmetric colon ranges; linspace gives the same values.
-MATLAB_SUCCESS_THRESHOLDS = np.linspace(0, 1, 21)
-MATLAB_NORM_PRECISION_THRESHOLDS = np.linspace(0, 0.5, 51)
 P20_INDEX = 20
 NP20_INDEX = 20
+
+
+def matlab_colon(start: float, step: float, stop: float) -> np.ndarray:
+    """MATLAB's ``start:step:stop``: built from both ends, so ``0:0.05:1`` holds exactly 0.6.
+
+    The first half is ``start + k * step``, the second half ``stop - k * step`` counted from
+    the end, and the middle of an even count is ``(start + stop) / 2``.
+    """
+    count = int(round((stop - start) / step))
+    values = np.empty(count + 1)
+    for k in range(count // 2 + 1):
+        values[k] = start + k * step
+        values[count - k] = stop - k * step
+    if count % 2 == 0:
+        values[count // 2] = (start + stop) / 2
+    return values
+
+
+MATLAB_SUCCESS_THRESHOLDS = matlab_colon(0, 0.05, 1)
+MATLAB_NORM_PRECISION_THRESHOLDS = matlab_colon(0, 0.01, 0.5)
 
 
 def _check_boxes(gt_xywh, pred_xywh):

@@ -18,6 +18,10 @@ NANO_FILES = ('nanotrack_backbone_sim.onnx', 'nanotrack_head_sim.onnx')
 VIT_FILE = 'vitTracker.onnx'
 
 
+class PeerUnavailableError(ConfigError):
+    """This OpenCV build lacks a peer tracker (CSRT / KCF need the contrib modules)."""
+
+
 @dataclass
 class PeerResult:
     """One frame of a peer tracker: ``box_xywh`` px and OpenCV's success flag."""
@@ -111,9 +115,10 @@ def _contrib(factory_name, tracker):
         cv2 = _cv2()
         factory = getattr(cv2, factory_name, None)
         if factory is None:
-            raise ConfigError(f'{tracker} needs OpenCV\'s contrib modules (cv2.{factory_name} '
-                              'is missing): pip install opencv-contrib-python-headless in '
-                              'place of opencv-python-headless (benchmark-only extra)')
+            raise PeerUnavailableError(
+                f'{tracker} needs OpenCV\'s contrib modules (cv2.{factory_name} is missing): '
+                'pip install opencv-contrib-python-headless in place of '
+                'opencv-python-headless (benchmark-only extra)')
         return factory
     return make
 
@@ -137,8 +142,8 @@ PEER_DESCRIPTIONS = {
 def peer_factory(name: str, peers_dir: Optional[str] = None) -> Callable[[], OpenCVTracker]:
     """Return ``make_tracker()`` for a peer (``nano``, ``vit``, ``mil``, ``csrt``, ``kcf``).
 
-    Raises :class:`ConfigError` when the peer is unknown, its model file is missing or this
-    OpenCV build lacks it.
+    Raises :class:`ConfigError` when the peer is unknown or its model file is missing, and
+    :class:`PeerUnavailableError` (a ``ConfigError``) when this OpenCV build lacks it.
     """
     if name not in PEERS:
         raise ConfigError(f'unknown peer tracker {name!r}; known: {sorted(PEERS)}')

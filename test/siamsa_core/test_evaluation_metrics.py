@@ -7,7 +7,7 @@ import pytest
 
 from siamsa_core import InvalidInputError
 from siamsa_core.evaluation import evaluate_video, overlap_ratio, summarize_videos
-from siamsa_core.evaluation.metrics import (SUCCESS_THRESHOLDS, iou_per_frame,
+from siamsa_core.evaluation.metrics import (SUCCESS_THRESHOLDS, iou_per_frame, matlab_colon,
                                             repair_predictions_matlab)
 
 BOX = [0.0, 0.0, 10.0, 10.0]
@@ -17,6 +17,13 @@ BOX1 = [1.0, 1.0, 10.0, 10.0]      # valid in the MATLAB convention too (x, y > 
 def test_thresholds_keep_numpys_float_values():
     assert len(SUCCESS_THRESHOLDS) == 21
     assert SUCCESS_THRESHOLDS[3] == 0.15000000000000002
+
+
+def test_matlab_thresholds_are_built_like_the_colon_operator():
+    thresholds = matlab_colon(0, 0.05, 1)
+    assert len(thresholds) == 21 and thresholds[12] == 0.6 and thresholds[-1] == 1.0
+    assert thresholds[3] == 0.15000000000000002 and thresholds[10] == 0.5
+    assert matlab_colon(0, 0.01, 0.5)[20] == 0.2 and len(matlab_colon(0, 0.01, 0.5)) == 51
 
 
 def test_overlap_ratio_continuous_corners():
