@@ -16,7 +16,10 @@ setup(
     ],
     # torch is deliberately not listed: install the build for your platform first (README).
     install_requires=['numpy', 'opencv-python-headless', 'tqdm'],
-    extras_require={'test': ['pytest', 'flake8', 'pep257']},
+    # matplotlib: `siamsa eval --report` plots; contrib OpenCV: CSRT / KCF peers (benchmarks
+    # only, replaces opencv-python-headless).
+    extras_require={'test': ['pytest', 'flake8', 'pep257'], 'eval': ['matplotlib'],
+                    'peers': ['opencv-contrib-python-headless']},
     zip_safe=True,
     maintainer='SiamSA ROS maintainers',
     maintainer_email='siamsa-ros@example.org',

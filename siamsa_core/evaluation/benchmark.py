@@ -60,10 +60,6 @@ def find_trackers(results_dir: str, video_names: Sequence[str]) -> Dict[str, str
     return trackers
 
 
-def _headline(summary: Dict[str, object]) -> Dict[str, object]:
-    return {k: summary[k] for k in ('auc', 'p20', 'np20', 'np_auc', 'num_videos', 'frames')}
-
-
 def evaluate_results(dataset, results_dir: str, mode: str = 'release') -> Dict[str, object]:
     """Score one tracker's result folder over a dataset.
 
@@ -108,11 +104,6 @@ def evaluate_trackers(dataset, results_dir: str, mode: str = 'release',
     if trackers is None:
         trackers = find_trackers(results_dir, dataset.video_names)
     return {name: evaluate_results(dataset, folder, mode) for name, folder in trackers.items()}
-
-
-def headline(result: Dict[str, object]) -> Dict[str, object]:
-    """The four headline figures and counts of an :func:`evaluate_results` dict."""
-    return _headline(result)
 
 
 def scale_variation_profile(dataset) -> Dict[str, object]:

@@ -25,7 +25,8 @@ Modes (``../shared/docs/evaluation.md``):
 
 from __future__ import annotations
 
-from typing import Dict
+from dataclasses import dataclass
+from typing import Dict, Optional
 
 import numpy as np
 
@@ -132,17 +133,39 @@ def _center_distance(gt_center, pred_center, mask):
     return dist
 
 
+@dataclass(frozen=True)
+class _Scoring:
+    """How a mode scores one video: repaired predictions, valid-frame masks, thresholds."""
+
+    pred: np.ndarray
+    iou_mask: np.ndarray
+    center_mask: Optional[np.ndarray]    # None: the release's per-centre ``> 0`` rule
+    success_thresholds: np.ndarray
+    norm_thresholds: np.ndarray
+    denominator: float
+
+
+def _scoring(gt: np.ndarray, pred: np.ndarray, mode: str) -> _Scoring:
+    if mode == 'release':
+        return _Scoring(pred, np.sum(gt[:, 2:] > 0, axis=1) == 2, None, SUCCESS_THRESHOLDS,
+                        NORM_PRECISION_THRESHOLDS, float(len(gt)))
+    valid = np.sum(gt > 0, axis=1) == 4
+    # The MATLAB toolkit divides by (frames + eps).
+    return _Scoring(repair_predictions_matlab(gt, pred), valid, valid,
+                    MATLAB_SUCCESS_THRESHOLDS, MATLAB_NORM_PRECISION_THRESHOLDS,
+                    len(gt) + np.finfo(np.float64).eps)
+
+
 def iou_per_frame(gt_xywh, pred_xywh, mode: str = 'release') -> np.ndarray:
     """Per-frame IoU ``(n,)`` as the mode scores it; -1 marks a frame with invalid gt."""
     check_mode(mode)
     gt, pred = _check_boxes(gt_xywh, pred_xywh)
-    if mode == 'matlab':
-        pred = repair_predictions_matlab(gt, pred)
-        mask = np.sum(gt > 0, axis=1) == 4
-    else:
-        mask = np.sum(gt[:, 2:] > 0, axis=1) == 2
+    return _iou(gt, _scoring(gt, pred, mode))
+
+
+def _iou(gt: np.ndarray, scoring: _Scoring) -> np.ndarray:
     iou = np.ones(len(gt)) * (-1)
-    iou[mask] = overlap_ratio(gt[mask], pred[mask])
+    iou[scoring.iou_mask] = overlap_ratio(gt[scoring.iou_mask], scoring.pred[scoring.iou_mask])
     return iou
 
 
@@ -179,33 +202,26 @@ def evaluate_video(gt_xywh: np.ndarray, pred_xywh: np.ndarray,
     check_mode(mode)
     gt, pred = _check_boxes(gt_xywh, pred_xywh)
     n_frame = len(gt)
-    if mode == 'release':
-        success_thresholds = SUCCESS_THRESHOLDS
-        norm_thresholds = NORM_PRECISION_THRESHOLDS
-        denominator = float(n_frame)
-        iou_mask = np.sum(gt[:, 2:] > 0, axis=1) == 2
-        center_mask = None
-    else:
-        pred = repair_predictions_matlab(gt, pred)
-        success_thresholds = MATLAB_SUCCESS_THRESHOLDS
-        norm_thresholds = MATLAB_NORM_PRECISION_THRESHOLDS
-        denominator = n_frame + np.finfo(np.float64).eps
-        iou_mask = np.sum(gt > 0, axis=1) == 4
-        center_mask = iou_mask
-    iou = np.ones(n_frame) * (-1)
-    iou[iou_mask] = overlap_ratio(gt[iou_mask], pred[iou_mask])
-    success = _success_from_iou(iou, success_thresholds, denominator)
+    scoring = _scoring(gt, pred, mode)
+    pred = scoring.pred
+    success = _success_from_iou(_iou(gt, scoring), scoring.success_thresholds,
+                                scoring.denominator)
 
     gt_center, pred_center = centers_xy(gt), centers_xy(pred)
-    mask = center_mask if center_mask is not None else np.sum(gt_center > 0, axis=1) == 2
+    mask = scoring.center_mask
+    if mask is None:
+        mask = np.sum(gt_center > 0, axis=1) == 2
     precision = _precision_from_distance(_center_distance(gt_center, pred_center, mask),
-                                         PRECISION_THRESHOLDS_PX, denominator)
+                                         PRECISION_THRESHOLDS_PX, scoring.denominator)
 
     gt_norm = normalized_centers(gt, gt[:, 2:4])
     pred_norm = normalized_centers(pred, gt[:, 2:4])
-    mask = center_mask if center_mask is not None else np.sum(gt_norm > 0, axis=1) == 2
+    mask = scoring.center_mask
+    if mask is None:
+        mask = np.sum(gt_norm > 0, axis=1) == 2
     norm_precision = _precision_from_distance(_center_distance(gt_norm, pred_norm, mask),
-                                              norm_thresholds, denominator)
+                                              scoring.norm_thresholds, scoring.denominator)
+    success_thresholds, norm_thresholds = scoring.success_thresholds, scoring.norm_thresholds
     return {
         'frames': n_frame,
         'auc': float(np.mean(success)),
