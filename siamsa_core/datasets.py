@@ -19,7 +19,7 @@ import json
 import os
 import re
 from dataclasses import dataclass, field
-from typing import Dict, Iterator, List, Optional, Sequence
+from typing import Dict, Iterator, List, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -128,9 +128,14 @@ class UAMTDataset:
     def video(self, name: str) -> Video:
         """Load one video's frame list, ground truth and attributes (frames stay on disk)."""
         frames = list_frames(os.path.join(self.root, 'data_seq', name))
-        gt = read_boxes_xywh(os.path.join(self.root, 'anno', name + '.txt'))
+        gt, attributes = self.annotation(name)
         check_frame_count(name, frames, gt)
-        return Video(name, frames, gt, self._attributes(name))
+        return Video(name, frames, gt, attributes)
+
+    def annotation(self, name: str) -> Tuple[np.ndarray, List[str]]:
+        """One video's ground truth ``(n, 4)`` and attributes, without listing its frames."""
+        return read_boxes_xywh(os.path.join(self.root, 'anno', name + '.txt')), \
+            self._attributes(name)
 
     def _attributes(self, name: str) -> List[str]:
         path = os.path.join(self.root, 'attr', name + '.txt')
@@ -216,8 +221,7 @@ class JSONIndexDataset:
         for name in self.video_names:
             yield self.video(name)
 
-    def video(self, name: str) -> Video:
-        """Load one video's frame list, ground truth and attributes from the index."""
+    def _entry(self, name: str) -> dict:
         entry = self._index.get(name)
         where = f'{self.index_file}: video {name}'
         if not isinstance(entry, dict):
@@ -225,18 +229,31 @@ class JSONIndexDataset:
         missing = [k for k in ('img_names', 'gt_rect') if k not in entry]
         if missing:
             raise DatasetError(f'{where}: missing keys {missing}')
+        return entry
+
+    def annotation(self, name: str) -> Tuple[np.ndarray, List[str]]:
+        """One video's ground truth ``(n, 4)`` and attributes, without checking its frames."""
+        entry = self._entry(name)
         try:
             gt = np.array([[float(v) for v in row] for row in entry['gt_rect']],
-                          dtype=np.float64).reshape(-1, 4)
+                          dtype=np.float64)
         except (TypeError, ValueError):
-            raise DatasetError(f'{where}: gt_rect is not a list of x,y,w,h boxes') from None
-        frames = [os.path.join(self.root, n) for n in entry['img_names']]
+            gt = np.zeros((0, 0))
+        if gt.ndim != 2 or gt.shape[1:] != (4,):
+            raise DatasetError(f'{self.index_file}: video {name}: gt_rect is not a list of '
+                               'x,y,w,h boxes')
+        return gt, [str(a) for a in entry.get('attr') or []]
+
+    def video(self, name: str) -> Video:
+        """Load one video's frame list, ground truth and attributes from the index."""
+        gt, attributes = self.annotation(name)
+        frames = [os.path.join(self.root, n) for n in self._entry(name)['img_names']]
         absent = [p for p in frames if not os.path.isfile(p)]
         if absent:
-            raise DatasetError(f'{where}: {len(absent)} frame(s) missing, e.g. {absent[0]}')
+            raise DatasetError(f'{self.index_file}: video {name}: {len(absent)} frame(s) '
+                               f'missing, e.g. {absent[0]}')
         check_frame_count(name, frames, gt)
-        attributes = entry.get('attr') or []
-        return Video(name, frames, gt, [str(a) for a in attributes])
+        return Video(name, frames, gt, attributes)
 
 
 class FolderDataset:
@@ -264,18 +281,24 @@ class FolderDataset:
         for name in self.video_names:
             yield self.video(name)
 
-    def video(self, name: str) -> Video:
-        """Load one video's frame list, ground truth and attributes."""
+    def annotation(self, name: str) -> Tuple[np.ndarray, List[str]]:
+        """One video's ground truth ``(n, 4)`` and attributes, without listing its frames."""
         folder = os.path.join(self.root, name)
-        image_dir = os.path.join(folder, 'img')
-        frames = list_frames(image_dir if os.path.isdir(image_dir) else folder)
         gt = read_boxes_xywh(os.path.join(folder, GROUNDTRUTH_FILE))
-        check_frame_count(name, frames, gt)
         attributes = []
         path = os.path.join(folder, 'attributes.txt')
         if os.path.isfile(path):
             with open(path, encoding='utf-8') as handle:
                 attributes = [t for t in re.split(r'[,\s]+', handle.read()) if t]
+        return gt, attributes
+
+    def video(self, name: str) -> Video:
+        """Load one video's frame list, ground truth and attributes."""
+        folder = os.path.join(self.root, name)
+        image_dir = os.path.join(folder, 'img')
+        frames = list_frames(image_dir if os.path.isdir(image_dir) else folder)
+        gt, attributes = self.annotation(name)
+        check_frame_count(name, frames, gt)
         return Video(name, frames, gt, attributes)
 
 

@@ -25,6 +25,17 @@ def _as_dataset(dataset):
     return dataset
 
 
+def annotation(dataset, name: str):
+    """``(gt_xywh, attributes)`` of one video: scoring needs no frames, so none are listed.
+
+    Uses ``dataset.annotation(name)`` where the reader has it, else ``dataset.video(name)``.
+    """
+    if hasattr(dataset, 'annotation'):
+        return dataset.annotation(name)
+    video = dataset.video(name)
+    return video.gt_xywh, list(video.attributes)
+
+
 def load_result_boxes(results_dir: str, video: str, frames: int) -> np.ndarray:
     """Read ``results_dir/<video>.txt`` as ``(frames, 4)``; a missing file or count is an error."""
     path = os.path.join(results_dir, video + '.txt')
@@ -64,7 +75,8 @@ def evaluate_results(dataset, results_dir: str, mode: str = 'release') -> Dict[s
     """Score one tracker's result folder over a dataset.
 
     Args:
-        dataset: a dataset object (``video_names``, ``video(name)``) or a dataset path.
+        dataset: a dataset path, or an object with ``video_names`` and ``annotation(name)``
+            (or ``video(name)`` returning a :class:`~siamsa_core.datasets.Video`).
         results_dir: folder of ``<video>.txt`` result files.
         mode: ``'release'`` or ``'matlab'`` (see :mod:`siamsa_core.evaluation.metrics`).
 
@@ -78,10 +90,10 @@ def evaluate_results(dataset, results_dir: str, mode: str = 'release') -> Dict[s
     per_video: Dict[str, Dict[str, object]] = {}
     attributes: Dict[str, List[str]] = {}
     for name in dataset.video_names:
-        video = dataset.video(name)
-        pred = load_result_boxes(results_dir, name, len(video.gt_xywh))
-        per_video[name] = evaluate_video(video.gt_xywh, pred, mode)
-        for attribute in video.attributes:
+        gt_xywh, video_attributes = annotation(dataset, name)
+        pred = load_result_boxes(results_dir, name, len(gt_xywh))
+        per_video[name] = evaluate_video(gt_xywh, pred, mode)
+        for attribute in video_attributes:
             attributes.setdefault(attribute, []).append(name)
     summary = summarize_videos(per_video)
     summary['mode'] = mode
@@ -118,7 +130,7 @@ def scale_variation_profile(dataset) -> Dict[str, object]:
     pooled: List[np.ndarray] = []
     per_video = {}
     for name in dataset.video_names:
-        gt = dataset.video(name).gt_xywh
+        gt = annotation(dataset, name)[0]
         area = gt[:, 2] * gt[:, 3]
         valid = np.isfinite(area) & (gt[:, 2] > 0) & (gt[:, 3] > 0)
         if not valid[0]:

@@ -143,6 +143,11 @@ def test_json_index(tmp_path):
         JSONIndexDataset(path).video('a')
     with pytest.raises(DatasetError, match=r"missing keys \['gt_rect'\]"):
         JSONIndexDataset(path).video('b')
+    index['b']['gt_rect'] = [[1, 2, 3]]
+    with open(path, 'w') as handle:
+        json.dump(index, handle)
+    with pytest.raises(DatasetError, match='gt_rect is not a list of x,y,w,h boxes'):
+        JSONIndexDataset(path).annotation('b')
     with open(path, 'w') as handle:
         handle.write('{not json')
     with pytest.raises(DatasetError, match='cannot read JSON index'):

@@ -119,3 +119,12 @@ def test_scale_variation_profile(tmp_path):
     assert profile['beyond_percent'] == 25.0
     assert len(profile['bin_edges']) == 16 and profile['bin_edges'][3] == 1.3
     assert profile['percent'][3] == 25.0 and sum(profile['percent']) == 25.0
+
+
+def test_scoring_reads_annotations_only(tiny, tmp_path):
+    # Frames play no part in scoring (as in the release): a removed frame does not stop eval.
+    folder = write_tracker(str(tmp_path / 'r'), tiny)
+    os.remove(os.path.join(tiny.root, 'data_seq', 'a', '000002.jpg'))
+    with pytest.raises(DatasetError, match='frame number 2 is missing'):
+        tiny.video('a')
+    assert evaluate_results(tiny, folder)['p20'] == 1.0
