@@ -25,6 +25,8 @@ COMMAND_MODULES = (
     'siamsa_core.cli.sim',
     'siamsa_core.cli.train',
     'siamsa_core.cli.prepare',
+    'siamsa_core.cli.eval',
+    'siamsa_core.cli.compare',
 )
 
 

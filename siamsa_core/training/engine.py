@@ -112,36 +112,10 @@ class _TruncatedDataset(UAMTDataset):
 
 
 def success_auc(gt_xywh: np.ndarray, pred_xywh: np.ndarray) -> float:
-    """Success AUC of one video (evaluation.md, release mode).
+    """Success AUC of one video (evaluation.md, release mode)."""
+    from siamsa_core.evaluation import evaluate_video
 
-    Uses ``siamsa_core.evaluation.evaluate_video`` where that module exists.
-    """
-    try:
-        from siamsa_core.evaluation import evaluate_video
-    except ImportError:
-        return _local_success_auc(gt_xywh, pred_xywh)
     return float(evaluate_video(gt_xywh, pred_xywh, mode='release')['auc'])
-
-
-def _local_success_auc(gt_xywh: np.ndarray, pred_xywh: np.ndarray) -> float:
-    """Release-mode success AUC (21 thresholds, strict ``>``, invalid gt fails everywhere).
-
-    TODO(after merge of siamsa_core.evaluation): delete; success_auc then always uses it.
-    """
-    gt = np.asarray(gt_xywh, np.float64)
-    pred = np.asarray(pred_xywh, np.float64)[:len(gt)]
-    x1 = np.maximum(gt[:, 0], pred[:, 0])
-    y1 = np.maximum(gt[:, 1], pred[:, 1])
-    x2 = np.minimum(gt[:, 0] + gt[:, 2], pred[:, 0] + pred[:, 2])
-    y2 = np.minimum(gt[:, 1] + gt[:, 3], pred[:, 1] + pred[:, 3])
-    with np.errstate(invalid='ignore', divide='ignore'):
-        inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-        union = gt[:, 2] * gt[:, 3] + pred[:, 2] * pred[:, 3] - inter
-        iou = np.clip(inter / union, 0, 1)
-    valid = np.isfinite(gt).all(axis=1) & (gt[:, 2] > 0) & (gt[:, 3] > 0)
-    iou = np.where(valid & np.isfinite(iou), iou, -1.0)
-    thresholds = np.arange(0, 1.05, 0.05)
-    return float(np.mean([(iou > t).sum() / len(gt) for t in thresholds]))
 
 
 class Trainer:
