@@ -94,3 +94,21 @@ def test_sim_command_feeds_run_ope(tmp_path):
     siamsa('run-ope', '--dataset', root, '--out', str(tmp_path / 'r'), '--random-weights',
            '--width', '0.25', '--no-progress')
     assert os.path.isfile(str(tmp_path / 'r' / 'a.txt'))
+
+
+def test_simulated_approaches_have_more_severe_scale_variation_than_uav123(tmp_path):
+    from siamsa_core.evaluation.benchmark import scale_variation_profile
+    from test.conftest import VAL_DATASET
+
+    root = str(tmp_path / 'sim')
+    camera = CameraIntrinsics(200, 150, 155.0, 155.0, 99.5, 74.5)
+    for seed in range(3):
+        config = ApproachConfig(camera=camera, frames=40, seed=seed)
+        export_uamt(render_approach(config), config, root, f'approach_{seed}')
+    sim = scale_variation_profile(UAMTDataset(root))
+    val = UAMTDataset(VAL_DATASET)
+    uav = scale_variation_profile(UAMTDataset(
+        VAL_DATASET, [v for v in val.video_names if v.startswith('UAV123')]))
+    # Measured: 72.5 % SV frames (44 % beyond |log2 R| = 2.5) against 17.9 % (1.8 %).
+    assert sim['sv_percent'] > 2 * uav['sv_percent']
+    assert sim['beyond_percent'] > 10 * uav['beyond_percent']
