@@ -1,0 +1,98 @@
+"""Pinhole estimates of the target's position and scale from its box (the paper's X, Y, S).
+
+Pixel-centre convention: the box centre is ``u = x + w / 2``, ``v = y + h / 2`` for a box
+``(x, y, w, h)`` in continuous image coordinates. For the tracker's output boxes this is exactly
+the tracker's own centre, which puts pixel centres at integer coordinates, the convention of
+``CameraInfo``'s ``K`` (OpenCV, ``cx = (W - 1) / 2`` for a centred principal point). Outputs are
+in the camera optical frame (REP 103: x right, y down, z forward), metres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+from siamsa_ros.conversions import MessageError
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """Intrinsics of ``CameraInfo``: focal lengths and principal point in px, distortion."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    distortion: Tuple[float, ...] = ()
+    distortion_model: str = ''
+
+    @classmethod
+    def from_camera_info(cls, msg) -> 'PinholeCamera':
+        """Build from a ``sensor_msgs/CameraInfo``; ``K[0] == 0`` (uncalibrated) is an error."""
+        k = [float(v) for v in msg.k]
+        if len(k) != 9 or not all(math.isfinite(v) for v in k):
+            raise MessageError(f'camera_info K must be 9 finite numbers, got {k}')
+        fx, cx, fy, cy = k[0], k[2], k[4], k[5]
+        if fx <= 0 or fy <= 0:
+            raise MessageError(f'camera_info is uncalibrated or invalid: fx={fx}, fy={fy}')
+        distortion = tuple(float(v) for v in msg.d)
+        if not all(math.isfinite(v) for v in distortion):
+            raise MessageError(f'camera_info D has non-finite values: {distortion}')
+        model = str(msg.distortion_model)
+        if any(distortion) and model not in ('plumb_bob', 'rational_polynomial'):
+            raise MessageError(f'unsupported distortion model {model!r} with non-zero D')
+        return cls(fx, fy, cx, cy, distortion, model)
+
+    def undistort_px(self, u: float, v: float) -> Tuple[float, float]:
+        """Undistorted pixel position of ``(u, v)`` (the identity when D is all zero)."""
+        if not any(self.distortion):
+            return u, v
+        import cv2
+
+        k = np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1]], np.float64)
+        point = cv2.undistortPoints(np.array([[[u, v]]], np.float64), k,
+                                    np.asarray(self.distortion, np.float64), P=k)
+        return float(point[0, 0, 0]), float(point[0, 0, 1])
+
+
+def box_center_px(box_xywh: Sequence[float]) -> Tuple[float, float]:
+    """Centre ``(u, v) = (x + w / 2, y + h / 2)`` of a box, px."""
+    x, y, w, h = box_xywh
+    return float(x) + float(w) / 2, float(y) + float(h) / 2
+
+
+def relative_scale(box_xywh: Sequence[float], init_box_xywh: Sequence[float]) -> float:
+    """Scale ``s = sqrt(w h / (w0 h0))`` of a box relative to the init box (1 at init)."""
+    return math.sqrt((box_xywh[2] * box_xywh[3]) / (init_box_xywh[2] * init_box_xywh[3]))
+
+
+def depth_m(box_xywh: Sequence[float], init_box_xywh: Sequence[float], camera: PinholeCamera,
+            object_width_m: Optional[float] = None,
+            initial_range_m: Optional[float] = None) -> float:
+    """Range ``Z`` along the optical axis, m.
+
+    With a known object width ``W``: ``Z = fx W / w``. With the range at init ``Z0``:
+    ``Z = Z0 / s`` (:func:`relative_scale`). Exactly one of the two must be given.
+    """
+    if (object_width_m is None) == (initial_range_m is None):
+        raise ValueError('give exactly one of object_width_m and initial_range_m')
+    if object_width_m is not None:
+        return camera.fx * object_width_m / float(box_xywh[2])
+    return initial_range_m / relative_scale(box_xywh, init_box_xywh)
+
+
+def position_m(box_xywh: Sequence[float], init_box_xywh: Sequence[float],
+               camera: PinholeCamera, object_width_m: Optional[float] = None,
+               initial_range_m: Optional[float] = None) -> Tuple[float, float, float]:
+    """Target position ``(X, Y, Z)`` in the camera optical frame, m.
+
+    ``X = (u - cx) Z / fx``, ``Y = (v - cy) Z / fy`` with ``(u, v)`` the box centre
+    (:func:`box_center_px`, undistorted first when ``D`` is non-zero) and ``Z`` from
+    :func:`depth_m`.
+    """
+    z = depth_m(box_xywh, init_box_xywh, camera, object_width_m, initial_range_m)
+    u, v = camera.undistort_px(*box_center_px(box_xywh))
+    return (u - camera.cx) * z / camera.fx, (v - camera.cy) * z / camera.fy, z

@@ -1,0 +1,320 @@
+"""The ROS 2 tracking node: a thin adapter from topics to :class:`siamsa_core.SiamSATracker`.
+
+Topics, QoS and parameters are documented in ``msg_conventions.md``. The node keeps only the
+latest image (depth-1 subscription; a step slower than the camera drops stale frames in the
+middleware instead of queueing them) plus a short buffer for stamped init boxes. Every output
+copies ``header.stamp`` and ``header.frame_id`` of the image it was computed from. Bad messages
+are logged (throttled per kind) and skipped; the node never dies on input.
+"""
+
+from __future__ import annotations
+
+import collections
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Point32, PointStamped, PolygonStamped, Vector3Stamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, RegionOfInterest
+from std_msgs.msg import ColorRGBA
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import ImageMarker
+
+from siamsa_core.errors import SiamSAError
+from siamsa_ros.conversions import (MessageError, box_corners_xy, check_image_size,
+                                    compressed_to_bgr, image_to_bgr, polygon_to_box_xywh,
+                                    roi_to_box_xywh, stamp_to_ns)
+from siamsa_ros.geometry import PinholeCamera, position_m, relative_scale
+from siamsa_ros.params import NodeSettings, build_tracker, declare_and_read
+
+NODE_NAME = 'siamsa_tracker'
+STATUS_IDLE = 'idle'
+STATUS_LEVELS = {'tracking': DiagnosticStatus.OK, 'low_confidence': DiagnosticStatus.WARN,
+                 'lost': DiagnosticStatus.ERROR, STATUS_IDLE: DiagnosticStatus.STALE}
+OUTPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                        depth=10, durability=DurabilityPolicy.VOLATILE)
+INIT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      depth=1, durability=DurabilityPolicy.VOLATILE)
+
+
+def image_qos(name: str) -> QoSProfile:
+    """QoS of the image and camera_info subscriptions: keep only the latest message."""
+    reliability = (ReliabilityPolicy.RELIABLE if name == 'reliable'
+                   else ReliabilityPolicy.BEST_EFFORT)
+    return QoSProfile(reliability=reliability, history=HistoryPolicy.KEEP_LAST, depth=1,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+@dataclass
+class Frame:
+    """A received image: stamp (ns), the message header and the ``(H, W, 3)`` uint8 BGR array."""
+
+    stamp_ns: int
+    header: object
+    image: np.ndarray
+
+
+class TrackerNode(Node):
+    """``siamsa_tracker``: images + an init box in; box, position, scale and status out.
+
+    Keyword arguments go to :class:`rclpy.node.Node` (``context``, ``parameter_overrides``,
+    ...). Raises :class:`~siamsa_core.SiamSAError` when the parameters or the model are invalid.
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        self.settings: NodeSettings = declare_and_read(self)
+        self.tracker, description = build_tracker(self.settings)
+        self.get_logger().info(f'tracker: {description}')
+        if self.settings.random_weights:
+            self.get_logger().warning('random_weights is set: the model is UNTRAINED')
+        self._frames = collections.deque(maxlen=self.settings.frame_buffer_size)
+        self._state = None
+        self._init_box: Optional[Tuple[float, float, float, float]] = None
+        self._pending: Optional[Tuple[Tuple[float, ...], Optional[int], str]] = None
+        self._camera: Optional[PinholeCamera] = None
+        self._last_warning_s = {}
+        self.rejected = collections.Counter()
+        self.last_warning = {}
+
+        qos = image_qos(self.settings.image_qos)
+        if self.settings.image_transport == 'compressed':
+            self._image_sub = self.create_subscription(
+                CompressedImage, 'image_raw/compressed',
+                lambda msg: self._on_image(msg, compressed_to_bgr), qos)
+        else:
+            self._image_sub = self.create_subscription(
+                Image, 'image_raw', lambda msg: self._on_image(msg, image_to_bgr), qos)
+        self._info_sub = self.create_subscription(CameraInfo, 'camera_info',
+                                                  self._on_camera_info, qos)
+        self._roi_sub = self.create_subscription(RegionOfInterest, '~/init_roi',
+                                                 self._on_init_roi, INIT_QOS)
+        self._box_sub = self.create_subscription(PolygonStamped, '~/init_box',
+                                                 self._on_init_box, INIT_QOS)
+        self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
+        self._bbox_pub = self.create_publisher(PolygonStamped, '~/bbox', OUTPUT_QOS)
+        self._position_pub = self.create_publisher(PointStamped, '~/position', OUTPUT_QOS)
+        self._scale_pub = self.create_publisher(Vector3Stamped, '~/scale', OUTPUT_QOS)
+        self._status_pub = self.create_publisher(DiagnosticArray, '~/status', OUTPUT_QOS)
+        self._marker_pub = (self.create_publisher(ImageMarker, '~/marker', OUTPUT_QOS)
+                            if self.settings.publish_marker else None)
+        if self.settings.depth_source is None:
+            self.get_logger().warning('neither object_width_m nor initial_range_m is set: '
+                                      '~/position is not published')
+        self.get_logger().info(f'listening on {self._image_sub.topic_name}; init with '
+                               f'{self._roi_sub.topic_name} or {self._box_sub.topic_name}')
+
+    # -- state seen by tests and tools ---------------------------------------------------
+    @property
+    def tracking(self) -> bool:
+        """Whether a target is being tracked."""
+        return self._state is not None
+
+    # -- callbacks -----------------------------------------------------------------------
+    def _on_image(self, msg, decode) -> None:
+        received_s = time.perf_counter()
+        try:
+            image = decode(msg)
+        except MessageError as exc:
+            self._reject('image', f'image skipped (stamp {stamp_to_ns(msg.header.stamp)}): '
+                                  f'{exc}')
+            return
+        try:
+            frame = Frame(stamp_to_ns(msg.header.stamp), msg.header, image)
+            self._frames.append(frame)
+            if self._pending is not None:
+                box, stamp_ns, source = self._pending
+                if stamp_ns is None or stamp_ns == frame.stamp_ns:
+                    self._pending = None
+                    self._start(frame, box, source, received_s)
+                    return
+                if stamp_ns < frame.stamp_ns:
+                    self._pending = None
+                    self._reject('init', f'{source} dropped: no image with stamp {stamp_ns} '
+                                         f'arrived (next image has {frame.stamp_ns})')
+            if self._state is None:
+                self._publish_status(frame.header, STATUS_IDLE, float('nan'), -1, received_s)
+                return
+            self._step(frame, received_s)
+        except Exception:  # the node never dies on input; a bug is logged, not raised
+            self._reject('internal', 'error while processing an image:\n'
+                                     + traceback.format_exc(), error=True)
+
+    def _on_camera_info(self, msg) -> None:
+        try:
+            self._camera = PinholeCamera.from_camera_info(msg)
+        except MessageError as exc:
+            self._reject('camera_info', f'camera_info skipped: {exc}')
+
+    def _on_init_roi(self, msg) -> None:
+        try:
+            box = roi_to_box_xywh(msg)
+        except MessageError as exc:
+            self._reject('init', f'init ROI rejected: {exc}')
+            return
+        self._init_on_latest(box, 'init ROI')
+
+    def _on_init_box(self, msg) -> None:
+        try:
+            box = polygon_to_box_xywh(msg.polygon.points)
+        except MessageError as exc:
+            self._reject('init', f'init box rejected: {exc}')
+            return
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if stamp_ns == 0:
+            self._init_on_latest(box, 'init box (zero stamp)')
+            return
+        source = f'init box (stamp {stamp_ns})'
+        for index, frame in enumerate(self._frames):
+            if frame.stamp_ns == stamp_ns:
+                if self._start(frame, box, source, time.perf_counter()):
+                    for later in list(self._frames)[index + 1:]:
+                        self._step(later, time.perf_counter())
+                return
+        if not self._frames or stamp_ns > self._frames[-1].stamp_ns:
+            self._pending = (box, stamp_ns, source)
+            self.get_logger().info(f'{source}: waiting for the image with that stamp')
+            return
+        self._reject('init', f'{source} rejected: no image with that stamp among the '
+                             f'{len(self._frames)} buffered images (stamps '
+                             f'{self._frames[0].stamp_ns} .. {self._frames[-1].stamp_ns})')
+
+    def _on_reset(self, request, response):
+        was_tracking = self._state is not None
+        self._state, self._init_box, self._pending = None, None, None
+        response.success = True
+        response.message = 'tracking stopped' if was_tracking else 'was not tracking'
+        self.get_logger().info(f'reset: {response.message}')
+        return response
+
+    # -- tracking ------------------------------------------------------------------------
+    def _init_on_latest(self, box: Sequence[float], source: str) -> None:
+        if not self._frames:
+            self._pending = (tuple(box), None, source)
+            self._reject('init_before_image', f'{source} received before any image on '
+                         f'{self._image_sub.topic_name}: it will start on the next image')
+            return
+        self._start(self._frames[-1], box, source, time.perf_counter())
+
+    def _start(self, frame: Frame, box: Sequence[float], source: str, received_s: float) -> bool:
+        try:
+            check_image_size(frame.image, box)
+            state = self.tracker.start(frame.image, box)
+        except SiamSAError as exc:
+            self._reject('init', f'{source} {tuple(box)} rejected: {exc}')
+            return False
+        self._state, self._init_box = state, tuple(float(v) for v in box)
+        self.get_logger().info(f'tracking from {source} {self._init_box} on image '
+                               f'{frame.stamp_ns}')
+        self._publish(frame, self._init_box, state.score, 'tracking', 0, 0.0, received_s)
+        return True
+
+    def _step(self, frame: Frame, received_s: float) -> None:
+        start_s = time.perf_counter()
+        try:
+            self._state, result = self.tracker.step(self._state, frame.image)
+        except SiamSAError as exc:
+            self._reject('image', f'tracker step failed on image {frame.stamp_ns}: {exc}')
+            return
+        step_ms = (time.perf_counter() - start_s) * 1e3
+        self._publish(frame, result.box_xywh, result.score, result.status.value,
+                      result.frame_index, step_ms, received_s)
+
+    # -- outputs -------------------------------------------------------------------------
+    def _publish(self, frame: Frame, box: Sequence[float], score: float, status: str,
+                 frame_index: int, step_ms: float, received_s: float) -> None:
+        header = frame.header
+        bbox = PolygonStamped(header=header)
+        bbox.polygon.points = [Point32(x=float(x), y=float(y), z=0.0)
+                               for x, y in box_corners_xy(box)]
+        self._bbox_pub.publish(bbox)
+        w0, h0 = self._init_box[2], self._init_box[3]
+        scale = Vector3Stamped(header=header)
+        scale.vector.x = relative_scale(box, self._init_box)
+        scale.vector.y, scale.vector.z = box[2] / w0, box[3] / h0
+        self._scale_pub.publish(scale)
+        source = self.settings.depth_source
+        if source is not None:
+            if self._camera is None:
+                self._reject('camera_info', 'no valid camera_info received on '
+                             f'{self._info_sub.topic_name}: ~/position not published')
+            else:
+                x, y, z = position_m(
+                    box, self._init_box, self._camera,
+                    object_width_m=self.settings.object_width_m if source == 'object_width'
+                    else None,
+                    initial_range_m=self.settings.initial_range_m if source == 'initial_range'
+                    else None)
+                self._position_pub.publish(PointStamped(header=header,
+                                                        point=Point(x=x, y=y, z=z)))
+        if self._marker_pub is not None:
+            marker = ImageMarker(header=header, ns='siamsa', id=0, type=ImageMarker.POLYGON,
+                                 action=ImageMarker.ADD, scale=2.0,
+                                 outline_color=ColorRGBA(r=0.0, g=1.0, b=0.0, a=1.0))
+            marker.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in
+                             box_corners_xy(box)]
+            self._marker_pub.publish(marker)
+        self._publish_status(header, status, score, frame_index, received_s, step_ms)
+
+    def _publish_status(self, header, status: str, score: float, frame_index: int,
+                        received_s: float, step_ms: float = 0.0) -> None:
+        processing_ms = (time.perf_counter() - received_s) * 1e3
+        values = [('status', status), ('score', repr(float(score))),
+                  ('frame_index', str(frame_index)), ('step_ms', f'{step_ms:.3f}'),
+                  ('processing_ms', f'{processing_ms:.3f}')]
+        entry = DiagnosticStatus(level=STATUS_LEVELS[status], name=self.get_fully_qualified_name(),
+                                 message=status, hardware_id=str(header.frame_id),
+                                 values=[KeyValue(key=k, value=v) for k, v in values])
+        self._status_pub.publish(DiagnosticArray(header=header, status=[entry]))
+
+    # -- logging -------------------------------------------------------------------------
+    def _reject(self, kind: str, text: str, error: bool = False) -> None:
+        """Count a skipped input of ``kind`` and log it, at most once per ``log_throttle_s``."""
+        self.rejected[kind] += 1
+        self.last_warning[kind] = text
+        now = time.monotonic()
+        last = self._last_warning_s.get(kind)
+        if last is not None and now - last < self.settings.log_throttle_s:
+            return
+        self._last_warning_s[kind] = now
+        count = self.rejected[kind]
+        suffix = f' ({count} {kind} problems so far)' if count > 1 else ''
+        logger = self.get_logger()
+        (logger.error if error else logger.warning)(text + suffix)
+
+
+def main(args=None) -> int:
+    """Run the node until Ctrl-C (exit 0); a bad parameter or model exits 2 with a message."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = TrackerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SiamSAError as exc:
+        print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def console_main() -> None:
+    """Console-script entry point ``tracker`` (``ros2 run siamsa_ros tracker``)."""
+    sys.exit(main())
+
+
+if __name__ == '__main__':
+    console_main()

@@ -1,0 +1,216 @@
+"""The node's parameters: declared with descriptions, units and ranges, read and validated once.
+
+:data:`PARAMETERS` is the single table (``msg_conventions.md`` lists the same rows);
+:func:`declare_and_read` turns a node's parameters into a :class:`NodeSettings` value and
+:func:`build_tracker` maps that value to ``siamsa_core``'s model loading and
+:class:`~siamsa_core.TrackerConfig`. All parameters are read-only: they are read at start-up.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+from dataclasses import dataclass
+from typing import Any, Optional, Tuple
+
+from siamsa_core.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name, default (its type is the parameter's type), meaning, unit, limits."""
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ''
+    choices: Optional[Tuple[str, ...]] = None
+    minimum: Optional[float] = None
+    maximum: Optional[float] = None
+
+
+PARAMETERS = (
+    ParamSpec('checkpoint', '', 'checkpoint file: this project\'s format (siamsa convert) or '
+              'the authors\' model.pth (then set variant); empty: the bundled default weights '
+              '(none are bundled yet)', 'path'),
+    ParamSpec('variant', '', 'SiamSA variant; required for release-layout checkpoints; empty: '
+              'the one stored in the checkpoint', choices=('', 'iros22', 'tii22')),
+    ParamSpec('random_weights', False, 'DEMO ONLY: run a seeded UNTRAINED model instead of a '
+              'checkpoint (checks the pipeline; its boxes mean nothing)'),
+    ParamSpec('random_width', 0.25, 'channel-width multiplier of the random_weights model',
+              minimum=0.05, maximum=1.0),
+    ParamSpec('random_seed', 0, 'seed of the random_weights model', minimum=0, maximum=2**31 - 1),
+    ParamSpec('device', 'cpu', 'inference device: cpu, cuda, cuda:N or auto'),
+    ParamSpec('backend', 'torch', 'inference backend', choices=('torch',)),
+    ParamSpec('threads', 0, 'torch CPU threads; 0 = all cores', 'threads', minimum=0,
+              maximum=1024),
+    ParamSpec('image_transport', 'raw', 'raw: sensor_msgs/Image on image_raw; compressed: '
+              'sensor_msgs/CompressedImage on image_raw/compressed',
+              choices=('raw', 'compressed')),
+    ParamSpec('image_qos', 'sensor_data', 'QoS of the image and camera_info subscriptions: '
+              'sensor_data (best effort, keep last 1) or reliable (reliable, keep last 1)',
+              choices=('sensor_data', 'reliable')),
+    ParamSpec('object_width_m', 0.0, 'known width of the target; gives Z = fx W / w; 0 = '
+              'unknown (set this or initial_range_m to get ~/position)', 'm', minimum=0.0,
+              maximum=1e4),
+    ParamSpec('initial_range_m', 0.0, 'range Z of the target at init; gives Z = Z0 / s; 0 = '
+              'unknown', 'm', minimum=0.0, maximum=1e5),
+    ParamSpec('low_confidence_score', 0.3, 'status is low_confidence below this score',
+              'score', minimum=-1e3, maximum=1e3),
+    ParamSpec('lost_score', 0.15, 'status is lost after lost_patience frames below this score',
+              'score', minimum=-1e3, maximum=1e3),
+    ParamSpec('lost_patience', 3, 'consecutive frames below lost_score before status lost',
+              'frames', minimum=1, maximum=10000),
+    ParamSpec('frame_buffer_size', 10, 'recent images kept so that a stamped init box can '
+              'start on the image with its stamp', 'frames', minimum=1, maximum=300),
+    ParamSpec('publish_marker', False, 'publish a visualization_msgs/ImageMarker of the box on '
+              '~/marker'),
+    ParamSpec('log_throttle_s', 5.0, 'shortest interval between two warnings of one kind',
+              's', minimum=0.0, maximum=3600.0),
+)
+PARAMETER_NAMES = tuple(p.name for p in PARAMETERS)
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """The validated parameter values (see :data:`PARAMETERS` for meanings and units)."""
+
+    checkpoint: str = ''
+    variant: str = ''
+    random_weights: bool = False
+    random_width: float = 0.25
+    random_seed: int = 0
+    device: str = 'cpu'
+    backend: str = 'torch'
+    threads: int = 0
+    image_transport: str = 'raw'
+    image_qos: str = 'sensor_data'
+    object_width_m: float = 0.0
+    initial_range_m: float = 0.0
+    low_confidence_score: float = 0.3
+    lost_score: float = 0.15
+    lost_patience: int = 3
+    frame_buffer_size: int = 10
+    publish_marker: bool = False
+    log_throttle_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        for spec in PARAMETERS:
+            value = getattr(self, spec.name)
+            if spec.choices is not None and value not in spec.choices:
+                raise ConfigError(f'parameter {spec.name}={value!r} must be one of '
+                                  f'{[c for c in spec.choices if c] or spec.choices}')
+            if spec.minimum is not None and not spec.minimum <= value <= spec.maximum:
+                raise ConfigError(f'parameter {spec.name}={value!r} must be in '
+                                  f'[{spec.minimum}, {spec.maximum}] {spec.unit}'.rstrip())
+        if self.object_width_m > 0 and self.initial_range_m > 0:
+            raise ConfigError('set only one of object_width_m and initial_range_m (both give '
+                              'the range Z)')
+        if self.lost_score > self.low_confidence_score:
+            raise ConfigError('lost_score must not exceed low_confidence_score')
+        if self.checkpoint and self.random_weights:
+            raise ConfigError('checkpoint and random_weights exclude each other')
+
+    @property
+    def depth_source(self) -> Optional[str]:
+        """``'object_width'``, ``'initial_range'`` or None when Z cannot be estimated."""
+        if self.object_width_m > 0:
+            return 'object_width'
+        if self.initial_range_m > 0:
+            return 'initial_range'
+        return None
+
+
+def _descriptor(spec: ParamSpec):
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    descriptor = ParameterDescriptor(name=spec.name, description=spec.description + unit,
+                                     read_only=True)
+    if spec.choices is not None:
+        descriptor.additional_constraints = 'one of: ' + ', '.join(
+            repr(c) for c in spec.choices)
+    if spec.minimum is not None and isinstance(spec.default, float):
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+    elif spec.minimum is not None and isinstance(spec.default, int):
+        descriptor.integer_range = [IntegerRange(
+            from_value=int(spec.minimum), to_value=int(spec.maximum), step=0)]
+    return descriptor
+
+
+def declare_and_read(node) -> NodeSettings:
+    """Declare every parameter of :data:`PARAMETERS` on ``node`` and return the settings.
+
+    Raises:
+        ConfigError: a value of the wrong type, out of range or inconsistent.
+    """
+    from rclpy.exceptions import ParameterException
+
+    values = {}
+    for spec in PARAMETERS:
+        try:
+            parameter = node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+        except ParameterException as exc:
+            raise ConfigError(f'parameter {spec.name}: {exc}') from None
+        values[spec.name] = parameter.value
+    return NodeSettings(**values)
+
+
+def tracker_config(settings: NodeSettings, variant: str):
+    """The :class:`~siamsa_core.TrackerConfig` of ``variant`` with the node's thresholds."""
+    from siamsa_core import TrackerConfig
+
+    return TrackerConfig.preset(variant, low_confidence_score=settings.low_confidence_score,
+                                lost_score=settings.lost_score,
+                                lost_patience=settings.lost_patience)
+
+
+def build_tracker(settings: NodeSettings, log=None):
+    """Load the model that ``settings`` select and return ``(SiamSATracker, description)``.
+
+    Raises:
+        ConfigError: no checkpoint and no bundled default, bad device, bad variant.
+        ModelLoadError: the checkpoint cannot be loaded.
+    """
+    import siamsa_core
+    from siamsa_core.cli.common import DEFAULT_WEIGHTS
+    from siamsa_core.runtime import configure_threads, resolve_device
+
+    configure_threads(settings.threads or None)
+    if settings.random_weights:
+        from siamsa_core.random_model import build_random_model
+
+        variant = settings.variant or 'iros22'
+        config = siamsa_core.ModelConfig.preset(variant, settings.random_width)
+        model = build_random_model(config, settings.random_seed).to(
+            resolve_device(settings.device))
+        description = (f'UNTRAINED {variant} model (width {settings.random_width}, seed '
+                       f'{settings.random_seed}): boxes are meaningless, demo / pipeline only')
+    else:
+        path = settings.checkpoint
+        if not path:
+            if not os.path.isfile(DEFAULT_WEIGHTS):
+                raise ConfigError(
+                    'no checkpoint given and no default weights are bundled with this version: '
+                    'set the parameter checkpoint (e.g. -p checkpoint:=/path/model.pt, or the '
+                    'authors\' model.pth with -p variant:=iros22), or -p random_weights:=true '
+                    'for an UNTRAINED demo model')
+            path = DEFAULT_WEIGHTS
+        model = siamsa_core.load_model(os.path.expanduser(path), variant=settings.variant or None,
+                                       device=settings.device)
+        description = f'{model.config.variant} model from {path}'
+    tracker = siamsa_core.SiamSATracker(model, tracker_config(settings, model.config.variant))
+    return tracker, description
+
+
+def settings_with(**changes) -> NodeSettings:
+    """A :class:`NodeSettings` with defaults and ``changes`` (validated), for tests and tools."""
+    return dataclasses.replace(NodeSettings(), **changes)
+
+
+if __name__ == '__main__':  # pragma: no cover - prints the table for msg_conventions.md
+    for spec in PARAMETERS:
+        sys.stdout.write(f'| `{spec.name}` | {spec.default!r} | {spec.unit} | '
+                         f'{spec.description} |\n')

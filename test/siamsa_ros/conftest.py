@@ -1,0 +1,27 @@
+"""Fixtures of the siamsa_ros tests: discovery limited to this host, a small converted model."""
+
+import os
+import random
+
+import pytest
+import torch
+
+# Before anything initialises rclpy: keep DDS traffic on this machine, in a domain of our own.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
+
+
+@pytest.fixture(scope='session')
+def ros_checkpoint(tmp_path_factory):
+    """A random width-0.25 iros22 model saved in the release layout and converted (own format)."""
+    from siamsa_core import ModelConfig
+    from siamsa_core.checkpoint import convert_release_checkpoint, to_release_state_dict
+    from siamsa_core.random_model import build_random_model
+
+    folder = tmp_path_factory.mktemp('ros_ckpt')
+    release = str(folder / 'model.pth')
+    model = build_random_model(ModelConfig.preset('iros22', 0.25), seed=5)
+    torch.save({'epoch': 0, 'state_dict': to_release_state_dict(model)}, release)
+    converted = str(folder / 'model.pt')
+    convert_release_checkpoint(release, converted, 'iros22')
+    return converted
