@@ -12,11 +12,13 @@ setup(
     package_data={'siamsa_core': ['weights/*.pt', 'weights/*.md']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
-        ('share/' + PACKAGE_NAME, ['package.xml']),
+        ('share/' + PACKAGE_NAME, ['package.xml', 'msg_conventions.md']),
+        ('share/' + PACKAGE_NAME + '/config', ['config/fastdds_large_images.xml',
+                                               'config/tracker.yaml']),
     ],
     # torch is deliberately not listed: install the build for your platform first (README).
     install_requires=['numpy', 'opencv-python-headless', 'tqdm'],
-    extras_require={'test': ['pytest', 'flake8', 'pep257']},
+    extras_require={'test': ['pytest', 'flake8', 'pep257'], 'bag': ['rosbags']},
     zip_safe=True,
     maintainer='SiamSA ROS maintainers',
     maintainer_email='siamsa-ros@example.org',
@@ -25,6 +27,10 @@ setup(
     entry_points={
         'console_scripts': [
             'siamsa = siamsa_core.cli:main',
+            'tracker = siamsa_ros.node:console_main',
+        ],
+        'siamsa.commands': [
+            'ros = siamsa_ros.cli:register',
         ],
     },
 )

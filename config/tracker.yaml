@@ -1,0 +1,17 @@
+# Example parameters of the siamsa_tracker node (ros2 run siamsa_ros tracker --ros-args
+# --params-file tracker.yaml). Every parameter, its unit and range: msg_conventions.md.
+siamsa_tracker:
+  ros__parameters:
+    checkpoint: ''              # path of a converted checkpoint (siamsa convert) or model.pth
+    variant: ''                 # iros22 | tii22 (needed for the authors' model.pth)
+    device: cpu                 # cpu | cuda | cuda:N | auto
+    threads: 0                  # torch CPU threads, 0 = all cores
+    image_transport: raw        # raw (image_raw) | compressed (image_raw/compressed)
+    image_qos: sensor_data      # sensor_data (best effort) | reliable
+    object_width_m: 0.0         # known target width [m]; or set initial_range_m [m]
+    initial_range_m: 0.0
+    low_confidence_score: 0.3
+    lost_score: 0.15
+    lost_patience: 3            # [frames]
+    frame_buffer_size: 10       # [frames] for stamped init boxes
+    publish_marker: false       # visualization_msgs/ImageMarker on ~/marker
