@@ -85,7 +85,11 @@ class InProcess:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         params = [Parameter(name, value=value) for name, value in overrides.items()]
-        self.node = TrackerNode(context=self.context, parameter_overrides=params)
+        try:
+            self.node = TrackerNode(context=self.context, parameter_overrides=params)
+        except BaseException:
+            rclpy.try_shutdown(context=self.context)
+            raise
         self.recorder = Recorder(self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

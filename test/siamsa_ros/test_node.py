@@ -5,6 +5,7 @@ import math
 import cv2
 import numpy as np
 import pytest
+import torch
 from geometry_msgs.msg import Point32, PolygonStamped
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, RegionOfInterest
 from std_srvs.srv import Trigger
@@ -23,9 +24,11 @@ T0 = 1_000_000_000_000
 @pytest.fixture
 def env(ros_checkpoint):
     created = []
+    threads = torch.get_num_threads()
 
     def make(**overrides):
-        values = {'checkpoint': ros_checkpoint, 'log_throttle_s': 0.0}
+        # one torch thread: on a shared 2-core machine two threads can be 30x slower
+        values = {'checkpoint': ros_checkpoint, 'log_throttle_s': 0.0, 'threads': 1}
         values.update(overrides)
         harness = InProcess(values)
         created.append(harness)
@@ -34,6 +37,7 @@ def env(ros_checkpoint):
     yield make
     for harness in created:
         harness.close()
+    torch.set_num_threads(threads)
 
 
 def frames(count, step_px=2):
@@ -298,8 +302,10 @@ def test_no_checkpoint_fails_to_start_with_a_clear_message():
     ({'device': 'cuda:7'}, 'cuda'),
 ])
 def test_invalid_parameters_fail_to_start(ros_checkpoint, overrides, message):
+    threads = torch.get_num_threads()
     with pytest.raises(ConfigError, match=message):
-        InProcess({'checkpoint': ros_checkpoint, **overrides})
+        InProcess({'checkpoint': ros_checkpoint, 'threads': 1, **overrides})
+    torch.set_num_threads(threads)
 
 
 def test_random_weights_demo_model_is_labelled_untrained(env):

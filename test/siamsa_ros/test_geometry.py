@@ -1,0 +1,65 @@
+"""Pinhole X / Y / Z and scale against hand-computed values."""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+from sensor_msgs.msg import CameraInfo
+
+from siamsa_ros.conversions import MessageError
+from siamsa_ros.geometry import (PinholeCamera, box_center_px, depth_m, position_m,
+                                 relative_scale)
+from test.siamsa_ros.rostest_utils import make_camera_info
+
+
+def test_exact_values_from_object_width():
+    camera = PinholeCamera.from_camera_info(make_camera_info(800.0, 600.0, 400.0, 300.0))
+    box = (440.0, 250.0, 80.0, 40.0)  # centre (480, 270)
+    assert box_center_px(box) == (480.0, 270.0)
+    # Z = 800 * 0.4 / 80 = 4; X = 80 * 4 / 800 = 0.4; Y = -30 * 4 / 600 = -0.2
+    assert position_m(box, box, camera, object_width_m=0.4) == (0.4, -0.2, 4.0)
+
+
+def test_exact_values_from_initial_range_and_scale():
+    camera = PinholeCamera(500.0, 500.0, 320.0, 240.0)
+    init = (300.0, 220.0, 40.0, 40.0)
+    box = (330.0, 230.0, 80.0, 80.0)  # twice as large: s = 2, Z = 6 / 2 = 3
+    assert relative_scale(box, init) == 2.0
+    assert depth_m(box, init, camera, initial_range_m=6.0) == 3.0
+    # centre (370, 270): X = 50 * 3 / 500 = 0.3, Y = 30 * 3 / 500 = 0.18
+    x, y, z = position_m(box, init, camera, initial_range_m=6.0)
+    assert (x, y, z) == (0.3, pytest.approx(0.18, abs=1e-15), 3.0)
+    with pytest.raises(ValueError):
+        depth_m(box, init, camera)
+
+
+def test_distortion_undistorts_the_centre_first():
+    info = make_camera_info(500.0, 500.0, 320.0, 240.0)
+    info.d = [-0.2, 0.05, 0.001, 0.0, 0.0]
+    camera = PinholeCamera.from_camera_info(info)
+    box = (500.0, 400.0, 40.0, 40.0)
+    k = np.array([[500, 0, 320], [0, 500, 240], [0, 0, 1]], np.float64)
+    u, v = cv2.undistortPoints(np.array([[[520.0, 420.0]]]), k, np.array(info.d), P=k)[0, 0]
+    x, y, z = position_m(box, box, camera, object_width_m=0.2)
+    assert z == 2.5 and math.isclose(x, (u - 320) * z / 500) and math.isclose(
+        y, (v - 240) * z / 500)
+    assert abs(u - 520.0) > 1.0  # the distortion matters here
+
+
+@pytest.mark.parametrize('k,d,model,message', [
+    ([0.0] * 9, [0.0] * 5, 'plumb_bob', 'uncalibrated'),
+    ([500.0, 0, 1, 0, 500, 1, 0, 0], [], 'plumb_bob', '9 finite'),
+    ([500.0, 0, 1, 0, 500, 1, 0, 0, 1], [float('nan')], 'plumb_bob', 'non-finite'),
+    ([500.0, 0, 1, 0, 500, 1, 0, 0, 1], [0.1, 0.2, 0.3, 0.4], 'equidistant', 'unsupported'),
+])
+def test_bad_camera_info(k, d, model, message):
+    msg = CameraInfo(distortion_model=model)
+    msg.k = np.zeros(9) if len(k) != 9 else k
+    if len(k) != 9:
+        # CameraInfo.k is fixed-size; a short K can only come from a hand-built message object
+        msg = type('Fake', (), {'k': k, 'd': d, 'distortion_model': model})()
+    else:
+        msg.d = d
+    with pytest.raises(MessageError, match=message):
+        PinholeCamera.from_camera_info(msg)
