@@ -9,6 +9,11 @@ import torch
 # Before anything initialises rclpy: keep DDS traffic on this machine, in a domain of our own.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
+# The shipped Fast DDS profile (32 MB shared-memory segments) for this process and the node
+# processes it starts, so large raw images cross process boundaries.
+os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', os.path.join(
+    os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), 'config',
+    'fastdds_large_images.xml'))
 
 
 @pytest.fixture(scope='session')

@@ -1,0 +1,78 @@
+"""The ament_python layout: what ``ros2 run siamsa_ros tracker`` needs after an install."""
+
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ElementTree
+
+import pytest
+
+from test.conftest import REPO_ROOT
+from test.siamsa_ros.ros2_run import LookupFailure, executable_path, package_prefix
+
+VENV = os.path.dirname(os.path.dirname(sys.executable))
+
+
+@pytest.fixture(scope='session')
+def install_prefix(tmp_path_factory):
+    """``python setup.py install --prefix P --single-version-externally-managed`` (as colcon)."""
+    work = tmp_path_factory.mktemp('ament_install')
+    prefix = str(work / 'install')
+    subprocess.run([sys.executable, 'setup.py', '-q', 'egg_info', '--egg-base', str(work),
+                    'build', '--build-base', str(work / 'build'), 'install', '--prefix', prefix,
+                    '--single-version-externally-managed', '--record', str(work / 'record.txt')],
+                   cwd=REPO_ROOT, check=True, capture_output=True, timeout=300)
+    return prefix
+
+
+def installed_env(prefix):
+    """Environment of a sourced install: its prefix first on the ament and Python paths."""
+    env = dict(os.environ)
+    site = os.path.join(prefix, 'lib', f'python{sys.version_info[0]}.{sys.version_info[1]}',
+                        'site-packages')
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join([prefix, VENV])
+    env['PYTHONPATH'] = site
+    env['PATH'] = os.pathsep.join([os.path.join(VENV, 'bin'), env.get('PATH', '')])
+    return env
+
+
+def test_install_tree_has_what_ros2_run_needs(install_prefix):
+    share = os.path.join(install_prefix, 'share', 'siamsa_ros')
+    for path in ('package.xml', 'msg_conventions.md', 'config/fastdds_large_images.xml',
+                 'config/tracker.yaml'):
+        assert os.path.isfile(os.path.join(share, path)), path
+    assert package_prefix('siamsa_ros', install_prefix) == install_prefix
+    tracker = executable_path('siamsa_ros', 'tracker', install_prefix)
+    assert tracker == os.path.join(install_prefix, 'lib', 'siamsa_ros', 'tracker')
+    with open(tracker, encoding='utf-8') as handle:
+        assert handle.readline().strip() == '#!/usr/bin/env python3'
+    with pytest.raises(LookupFailure, match='not found'):
+        package_prefix('no_such_package', install_prefix)
+    with pytest.raises(LookupFailure, match='No executable'):
+        executable_path('siamsa_ros', 'no_such_exe', install_prefix)
+
+
+def test_package_xml_is_format_3_ament_python():
+    root = ElementTree.parse(os.path.join(REPO_ROOT, 'package.xml')).getroot()
+    assert root.get('format') == '3' and root.findtext('name') == 'siamsa_ros'
+    assert root.find('export').findtext('build_type') == 'ament_python'
+    depends = {e.text for e in root.iter('exec_depend')}
+    for message_package in ('rclpy', 'sensor_msgs', 'geometry_msgs', 'std_srvs',
+                            'diagnostic_msgs', 'visualization_msgs'):
+        assert message_package in depends
+    assert os.path.isfile(os.path.join(REPO_ROOT, 'resource', 'siamsa_ros'))
+
+
+def test_resolved_tracker_runs_from_the_install_and_explains_a_missing_checkpoint(
+        install_prefix):
+    env = installed_env(install_prefix)
+    command = executable_path('siamsa_ros', 'tracker', env['AMENT_PREFIX_PATH'])
+    proc = subprocess.run([command, '--ros-args', '-p', 'threads:=1'], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert 'no default weights are bundled' in proc.stderr
+    assert 'Traceback' not in proc.stderr
+    where = subprocess.run([sys.executable, '-c', 'import siamsa_ros; print(siamsa_ros.__file__)'],
+                           env=env, capture_output=True, text=True, check=True,
+                           cwd=install_prefix).stdout
+    assert where.startswith(install_prefix)

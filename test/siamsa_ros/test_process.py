@@ -1,0 +1,84 @@
+"""The installed node as a real process over DDS on localhost (started the ros2 run way)."""
+
+import time
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
+
+from test.siamsa_ros.processes import NodeProcess
+from test.siamsa_ros.ros2_run import executable_path
+from test.siamsa_ros.rostest_utils import (Recorder, make_camera_info, make_image, make_roi,
+                                           textured_frame)
+from test.siamsa_ros.test_packaging import install_prefix, installed_env  # noqa: F401
+
+T0 = 2_000_000_000_000
+
+
+def _spin_until(executor, condition, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.02)
+    return True
+
+
+def test_node_process_tracks_large_raw_images_and_exits_0_on_ctrl_c(install_prefix,  # noqa
+                                                                      ros_checkpoint,
+                                                                      tmp_path):
+    from rclpy.executors import SingleThreadedExecutor
+
+    env = installed_env(install_prefix)
+    command = [executable_path('siamsa_ros', 'tracker', env['AMENT_PREFIX_PATH']),
+               '--ros-args', '-p', f'checkpoint:={ros_checkpoint}', '-p', 'threads:=1',
+               '-p', 'object_width_m:=0.3']
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    peer = Node('peer', context=context)
+    recorder = Recorder(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(peer)
+    executor.add_node(recorder)
+    try:
+        with NodeProcess(command, str(tmp_path / 'node.log'), env) as node:
+            image_pub = peer.create_publisher(Image, '/image_raw', 10)
+            info_pub = peer.create_publisher(CameraInfo, '/camera_info', 10)
+            roi_pub = peer.create_publisher(RegionOfInterest, '/siamsa_tracker/init_roi', 10)
+            assert _spin_until(executor, lambda: image_pub.get_subscription_count() > 0
+                               and roi_pub.get_subscription_count() > 0
+                               and recorder.count_publishers('/siamsa_tracker/bbox') > 0,
+                               90), node.log()
+            # 800x600 rgb8 frames (1.44 MB) need the shipped Fast DDS profile between processes
+            images = [textured_frame(600, 800, (300 + 3 * i, 200 + 2 * i), 60, seed=i)
+                      for i in range(6)]
+            info = make_camera_info(700.0, 700.0, 399.5, 299.5, 800, 600)
+            info_pub.publish(info)  # a camera sends one with every image
+            image_pub.publish(make_image(images[0], T0, 'rgb8'))
+            assert _spin_until(executor, lambda: recorder.received['status'], 30), node.log()
+            roi_pub.publish(make_roi(300, 200, 60, 60))
+            assert _spin_until(executor, lambda: recorder.received['bbox'], 30), node.log()
+            for index in range(1, len(images)):
+                info_pub.publish(info)
+                image_pub.publish(make_image(images[index], T0 + index * 50_000_000, 'rgb8'))
+                assert _spin_until(executor, lambda: len(recorder.received['bbox']) > index,
+                                   30), node.log()
+            _spin_until(executor, lambda: len(recorder.received['position']) == 6, 5)
+            expected = [T0 + i * 50_000_000 for i in range(6)]
+            assert recorder.stamps('bbox') == expected
+            assert recorder.stamps('position') == expected, node.log()
+            first = recorder.received['position'][0].point
+            z = 700.0 * 0.3 / 60
+            assert (first.x, first.y, first.z) == ((330 - 399.5) * z / 700.0,
+                                                   (230 - 299.5) * z / 700.0, z)
+            assert all(np.isfinite([p.point.z for p in recorder.received['position']]))
+            code = node.interrupt()
+            log = node.log()
+        assert code == 0, log
+        assert 'Traceback' not in log and 'tracking from init ROI' in log
+    finally:
+        executor.shutdown()
+        peer.destroy_node()
+        recorder.destroy_node()
+        rclpy.try_shutdown(context=context)
