@@ -127,8 +127,11 @@ def camera_info_msg(width: int, height: int, intrinsics: Sequence[float], stamp_
 
 
 def default_intrinsics(width: int, height: int) -> Tuple[float, float, float, float]:
-    """Nominal intrinsics when none are known: ``fx = fy = W`` (about 53 deg horizontal field
-    of view), principal point at the image centre ``((W - 1) / 2, (H - 1) / 2)``."""
+    """Nominal intrinsics ``(fx, fy, cx, cy)`` px for when none are known.
+
+    ``fx = fy = W`` (about 53 deg horizontal field of view), principal point at the image centre
+    ``((W - 1) / 2, (H - 1) / 2)``.
+    """
     return float(width), float(width), (width - 1) / 2, (height - 1) / 2
 
 
@@ -542,9 +545,8 @@ def _write_record(path, messages, result, node_name, annotate, loops, duration_n
                 if annotate and shifted.msgtype in IMAGE_TYPES:
                     msg = deserialize(shifted)
                     stamp = _stamp_ns(msg)
-                    image = (compressed_to_bgr(msg) if shifted.msgtype.endswith('Compressed'
-                                                                                 'Image')
-                             else image_to_bgr(msg)).copy()
+                    compressed = shifted.msgtype.endswith('CompressedImage')
+                    image = (compressed_to_bgr(msg) if compressed else image_to_bgr(msg)).copy()
                     box = result.boxes.get(stamp)
                     if box is not None and all(math.isfinite(v) for v in box):
                         x, y, w, h = (int(round(v)) for v in box)

@@ -1,9 +1,9 @@
 """ROS messages to numpy and back: the one place where the node touches pixel and box data.
 
-Images become ``(H, W, 3)`` uint8 BGR arrays (OpenCV order, what :mod:`siamsa_core` takes); boxes
-are ``(x, y, w, h)`` in image px (top-left corner and size, continuous coordinates, pixel ``(0, 0)``
-covers ``0 .. 1``). Every check is explicit and raises :class:`MessageError` with a message that
-says what was wrong, so the node can log it and skip the message.
+Images become ``(H, W, 3)`` uint8 BGR arrays (OpenCV order, what :mod:`siamsa_core` takes);
+boxes are ``(x, y, w, h)`` in image px (top-left corner and size, continuous coordinates, pixel
+``(0, 0)`` covers ``0 .. 1``). Every check is explicit and raises :class:`MessageError` with a
+message that says what was wrong, so the node can log it and skip the message.
 """
 
 from __future__ import annotations

@@ -46,7 +46,7 @@ INIT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPol
 
 
 def image_qos(name: str) -> QoSProfile:
-    """QoS of the image and camera_info subscriptions: keep only the latest message."""
+    """Return the QoS of the image and camera_info subscriptions (keep the latest only)."""
     reliability = (ReliabilityPolicy.RELIABLE if name == 'reliable'
                    else ReliabilityPolicy.BEST_EFFORT)
     return QoSProfile(reliability=reliability, history=HistoryPolicy.KEEP_LAST, depth=1,

@@ -70,8 +70,8 @@ def test_raw_bag_holds_the_decoded_pixels(val_dataset_root, tmp_path):
     np.testing.assert_array_equal(image_to_bgr(msg), cv2.imread(video.frame_paths[5]))
 
 
-def test_lockstep_replay_through_the_node_process_equals_run_ope(sequence_bag, ros_checkpoint,
-                                                                val_dataset_root, tmp_path):
+def test_lockstep_replay_through_the_node_process_equals_run_ope(
+        sequence_bag, ros_checkpoint, val_dataset_root, tmp_path):
     ope = str(tmp_path / 'ope')
     run('run-ope', '--dataset', val_dataset_root, '--videos', VIDEO, '--out', ope,
         '--checkpoint', ros_checkpoint, '--threads', '1', '--no-progress')

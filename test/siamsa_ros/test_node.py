@@ -3,7 +3,6 @@
 import math
 
 import cv2
-import numpy as np
 import pytest
 import torch
 from geometry_msgs.msg import Point32, PolygonStamped

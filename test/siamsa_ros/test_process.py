@@ -25,9 +25,8 @@ def _spin_until(executor, condition, timeout_s):
     return True
 
 
-def test_node_process_tracks_large_raw_images_and_exits_0_on_ctrl_c(install_prefix,  # noqa
-                                                                      ros_checkpoint,
-                                                                      tmp_path):
+def test_node_process_tracks_large_raw_images_and_exits_0_on_ctrl_c(
+        install_prefix, ros_checkpoint, tmp_path):  # noqa: F811 (pytest fixture)
     from rclpy.executors import SingleThreadedExecutor
 
     env = installed_env(install_prefix)
