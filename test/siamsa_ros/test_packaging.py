@@ -76,3 +76,20 @@ def test_resolved_tracker_runs_from_the_install_and_explains_a_missing_checkpoin
                            env=env, capture_output=True, text=True, check=True,
                            cwd=install_prefix).stdout
     assert where.startswith(install_prefix)
+
+
+def test_msg_conventions_documents_every_parameter_and_topic():
+    from siamsa_ros.params import PARAMETERS
+
+    with open(os.path.join(REPO_ROOT, 'msg_conventions.md'), encoding='utf-8') as handle:
+        text = handle.read()
+    with open(os.path.join(REPO_ROOT, 'README.md'), encoding='utf-8') as handle:
+        readme = handle.read()
+    for spec in PARAMETERS:
+        default = (str(spec.default).lower() if isinstance(spec.default, bool)
+                   else repr(spec.default))
+        assert f'| `{spec.name}` | `{default}` |' in text, spec.name
+    for topic in ('image_raw', 'image_raw/compressed', 'camera_info', '~/init_roi',
+                  '~/init_box', '~/reset', '~/bbox', '~/position', '~/scale', '~/status',
+                  '~/marker'):
+        assert f'`{topic}`' in text and f'`{topic}`' in readme, topic
