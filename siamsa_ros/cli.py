@@ -114,10 +114,14 @@ def run_init_box(args: argparse.Namespace) -> int:
         node.create_subscription(PolygonStamped, f'/{args.node}/bbox', boxes.append, OUTPUT_QOS)
         pub = node.create_publisher(PolygonStamped, f'/{args.node}/init_box', INIT_QOS)
         deadline = time.monotonic() + args.timeout
-        while pub.get_subscription_count() == 0:
+        while (pub.get_subscription_count() == 0
+               or node.count_publishers(f'/{args.node}/bbox') == 0):
             if time.monotonic() > deadline:
                 raise ConfigError(f'no node subscribes to /{args.node}/init_box after '
                                   f'{args.timeout:g} s (is it running, same ROS_DOMAIN_ID?)')
+            rclpy.spin_once(node, timeout_sec=0.05)
+        end = time.monotonic() + 0.3  # let the box subscription finish matching
+        while time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
         msg = box_polygon(args.box, args.stamp_ns, '')
         pub.publish(msg)

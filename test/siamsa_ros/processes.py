@@ -24,7 +24,8 @@ class NodeProcess:
 
     def log(self):
         """Everything the process printed so far."""
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         with open(self.log_path, encoding='utf-8') as handle:
             return handle.read()
 

@@ -81,3 +81,45 @@ def test_node_process_tracks_large_raw_images_and_exits_0_on_ctrl_c(
         peer.destroy_node()
         recorder.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def test_siamsa_node_with_the_init_box_command_and_sigterm(ros_checkpoint, tmp_path):
+    import signal
+    import subprocess
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    from test.siamsa_ros.processes import siamsa_command
+
+    command = siamsa_command('node', '--ros-args', '-p', f'checkpoint:={ros_checkpoint}', '-p',
+                             'threads:=1', '-r', '__node:=tracker_b')
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    peer = Node('peer', context=context)
+    recorder = Recorder(context, 'tracker_b')
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(peer)
+    executor.add_node(recorder)
+    try:
+        with NodeProcess(command, str(tmp_path / 'node.log')) as node:
+            image_pub = peer.create_publisher(Image, '/image_raw', 10)
+            assert _spin_until(executor, lambda: image_pub.get_subscription_count() > 0
+                               and recorder.count_publishers('/tracker_b/status') > 0, 90)
+            for attempt in range(20):  # until the node's answers reach us (discovery settles)
+                image_pub.publish(make_image(textured_frame(), T0 + attempt))
+                if _spin_until(executor, lambda: recorder.received['status'], 0.5):
+                    break
+            assert recorder.received['status'], node.log()
+            proc = subprocess.run(siamsa_command('init-box', '120,90,40,40', '--node',
+                                                 'tracker_b'),
+                                  capture_output=True, text=True, timeout=120)
+            assert proc.returncode == 0, proc.stderr + node.log()
+            assert 'first box x,y,w,h: 120.00,90.00,40.00,40.00' in proc.stdout
+            node.proc.send_signal(signal.SIGTERM)
+            assert node.proc.wait(timeout=30) == 0, node.log()
+        assert 'Traceback' not in node.log()
+    finally:
+        executor.shutdown()
+        peer.destroy_node()
+        recorder.destroy_node()
+        rclpy.try_shutdown(context=context)
