@@ -189,14 +189,14 @@ def main():
         # "start": 10 s into the replay (model loaded, first frames through, buffers allocated)
         before = [s for t, s in samples if t < replay_started]
         first = next((s for t, s in samples if t >= replay_started + 10), float('nan'))
+        every = max(1, len(tracked) // 20)
         summary.update({'frames_per_pass': args.frames, 'passes': args.loop,
                         'size': args.size, 'rate_hz': None if args.lockstep else args.rate_hz,
                         'transport': 'raw' if args.raw else 'compressed', 'qos': args.qos,
                         'node_threads': args.threads, 'node_exit_code': code,
                         'rss_mb_loaded': before[-1] if before else None,
                         'rss_mb_start': first, 'rss_mb_end': rss_end,
-                        'rss_mb_series': [round(v, 1) for v in tracked[::max(1, len(tracked)
-                                                                              // 20)]],
+                        'rss_mb_series': [round(v, 1) for v in tracked[::every]],
                         'rss_mb_max': max(tracked) if tracked else None,
                         'model': checkpoint if args.checkpoint else 'UNTRAINED iros22 w0.25'})
         text = json.dumps(summary, indent=2)
