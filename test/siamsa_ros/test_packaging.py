@@ -8,32 +8,8 @@ import xml.etree.ElementTree as ElementTree
 import pytest
 
 from test.conftest import REPO_ROOT
+from test.siamsa_ros.conftest import installed_env
 from test.siamsa_ros.ros2_run import LookupFailure, executable_path, package_prefix
-
-VENV = os.path.dirname(os.path.dirname(sys.executable))
-
-
-@pytest.fixture(scope='session')
-def install_prefix(tmp_path_factory):
-    """``python setup.py install --prefix P --single-version-externally-managed`` (as colcon)."""
-    work = tmp_path_factory.mktemp('ament_install')
-    prefix = str(work / 'install')
-    subprocess.run([sys.executable, 'setup.py', '-q', 'egg_info', '--egg-base', str(work),
-                    'build', '--build-base', str(work / 'build'), 'install', '--prefix', prefix,
-                    '--single-version-externally-managed', '--record', str(work / 'record.txt')],
-                   cwd=REPO_ROOT, check=True, capture_output=True, timeout=300)
-    return prefix
-
-
-def installed_env(prefix):
-    """Environment of a sourced install: its prefix first on the ament and Python paths."""
-    env = dict(os.environ)
-    site = os.path.join(prefix, 'lib', f'python{sys.version_info[0]}.{sys.version_info[1]}',
-                        'site-packages')
-    env['AMENT_PREFIX_PATH'] = os.pathsep.join([prefix, VENV])
-    env['PYTHONPATH'] = site
-    env['PATH'] = os.pathsep.join([os.path.join(VENV, 'bin'), env.get('PATH', '')])
-    return env
 
 
 def test_install_tree_has_what_ros2_run_needs(install_prefix):

@@ -11,7 +11,7 @@ from test.siamsa_ros.processes import NodeProcess
 from test.siamsa_ros.ros2_run import executable_path
 from test.siamsa_ros.rostest_utils import (Recorder, make_camera_info, make_image, make_roi,
                                            textured_frame)
-from test.siamsa_ros.test_packaging import install_prefix, installed_env  # noqa: F401
+from test.siamsa_ros.conftest import installed_env
 
 T0 = 2_000_000_000_000
 
@@ -26,7 +26,7 @@ def _spin_until(executor, condition, timeout_s):
 
 
 def test_node_process_tracks_large_raw_images_and_exits_0_on_ctrl_c(
-        install_prefix, ros_checkpoint, tmp_path):  # noqa: F811 (pytest fixture)
+        install_prefix, ros_checkpoint, tmp_path):
     from rclpy.executors import SingleThreadedExecutor
 
     env = installed_env(install_prefix)
