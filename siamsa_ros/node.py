@@ -89,16 +89,17 @@ class TrackerNode(Node):
         if self.settings.image_transport == 'compressed':
             self._image_sub = self.create_subscription(
                 CompressedImage, 'image_raw/compressed',
-                lambda msg: self._on_image(msg, compressed_to_bgr), qos)
+                self._guarded(lambda msg: self._on_image(msg, compressed_to_bgr)), qos)
         else:
             self._image_sub = self.create_subscription(
-                Image, 'image_raw', lambda msg: self._on_image(msg, image_to_bgr), qos)
-        self._info_sub = self.create_subscription(CameraInfo, 'camera_info',
-                                                  self._on_camera_info, qos)
-        self._roi_sub = self.create_subscription(RegionOfInterest, '~/init_roi',
-                                                 self._on_init_roi, INIT_QOS)
-        self._box_sub = self.create_subscription(PolygonStamped, '~/init_box',
-                                                 self._on_init_box, INIT_QOS)
+                Image, 'image_raw', self._guarded(lambda msg: self._on_image(msg, image_to_bgr)),
+                qos)
+        self._info_sub = self.create_subscription(
+            CameraInfo, 'camera_info', self._guarded(self._on_camera_info), qos)
+        self._roi_sub = self.create_subscription(
+            RegionOfInterest, '~/init_roi', self._guarded(self._on_init_roi), INIT_QOS)
+        self._box_sub = self.create_subscription(
+            PolygonStamped, '~/init_box', self._guarded(self._on_init_box), INIT_QOS)
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self._bbox_pub = self.create_publisher(PolygonStamped, '~/bbox', OUTPUT_QOS)
         self._position_pub = self.create_publisher(PointStamped, '~/position', OUTPUT_QOS)
@@ -127,26 +128,22 @@ class TrackerNode(Node):
             self._reject('image', f'image skipped (stamp {stamp_to_ns(msg.header.stamp)}): '
                                   f'{exc}')
             return
-        try:
-            frame = Frame(stamp_to_ns(msg.header.stamp), msg.header, image)
-            self._frames.append(frame)
-            if self._pending is not None:
-                box, stamp_ns, source = self._pending
-                if stamp_ns is None or stamp_ns == frame.stamp_ns:
-                    self._pending = None
-                    self._start(frame, box, source, received_s)
-                    return
-                if stamp_ns < frame.stamp_ns:
-                    self._pending = None
-                    self._reject('init', f'{source} dropped: no image with stamp {stamp_ns} '
-                                         f'arrived (next image has {frame.stamp_ns})')
-            if self._state is None:
-                self._publish_status(frame.header, STATUS_IDLE, float('nan'), -1, received_s)
+        frame = Frame(stamp_to_ns(msg.header.stamp), msg.header, image)
+        self._frames.append(frame)
+        if self._pending is not None:
+            box, stamp_ns, source = self._pending
+            if stamp_ns is None or stamp_ns == frame.stamp_ns:
+                self._pending = None
+                self._start(frame, box, source, received_s)
                 return
-            self._step(frame, received_s)
-        except Exception:  # the node never dies on input; a bug is logged, not raised
-            self._reject('internal', 'error while processing an image:\n'
-                                     + traceback.format_exc(), error=True)
+            if stamp_ns < frame.stamp_ns:
+                self._pending = None
+                self._reject('init', f'{source} dropped: no image with stamp {stamp_ns} '
+                                     f'arrived (next image has {frame.stamp_ns})')
+        if self._state is None:
+            self._publish_status(frame.header, STATUS_IDLE, float('nan'), -1, received_s)
+            return
+        self._step(frame, received_s)
 
     def _on_camera_info(self, msg) -> None:
         try:
@@ -276,6 +273,16 @@ class TrackerNode(Node):
         self._status_pub.publish(DiagnosticArray(header=header, status=[entry]))
 
     # -- logging -------------------------------------------------------------------------
+    def _guarded(self, callback):
+        """Wrap a subscription callback so that no exception ever leaves it (logged instead)."""
+        def guarded(msg):
+            try:
+                callback(msg)
+            except Exception:  # the node never dies on input; a bug is logged, not raised
+                self._reject('internal', 'error while handling a message:\n'
+                             + traceback.format_exc(), error=True)
+        return guarded
+
     def _reject(self, kind: str, text: str, error: bool = False) -> None:
         """Count a skipped input of ``kind`` and log it, at most once per ``log_throttle_s``."""
         self.rejected[kind] += 1

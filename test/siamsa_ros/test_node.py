@@ -311,3 +311,21 @@ def test_random_weights_demo_model_is_labelled_untrained(env):
     harness = env(checkpoint='', random_weights=True)
     assert harness.node.settings.random_weights
     assert set(PARAMETER_NAMES) <= set(harness.node._parameters)
+
+
+def test_an_unexpected_error_in_a_callback_is_logged_not_raised(env, monkeypatch):
+    harness = env()
+    images = frames(3)
+    feed(harness, images[:1])
+    harness.node._on_init_roi(make_roi(*INIT))
+
+    def broken(*args):
+        raise RuntimeError('simulated bug')
+
+    monkeypatch.setattr(harness.node.tracker, 'step', broken)
+    harness.node._image_sub.callback(make_image(images[1], T0 + 100_000_000))
+    assert harness.node.rejected['internal'] == 1
+    assert 'simulated bug' in harness.node.last_warning['internal']
+    monkeypatch.undo()
+    harness.node._image_sub.callback(make_image(images[2], T0 + 200_000_000))
+    assert wait_outputs(harness, 2)
