@@ -38,6 +38,13 @@ def register(commands) -> None:
                       help='do not wait for and print the first box the node publishes')
     init.set_defaults(func=run_init_box)
 
+    echo = commands.add_parser('echo', help='print a running node\'s results, one line a frame')
+    echo.add_argument('--node', default='siamsa_tracker', help='node name (default '
+                      'siamsa_tracker)')
+    echo.add_argument('--count', type=int, default=0,
+                      help='stop after this many frames (default 0: until Ctrl-C)')
+    echo.set_defaults(func=run_echo)
+
     bag = commands.add_parser('bag', help='rosbag2 (MCAP) tools: from-sequence, replay, eval')
     tools = bag.add_subparsers(dest='bag_command', metavar='TOOL', required=True)
     convert = tools.add_parser('from-sequence', help='convert a UAMT-layout sequence to a bag')
@@ -180,4 +187,56 @@ def run_eval(args: argparse.Namespace) -> int:
         with open(args.json, 'w', encoding='utf-8') as handle:
             handle.write(text + '\n')
     sys.stdout.write(text + '\n')
+    return 0
+
+
+def format_result_line(stamp_ns: int, box, position, status: dict) -> str:
+    """One ``siamsa echo`` line: stamp, status, score, box (px) and position (m) of a frame."""
+    parts = [f'{stamp_ns / 1e9:.3f}', f'{status.get("status", "?"):<14}',
+             f'score {float(status.get("score", "nan")):7.3f}']
+    if box is not None:
+        parts.append('box ' + ','.join(f'{v:.1f}' for v in box))
+    if position is not None:
+        parts.append('XYZ ' + ','.join(f'{v:.3f}' for v in position) + ' m')
+    return '  '.join(parts)
+
+
+def run_echo(args: argparse.Namespace) -> int:
+    """Print the node's status, score, box and position, one line a frame, until Ctrl-C."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped, PolygonStamped
+    from rclpy.executors import ExternalShutdownException
+
+    from siamsa_ros.bag import polygon_box
+    from siamsa_ros.conversions import stamp_to_ns
+    from siamsa_ros.node import OUTPUT_QOS
+
+    rclpy.init()
+    node = rclpy.create_node('siamsa_echo')
+    boxes, positions, printed = {}, {}, []
+
+    def on_status(msg):
+        stamp = stamp_to_ns(msg.header.stamp)
+        values = {kv.key: kv.value for kv in msg.status[0].values} if msg.status else {}
+        print(format_result_line(stamp, boxes.pop(stamp, None), positions.pop(stamp, None),
+                                 values), flush=True)
+        printed.append(stamp)
+
+    node.create_subscription(
+        PolygonStamped, f'/{args.node}/bbox',
+        lambda m: boxes.__setitem__(stamp_to_ns(m.header.stamp), polygon_box(m)), OUTPUT_QOS)
+    node.create_subscription(
+        PointStamped, f'/{args.node}/position',
+        lambda m: positions.__setitem__(stamp_to_ns(m.header.stamp),
+                                        (m.point.x, m.point.y, m.point.z)), OUTPUT_QOS)
+    node.create_subscription(DiagnosticArray, f'/{args.node}/status', on_status, OUTPUT_QOS)
+    try:
+        while rclpy.ok() and not (args.count and len(printed) >= args.count):
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
     return 0

@@ -110,11 +110,23 @@ def test_siamsa_node_with_the_init_box_command_and_sigterm(ros_checkpoint, tmp_p
                 if _spin_until(executor, lambda: recorder.received['status'], 0.5):
                     break
             assert recorder.received['status'], node.log()
+            echo = subprocess.Popen(siamsa_command('echo', '--node', 'tracker_b', '--count', '2'),
+                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            assert _spin_until(executor,
+                               lambda: recorder.count_subscribers('/tracker_b/status') >= 2, 60)
+            time.sleep(1.0)
             proc = subprocess.run(siamsa_command('init-box', '120,90,40,40', '--node',
                                                  'tracker_b'),
                                   capture_output=True, text=True, timeout=120)
             assert proc.returncode == 0, proc.stderr + node.log()
             assert 'first box x,y,w,h: 120.00,90.00,40.00,40.00' in proc.stdout
+            image_pub.publish(make_image(textured_frame(), T0 + 1_000_000_000))
+            try:
+                lines = echo.communicate(timeout=60)[0]
+            finally:
+                echo.kill()
+            assert 'tracking' in lines and 'box 120.0,90.0,40.0,40.0' in lines, lines
+            assert len(lines.strip().splitlines()) == 2, lines
             node.proc.send_signal(signal.SIGTERM)
             assert node.proc.wait(timeout=30) == 0, node.log()
         assert 'Traceback' not in node.log()
