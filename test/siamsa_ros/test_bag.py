@@ -70,36 +70,61 @@ def test_raw_bag_holds_the_decoded_pixels(val_dataset_root, tmp_path):
     np.testing.assert_array_equal(image_to_bgr(msg), cv2.imread(video.frame_paths[5]))
 
 
-def test_lockstep_replay_through_the_node_process_equals_run_ope(
-        sequence_bag, ros_checkpoint, val_dataset_root, tmp_path):
-    ope = str(tmp_path / 'ope')
+@pytest.fixture(scope='module')
+def lockstep_run(sequence_bag, ros_checkpoint, val_dataset_root, tmp_path_factory):
+    """``siamsa run-ope`` and a node process fed by ``bag replay --lockstep`` (then ``--rate``)."""
+    work = tmp_path_factory.mktemp('lockstep')
+    ope = str(work / 'ope')
     run('run-ope', '--dataset', val_dataset_root, '--videos', VIDEO, '--out', ope,
         '--checkpoint', ros_checkpoint, '--threads', '1', '--no-progress')
-    record, results = str(tmp_path / 'recorded'), str(tmp_path / 'replay.txt')
+    record, results = str(work / 'recorded'), str(work / 'replay.txt')
     node_command = siamsa_command('node', '--ros-args', '-p', f'checkpoint:={ros_checkpoint}',
                                   '-p', 'image_transport:=compressed', '-p',
                                   'image_qos:=reliable', '-p', 'threads:=1', '-p',
                                   'object_width_m:=0.5')
-    with NodeProcess(node_command, str(tmp_path / 'node.log')) as node:
-        proc = run('bag', 'replay', sequence_bag, '--lockstep', '--record', record,
-                   '--results-out', results, '--annotate', check=False)
-        assert proc.returncode == 0, proc.stdout + proc.stderr + node.log()
+    with NodeProcess(node_command, str(work / 'node.log')) as node:
+        lockstep = run('bag', 'replay', sequence_bag, '--lockstep', '--record', record,
+                       '--results-out', results, '--annotate', check=False)
+        assert lockstep.returncode == 0, lockstep.stdout + lockstep.stderr + node.log()
+        # timed replay at 3x the bag's 10 Hz: the node re-inits on the bag's init box; frames
+        # that arrive while a step runs are dropped (allowed here), every answer is reported
+        timed = run('bag', 'replay', sequence_bag, '--rate', '3', '--allow-missing',
+                    '--results-out', str(work / 'timed.txt'), check=False)
+        assert timed.returncode == 0, timed.stdout + timed.stderr + node.log()
         code = node.interrupt()
-        assert code == 0, node.log()
-    assert 'answered 67/67 tracked frames' in proc.stdout
-    assert 'end-to-end latency' in proc.stdout and 'node overhead' in proc.stdout
-    replayed = read_boxes_xywh(results)
-    offline = read_boxes_xywh(os.path.join(ope, VIDEO + '.txt'))
+        log = node.log()
+    return {'ope': os.path.join(ope, VIDEO + '.txt'), 'record': record, 'results': results,
+            'lockstep': lockstep.stdout, 'timed': timed.stdout, 'exit_code': code, 'log': log}
+
+
+def test_lockstep_replay_through_the_node_process_equals_run_ope(lockstep_run):
+    assert lockstep_run['exit_code'] == 0, lockstep_run['log']
+    assert 'Traceback' not in lockstep_run['log']
+    assert 'answered 67/67 tracked frames' in lockstep_run['lockstep']
+    assert 'end-to-end latency' in lockstep_run['lockstep']
+    assert 'node overhead' in lockstep_run['lockstep']
+    replayed = read_boxes_xywh(lockstep_run['results'])
+    offline = read_boxes_xywh(lockstep_run['ope'])
     assert replayed.shape == offline.shape == (67, 4)
     np.testing.assert_allclose(replayed, offline, rtol=0, atol=0.01)
+    assert 'tracked frames (67 images played)' in lockstep_run['timed']
 
-    topics = {m.topic for m in read_bag(record)}
-    assert {'/siamsa_tracker/bbox', '/siamsa_tracker/position', '/siamsa_tracker/scale',
-            '/siamsa_tracker/status', '/siamsa_tracker/bbox_marker', GROUND_TRUTH_TOPIC,
-            COMPRESSED_TOPIC, '/siamsa_tracker/image_annotated/compressed'} <= topics
+
+def test_recorded_bag_has_outputs_markers_annotated_images_and_truth(lockstep_run):
+    counts = {}
+    for message in read_bag(lockstep_run['record']):
+        counts[message.topic] = counts.get(message.topic, 0) + 1
+    for topic in ('/siamsa_tracker/bbox', '/siamsa_tracker/position', '/siamsa_tracker/scale',
+                  '/siamsa_tracker/bbox_marker', GROUND_TRUTH_TOPIC, COMPRESSED_TOPIC,
+                  '/siamsa_tracker/image_annotated/compressed'):
+        assert counts.get(topic) == 67, (topic, counts)
+    assert counts['/siamsa_tracker/status'] == 68  # + the idle answer before the init box
+
+
+def test_eval_of_the_recorded_replay(lockstep_run, tmp_path):
     if importlib.util.find_spec('siamsa_core.evaluation') is None:
         pytest.skip('siamsa_core.evaluation (OPE metrics) is not in this branch yet')
-    scores = run('bag', 'eval', record, '--json', str(tmp_path / 'scores.json'))
+    scores = run('bag', 'eval', lockstep_run['record'], '--json', str(tmp_path / 's.json'))
     for key in ('auc', 'p20', 'np20', 'np_auc'):
         assert f'"{key}"' in scores.stdout
 
