@@ -15,6 +15,7 @@ test: setup
 
 lint: setup
 	.venv/bin/python -m flake8 siamsa_core siamsa_ros test
+	.venv/bin/ament_pep257 siamsa_ros --convention google --add-ignore D105 D107
 
 clean:
 	rm -rf .venv results build *.egg-info
