@@ -10,11 +10,13 @@ Never imports ROS. The public API::
 
 import os as _os
 
-# OpenMP threads that spin while waiting starve when other processes share the cores (a ROS
-# graph on the robot's computer): measured here, a busy second process made a tracker step
-# 40x slower with spinning threads and left it unchanged with passive waits. Set before torch
-# loads its OpenMP runtime; an explicit OMP_WAIT_POLICY in the environment wins.
-_os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
+# OpenMP threads that spin for long while waiting starve when other processes share the cores
+# (a ROS graph on the robot's computer), and fully passive waits halve the speed of an idle
+# machine. Measured here (width-0.25 tracker step, 2 threads, p50): idle 26 ms with a bounded
+# spin of 20000 iterations vs 51 ms passive; beside one busy process 108 ms vs 196 ms with
+# 200000 spins (worse still with more load). Set before torch loads libgomp; the environment
+# wins. On a heavily loaded computer prefer fewer threads (CLI --threads, node param threads).
+_os.environ.setdefault('GOMP_SPINCOUNT', '20000')
 
 __version__ = '0.1.0'
 
