@@ -12,7 +12,13 @@ Topics of a bag made by :func:`from_sequence` (the node's default names, so no r
 ``/camera_info``               ``sensor_msgs/CameraInfo``       one per frame, same stamp
 ``/siamsa_tracker/init_box``   ``geometry_msgs/PolygonStamped`` once, stamped with frame 0
 ``/ground_truth/bbox``         ``geometry_msgs/PolygonStamped`` one per frame (NaN: no target)
+``/ground_truth/position``     ``geometry_msgs/PointStamped``   per frame, when the dataset has
+                                                                 3-D truth (simulated sequences)
 =============================  ===============================  =================================
+
+Simulated sequences (``siamsa sim approach``) carry ``truth/<video>.csv`` (the object centre in
+the camera optical frame, m) and ``truth/<video>.json`` (intrinsics); their position becomes
+``/ground_truth/position`` and, without ``--camera-info``, their intrinsics the CameraInfo.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ IMAGE_TOPIC = '/image_raw'
 COMPRESSED_TOPIC = '/image_raw/compressed'
 CAMERA_INFO_TOPIC = '/camera_info'
 GROUND_TRUTH_TOPIC = '/ground_truth/bbox'
+GROUND_TRUTH_POSITION_TOPIC = '/ground_truth/position'
 DEFAULT_NODE = 'siamsa_tracker'
 FRAME_ID = 'camera_optical_frame'
 # Stamp of frame 0 in bags made from sequences: a fixed, non-zero time so bags are reproducible.
@@ -167,6 +174,42 @@ class _BagWriter:
         self.writer.close()
 
 
+def _simulated_truth(dataset_root: str, video: str, frames: int):
+    """``(positions (n, 3) m or None, (fx, fy, cx, cy) or None)`` from a simulated sequence."""
+    import json
+
+    truth_dir = os.path.join(dataset_root, 'truth')
+    csv_path = os.path.join(truth_dir, video + '.csv')
+    json_path = os.path.join(truth_dir, video + '.json')
+    positions = intrinsics = None
+    if os.path.isfile(csv_path):
+        try:
+            table = np.loadtxt(csv_path, delimiter=',', skiprows=1, ndmin=2)
+        except ValueError as exc:
+            raise BagError(f'cannot parse {csv_path}: {exc}') from None
+        if table.shape != (frames, 6):
+            raise BagError(f'{csv_path}: expected {frames} rows of frame,stamp_s,x_m,y_m,z_m,'
+                           f'visible_fraction, got shape {table.shape}')
+        positions = table[:, 2:5]
+    if os.path.isfile(json_path):
+        with open(json_path, encoding='utf-8') as handle:
+            camera = json.load(handle).get('camera', {})
+        try:
+            intrinsics = tuple(float(camera[k]) for k in ('fx', 'fy', 'cx', 'cy'))
+        except (KeyError, TypeError, ValueError):
+            raise BagError(f'{json_path}: no valid camera fx, fy, cx, cy') from None
+    return positions, intrinsics
+
+
+def _point(position_m, stamp_ns: int, frame_id: str):
+    from geometry_msgs.msg import PointStamped
+
+    msg = PointStamped()
+    _set_stamp(msg.header, stamp_ns, frame_id)
+    msg.point.x, msg.point.y, msg.point.z = (float(v) for v in position_m)
+    return msg
+
+
 def from_sequence(dataset_root: str, video: str, out: str, raw: bool = False,
                   rate_hz: float = 10.0, intrinsics: Optional[Sequence[float]] = None,
                   frame_id: str = FRAME_ID, node_name: str = DEFAULT_NODE,
@@ -189,6 +232,8 @@ def from_sequence(dataset_root: str, video: str, out: str, raw: bool = False,
         raise BagError(f'--rate must be a positive number of frames per second, got {rate_hz}')
     sequence = UAMTDataset(dataset_root, [video]).video(video)
     init_box = release_init_box(sequence.gt_xywh[0])
+    positions, sim_intrinsics = _simulated_truth(dataset_root, video, len(sequence))
+    intrinsics = intrinsics or sim_intrinsics
     writer = _BagWriter(out)
     try:
         for index, path in enumerate(sequence.frame_paths):
@@ -216,6 +261,9 @@ def from_sequence(dataset_root: str, video: str, out: str, raw: bool = False,
                              stamp_ns, box_polygon(init_box, stamp_ns, frame_id))
             writer.write(GROUND_TRUTH_TOPIC, 'geometry_msgs/msg/PolygonStamped', stamp_ns,
                          box_polygon(sequence.gt_xywh[index], stamp_ns, frame_id))
+            if positions is not None:
+                writer.write(GROUND_TRUTH_POSITION_TOPIC, 'geometry_msgs/msg/PointStamped',
+                             stamp_ns, _point(positions[index], stamp_ns, frame_id))
         writer.set_custom_data('siamsa.video', video)
         writer.set_custom_data('siamsa.init_box_xywh', ','.join(repr(v) for v in init_box))
     except BaseException:
@@ -368,7 +416,8 @@ def replay(bag: str, rate: Optional[float] = None, lockstep: bool = False,
 
     if not lockstep and not (rate is not None and rate > 0):
         raise BagError('give --lockstep or a positive --rate')
-    skip = {GROUND_TRUTH_TOPIC} | {output_topic(n, node_name) for n in OUTPUTS}
+    skip = {GROUND_TRUTH_TOPIC, GROUND_TRUTH_POSITION_TOPIC} | {
+        output_topic(n, node_name) for n in OUTPUTS}
     everything = read_bag(bag)
     truth = [m for m in everything if m.topic == GROUND_TRUTH_TOPIC]
     messages = [m for m in everything if m.topic not in skip

@@ -212,3 +212,27 @@ def test_from_sequence_bad_arguments(val_dataset_root, tmp_path, args, message):
 def test_from_sequence_never_overwrites(sequence_bag, val_dataset_root):
     with pytest.raises(BagError, match='exists already'):
         from_sequence(val_dataset_root, VIDEO, sequence_bag)
+
+
+def test_simulated_sequence_bag_carries_3d_truth_and_intrinsics(tmp_path):
+    from siamsa_core.sim import ApproachConfig, CameraIntrinsics, export_uamt, render_approach
+    from siamsa_ros.bag import GROUND_TRUTH_POSITION_TOPIC
+
+    camera = CameraIntrinsics(160, 120, 130.0, 131.0, 79.5, 59.5)
+    config = ApproachConfig(camera=camera, frames=5, seed=1)
+    frames = list(render_approach(config))
+    root = str(tmp_path / 'sim')
+    export_uamt(frames, config, root, 'a')
+    out = str(tmp_path / 'sim.mcap')
+    from_sequence(root, 'a', out)
+    messages = read_bag(out)
+    points = [deserialize(m) for m in messages if m.topic == GROUND_TRUTH_POSITION_TOPIC]
+    assert len(points) == 5
+    np.testing.assert_allclose([points[-1].point.x, points[-1].point.y, points[-1].point.z],
+                               frames[-1].position_m, atol=1e-6)
+    info = deserialize(next(m for m in messages if m.topic == '/camera_info'))
+    assert list(info.k) == [130.0, 0.0, 79.5, 0.0, 131.0, 59.5, 0.0, 0.0, 1.0]
+    with open(os.path.join(root, 'truth', 'a.csv'), 'a') as handle:
+        handle.write('5,0.5,0,0,1,1\n')
+    with pytest.raises(BagError, match='expected 5 rows'):
+        from_sequence(root, 'a', str(tmp_path / 'again.mcap'))
