@@ -1,14 +1,46 @@
 #!/usr/bin/env bash
-# The README's main job: one-pass evaluation of the bundled demo approach sequence.
-# Uses the bundled default weights when the package has them; until then an untrained
-# (random, seeded) model, which checks the pipeline but tracks nothing.
+# The README's main job: the bundled simulated approach replayed through the live ROS 2 node.
+# 1. the bundled clip (bags/demo_sequence, with exact 3-D truth) becomes a bag;
+# 2. `siamsa node` runs as its own process (DDS on localhost, a private domain);
+# 3. the bag is replayed in lockstep, the node's outputs recorded;
+# 4. tracking metrics and X / Y / Z / scale errors against truth are printed, and a plot of
+#    estimated versus true X, Y, Z and scale is written.
+# Uses the bundled default weights when the package has them; until then a seeded UNTRAINED
+# model, which checks the pipeline but tracks nothing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-results/demo}
-MODEL_ARGS=()
+mkdir -p "$OUT"
+rm -rf "$OUT/demo.mcap" "$OUT/recorded.mcap"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 100) + 120 ))}
+export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$PWD/config/fastdds_large_images.xml}
+MODEL_PARAMS=()
 if [ ! -f siamsa_core/weights/default.pt ]; then
-  echo "[demo] no bundled default weights yet: running an UNTRAINED model (pipeline check)"
-  MODEL_ARGS=(--random-weights --width 0.25)
+  echo "[demo] no bundled default weights yet: the node runs an UNTRAINED model (pipeline check)"
+  MODEL_PARAMS=(-p random_weights:=true)
 fi
-.venv/bin/siamsa run-ope --dataset bags/demo_sequence --out "$OUT" "${MODEL_ARGS[@]}"
-echo "[demo] result files: $(ls "$OUT"/*.txt | tr '\n' ' ')"
+.venv/bin/siamsa bag from-sequence --dataset bags/demo_sequence --video demo_approach \
+  --out "$OUT/demo.mcap"
+# The simulated object is 0.30 m wide: the node's Z comes from the known width.
+.venv/bin/siamsa node --ros-args -p image_transport:=compressed -p object_width_m:=0.30 "${MODEL_PARAMS[@]}" \
+  > "$OUT/node.log" 2>&1 &
+NODE_PID=$!
+trap 'kill -INT $NODE_PID 2>/dev/null || true; wait $NODE_PID 2>/dev/null || true' EXIT
+.venv/bin/siamsa bag replay "$OUT/demo.mcap" --lockstep --record "$OUT/recorded.mcap" \
+  --results-out "$OUT/demo_approach.txt"
+.venv/bin/siamsa bag eval "$OUT/recorded.mcap" --json "$OUT/metrics.json" \
+  --plot "$OUT/position_vs_truth.png" > /dev/null
+.venv/bin/python - "$OUT/metrics.json" <<'PY'
+import json, sys
+m = json.load(open(sys.argv[1]))
+print(f"[demo] tracking ({m['frames']} frames, release mode): AUC {m['auc']:.3f}  "
+      f"P@20 {m['p20']:.3f}  NP@0.2 {m['np20']:.3f}  NP-AUC {m['np_auc']:.3f}")
+p = m.get('position', {})
+for axis in 'xyz':
+    print(f"[demo] {axis.upper()} error: median {p[axis + '_median_m']:.3f} m "
+          f"({100 * p[axis + '_median_fraction_of_range']:.1f} % of range), "
+          f"p90 {p[axis + '_p90_m']:.3f} m ({100 * p[axis + '_p90_fraction_of_range']:.1f} %)")
+print(f"[demo] scale error: median {p['scale_median_error']:.3f}, p90 {p['scale_p90_error']:.3f}")
+PY
+echo "[demo] results in $OUT: metrics.json, position_vs_truth.png, demo_approach.txt"

@@ -419,7 +419,8 @@ def replay(bag: str, rate: Optional[float] = None, lockstep: bool = False,
     skip = {GROUND_TRUTH_TOPIC, GROUND_TRUTH_POSITION_TOPIC} | {
         output_topic(n, node_name) for n in OUTPUTS}
     everything = read_bag(bag)
-    truth = [m for m in everything if m.topic == GROUND_TRUTH_TOPIC]
+    truth = [m for m in everything
+             if m.topic in (GROUND_TRUTH_TOPIC, GROUND_TRUTH_POSITION_TOPIC)]
     messages = [m for m in everything if m.topic not in skip
                 and not m.topic.endswith(('/bbox_marker', '/image_annotated/compressed'))]
     if not any(m.msgtype in IMAGE_TYPES for m in messages):
@@ -670,4 +671,84 @@ def evaluate(recorded: str, gt_bag: Optional[str] = None, node_name: str = DEFAU
     pred = np.array([predicted.get(s, (math.nan,) * 4) for s in stamps], np.float64)
     scores = dict(evaluate_video(gt, pred, mode='release'))
     scores.update({'frames': len(stamps), 'missing': len(missing)})
+    positions = position_errors(gt_bag or recorded, recorded, node_name)
+    if positions is not None:
+        scores['position'] = positions['summary']
     return scores
+
+
+def _points_by_stamp(path: str, topic: str) -> Dict[int, Tuple[float, float, float]]:
+    out = {}
+    for message in read_bag(path, [topic]):
+        msg = deserialize(message)
+        out[_stamp_ns(msg)] = (msg.point.x, msg.point.y, msg.point.z)
+    return out
+
+
+def position_errors(truth_bag: str, recorded: str, node_name: str = DEFAULT_NODE
+                    ) -> Optional[dict]:
+    """Errors of the node's X / Y / Z and scale against ``/ground_truth/position``.
+
+    Frames are matched by image stamp; frames without a recorded position are left out. The
+    true scale is ``Z0 / Z`` (the apparent size of a fronto-parallel object grows as 1 / Z), the
+    estimated one the node's ``~/scale`` ``x``. Returns None when the bag has no 3-D truth.
+    Errors are absolute, in m, and relative to the true range ``|e| / Z``.
+    """
+    truth = _points_by_stamp(truth_bag, GROUND_TRUTH_POSITION_TOPIC)
+    if not truth:
+        return None
+    estimate = _points_by_stamp(recorded, output_topic('position', node_name))
+    scale = {}
+    for message in read_bag(recorded, [output_topic('scale', node_name)]):
+        msg = deserialize(message)
+        scale[_stamp_ns(msg)] = msg.vector.x
+    stamps = sorted(truth)
+    z0 = truth[stamps[0]][2]
+    matched = [s for s in stamps if s in estimate]
+    true = np.array([truth[s] for s in matched], np.float64).reshape(-1, 3)
+    est = np.array([estimate[s] for s in matched], np.float64).reshape(-1, 3)
+    series = {'t_s': [(s - stamps[0]) / 1e9 for s in matched],
+              'true_m': true.tolist(), 'estimate_m': est.tolist(),
+              'true_scale': [z0 / t[2] for t in true],
+              'estimate_scale': [scale.get(s, math.nan) for s in matched]}
+    summary = {'frames': len(stamps), 'frames_with_position': len(matched)}
+    if matched:
+        error = np.abs(est - true)
+        relative = error / true[:, 2:3]
+        for axis, name in enumerate('xyz'):
+            summary[f'{name}_median_m'] = float(np.median(error[:, axis]))
+            summary[f'{name}_p90_m'] = float(np.percentile(error[:, axis], 90))
+            summary[f'{name}_median_fraction_of_range'] = float(np.median(relative[:, axis]))
+            summary[f'{name}_p90_fraction_of_range'] = float(np.percentile(relative[:, axis], 90))
+        scale_error = np.abs(np.array(series['estimate_scale']) - np.array(series['true_scale']))
+        summary['scale_median_error'] = float(np.nanmedian(scale_error))
+        summary['scale_p90_error'] = float(np.nanpercentile(scale_error, 90))
+    return {'summary': summary, 'series': series}
+
+
+def plot_position_errors(series: dict, out_png: str, title: str = '') -> None:
+    """Estimated versus true X, Y, Z and scale over time (the seed paper's real-world figure)."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    t = series['t_s']
+    true, est = np.array(series['true_m']).reshape(-1, 3), np.array(series['estimate_m'])
+    est = est.reshape(-1, 3)
+    figure, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    rows = [('X (m)', true[:, 0], est[:, 0]), ('Y (m)', true[:, 1], est[:, 1]),
+            ('Z (m)', true[:, 2], est[:, 2]),
+            ('scale', series['true_scale'], series['estimate_scale'])]
+    for axis, (label, truth_values, estimate_values) in zip(axes, rows):
+        axis.plot(t, truth_values, 'k-', label='truth')
+        axis.plot(t, estimate_values, 'r--', label='SiamSA (pinhole)')
+        axis.set_ylabel(label)
+        axis.grid(True, alpha=0.3)
+    axes[0].legend(loc='best')
+    axes[-1].set_xlabel('time (s)')
+    if title:
+        axes[0].set_title(title)
+    figure.tight_layout()
+    figure.savefig(out_png, dpi=110)
+    plt.close(figure)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from siamsa_core.cli.common import parse_box
@@ -92,6 +93,8 @@ def register(commands) -> None:
     score.add_argument('--allow-missing', action='store_true',
                        help='score frames without a box as failures instead of refusing')
     score.add_argument('--json', help='write the scores to this JSON file')
+    score.add_argument('--plot', help='PNG of estimated vs true X, Y, Z and scale over time '
+                       '(bags with 3-D truth, e.g. simulated approaches)')
     score.set_defaults(func=run_eval)
 
 
@@ -182,6 +185,16 @@ def run_eval(args: argparse.Namespace) -> int:
 
     scores = evaluate(args.recorded, gt_bag=args.gt, node_name=args.node,
                       allow_missing=args.allow_missing)
+    if getattr(args, 'plot', None):
+        from siamsa_ros.bag import plot_position_errors, position_errors
+
+        errors = position_errors(args.gt or args.recorded, args.recorded, args.node)
+        if errors is None:
+            from siamsa_ros.bag import BagError
+
+            raise BagError('--plot needs 3-D truth (/ground_truth/position) in the bag')
+        plot_position_errors(errors['series'], args.plot, title=os.path.basename(args.recorded))
+        print(f'wrote {args.plot}', file=sys.stderr)
     text = json.dumps(scores, indent=2, default=float)
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as handle:
