@@ -298,6 +298,9 @@ def read_bag(path: str, topics: Optional[Sequence[str]] = None) -> List[BagMessa
         with Reader(path) as reader:
             connections = [c for c in reader.connections
                            if topics is None or c.topic in topics]
+            if not connections:
+                # rosbags reads every connection when given none: asked-for topics are absent.
+                return []
             return [BagMessage(c.topic, c.msgtype, t_ns, bytes(data))
                     for c, t_ns, data in reader.messages(connections=connections)]
     except BagError:
