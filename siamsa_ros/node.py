@@ -20,6 +20,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Point32, PointStamped, PolygonStamped, Vector3Stamped
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -308,6 +309,11 @@ def main(args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGINT shuts the context down from rclpy's signal handler; an executor that was
+        # building its wait set at that moment raises RCLError instead of the exceptions above.
+        if rclpy.ok():
+            raise
     except SiamSAError as exc:
         print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
         code = 2
