@@ -4,20 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 
 from siamsa_core.cli.common import add_model_arguments, load_cli_backend
 from siamsa_core.errors import ConfigError
-
-DEMO_SEQUENCE = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
-    os.path.abspath(__file__)))), 'bags', 'demo_sequence')
 
 
 def register(commands) -> None:
     """Add the ``bench`` subcommand."""
     bench = commands.add_parser('bench', help='latency of the tracker step (p50/p90/p99, FPS)')
-    bench.add_argument('--dataset', default=DEMO_SEQUENCE,
-                       help='UAMT-layout dataset with the frames (default: the bundled demo)')
+    bench.add_argument('--dataset', default=None,
+                       help='UAMT-layout dataset with the frames (default: the simulated demo '
+                       'clip, rendered to a temporary folder)')
     bench.add_argument('--video', help='video of --dataset (default: its first)')
     bench.add_argument('--steps', type=int, default=50, help='timed tracker steps (default 50)')
     bench.add_argument('--no-baseline', action='store_true', help='skip the release baseline')
@@ -40,6 +37,12 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError('bench needs the model too (for the baseline): pass --checkpoint')
     model, backend = load_cli_backend(args)
     label = 'onnxruntime' if args.backend == 'onnx' else f'torch-{args.precision}'
+    if args.dataset is None:
+        import tempfile
+
+        from siamsa_core.sim.demo import render_demo_sequence
+
+        args.dataset = render_demo_sequence(tempfile.mkdtemp(prefix='siamsa_demo_'))
     dataset = UAMTDataset(args.dataset, [args.video] if args.video else None)
     video = dataset.video(dataset.video_names[0])
     frames = [read_image_bgr(p) for p in video.frame_paths[:min(len(video), 101)]]
