@@ -36,6 +36,8 @@ class SourceConfig:
         shrink_ratio: area ratio last / first below which a track counts as shrinking.
         anno_file: (crop511) name of the JSON index in ``root`` (default ``train.json``).
         videos: optional subset of video names (uamt).
+        exclude_videos: video names left out (uamt, crop511): validation sequences held back
+            from a pre-cropped copy of a training set, for example.
     """
 
     kind: str
@@ -46,6 +48,7 @@ class SourceConfig:
     shrink_ratio: float = 0.5
     anno_file: str = 'train.json'
     videos: Tuple[str, ...] = ()
+    exclude_videos: Tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.kind not in SOURCE_KINDS:
@@ -53,6 +56,7 @@ class SourceConfig:
         if self.frame_range < 0 or self.weight <= 0:
             raise ConfigError('frame_range must be >= 0 and weight > 0')
         object.__setattr__(self, 'videos', tuple(self.videos))
+        object.__setattr__(self, 'exclude_videos', tuple(self.exclude_videos))
 
 
 @dataclass(frozen=True)

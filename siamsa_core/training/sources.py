@@ -103,7 +103,7 @@ def uamt_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track
     prefix = dataset.name
     tracks = []
     for name in dataset.video_names:
-        if name in exclude:
+        if name in exclude or name in source.exclude_videos:
             continue
         video = dataset.video(name)
         indices = list(range(len(video)))
@@ -164,6 +164,8 @@ def crop511_tracks(source: SourceConfig) -> List[Track]:
     prefix = os.path.basename(os.path.normpath(source.root))
     tracks = []
     for video in sorted(index):
+        if video in source.exclude_videos:
+            continue
         for track_id in sorted(index[video]):
             frames = index[video][track_id]
             names = sorted(f for f in frames if f.isdigit())

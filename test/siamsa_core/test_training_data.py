@@ -100,6 +100,8 @@ def test_uamt_reverse_shrinking(tmp_path):
     assert reversed_track.forward_only
     assert reversed_track.boxes_xywh[:, 2].tolist() == [20, 40, 80]
     assert uamt_tracks(source, exclude=['steady'])[-1].name != 'seqs/steady'
+    source = SourceConfig('uamt', str(root), exclude_videos=['shrink'])
+    assert [t.name for t in uamt_tracks(source)] == ['seqs/steady']
 
 
 def test_image_and_crop511_readers(tmp_path):
@@ -123,6 +125,8 @@ def test_image_and_crop511_readers(tmp_path):
     assert tracks[0].frame_indices == (0, 4)
     assert tracks[0].image_paths[1].endswith(os.path.join('vid1', '000004.00.x.jpg'))
     assert tracks[0].video_key == tracks[1].video_key != tracks[2].video_key
+    held_back = crop511_tracks(SourceConfig('crop511', str(crops), exclude_videos=['vid1']))
+    assert [t.name for t in held_back] == ['crop511/vid2/00']
     # A 40x40 target: context side sqrt(80 * 80) = 80 -> scale 127 / 80, centred in 511.
     # Shrinking is judged on the original boxes (crop boxes all have one scale).
     (crops / 'shrink.json').write_text(json.dumps(
