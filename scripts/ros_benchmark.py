@@ -135,6 +135,9 @@ def main():
     parser.add_argument('--raw', action='store_true', help='raw bgr8 Image instead of JPEG')
     parser.add_argument('--checkpoint', help='default: an UNTRAINED width-0.25 model')
     parser.add_argument('--threads', type=int, default=1, help='torch threads of the node')
+    parser.add_argument('--backend', default='torch', choices=('torch', 'onnx'))
+    parser.add_argument('--precision', default='fp32', choices=('fp32', 'bf16', 'int8'))
+    parser.add_argument('--onnx-dir', help='graphs from siamsa export (int8 needs one)')
     parser.add_argument('--qos', default='sensor_data', choices=('sensor_data', 'reliable'))
     parser.add_argument('--json', help='write the summary here')
     args = parser.parse_args()
@@ -156,8 +159,11 @@ def main():
         command = [os.path.join(os.path.dirname(sys.executable), 'siamsa'), 'node',
                    '--ros-args', '-p', f'checkpoint:={checkpoint}', '-p',
                    f'threads:={args.threads}', '-p', f'image_qos:={args.qos}', '-p',
+                   f'backend:={args.backend}', '-p', f'precision:={args.precision}', '-p',
                    'object_width_m:=0.3', '-p',
                    f'image_transport:={"raw" if args.raw else "compressed"}']
+        if args.onnx_dir:
+            command += ['-p', f'onnx_dir:={os.path.abspath(args.onnx_dir)}']
         log = open(os.path.join(work, 'node.log'), 'w', encoding='utf-8')
         node = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL)
@@ -194,6 +200,7 @@ def main():
                         'size': args.size, 'rate_hz': None if args.lockstep else args.rate_hz,
                         'transport': 'raw' if args.raw else 'compressed', 'qos': args.qos,
                         'node_threads': args.threads, 'node_exit_code': code,
+                        'backend': args.backend, 'precision': args.precision,
                         'rss_mb_loaded': before[-1] if before else None,
                         'rss_mb_start': first, 'rss_mb_end': rss_end,
                         'rss_mb_series': [round(v, 1) for v in tracked[::every]],

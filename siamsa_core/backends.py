@@ -7,7 +7,7 @@ interface, so torch and other runtimes (ONNX Runtime) are interchangeable behind
 from __future__ import annotations
 
 import contextlib
-from typing import Any, Dict, Protocol
+from typing import Any, Dict, Optional, Protocol
 
 import numpy as np
 import torch
@@ -30,6 +30,7 @@ class InferenceBackend(Protocol):
 
 
 PRECISIONS = ('fp32', 'bf16')
+ONNX_PRECISIONS = ('fp32', 'int8')
 
 
 class TorchBackend:
@@ -95,15 +96,22 @@ class OnnxBackend:
         providers: ONNX Runtime execution providers in order of preference; default: CUDA and
             TensorRT when this onnxruntime build has them, then the CPU.
         num_threads: intra-op threads of the CPU provider (default: all cores).
+        precision: ``'fp32'`` (``track.onnx``) or ``'int8'`` (``track_int8.onnx`` from
+            :func:`siamsa_core.quantize.quantize_track_graph`; the template graph stays fp32).
     """
 
-    def __init__(self, export_dir: str, providers=None, num_threads=None) -> None:
+    def __init__(self, export_dir: str, providers=None, num_threads=None,
+                 precision: str = 'fp32') -> None:
         import json
         import os
 
         from siamsa_core.errors import ExportError
         from siamsa_core.export import TEMPLATE_FILE, TRACK_FILE, _require_onnx
+        from siamsa_core.quantize import TRACK_INT8_FILE
 
+        if precision not in ONNX_PRECISIONS:
+            raise ExportError(f'ONNX precision must be one of {ONNX_PRECISIONS}, got '
+                              f'{precision!r}')
         _, ort = _require_onnx()
         available = ort.get_available_providers()
         if providers is None:
@@ -117,10 +125,13 @@ class OnnxBackend:
         options.intra_op_num_threads = num_threads or (os.cpu_count() or 1)
         options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         sessions = {}
-        for kind, name in (('template', TEMPLATE_FILE), ('track', TRACK_FILE)):
+        track_file = TRACK_INT8_FILE if precision == 'int8' else TRACK_FILE
+        for kind, name in (('template', TEMPLATE_FILE), ('track', track_file)):
             path = os.path.join(export_dir, name)
             if not os.path.isfile(path):
-                raise ExportError(f'{path} not found: export the model with `siamsa export`')
+                hint = ' --int8 --calibration-dataset DIR' if name == TRACK_INT8_FILE else ''
+                raise ExportError(f'{path} not found: export the model with `siamsa export'
+                                  f'{hint}`')
             try:
                 sessions[kind] = ort.InferenceSession(path, options, providers=providers)
             except Exception as exc:
@@ -135,6 +146,7 @@ class OnnxBackend:
             raise ExportError(f'{export_dir}: template and track graphs come from different '
                               'weights')
         self._template, self._track = sessions['template'], sessions['track']
+        self.precision = precision
         self.metadata = dict(meta_k)
         self.variant = meta_k['siamsa.variant']
         contract = json.loads(meta_k['siamsa.input_contract'])
@@ -149,3 +161,57 @@ class OnnxBackend:
     def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
         feeds = {'search': x_crop, **dict(zip(self._feature_names, features))}
         return dict(zip(OUTPUT_NAMES, self._track.run(list(OUTPUT_NAMES), feeds)))
+
+
+BACKENDS = ('torch', 'onnx')
+
+
+def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: str = 'fp32',
+                  onnx_dir: Optional[str] = None, num_threads: Optional[int] = None):
+    """The inference backend that the CLI options and node parameters select.
+
+    Args:
+        model: the loaded network (None only with ``backend='onnx'`` and an ``onnx_dir``).
+        backend: ``'torch'`` or ``'onnx'``.
+        precision: torch: ``'fp32'`` or ``'bf16'``; onnx: ``'fp32'`` or ``'int8'``.
+        onnx_dir: graphs from ``siamsa export`` (int8 needs ``--int8``); default for fp32: the
+            model exported to a new temporary folder.
+        num_threads: ONNX Runtime intra-op threads (default: all cores).
+
+    Raises:
+        ConfigError: an unknown backend or a precision the backend does not have.
+    """
+    from siamsa_core.errors import ConfigError
+
+    if backend not in BACKENDS:
+        raise ConfigError(f'backend must be one of {BACKENDS}, got {backend!r}')
+    if backend == 'torch':
+        if precision not in PRECISIONS:
+            raise ConfigError(f'the torch backend runs {PRECISIONS}, not {precision!r}')
+        if model is None:
+            raise ConfigError('the torch backend needs a model (checkpoint)')
+        return TorchBackend(model, precision)
+    if precision not in ONNX_PRECISIONS:
+        raise ConfigError(f'the onnx backend runs {ONNX_PRECISIONS}, not {precision!r}')
+    if onnx_dir is None:
+        if precision == 'int8':
+            raise ConfigError('int8 needs calibrated graphs: run `siamsa export --int8 '
+                              '--calibration-dataset DIR --out DIR` and pass that folder')
+        if model is None:
+            raise ConfigError('the onnx backend needs a model or an export folder')
+        import tempfile
+
+        from siamsa_core.export import export_onnx
+
+        onnx_dir = tempfile.mkdtemp(prefix='siamsa_onnx_')
+        export_onnx(model.cpu(), onnx_dir)
+        return OnnxBackend(onnx_dir, num_threads=num_threads, precision=precision)
+    runner = OnnxBackend(onnx_dir, num_threads=num_threads, precision=precision)
+    if model is not None:
+        from siamsa_core.export import weights_sha256
+
+        if runner.metadata.get('siamsa.weights_sha256') != weights_sha256(model):
+            raise ConfigError(f'the graphs in {onnx_dir} were exported from other weights than '
+                              'the selected checkpoint: export it again, or leave the '
+                              'checkpoint out to run the graphs alone')
+    return runner

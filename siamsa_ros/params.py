@@ -42,7 +42,13 @@ PARAMETERS = (
               minimum=0.05, maximum=1.0),
     ParamSpec('random_seed', 0, 'seed of the random_weights model', minimum=0, maximum=2**31 - 1),
     ParamSpec('device', 'cpu', 'inference device: cpu, cuda, cuda:N or auto'),
-    ParamSpec('backend', 'torch', 'inference backend', choices=('torch',)),
+    ParamSpec('backend', 'torch', 'inference backend: torch, or onnx (ONNX Runtime; CPU, or '
+              'CUDA / TensorRT providers when installed)', choices=('torch', 'onnx')),
+    ParamSpec('precision', 'fp32', 'fp32 (the release\'s numbers); bf16 (torch, AMX / '
+              'AVX-512); int8 (onnx, needs onnx_dir from siamsa export --int8)',
+              choices=('fp32', 'bf16', 'int8')),
+    ParamSpec('onnx_dir', '', 'graphs from siamsa export for backend onnx; empty: export the '
+              'loaded model at start-up (fp32)', 'path'),
     ParamSpec('threads', 0, 'torch CPU threads; 0 = all cores', 'threads', minimum=0,
               maximum=1024),
     ParamSpec('image_transport', 'raw', 'raw: sensor_msgs/Image on image_raw; compressed: '
@@ -83,6 +89,8 @@ class NodeSettings:
     random_seed: int = 0
     device: str = 'cpu'
     backend: str = 'torch'
+    precision: str = 'fp32'
+    onnx_dir: str = ''
     threads: int = 0
     image_transport: str = 'raw'
     image_qos: str = 'sensor_data'
@@ -111,6 +119,13 @@ class NodeSettings:
             raise ConfigError('lost_score must not exceed low_confidence_score')
         if self.checkpoint and self.random_weights:
             raise ConfigError('checkpoint and random_weights exclude each other')
+        allowed = {'torch': ('fp32', 'bf16'), 'onnx': ('fp32', 'int8')}[self.backend]
+        if self.precision not in allowed:
+            raise ConfigError(f'precision {self.precision!r} is not available with backend '
+                              f'{self.backend!r} (choose one of {allowed})')
+        if self.precision == 'int8' and not self.onnx_dir:
+            raise ConfigError('precision int8 needs onnx_dir: graphs from `siamsa export --int8 '
+                              '--calibration-dataset DIR --out DIR`')
 
     @property
     def depth_source(self) -> Optional[str]:
@@ -201,7 +216,17 @@ def build_tracker(settings: NodeSettings, log=None):
         model = siamsa_core.load_model(os.path.expanduser(path), variant=settings.variant or None,
                                        device=settings.device)
         description = f'{model.config.variant} model from {path}'
-    tracker = siamsa_core.SiamSATracker(model, tracker_config(settings, model.config.variant))
+    from siamsa_core.backends import build_backend
+
+    onnx_dir = os.path.expanduser(settings.onnx_dir) if settings.onnx_dir else None
+    backend = build_backend(model, settings.backend, settings.precision, onnx_dir,
+                            settings.threads or None)
+    if settings.backend == 'onnx':
+        description += (f', ONNX Runtime {settings.precision} '
+                        f'({", ".join(backend.providers)})')
+    elif settings.precision != 'fp32':
+        description += f', torch {settings.precision}'
+    tracker = siamsa_core.SiamSATracker(backend, tracker_config(settings, backend.variant))
     return tracker, description
 
 

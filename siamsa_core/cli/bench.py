@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     if args.onnx_dir and not args.checkpoint:
         raise ConfigError('bench needs the model too (for the baseline): pass --checkpoint')
     model, backend = load_cli_backend(args)
-    label = 'onnxruntime' if args.backend == 'onnx' else f'torch-{args.precision}'
+    label = f'{"onnxruntime" if args.backend == "onnx" else "torch"}-{args.precision}'
     if args.dataset is None:
         import tempfile
 

@@ -41,8 +41,9 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--seed', type=int, default=0, help='seed of the --random-weights model')
     group.add_argument('--backend', choices=('torch', 'onnx'), default='torch',
                        help='inference backend (default torch; onnx = ONNX Runtime)')
-    group.add_argument('--precision', choices=('fp32', 'bf16'), default='fp32',
-                       help='torch backend precision (default fp32, the release\'s numbers)')
+    group.add_argument('--precision', choices=('fp32', 'bf16', 'int8'), default='fp32',
+                       help='fp32 (default, the release\'s numbers); bf16 (torch backend, '
+                       'AMX/AVX-512); int8 (onnx backend, graphs from `siamsa export --int8`)')
     group.add_argument('--onnx-dir', help='graphs from `siamsa export` for --backend onnx '
                        '(default: export the selected model to a temporary folder)')
 
@@ -81,23 +82,14 @@ def load_cli_backend(args: argparse.Namespace):
 
     ``model`` is None when ``--backend onnx --onnx-dir`` runs exported graphs alone.
     """
-    from siamsa_core.backends import OnnxBackend, TorchBackend
+    from siamsa_core.backends import build_backend
 
-    if args.backend == 'torch':
-        model = load_cli_model(args)
-        return model, TorchBackend(model, args.precision)
-    if args.precision != 'fp32':
-        raise ConfigError('--precision applies to the torch backend only')
-    if args.onnx_dir and not (args.checkpoint or args.random_weights):
+    if args.backend == 'onnx' and args.onnx_dir and not (args.checkpoint or args.random_weights):
         from siamsa_core.runtime import configure_threads
 
         configure_threads(args.threads)
-        return None, OnnxBackend(args.onnx_dir, num_threads=args.threads)
-    import tempfile
-
-    from siamsa_core.export import export_onnx
-
-    model = load_cli_model(args).cpu()
-    directory = args.onnx_dir or tempfile.mkdtemp(prefix='siamsa_onnx_')
-    export_onnx(model, directory)
-    return model, OnnxBackend(directory, num_threads=args.threads)
+        model = None
+    else:
+        model = load_cli_model(args)
+    return model, build_backend(model, args.backend, args.precision, args.onnx_dir,
+                                args.threads)

@@ -19,6 +19,15 @@ def register(commands) -> None:
     export.add_argument('--parity-video', help='video of --parity-dataset (default: first)')
     export.add_argument('--tolerance', type=float, default=None,
                         help='largest allowed |torch - onnxruntime| (default 1e-4)')
+    export.add_argument('--int8', action='store_true',
+                        help='also write track_int8.onnx, calibrated on real crops')
+    export.add_argument('--calibration-dataset',
+                        help='UAMT-layout dataset the int8 calibration crops come from '
+                        '(use training data, not your evaluation set)')
+    export.add_argument('--calibration-videos', nargs='*', default=(),
+                        help='videos of --calibration-dataset (default: all)')
+    export.add_argument('--calibration-pairs', type=int, default=8,
+                        help='search crops per calibration video (default 8)')
     add_model_arguments(export)
     export.set_defaults(func=run)
 
@@ -28,6 +37,8 @@ def run(args: argparse.Namespace) -> int:
     from siamsa_core.backends import OnnxBackend
     from siamsa_core.export import PARITY_TOLERANCE, compare_outputs, export_onnx, real_crop_pairs
 
+    if args.int8 and not args.calibration_dataset:
+        raise ExportError('--int8 needs --calibration-dataset (real crops set the ranges)')
     model = load_cli_model(args)
     exported = export_onnx(model.cpu(), args.out,
                            provenance=model.checkpoint_metadata.get('provenance'))
@@ -49,4 +60,24 @@ def run(args: argparse.Namespace) -> int:
     if worst > tolerance:
         raise ExportError(f'parity check failed: {worst:.3g} > {tolerance:g}')
     print(f'parity ok (<= {tolerance:g})', file=sys.stderr)
+    if args.int8:
+        _quantize(args, model, pairs)
     return 0
+
+
+def _quantize(args: argparse.Namespace, model, parity_pairs) -> None:
+    from siamsa_core.backends import OnnxBackend
+    from siamsa_core.export import compare_outputs
+    from siamsa_core.quantize import calibration_pairs, quantize_track_graph
+
+    pairs = calibration_pairs(args.calibration_dataset, args.calibration_videos,
+                              args.calibration_pairs)
+    description = (f'{args.calibration_dataset} ({len(pairs)} pairs'
+                   + (f'; videos {" ".join(args.calibration_videos)}' if args.calibration_videos
+                      else '') + ')')
+    path = quantize_track_graph(args.out, pairs, description)
+    print(f'wrote {path}, calibrated on {len(pairs)} crop pairs')
+    diffs = compare_outputs(model.cpu(), OnnxBackend(args.out, precision='int8'), parity_pairs)
+    print('int8 deviation (max |torch fp32 - int8|; measure tracking accuracy with siamsa eval):')
+    for name, value in diffs.items():
+        print(f'  {name:<12} {value:.3g}')

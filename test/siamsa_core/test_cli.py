@@ -138,3 +138,22 @@ def test_export_then_onnx_backend_matches_torch(converted_checkpoint, tmp_path):
     bench = siamsa('bench', '--checkpoint', converted_checkpoint, '--steps', '2',
                    '--json', str(tmp_path / 'bench.json'))
     assert 'speed-up' in bench.stdout
+
+
+def test_export_int8_then_bench_and_ope_with_it(converted_checkpoint, tmp_path):
+    onnx_dir = str(tmp_path / 'onnx')
+    root = make_dataset(tmp_path / 'data', {'clip': 5})
+    proc = siamsa('export', '--checkpoint', converted_checkpoint, '--out', onnx_dir, '--int8',
+                  '--calibration-dataset', root, '--calibration-pairs', '2')
+    assert 'track_int8.onnx' in proc.stdout and 'int8 deviation' in proc.stdout
+    out = str(tmp_path / 'int8')
+    siamsa('run-ope', '--dataset', root, '--out', out, '--backend', 'onnx', '--precision',
+           'int8', '--onnx-dir', onnx_dir, '--no-progress')
+    assert len(read_boxes_xywh(os.path.join(out, 'clip.txt'))) == 5
+    bench = siamsa('bench', '--checkpoint', converted_checkpoint, '--backend', 'onnx',
+                   '--precision', 'int8', '--onnx-dir', onnx_dir, '--steps', '2',
+                   '--no-baseline', '--dataset', root)
+    assert 'onnxruntime-int8' in bench.stdout
+    failed = siamsa('export', '--checkpoint', converted_checkpoint, '--out', onnx_dir, '--int8',
+                    check=False)
+    assert failed.returncode != 0 and '--calibration-dataset' in failed.stderr

@@ -9,7 +9,7 @@ from geometry_msgs.msg import Point32, PolygonStamped
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, RegionOfInterest
 from std_srvs.srv import Trigger
 
-from siamsa_core.errors import ConfigError
+from siamsa_core.errors import ConfigError, SiamSAError
 from siamsa_ros.conversions import compressed_to_bgr, image_to_bgr
 from siamsa_ros.params import PARAMETER_NAMES
 from test.siamsa_ros.rostest_utils import (InProcess, make_camera_info, make_image, make_roi,
@@ -299,12 +299,31 @@ def test_no_checkpoint_fails_to_start_with_a_clear_message():
     ({'image_transport': 'theora'}, 'image_transport'),
     ({'lost_patience': 'many'}, 'lost_patience'),
     ({'device': 'cuda:7'}, 'cuda'),
+    ({'backend': 'onnx', 'precision': 'bf16'}, 'not available with backend'),
+    ({'backend': 'torch', 'precision': 'int8'}, 'not available with backend'),
+    ({'backend': 'onnx', 'precision': 'int8'}, 'needs onnx_dir'),
+    ({'backend': 'onnx', 'onnx_dir': '/nonexistent'}, 'not found'),
 ])
 def test_invalid_parameters_fail_to_start(ros_checkpoint, overrides, message):
     threads = torch.get_num_threads()
-    with pytest.raises(ConfigError, match=message):
+    with pytest.raises(SiamSAError, match=message):
         InProcess({'checkpoint': ros_checkpoint, 'threads': 1, **overrides})
     torch.set_num_threads(threads)
+
+
+def test_onnx_backend_gives_the_torch_boxes(env):
+    images = frames(4)
+    boxes = {}
+    for backend in ('torch', 'onnx'):
+        harness = env(backend=backend)
+        assert type(harness.node.tracker.backend).__name__ == (
+            'OnnxBackend' if backend == 'onnx' else 'TorchBackend')
+        feed(harness, images[:1])
+        harness.node._on_init_roi(make_roi(*INIT))
+        feed(harness, images[1:], start=1)
+        boxes[backend] = [box_of(m) for m in wait_outputs(harness, 4)]
+    for torch_box, onnx_box in zip(boxes['torch'], boxes['onnx']):
+        assert max(abs(a - b) for a, b in zip(torch_box, onnx_box)) < 1e-2
 
 
 def test_random_weights_demo_model_is_labelled_untrained(env):
