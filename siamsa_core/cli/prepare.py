@@ -9,8 +9,9 @@ def register(commands) -> None:
     """Add the ``prepare`` subcommand."""
     prepare = commands.add_parser('prepare', help='pre-crop training data to 511x511 crops '
                                   '(pysot crop511 layout + train.json)')
-    prepare.add_argument('--kind', choices=('uamt', 'images'), required=True,
-                         help='uamt: data_seq/ + anno/; images: images + boxes.json')
+    prepare.add_argument('--kind', choices=('uamt', 'got10k', 'images'), required=True,
+                         help='uamt: data_seq/ + anno/; got10k: GOT-10k train or val folder '
+                         '(list.txt); images: images + boxes.json')
     prepare.add_argument('--root', required=True, help='dataset folder')
     prepare.add_argument('--out', required=True, help='output folder')
     prepare.add_argument('--no-progress', action='store_true', help='no progress bar')

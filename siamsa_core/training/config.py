@@ -16,7 +16,7 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 from siamsa_core.config import ModelConfig
 from siamsa_core.errors import ConfigError
 
-SOURCE_KINDS = ('uamt', 'images', 'crop511')
+SOURCE_KINDS = ('uamt', 'images', 'crop511', 'got10k')
 
 
 @dataclass(frozen=True)
@@ -26,7 +26,8 @@ class SourceConfig:
     Attributes:
         kind: ``'uamt'`` (``data_seq/`` + ``anno/`` sequences), ``'images'`` (still images and a
             ``boxes.json`` of ``[x, y, w, h, class]`` lists: template and search from the same
-            image, as the release does with COCO) or ``'crop511'`` (pysot pre-cropped layout).
+            image, as the release does with COCO), ``'crop511'`` (pysot pre-cropped layout) or
+            ``'got10k'`` (GOT-10k as downloaded: ``root`` is its ``train`` or ``val`` folder).
         root: dataset folder.
         frame_range: largest frame distance between template and search, in stored frames
             (the release: VID 100, YTBB 3, COCO 1, GOT 50).
@@ -35,9 +36,9 @@ class SourceConfig:
             ``shrink_ratio`` backwards, as an extra approach (growing target) track.
         shrink_ratio: area ratio last / first below which a track counts as shrinking.
         anno_file: (crop511) name of the JSON index in ``root`` (default ``train.json``).
-        videos: optional subset of video names (uamt).
-        exclude_videos: video names left out (uamt, crop511): validation sequences held back
-            from a pre-cropped copy of a training set, for example.
+        videos: optional subset of video names (uamt, got10k).
+        exclude_videos: video names left out (uamt, crop511, got10k): validation sequences
+            held back from a pre-cropped copy of a training set, for example.
     """
 
     kind: str

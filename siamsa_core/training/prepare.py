@@ -19,7 +19,8 @@ import cv2
 from siamsa_core.datasets import read_image_bgr
 from siamsa_core.training.config import SourceConfig
 from siamsa_core.training.pairs import TEMPLATE_SIZE, context_size, crop_around
-from siamsa_core.training.sources import CROP511_SIZE, image_tracks, uamt_tracks
+from siamsa_core.training.sources import (CROP511_SIZE, got10k_tracks, image_tracks,
+                                          uamt_tracks)
 
 JPEG_QUALITY = 90
 
@@ -29,13 +30,15 @@ def prepare_crop511(source: SourceConfig, out_dir: str, progress: bool = True,
     """Crop every annotated frame of a uamt or images source; returns counts.
 
     Args:
-        source: the source to crop (``kind`` ``'uamt'`` or ``'images'``).
+        source: the source to crop (``kind`` ``'uamt'``, ``'got10k'`` or ``'images'``).
         out_dir: output folder (created); ``train.json`` is written last.
         progress: show a tqdm progress bar.
         limit: crop at most this many tracks (for tests).
     """
     if source.kind == 'uamt':
         tracks = uamt_tracks(SourceConfig('uamt', source.root, videos=source.videos))
+    elif source.kind == 'got10k':
+        tracks = got10k_tracks(SourceConfig('got10k', source.root, videos=source.videos))
     elif source.kind == 'images':
         tracks = image_tracks(source)
     else:
@@ -45,7 +48,7 @@ def prepare_crop511(source: SourceConfig, out_dir: str, progress: bool = True,
     for track in tracks:
         # uamt: one track per video, 'source/video'; images: 'source/group/image.jpg/N'.
         parts = track.name.split('/')
-        if source.kind == 'uamt':
+        if source.kind in ('uamt', 'got10k'):
             video, track_id = parts[1], 0
         else:
             video, track_id = '/'.join(parts[1:-1]).replace('.', '_'), int(parts[-1])

@@ -10,6 +10,8 @@ Readers:
   ``datasets/train_extra``; optionally shrinking tracks played backwards as approach tracks.
 - :func:`image_tracks` — still images with ``boxes.json`` (``{image: [[x, y, w, h, class]...]}``):
   one single-frame track per box, template and search from the same image (COCO-style).
+- :func:`got10k_tracks` — GOT-10k's raw layout (``<split>/list.txt``, ``<split>/<seq>/
+  00000001.jpg ...``, ``groundtruth.txt``, ``absence.label``, ``cover.label``).
 - :func:`crop511_tracks` — pysot's pre-cropped layout: ``<root>/<video>/<frame:06d>.<track:02d>
   .x.jpg`` 511x511 crops centred on the target and a JSON index ``{video: {track: {frame:
   [x1, y1, x2, y2]}}}`` of boxes in the *original* frame; the box in the crop is recovered as
@@ -190,12 +192,65 @@ def crop511_tracks(source: SourceConfig) -> List[Track]:
     return tracks
 
 
+def _read_labels(path: str, count: int) -> Optional[np.ndarray]:
+    if not os.path.isfile(path):
+        return None
+    values = np.loadtxt(path, dtype=np.int64, ndmin=1)
+    if len(values) != count:
+        raise DatasetError(f'{path}: {len(values)} labels for {count} boxes')
+    return values
+
+
+def got10k_tracks(source: SourceConfig) -> List[Track]:
+    """Tracks of GOT-10k as downloaded: one per sequence of ``root/list.txt``.
+
+    Frames the dataset marks absent (``absence.label`` 1) or fully covered (``cover.label`` 0)
+    are left out; so are the ``videos`` not asked for and the ``exclude_videos``.
+    """
+    list_path = os.path.join(source.root, 'list.txt')
+    if not os.path.isfile(list_path):
+        raise DatasetError(f'{source.root}: no list.txt (pass the GOT-10k train or val folder)')
+    with open(list_path, encoding='utf-8') as handle:
+        names = [line.strip() for line in handle if line.strip()]
+    if source.videos:
+        names = [n for n in names if n in source.videos]
+    prefix = os.path.basename(os.path.normpath(source.root))
+    tracks = []
+    for name in names:
+        if name in source.exclude_videos:
+            continue
+        folder = os.path.join(source.root, name)
+        gt_path = os.path.join(folder, 'groundtruth.txt')
+        if not os.path.isfile(gt_path):
+            raise DatasetError(f'{folder}: no groundtruth.txt')
+        boxes = np.loadtxt(gt_path, delimiter=',', dtype=np.float64, ndmin=2)
+        if boxes.shape[1] != 4:
+            raise DatasetError(f'{gt_path}: expected x,y,w,h lines')
+        absent = _read_labels(os.path.join(folder, 'absence.label'), len(boxes))
+        cover = _read_labels(os.path.join(folder, 'cover.label'), len(boxes))
+        visible = np.ones(len(boxes), bool)
+        if absent is not None:
+            visible &= absent == 0
+        if cover is not None:
+            visible &= cover > 0
+        keep = np.flatnonzero(visible)
+        paths = [os.path.join(folder, f'{i + 1:08d}.jpg') for i in keep]
+        track = _track(f'{prefix}/{name}', f'{prefix}/{name}', list(keep), paths,
+                       [boxes[i] for i in keep], source.frame_range)
+        if track is not None:
+            tracks.append(track)
+            tracks.extend(_reversed_if_shrinking(track, source))
+    return tracks
+
+
 def load_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
     """Read one source; ``exclude`` names held-back videos (uamt only)."""
     if source.kind == 'uamt':
         tracks = uamt_tracks(source, exclude)
     elif source.kind == 'images':
         tracks = image_tracks(source)
+    elif source.kind == 'got10k':
+        tracks = got10k_tracks(source)
     else:
         tracks = crop511_tracks(source)
     if not tracks:

@@ -7,11 +7,11 @@ import cv2
 import numpy as np
 import pytest
 
-from siamsa_core.errors import ConfigError
+from siamsa_core.errors import ConfigError, DatasetError
 from siamsa_core.training.config import SourceConfig, config_from_dict, load_config
 from siamsa_core.training.engine import learning_rate
 from siamsa_core.training.pairs import PairSampler, crop_around
-from siamsa_core.training.sources import (Track, crop511_box_xywh, crop511_tracks,
+from siamsa_core.training.sources import (Track, crop511_box_xywh, crop511_tracks, got10k_tracks,
                                           image_tracks, uamt_tracks)
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -216,3 +216,37 @@ def test_cli_registers_train_and_prepare_and_parses_overrides():
         parse_overrides(['epochs'])
     assert build_parser().parse_args(['prepare', '--kind', 'uamt', '--root', 'a',
                                       '--out', 'b']).kind == 'uamt'
+
+
+def test_got10k_raw_layout(tmp_path):
+    root = tmp_path / 'got10k' / 'train'
+    names = ['GOT-10k_Train_000001', 'GOT-10k_Train_000002']
+    for n, name in enumerate(names):
+        folder = root / name
+        folder.mkdir(parents=True)
+        for i in range(4):
+            cv2.imwrite(str(folder / f'{i + 1:08d}.jpg'), np.zeros((60, 80, 3), np.uint8))
+        (folder / 'groundtruth.txt').write_text(
+            '\n'.join(f'{5 + i},{6 + n},20,{20 + i}' for i in range(4)) + '\n')
+        (folder / 'absence.label').write_text('0\n1\n0\n0\n')
+        (folder / 'cover.label').write_text('8\n0\n8\n0\n')
+    (root / 'list.txt').write_text('\n'.join(names) + '\n')
+    tracks = got10k_tracks(SourceConfig('got10k', str(root), frame_range=50))
+    assert [t.name for t in tracks] == [f'train/{n}' for n in names]
+    # frame 2 is absent, frame 4 fully covered: both left out; indices count stored frames
+    assert tracks[0].frame_indices == (0, 2)
+    assert tracks[0].image_paths[1].endswith(os.path.join(names[0], '00000003.jpg'))
+    assert tracks[1].boxes_xywh.tolist() == [[5, 7, 20, 20], [7, 7, 20, 22]]
+    held_back = got10k_tracks(SourceConfig('got10k', str(root), exclude_videos=[names[0]]))
+    assert [t.name for t in held_back] == [f'train/{names[1]}']
+    with pytest.raises(DatasetError, match='list.txt'):
+        got10k_tracks(SourceConfig('got10k', str(tmp_path)))
+    (root / names[1] / 'cover.label').write_text('8\n')
+    with pytest.raises(DatasetError, match='labels'):
+        got10k_tracks(SourceConfig('got10k', str(root)))
+    from siamsa_core.training.prepare import prepare_crop511
+
+    (root / names[1] / 'cover.label').unlink()
+    counts = prepare_crop511(SourceConfig('got10k', str(root)), str(tmp_path / 'c511'),
+                             progress=False)
+    assert counts == {'videos': 2, 'crops': 5}
