@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 
-from siamsa_core.cli.common import add_model_arguments, load_cli_backend
+from siamsa_core.cli.common import DEFAULT_WEIGHTS, add_model_arguments, load_cli_backend
 from siamsa_core.errors import ConfigError
 
 
@@ -32,9 +33,11 @@ def run(args: argparse.Namespace) -> int:
     if args.steps < 1:
         raise ConfigError('--steps must be >= 1')
     if not args.checkpoint and not args.random_weights:
-        args.random_weights = True  # speed does not depend on the weights' values
-    if args.onnx_dir and not args.checkpoint:
-        raise ConfigError('bench needs the model too (for the baseline): pass --checkpoint')
+        # The bundled model; without one, random weights (speed does not depend on the values).
+        if os.path.isfile(DEFAULT_WEIGHTS):
+            args.checkpoint = DEFAULT_WEIGHTS
+        else:
+            args.random_weights = True
     model, backend = load_cli_backend(args)
     label = f'{"onnxruntime" if args.backend == "onnx" else "torch"}-{args.precision}'
     if args.dataset is None:
