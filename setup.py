@@ -18,9 +18,11 @@ setup(
     ],
     # torch is deliberately not listed: install the build for your platform first (README).
     install_requires=['numpy', 'opencv-python-headless', 'tqdm'],
-    # matplotlib: `siamsa eval --report` plots; contrib OpenCV: CSRT / KCF peers (benchmarks
-    # only, replaces opencv-python-headless).
+    # matplotlib: `siamsa eval --report` plots; scikit-image: the photographs of the
+    # simulator's default textures (`siamsa sim approach`, `siamsa bench`'s demo clip); contrib
+    # OpenCV: CSRT / KCF peers (benchmarks only, replaces opencv-python-headless).
     extras_require={'test': ['pytest', 'flake8', 'pep257'], 'eval': ['matplotlib'],
+                    'sim': ['scikit-image'],
                     'peers': ['opencv-contrib-python-headless'], 'bag': ['rosbags']},
     zip_safe=True,
     maintainer='SiamSA ROS maintainers',
