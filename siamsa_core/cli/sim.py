@@ -35,11 +35,20 @@ def register(commands) -> None:
                           help='fx,fy,cx,cy in px (default fx=fy=620, centred)')
     approach.add_argument('--start-range', type=float, default=4.0, help='first distance, m')
     approach.add_argument('--end-range', type=float, default=0.45, help='last distance, m')
+    approach.add_argument('--textures', choices=_texture_kinds(), default='photo',
+                          help='photo: CC0 / public-domain photographs shipped with '
+                          'scikit-image (default); procedural: colour noise, no photographs')
     for field in dataclasses.fields(_disturbances()):
         approach.add_argument(f'--{field.name.replace("_", "-")}', dest=field.name,
                               choices=('on', 'off'), default=None,
                               help=f'switch {field.name} regardless of --profile')
     approach.set_defaults(func=run)
+
+
+def _texture_kinds():
+    from siamsa_core.sim.textures import TEXTURE_KINDS
+
+    return TEXTURE_KINDS
 
 
 def _disturbances():
@@ -71,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     config = ApproachConfig(camera=CameraIntrinsics(width, height, fx, fy, cx, cy),
                             frames=args.frames, start_range_m=args.start_range,
                             end_range_m=args.end_range, disturbances=disturbances,
-                            seed=args.seed)
+                            seed=args.seed, textures=args.textures)
     name = args.name or f'approach_{args.seed:04d}'
     with tqdm(total=config.frames, desc=name, unit='frame') as bar:
         count = export_uamt(render_approach(config), config, args.out, name, progress=bar)

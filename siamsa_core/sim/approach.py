@@ -9,7 +9,16 @@ edges at half-integers shifted to integers), so a box's centre in pixel-centre c
 Disturbances follow the UAMT attributes: hovering wobble and wind (WD), fast motion (FM) and
 motion blur, illumination change (IV) and low light (LI), partial occlusion (POC), the "UAM
 attack" stick (UAM-A), out-of-view (OV), similar distractors (SOB) and viewpoint change (VC).
-Everything is drawn from one seeded generator: the same config gives the same pixels.
+Everything is drawn from generators seeded by ``seed``: the same config gives the same pixels.
+
+Textures (:mod:`siamsa_core.sim.textures`) are real photographs by default: a CC0 grass or
+gravel surface behind the object with public-domain / CC0 photo posters on it, a photo print as
+the object, prints of the same photo as the distractors and a brick pillar as the occluder, all
+read from the files that the scikit-image wheel ships (no download). ``textures='procedural'``
+uses colour noise instead.
+The camera adds what makes a frame look taken rather than drawn: mipmapped (alias-free)
+sampling, anti-aliased object edges, a mild vignette, signal-dependent shot and read noise and
+a slight optical blur.
 """
 
 from __future__ import annotations
@@ -22,6 +31,7 @@ import cv2
 import numpy as np
 
 from siamsa_core.errors import ConfigError
+from siamsa_core.sim import textures
 
 
 @dataclass(frozen=True)
@@ -95,6 +105,7 @@ class ApproachConfig:
         background_range_m: distance of the textured wall behind the object, m.
         disturbances: which disturbances are on.
         seed: seed of every random choice (textures, trajectory, noise).
+        textures: ``'photo'`` (photographs shipped with scikit-image) or ``'procedural'``.
     """
 
     camera: CameraIntrinsics = field(default_factory=CameraIntrinsics)
@@ -106,6 +117,7 @@ class ApproachConfig:
     background_range_m: float = 1.5
     disturbances: Disturbances = field(default_factory=Disturbances)
     seed: int = 0
+    textures: str = 'photo'
 
     def __post_init__(self) -> None:
         if self.frames < 2:
@@ -114,6 +126,9 @@ class ApproachConfig:
             raise ConfigError('need 0 < end_range_m < start_range_m')
         if min(self.object_size_m) <= 0 or self.rate_hz <= 0 or self.background_range_m <= 0:
             raise ConfigError('object size, rate and background range must be positive')
+        if self.textures not in textures.TEXTURE_KINDS:
+            raise ConfigError(f'textures must be one of {", ".join(textures.TEXTURE_KINDS)}, '
+                              f'got {self.textures!r}')
 
 
 @dataclass
@@ -152,36 +167,6 @@ def position_from_box(box_xywh, object_width_m: float, camera: CameraIntrinsics)
     z = camera.fx * object_width_m / w
     u, v = x + (w - 1) / 2, y + (h - 1) / 2
     return np.array([(u - camera.cx) * z / camera.fx, (v - camera.cy) * z / camera.fy, z])
-
-
-def _noise_texture(rng, height, width, octaves=(4, 16, 64), saturation=0.6) -> np.ndarray:
-    image = np.zeros((height, width, 3), np.float32)
-    for octave in octaves:
-        small = rng.random((max(2, height // octave), max(2, width // octave), 3))
-        image += cv2.resize(small.astype(np.float32), (width, height),
-                            interpolation=cv2.INTER_CUBIC) * octave
-    image -= image.min()
-    image /= max(float(image.max()), 1e-6)
-    gray = image.mean(axis=2, keepdims=True)
-    return np.clip((gray + saturation * (image - gray)) * 255, 0, 255).astype(np.uint8)
-
-
-def _object_texture(rng, height=240, width=360, hue_shift=0) -> np.ndarray:
-    """A printed-box look: colour panels, a disc, a label, fine print and a dark rim."""
-    tex = _noise_texture(rng, height, width, octaves=(8, 32), saturation=0.9)
-    panel = np.array([40, 60, 200], np.float32)
-    tex[:, : width // 3] = (tex[:, : width // 3] * 0.4 + panel * 0.6).astype(np.uint8)
-    cv2.circle(tex, (2 * width // 3, height // 2), height // 4, (240, 220, 30), -1)
-    cv2.putText(tex, 'UAM', (width // 2, height - 24), cv2.FONT_HERSHEY_SIMPLEX, 1.6,
-                (20, 20, 20), 3)
-    for row in range(12, height // 3, 14):
-        cv2.line(tex, (width // 3 + 12, row), (width - 12, row), (30, 30, 30), 1)
-    cv2.rectangle(tex, (0, 0), (width - 1, height - 1), (15, 15, 15), 8)
-    if hue_shift:
-        hsv = cv2.cvtColor(tex, cv2.COLOR_BGR2HSV)
-        hsv[..., 0] = (hsv[..., 0].astype(int) + hue_shift) % 180
-        tex = cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
-    return tex
 
 
 def _rot_y(angle: float) -> np.ndarray:
@@ -245,71 +230,181 @@ def _trajectory(config: ApproachConfig, rng) -> Tuple[np.ndarray, np.ndarray]:
     return np.stack([x, y, z], axis=1), yaw
 
 
+class _Mip:
+    """A texture, its 2x box-filtered reductions and their coverage masks (mipmapping).
+
+    Warping a photo down with bilinear sampling aliases (shimmer, moire); sampling the level
+    whose size is closest above the projected size keeps it as smooth as a camera's pixels.
+    """
+
+    def __init__(self, image: np.ndarray, min_side: int = 8, masks: bool = True):
+        self.levels = [np.ascontiguousarray(image)]
+        while min(self.levels[-1].shape[:2]) >= 2 * min_side:
+            h, w = self.levels[-1].shape[:2]
+            self.levels.append(cv2.resize(self.levels[-1], (w // 2, h // 2),
+                                          interpolation=cv2.INTER_AREA))
+        self.masks = ([np.full(level.shape[:2], 255, np.uint8) for level in self.levels]
+                      if masks else [])
+
+    def level_for(self, scale: float) -> int:
+        """Index of the level to sample at ``scale`` frame px per level-0 px."""
+        if scale >= 1.0:
+            return 0
+        return min(len(self.levels) - 1, int(np.floor(np.log2(1.0 / scale))))
+
+
+@dataclass
+class _Scene:
+    """Everything drawn from the texture generator: the wall and the textures of the objects."""
+
+    wall: _Mip
+    wall_px_per_m: float
+    target: _Mip
+    distractors: List[_Mip]
+    occluder: np.ndarray
+
+
+def _wall_size(config: ApproachConfig) -> Tuple[int, int, float]:
+    """Wall ``(height_px, width_px, px_per_m)`` for the photo wall.
+
+    Wide enough for the view at the farthest wall distance with 0.5 m to spare for the drift
+    (farther out the wall is mirrored), and sharp enough to be magnified at most 1.25 times at
+    the nearest one (capped at 4096 px).
+    """
+    cam = config.camera
+    far_m = config.start_range_m + config.background_range_m
+    near_m = config.end_range_m + config.background_range_m
+    half_w_m = far_m * max(cam.cx + 0.5, cam.width - cam.cx - 0.5) / cam.fx + 0.5
+    half_h_m = far_m * max(cam.cy + 0.5, cam.height - cam.cy - 0.5) / cam.fy + 0.5
+    px_per_m = 0.8 * max(cam.fx, cam.fy) / near_m
+    px_per_m = min(px_per_m, 4096 / (2 * max(half_w_m, half_h_m)))
+    return (int(round(2 * half_h_m * px_per_m)), int(round(2 * half_w_m * px_per_m)),
+            px_per_m)
+
+
+def _photo_scene(config: ApproachConfig, rng) -> _Scene:
+    """Photo wall with posters, a photo print as the target, similar prints as distractors."""
+    height, width, px_per_m = _wall_size(config)
+    wall_surface = textures.SURFACES[int(rng.integers(len(textures.SURFACES)))]
+    wall = textures.surface_texture(rng, wall_surface, height, width, px_per_m)
+    target_photo = textures.PRINTS[int(rng.integers(len(textures.PRINTS)))]
+    posters = [name for name in textures.POSTERS if name != target_photo]
+    # Posters on the wall where the view sees them most of the approach (+-1.8 m x +-1.3 m),
+    # apart, and off the patch right behind the object so that the object stays separable
+    # from the background (similar objects are the distractors' job).
+    placed: List[Tuple[float, float, float, float]] = [(0.0, 0.0, 0.8, 0.6)]
+    for name in rng.permutation(posters)[:int(rng.integers(3, 6))]:
+        poster_w_m = rng.uniform(0.4, 0.9)
+        poster_h_m = poster_w_m * rng.choice([2 / 3, 3 / 4, 1.0, 4 / 3])
+        for _ in range(30):
+            x_m, y_m = rng.uniform(-1, 1, 2) * (1.8, 1.3)
+            if all(abs(x_m - x) > (poster_w_m + w) / 2 + 0.05
+                   or abs(y_m - y) > (poster_h_m + h) / 2 + 0.05 for x, y, w, h in placed):
+                break
+        else:
+            continue
+        placed.append((x_m, y_m, poster_w_m, poster_h_m))
+        card = textures.photo_print(rng, str(name), max(8, int(poster_h_m * px_per_m)),
+                                    max(8, int(poster_w_m * px_per_m)), border=0.03)
+        textures.paste_poster(wall, card, int(width / 2 + (x_m - poster_w_m / 2) * px_per_m),
+                              int(height / 2 + (y_m - poster_h_m / 2) * px_per_m),
+                              max(2, int(0.015 * px_per_m)))
+    card_h, card_w = _card_size(config.object_size_m)
+    target = textures.photo_print(rng, target_photo, card_h, card_w)
+    # Similar objects: the same photo, cropped elsewhere, one of them in other colours.
+    distractors = [textures.photo_print(rng, target_photo, card_h, card_w,
+                                        hue_shift=int(rng.integers(12, 40))),
+                   textures.photo_print(rng, target_photo, card_h, card_w)]
+    occluder = textures.brick_texture(384, 256, dim=rng.uniform(0.5, 0.9))
+    return _Scene(_Mip(wall, masks=False), px_per_m, _Mip(target), [_Mip(d) for d in distractors],
+                  occluder)
+
+
+def _card_size(object_size_m: Tuple[float, float]) -> Tuple[int, int]:
+    """Texture size ``(height, width)`` px of a card: 768 px on its long side."""
+    scale = 768 / max(object_size_m)
+    return (max(16, int(round(object_size_m[1] * scale / 16)) * 16),
+            max(16, int(round(object_size_m[0] * scale / 16)) * 16))
+
+
+def _procedural_scene(rng) -> _Scene:
+    """Smooth colour-noise wall (12 m x 9 m at 160 px/m) and synthetic cards."""
+    wall = textures.noise_texture(rng, 1440, 1920, octaves=(6, 24, 96, 384), saturation=0.5)
+    target = textures.synthetic_card(rng)
+    distractor = _Mip(textures.synthetic_card(rng, hue_shift=int(rng.integers(20, 60))))
+    occluder = np.full((8, 8, 3), (60, 85, 70), np.uint8)
+    return _Scene(_Mip(wall, masks=False), 160.0, _Mip(target), [distractor, distractor],
+                  occluder)
+
+
+def _vignette(cam: CameraIntrinsics) -> np.ndarray:
+    """Relative illumination ``(H, W, 1)`` float32: a mild cos^4 fall-off (a quarter of it)."""
+    u = (np.arange(cam.width, dtype=np.float32) - cam.cx) / cam.fx
+    v = (np.arange(cam.height, dtype=np.float32) - cam.cy) / cam.fy
+    tan2 = u[None, :] ** 2 + v[:, None] ** 2
+    return (0.75 + 0.25 / (1 + tan2) ** 2)[..., None]
+
+
 def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
-    """Render the approach frame by frame (deterministic for ``config.seed``)."""
-    rng = np.random.default_rng(config.seed)
+    """Render the approach frame by frame (deterministic for ``config.seed``).
+
+    Motion, textures and sensor noise draw from three generators spawned from the seed, so the
+    trajectory and the truth do not depend on ``config.textures``.
+    """
+    motion_rng, texture_rng, noise_rng = (np.random.default_rng(s) for s in
+                                          np.random.SeedSequence(config.seed).spawn(3))
     cam, dist = config.camera, config.disturbances
-    # 12 m x 9 m of wall at 160 px/m: wider than the view at the farthest wall distance.
-    wall = _noise_texture(rng, 1440, 1920, octaves=(6, 24, 96, 384), saturation=0.5)
-    wall_px_per_m = 160.0
-    target = _object_texture(rng)
-    distractor = _object_texture(rng, hue_shift=int(rng.integers(20, 60)))
-    positions, yaws = _trajectory(config, rng)
-    occlusion = _Episode(rng, config.frames, 8, 14) if dist.occlusion else None
-    stick = _Episode(rng, config.frames, 5, 8) if dist.stick_attack else None
-    lights = rng.uniform(0, 2 * np.pi)
-    shadow = _Episode(rng, config.frames, 10, 20) if dist.low_light else None
+    scene = (_photo_scene(config, texture_rng) if config.textures == 'photo'
+             else _procedural_scene(texture_rng))
+    positions, yaws = _trajectory(config, motion_rng)
+    occlusion = _Episode(motion_rng, config.frames, 8, 14) if dist.occlusion else None
+    stick = _Episode(motion_rng, config.frames, 5, 8) if dist.stick_attack else None
+    lights = motion_rng.uniform(0, 2 * np.pi)
+    shadow = _Episode(motion_rng, config.frames, 10, 20) if dist.low_light else None
+    vignette = _vignette(cam)
+    # Sensor noise: one field of standard normals, read at a random offset each frame (drawing
+    # a frame of normals every frame would cost as much as the rest of the rendering).
+    margin = 32
+    noise_field = noise_rng.standard_normal((cam.height + 2 * margin, cam.width + 2 * margin, 3),
+                                            dtype=np.float32)
     previous_corners = None
     half_w, half_h = config.object_size_m[0] / 2, config.object_size_m[1] / 2
     corners_obj = np.array([[-half_w, -half_h, 0], [half_w, -half_h, 0],
                             [half_w, half_h, 0], [-half_w, half_h, 0]])
-    tex_corners = np.float32([[0, 0], [target.shape[1], 0], [target.shape[1], target.shape[0]],
-                              [0, target.shape[0]]])
     for index in range(config.frames):
         position, yaw = positions[index], yaws[index]
         # Background wall, fronto-parallel behind the object; it moves with the object's drift.
         wall_z = position[2] + config.background_range_m
-        scale = cam.fx / wall_z / wall_px_per_m
-        wall_center = (cam.fx * position[0] / wall_z + cam.cx,
-                       cam.fy * position[1] / wall_z + cam.cy)
-        matrix = np.array([[scale, 0, wall_center[0] - scale * wall.shape[1] / 2],
-                           [0, scale, wall_center[1] - scale * wall.shape[0] / 2]])
-        frame = cv2.warpAffine(wall, matrix, (cam.width, cam.height), flags=cv2.INTER_AREA,
-                               borderMode=cv2.BORDER_REFLECT).astype(np.float32)
+        frame = _render_wall(scene, position, wall_z, cam)
         if dist.distractors:
-            for offset in (-0.55, 0.6):
+            for offset, mip in zip((-0.55, 0.6), scene.distractors):
                 center = np.array([position[0] + offset, position[1] + 0.1 * offset,
                                    wall_z - 0.05])
-                frame = _composite(frame, distractor, tex_corners,
-                                   _project(corners_obj + center, cam), cam)
+                _composite(frame, mip, _project(corners_obj + center, cam))
         corners = corners_obj @ _rot_y(yaw).T + position
         projected = _project(corners, cam)
-        frame = _composite(frame, target, tex_corners, projected, cam)
+        _composite(frame, scene.target, projected)
         if occlusion is not None and occlusion.phase(index) is not None:
             box = box_from_position(position, config.object_size_m, cam)
             cover = 0.25 + 0.35 * np.sin(np.pi * occlusion.phase(index))
-            x0 = int(box[0] + box[2] * (1 - cover))
-            cv2.rectangle(frame, (x0, int(box[1] - 0.2 * box[3])),
-                          (int(box[0] + 1.3 * box[2]), int(box[1] + 1.2 * box[3])),
-                          (60, 85, 70), -1)
+            _paste(frame, scene.occluder, int(box[0] + box[2] * (1 - cover)),
+                   int(box[1] - 0.2 * box[3]), int(box[0] + 1.3 * box[2]),
+                   int(box[1] + 1.2 * box[3]))
         if stick is not None and stick.phase(index) is not None:
-            p = stick.phase(index)
-            angle = np.deg2rad(60 + 60 * p)
-            center = (cam.width * (0.1 + 0.8 * p), cam.height * 0.5)
-            length = cam.width
-            dx, dy = np.cos(angle) * length, np.sin(angle) * length
-            cv2.line(frame, (int(center[0] - dx), int(center[1] - dy)),
-                     (int(center[0] + dx), int(center[1] + dy)), (25, 25, 35),
-                     int(cam.width * 0.035), cv2.LINE_AA)
+            _draw_stick(frame, stick.phase(index), cam)
         gain = 1.0
         if dist.illumination:
             gain *= 0.8 + 0.25 * np.sin(2 * np.pi * index / config.frames * 1.5 + lights)
-        noise_sigma = 2.5
+        noise_scale = 1.0
         if shadow is not None and shadow.phase(index) is not None:
-            # The UAM flies through a shadow: dark and noisy for a while.
+            # The UAM flies through a shadow: dark, and noisy from the camera's gain.
             gain *= 0.3 + 0.3 * abs(2 * shadow.phase(index) - 1)
-            noise_sigma = 6.0
-        frame = frame * gain + rng.normal(0, noise_sigma, frame.shape)
+            noise_scale = 2.4
+        frame *= vignette * np.float32(gain)
+        # Shot and read noise: variance 2.25 + 0.05 I DN^2 (sigma 1.5 DN dark, 3 DN at I=128).
+        sigma = np.sqrt(frame * np.float32(0.05) + np.float32(2.25)) * np.float32(noise_scale)
+        dy, dx = (int(v) for v in noise_rng.integers(0, 2 * margin + 1, 2))
+        frame += sigma * noise_field[dy:dy + cam.height, dx:dx + cam.width]
         frame = np.clip(frame, 0, 255).astype(np.uint8)
         if dist.motion_blur and previous_corners is not None:
             # Blur along the largest image motion of the object's corners (drift and zoom).
@@ -321,34 +416,112 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
         yield SimFrame(index, index / config.rate_hz, frame, box, position.copy(), visible)
 
 
+def _render_wall(scene: _Scene, position, wall_z: float, cam: CameraIntrinsics) -> np.ndarray:
+    """The wall seen from the camera, ``(H, W, 3)`` float32, sampled from its mip level."""
+    scale_x = cam.fx / wall_z / scene.wall_px_per_m
+    scale_y = cam.fy / wall_z / scene.wall_px_per_m
+    level = scene.wall.level_for(min(scale_x, scale_y))
+    full_h, full_w = scene.wall.levels[0].shape[:2]
+    image = scene.wall.levels[level]
+    k_x, k_y = full_w / image.shape[1], full_h / image.shape[0]
+    # Wall pixel centres of level 0 around the point behind the object; a level-l centre x_l
+    # lies at k (x_l + 0.5) - 0.5 in level 0 (box-filtered reductions keep the edges).
+    u0 = cam.fx * position[0] / wall_z + cam.cx
+    v0 = cam.fy * position[1] / wall_z + cam.cy
+    matrix = np.array([[scale_x * k_x, 0, u0 + scale_x * (0.5 * k_x - 0.5 - (full_w - 1) / 2)],
+                       [0, scale_y * k_y, v0 + scale_y * (0.5 * k_y - 0.5 - (full_h - 1) / 2)]])
+    frame = cv2.warpAffine(image, matrix, (cam.width, cam.height), flags=cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REFLECT)
+    return frame.astype(np.float32)
+
+
 def _project(points_m: np.ndarray, cam: CameraIntrinsics) -> np.ndarray:
     return np.stack([cam.fx * points_m[:, 0] / points_m[:, 2] + cam.cx,
                      cam.fy * points_m[:, 1] / points_m[:, 2] + cam.cy], axis=1)
 
 
-def _composite(frame, texture, tex_corners, projected, cam) -> np.ndarray:
-    """Draw ``texture`` onto ``frame`` where its corners project to ``projected`` (px)."""
-    # Pixel-centre coordinates to OpenCV's warp convention (the same: centres at integers).
-    homography = cv2.getPerspectiveTransform(tex_corners - 0.5, np.float32(projected))
-    size = (cam.width, cam.height)
-    warped = cv2.warpPerspective(texture, homography, size, flags=cv2.INTER_AREA)
-    mask = cv2.warpPerspective(np.full(texture.shape[:2], 255, np.uint8), homography, size,
-                               flags=cv2.INTER_LINEAR).astype(np.float32)[..., None] / 255.0
-    return frame * (1 - mask) + warped.astype(np.float32) * mask
+def _composite(frame: np.ndarray, mip: _Mip, projected: np.ndarray) -> None:
+    """Blend ``mip`` into float32 ``frame`` in place where its corners project to ``projected``.
+
+    Only the bounding box of the projected quad is warped; the coverage mask is warped with
+    the texture, so edges are anti-aliased and land exactly on the projected corners.
+    """
+    height, width = frame.shape[:2]
+    x0 = max(0, int(np.floor(projected[:, 0].min())) - 1)
+    x1 = min(width, int(np.ceil(projected[:, 0].max())) + 2)
+    y0 = max(0, int(np.floor(projected[:, 1].min())) - 1)
+    y1 = min(height, int(np.ceil(projected[:, 1].max())) + 2)
+    if x1 <= x0 or y1 <= y0:
+        return
+    edges = np.hypot(*(np.roll(projected, -1, axis=0) - projected).T)  # top, right, bottom, left
+    full_h, full_w = mip.levels[0].shape[:2]
+    level = mip.level_for(max(edges[0] / full_w, edges[2] / full_w,
+                              edges[1] / full_h, edges[3] / full_h))
+    texture = mip.levels[level]
+    h, w = texture.shape[:2]
+    # Texture edges at -0.5 and w - 0.5 (pixel-centre coordinates, as OpenCV's warps use).
+    corners = np.float32([[0, 0], [w, 0], [w, h], [0, h]]) - 0.5
+    homography = cv2.getPerspectiveTransform(corners, np.float32(projected - (x0, y0)))
+    size = (x1 - x0, y1 - y0)
+    warped = cv2.warpPerspective(texture, homography, size, flags=cv2.INTER_LINEAR,
+                                 borderMode=cv2.BORDER_REPLICATE)
+    mask = cv2.warpPerspective(mip.masks[level], homography, size, flags=cv2.INTER_LINEAR)
+    mask = mask.astype(np.float32)[..., None] * np.float32(1 / 255)
+    roi = frame[y0:y1, x0:x1]
+    roi += (warped.astype(np.float32) - roi) * mask
+
+
+def _paste(frame: np.ndarray, texture: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> None:
+    """Cover columns ``x0 .. x1 - 1``, rows ``y0 .. y1 - 1`` of ``frame`` with ``texture``."""
+    height, width = frame.shape[:2]
+    cx0, cy0, cx1, cy1 = max(0, x0), max(0, y0), min(width, x1), min(height, y1)
+    if cx1 <= cx0 or cy1 <= cy0:
+        return
+    patch = cv2.resize(texture, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR)
+    frame[cy0:cy1, cx0:cx1] = patch[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0]
+
+
+def _draw_stick(frame: np.ndarray, phase: float, cam: CameraIntrinsics) -> None:
+    """The "UAM attack" stick sweeping the view: a dark rod with a highlight along it."""
+    angle = np.deg2rad(60 + 60 * phase)
+    center = np.array([cam.width * (0.1 + 0.8 * phase), cam.height * 0.5])
+    direction = np.array([np.cos(angle), np.sin(angle)]) * cam.width
+    thickness = int(cam.width * 0.035)
+    normal = np.array([-direction[1], direction[0]]) / cam.width
+    for colour, width_px, shift in (((25, 25, 35), thickness, 0.0),
+                                    ((75, 78, 88), max(1, thickness // 4), -0.2)):
+        a = center - direction + normal * shift * thickness
+        b = center + direction + normal * shift * thickness
+        cv2.line(frame, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), colour, width_px,
+                 cv2.LINE_AA)
 
 
 def _motion_blur(frame: np.ndarray, motion_px: np.ndarray) -> np.ndarray:
+    """Blur ``frame`` along ``motion_px`` over 0.6 of its length (odd, at most 31 px).
+
+    A box filter along rows is exact and cheap; other directions are rotated onto the rows
+    and back (two bilinear warps), several times faster than a 2-D line kernel.
+    """
     length = float(np.hypot(*motion_px))
     if length < 2.0:
         return frame
     size = int(min(31, length * 0.6)) | 1
-    kernel = np.zeros((size, size), np.float32)
-    direction = motion_px / length
-    for k in np.linspace(-(size // 2), size // 2, 2 * size):
-        x, y = int(round(size // 2 + k * direction[0])), int(round(size // 2 + k * direction[1]))
-        if 0 <= x < size and 0 <= y < size:
-            kernel[y, x] = 1.0
-    return cv2.filter2D(frame, -1, kernel / kernel.sum())
+    angle = float(np.degrees(np.arctan2(motion_px[1], motion_px[0]))) % 180.0
+    if min(angle, 180.0 - angle) < 1.0:
+        return cv2.blur(frame, (size, 1), borderType=cv2.BORDER_REFLECT)
+    if abs(angle - 90.0) < 1.0:
+        return cv2.blur(frame, (1, size), borderType=cv2.BORDER_REFLECT)
+    height, width = frame.shape[:2]
+    c, s = motion_px / length
+    side = int(np.ceil(np.hypot(height, width))) + size
+    rotation = np.array([[c, s], [-s, c]])
+    offset = (side - 1) / 2 - rotation @ np.array([(width - 1) / 2, (height - 1) / 2])
+    matrix = np.hstack([rotation, offset[:, None]])
+    rotated = cv2.warpAffine(frame, matrix, (side, side), flags=cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_REFLECT)
+    rotated = cv2.blur(rotated, (size, 1), borderType=cv2.BORDER_REFLECT)
+    return cv2.warpAffine(rotated, matrix, (width, height),
+                          flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
 
 
 def _clipped_box(projected: np.ndarray, cam: CameraIntrinsics) -> Tuple[np.ndarray, float]:
