@@ -1,14 +1,17 @@
 """The approach simulator: exact pinhole geometry, determinism, switchable disturbances."""
 
 import dataclasses
+import json
 import os
 
+import cv2
 import numpy as np
 import pytest
 
 from siamsa_core.datasets import UAMTDataset
+from siamsa_core.errors import ConfigError, DatasetError
 from siamsa_core.sim import (ApproachConfig, CameraIntrinsics, Disturbances, box_from_position,
-                             export_uamt, position_from_box, render_approach)
+                             export_uamt, position_from_box, render_approach, textures)
 
 CAMERA = CameraIntrinsics(320, 240, 250.0, 260.0, 159.5, 119.5)
 
@@ -51,13 +54,69 @@ def test_object_is_drawn_where_the_box_says():
     assert inside.size and np.abs(inside.astype(float) - frame.image_bgr.mean()).mean() > 5
 
 
-def test_deterministic_per_seed():
-    a = [f.image_bgr for f in render_approach(_config(disturbances=Disturbances.everything()))]
-    b = [f.image_bgr for f in render_approach(_config(disturbances=Disturbances.everything()))]
-    c = [f.image_bgr for f in render_approach(_config(disturbances=Disturbances.everything(),
+@pytest.mark.parametrize('kind', textures.TEXTURE_KINDS)
+def test_deterministic_per_seed(kind):
+    everything = Disturbances.everything()
+    a = [f.image_bgr for f in render_approach(_config(disturbances=everything, textures=kind))]
+    b = [f.image_bgr for f in render_approach(_config(disturbances=everything, textures=kind))]
+    c = [f.image_bgr for f in render_approach(_config(disturbances=everything, textures=kind,
                                                       seed=5))]
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
     assert not all(np.array_equal(x, y) for x, y in zip(a, c))
+
+
+def _mean_abs_laplacian(image_bgr):
+    gray = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
+    return float(np.abs(cv2.Laplacian(gray, cv2.CV_32F)).mean())
+
+
+@pytest.mark.parametrize('seed', [0, 4, 7])
+def test_photo_textures_have_the_fine_detail_of_photographs(seed):
+    photo = next(render_approach(_config(frames=2, seed=seed))).image_bgr
+    noise = next(render_approach(_config(frames=2, seed=seed, textures='procedural'))).image_bgr
+    # Measured on seeds 0-7: 12.6-14.0 (photo) against 3.6-4.0 (procedural, mostly the
+    # sensor noise that both share).
+    assert _mean_abs_laplacian(photo) > 2.5 * _mean_abs_laplacian(noise)
+    assert _mean_abs_laplacian(photo) > 8.0
+
+
+def test_truth_does_not_depend_on_the_textures():
+    config = _config(frames=30, disturbances=Disturbances.everything())
+    photo = list(render_approach(config))
+    noise = list(render_approach(dataclasses.replace(config, textures='procedural')))
+    for a, b in zip(photo, noise):
+        np.testing.assert_array_equal(a.box_xywh, b.box_xywh)
+        np.testing.assert_array_equal(a.position_m, b.position_m)
+        assert not np.array_equal(a.image_bgr, b.image_bgr)
+
+
+def test_photos_are_bundled_licence_safe_and_documented():
+    with open(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'README.md'),
+              encoding='utf-8') as handle:
+        readme = handle.read()
+    for name, photo in textures.PHOTOS.items():
+        image = textures.load_photo(name)
+        assert image.dtype == np.uint8 and min(image.shape[:2]) >= 256, name
+        assert not image.flags.writeable
+        assert photo.licence in ('CC0 1.0', 'public domain'), name
+        assert photo.file in readme and photo.file in textures.__doc__, name
+
+
+def test_photo_textures_fail_clearly_without_their_files(monkeypatch):
+    monkeypatch.setattr(textures.importlib.util, 'find_spec', lambda name: None)
+    textures.load_photo.cache_clear()
+    with pytest.raises(DatasetError, match="scikit-image==0.26.0.*textures='procedural'"):
+        next(render_approach(_config(frames=2)))
+    monkeypatch.undo()
+    monkeypatch.setitem(textures.PHOTOS, 'grass',
+                        dataclasses.replace(textures.PHOTOS['grass'], sha256='0' * 64))
+    textures.load_photo.cache_clear()
+    with pytest.raises(DatasetError, match='SHA-256'):
+        textures.load_photo('grass')
+    monkeypatch.undo()
+    textures.load_photo.cache_clear()
+    with pytest.raises(ConfigError, match='textures'):
+        _config(textures='photos')
 
 
 @pytest.mark.parametrize('name', [f.name for f in dataclasses.fields(Disturbances)])
@@ -81,6 +140,16 @@ def test_out_of_view_gives_nan_boxes_and_export(tmp_path):
     assert video.attributes == ['SV', 'OV']
     with open(os.path.join(root, 'truth', 'clip.csv')) as handle:
         assert handle.readline().strip() == 'frame,stamp_s,x_m,y_m,z_m,visible_fraction'
+
+
+def test_sim_command_textures_option(tmp_path):
+    from test.siamsa_core.test_cli import siamsa
+
+    root = str(tmp_path / 'sim')
+    siamsa('sim', 'approach', '--out', root, '--frames', '3', '--size', '160x120',
+           '--textures', 'procedural', '--name', 'p')
+    with open(os.path.join(root, 'truth', 'p.json'), encoding='utf-8') as handle:
+        assert json.load(handle)['config']['textures'] == 'procedural'
 
 
 def test_sim_command_feeds_run_ope(tmp_path):
