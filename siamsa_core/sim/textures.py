@@ -45,6 +45,7 @@ from siamsa_core.errors import DatasetError
 
 TEXTURE_KINDS = ('photo', 'procedural')
 PHOTO_PACKAGE = 'scikit-image==0.26.0'
+PHOTO_MODULE = 'skimage'
 
 
 @dataclass(frozen=True)
@@ -108,7 +109,7 @@ _SURFACE_LOOK: Dict[str, Tuple[Tuple[_Stops, ...], float]] = {
 
 def photo_dir() -> str:
     """The folder of scikit-image's bundled data files (scikit-image itself is not imported)."""
-    spec = importlib.util.find_spec('skimage')
+    spec = importlib.util.find_spec(PHOTO_MODULE)
     if spec is None or not spec.submodule_search_locations:
         raise DatasetError(
             "textures='photo' reads the photographs bundled with scikit-image, which is not "

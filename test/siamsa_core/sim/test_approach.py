@@ -103,7 +103,7 @@ def test_photos_are_bundled_licence_safe_and_documented():
 
 
 def test_photo_textures_fail_clearly_without_their_files(monkeypatch):
-    monkeypatch.setattr(textures.importlib.util, 'find_spec', lambda name: None)
+    monkeypatch.setattr(textures, 'PHOTO_MODULE', 'skimage_not_installed_here')
     textures.load_photo.cache_clear()
     with pytest.raises(DatasetError, match="scikit-image==0.26.0.*textures='procedural'"):
         next(render_approach(_config(frames=2)))
