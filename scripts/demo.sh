@@ -1,17 +1,19 @@
 #!/usr/bin/env bash
 # The README's main job: the simulated demo approach replayed through the live ROS 2 node.
-# 1. the simulated demo approach (exact 3-D truth, deterministic) is rendered and made a bag;
+# 1. the bundled bag bags/demo_approach (a simulated approach, 80 frames 800x600 at 10 Hz, with
+#    CameraInfo and the exact 3-D truth; scripts/make_demo_bag.sh re-makes it);
 # 2. `siamsa node` runs as its own process (DDS on localhost, a private domain);
 # 3. the bag is replayed in lockstep, the node's outputs recorded;
 # 4. tracking metrics and X / Y / Z / scale errors against truth are printed, and a plot of
 #    estimated versus true X, Y, Z and scale is written.
-# Uses the bundled default weights when the package has them; until then a seeded UNTRAINED
-# model, which checks the pipeline but tracks nothing.
+# Uses the bundled default weights (siamsa_core/weights/default.pt); a checkout without them
+# runs a seeded UNTRAINED model, which checks the pipeline but tracks nothing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-results/demo}
 mkdir -p "$OUT"
-rm -rf "$OUT/demo.mcap" "$OUT/recorded.mcap" "$OUT/sequence"
+BAG=${BAG:-bags/demo_approach}
+rm -rf "$OUT/recorded.mcap"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 100) + 120 ))}
 export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$PWD/config/fastdds_large_images.xml}
@@ -20,16 +22,12 @@ if [ ! -f siamsa_core/weights/default.pt ]; then
   echo "[demo] no bundled default weights yet: the node runs an UNTRAINED model (pipeline check)"
   MODEL_PARAMS=(-p random_weights:=true)
 fi
-.venv/bin/siamsa sim approach --out "$OUT/sequence" --name demo_approach --size 400x300 \
-  --frames 40 --seed 2022 --start-range 3.0 --end-range 0.6 > /dev/null 2>&1
-.venv/bin/siamsa bag from-sequence --dataset "$OUT/sequence" --video demo_approach \
-  --out "$OUT/demo.mcap"
 # The simulated object is 0.30 m wide: the node's Z comes from the known width.
 .venv/bin/siamsa node --ros-args -p image_transport:=compressed -p object_width_m:=0.30 "${MODEL_PARAMS[@]}" \
   > "$OUT/node.log" 2>&1 &
 NODE_PID=$!
 trap 'kill -INT $NODE_PID 2>/dev/null || true; wait $NODE_PID 2>/dev/null || true' EXIT
-.venv/bin/siamsa bag replay "$OUT/demo.mcap" --lockstep --record "$OUT/recorded.mcap" \
+.venv/bin/siamsa bag replay "$BAG" --lockstep --record "$OUT/recorded.mcap" \
   --results-out "$OUT/demo_approach.txt"
 .venv/bin/siamsa bag eval "$OUT/recorded.mcap" --json "$OUT/metrics.json" \
   --plot "$OUT/position_vs_truth.png" > /dev/null

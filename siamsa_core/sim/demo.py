@@ -1,4 +1,9 @@
-"""The demo approach clip: a fixed simulator config, rendered on demand (never committed)."""
+"""The demo approach clip: one fixed simulator config.
+
+``bags/demo_approach/`` is this clip as a bag (``scripts/make_demo_bag.sh`` writes it; a test
+checks that the committed bag still is this config's output). ``siamsa bench`` renders it to a
+temporary folder when given no dataset.
+"""
 
 from __future__ import annotations
 
@@ -8,11 +13,12 @@ from siamsa_core.sim.approach import ApproachConfig, CameraIntrinsics, Disturban
 from siamsa_core.sim.export import export_uamt
 
 DEMO_NAME = 'demo_approach'
-# Same as: siamsa sim approach --name demo_approach --size 400x300 --frames 40 --seed 2022
-#          --start-range 3.0 --end-range 0.6
-DEMO_CONFIG = ApproachConfig(camera=CameraIntrinsics(400, 300, 310.0, 310.0, 199.5, 149.5),
-                             frames=40, start_range_m=3.0, end_range_m=0.6,
-                             disturbances=Disturbances(), seed=2022)
+# Same as: siamsa sim approach --name demo_approach --frames 80 --seed 2022 --start-range 3.0
+#          --end-range 0.5   (800x600 at 10 Hz, fx = fy = 620 px, like UAMT100)
+DEMO_COMMAND = ('sim', 'approach', '--name', 'demo_approach', '--frames', '80', '--seed', '2022',
+                '--start-range', '3.0', '--end-range', '0.5')
+DEMO_CONFIG = ApproachConfig(camera=CameraIntrinsics(), frames=80, start_range_m=3.0,
+                             end_range_m=0.5, disturbances=Disturbances(), seed=2022)
 
 
 def render_demo_sequence(root: str) -> str:

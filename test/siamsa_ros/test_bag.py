@@ -236,3 +236,28 @@ def test_simulated_sequence_bag_carries_3d_truth_and_intrinsics(tmp_path):
         handle.write('5,0.5,0,0,1,1\n')
     with pytest.raises(BagError, match='expected 5 rows'):
         from_sequence(root, 'a', str(tmp_path / 'again.mcap'))
+
+
+def test_bundled_demo_bag_is_the_demo_config_clip(tmp_path):
+    """bags/demo_approach is still what scripts/make_demo_bag.sh makes from DEMO_CONFIG."""
+    from siamsa_core.sim.demo import DEMO_CONFIG, DEMO_NAME, render_demo_sequence
+    from siamsa_ros.bag import GROUND_TRUTH_POSITION_TOPIC
+    from test.conftest import REPO_ROOT
+
+    bag = os.path.join(REPO_ROOT, 'bags', 'demo_approach')
+    assert sum(os.path.getsize(os.path.join(bag, f)) for f in os.listdir(bag)) <= 20 * 2 ** 20
+    root = render_demo_sequence(str(tmp_path / 'demo'))
+    clip = UAMTDataset(root).video(DEMO_NAME)
+    messages = read_bag(bag)
+    images = [m for m in messages if m.topic == COMPRESSED_TOPIC]
+    assert len(images) == len(clip) == DEMO_CONFIG.frames
+    for index in (0, len(clip) // 2, len(clip) - 1):
+        with open(clip.frame_paths[index], 'rb') as handle:
+            assert bytes(deserialize(images[index]).data) == handle.read()
+    points = [deserialize(m).point for m in messages if m.topic == GROUND_TRUTH_POSITION_TOPIC]
+    truth = np.loadtxt(os.path.join(root, 'truth', DEMO_NAME + '.csv'), delimiter=',',
+                       skiprows=1)
+    np.testing.assert_allclose([[p.x, p.y, p.z] for p in points], truth[:, 2:5], atol=1e-6)
+    with open(os.path.join(REPO_ROOT, 'bags', 'demo_approach_truth.csv')) as handle:
+        with open(os.path.join(root, 'truth', DEMO_NAME + '.csv')) as rendered:
+            assert handle.read() == rendered.read()

@@ -20,8 +20,8 @@ def test_demo_end_to_end(tmp_path):
     assert 'X error: median' in proc.stdout and 'AUC' in proc.stdout
     with open(os.path.join(out, 'metrics.json')) as handle:
         metrics = json.load(handle)
-    assert metrics['frames'] == 40 and metrics['missing'] == 0
-    assert metrics['position']['frames_with_position'] == 40
+    assert metrics['frames'] == 80 and metrics['missing'] == 0
+    assert metrics['position']['frames_with_position'] == 80
     assert os.path.getsize(os.path.join(out, 'position_vs_truth.png')) > 10_000
     # Frame 0 is the init box: the node's pinhole estimate must agree with the simulator's
     # truth (Z exactly from the known 0.30 m width; X, Y within the protocol's 0.5 px shift).

@@ -184,15 +184,13 @@ def test_simulated_approaches_have_more_severe_scale_variation_than_uav123(tmp_p
 
 
 def test_demo_config_is_the_clip_that_make_demo_renders(tmp_path):
-    from siamsa_core.sim.demo import DEMO_NAME, render_demo_sequence
+    from siamsa_core.sim.demo import DEMO_COMMAND, DEMO_NAME, render_demo_sequence
     from test.siamsa_core.test_cli import siamsa
 
     ours = render_demo_sequence(str(tmp_path / 'a'))
-    siamsa('sim', 'approach', '--out', str(tmp_path / 'b'), '--name', DEMO_NAME, '--size',
-           '400x300', '--frames', '40', '--seed', '2022', '--start-range', '3.0',
-           '--end-range', '0.6')
+    siamsa(*DEMO_COMMAND, '--out', str(tmp_path / 'b'))
     a, b = UAMTDataset(ours).video(DEMO_NAME), UAMTDataset(str(tmp_path / 'b')).video(DEMO_NAME)
     np.testing.assert_array_equal(a.gt_xywh, b.gt_xywh)
-    for pa, pb in zip(a.frame_paths[::13], b.frame_paths[::13]):
+    for pa, pb in zip(a.frame_paths[::19], b.frame_paths[::19]):
         with open(pa, 'rb') as fa, open(pb, 'rb') as fb:
             assert fa.read() == fb.read()
