@@ -14,8 +14,9 @@ Examples (from the repository root, in the venv)::
     # soak: 20,000 frames (1,000-frame bag played 20 times), as fast as the node answers
     .venv/bin/python scripts/ros_benchmark.py --frames 1000 --size 800x600 --loop 20 --lockstep
 
-Without ``--checkpoint`` a seeded UNTRAINED width-0.25 model is used (timings of the pipeline
-and a small network, not of the paper-size model).
+Without ``--checkpoint`` the bundled default model is used (a checkout without it: a seeded
+UNTRAINED width-0.25 model; timings of the pipeline and a small network, not of the paper-size
+model).
 """
 
 import argparse
@@ -155,7 +156,10 @@ def main():
         kind = 'raw' if args.raw else 'jpeg'
         print(f'bag: {args.frames} frames {width}x{height} at {args.rate_hz:g} Hz ({kind}) '
               f'written in {time.perf_counter() - started:.1f} s', flush=True)
-        checkpoint = args.checkpoint or make_checkpoint(work)
+        from siamsa_core.cli.common import DEFAULT_WEIGHTS
+
+        untrained = not args.checkpoint and not os.path.isfile(DEFAULT_WEIGHTS)
+        checkpoint = args.checkpoint or (make_checkpoint(work) if untrained else DEFAULT_WEIGHTS)
         command = [os.path.join(os.path.dirname(sys.executable), 'siamsa'), 'node',
                    '--ros-args', '-p', f'checkpoint:={checkpoint}', '-p',
                    f'threads:={args.threads}', '-p', f'image_qos:={args.qos}', '-p',
@@ -205,7 +209,7 @@ def main():
                         'rss_mb_start': first, 'rss_mb_end': rss_end,
                         'rss_mb_series': [round(v, 1) for v in tracked[::every]],
                         'rss_mb_max': max(tracked) if tracked else None,
-                        'model': checkpoint if args.checkpoint else 'UNTRAINED iros22 w0.25'})
+                        'model': 'UNTRAINED iros22 w0.25' if untrained else checkpoint})
         text = json.dumps(summary, indent=2)
         print(text)
         if args.json:
