@@ -163,7 +163,8 @@ class OnnxBackend:
         return dict(zip(OUTPUT_NAMES, self._track.run(list(OUTPUT_NAMES), feeds)))
 
 
-BACKENDS = ('torch', 'onnx')
+# The precisions each backend runs (CLI options, node parameters and build_backend use these).
+BACKEND_PRECISIONS = {'torch': PRECISIONS, 'onnx': ONNX_PRECISIONS}
 
 
 def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: str = 'fp32',
@@ -183,16 +184,15 @@ def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: st
     """
     from siamsa_core.errors import ConfigError
 
-    if backend not in BACKENDS:
-        raise ConfigError(f'backend must be one of {BACKENDS}, got {backend!r}')
+    if backend not in BACKEND_PRECISIONS:
+        raise ConfigError(f'backend must be one of {tuple(BACKEND_PRECISIONS)}, got {backend!r}')
+    if precision not in BACKEND_PRECISIONS[backend]:
+        raise ConfigError(f'the {backend} backend runs {BACKEND_PRECISIONS[backend]}, not '
+                          f'{precision!r}')
     if backend == 'torch':
-        if precision not in PRECISIONS:
-            raise ConfigError(f'the torch backend runs {PRECISIONS}, not {precision!r}')
         if model is None:
             raise ConfigError('the torch backend needs a model (checkpoint)')
         return TorchBackend(model, precision)
-    if precision not in ONNX_PRECISIONS:
-        raise ConfigError(f'the onnx backend runs {ONNX_PRECISIONS}, not {precision!r}')
     if onnx_dir is None:
         if precision == 'int8':
             raise ConfigError('int8 needs calibrated graphs: run `siamsa export --int8 '

@@ -119,7 +119,9 @@ class NodeSettings:
             raise ConfigError('lost_score must not exceed low_confidence_score')
         if self.checkpoint and self.random_weights:
             raise ConfigError('checkpoint and random_weights exclude each other')
-        allowed = {'torch': ('fp32', 'bf16'), 'onnx': ('fp32', 'int8')}[self.backend]
+        from siamsa_core.backends import BACKEND_PRECISIONS
+
+        allowed = BACKEND_PRECISIONS[self.backend]
         if self.precision not in allowed:
             raise ConfigError(f'precision {self.precision!r} is not available with backend '
                               f'{self.backend!r} (choose one of {allowed})')
