@@ -156,10 +156,10 @@ def main():
         kind = 'raw' if args.raw else 'jpeg'
         print(f'bag: {args.frames} frames {width}x{height} at {args.rate_hz:g} Hz ({kind}) '
               f'written in {time.perf_counter() - started:.1f} s', flush=True)
-        from siamsa_core.cli.common import DEFAULT_WEIGHTS
+        from siamsa_core.checkpoint import BUNDLED_WEIGHTS
 
-        untrained = not args.checkpoint and not os.path.isfile(DEFAULT_WEIGHTS)
-        checkpoint = args.checkpoint or (make_checkpoint(work) if untrained else DEFAULT_WEIGHTS)
+        untrained = not args.checkpoint and not os.path.isfile(BUNDLED_WEIGHTS)
+        checkpoint = args.checkpoint or (make_checkpoint(work) if untrained else BUNDLED_WEIGHTS)
         command = [os.path.join(os.path.dirname(sys.executable), 'siamsa'), 'node',
                    '--ros-args', '-p', f'checkpoint:={checkpoint}', '-p',
                    f'threads:={args.threads}', '-p', f'image_qos:={args.qos}', '-p',

@@ -32,8 +32,8 @@ class ParamSpec:
 
 PARAMETERS = (
     ParamSpec('checkpoint', '', 'checkpoint file: this project\'s format (siamsa convert) or '
-              'the authors\' model.pth (then set variant); empty: the bundled default weights '
-              '(none are bundled yet)', 'path'),
+              'the authors\' model.pth (then set variant); empty: the bundled default model '
+              '($SIAMSA_DEFAULT_WEIGHTS replaces it)', 'path'),
     ParamSpec('variant', '', 'SiamSA variant; required for release-layout checkpoints; empty: '
               'the one stored in the checkpoint', choices=('', 'iros22', 'tii22')),
     ParamSpec('random_weights', False, 'DEMO ONLY: run a seeded UNTRAINED model instead of a '
@@ -192,7 +192,7 @@ def build_tracker(settings: NodeSettings, log=None):
         ModelLoadError: the checkpoint cannot be loaded.
     """
     import siamsa_core
-    from siamsa_core.cli.common import DEFAULT_WEIGHTS
+    from siamsa_core.checkpoint import default_checkpoint
     from siamsa_core.runtime import configure_threads, resolve_device
 
     configure_threads(settings.threads or None)
@@ -208,13 +208,10 @@ def build_tracker(settings: NodeSettings, log=None):
     else:
         path = settings.checkpoint
         if not path:
-            if not os.path.isfile(DEFAULT_WEIGHTS):
-                raise ConfigError(
-                    'no checkpoint given and no default weights are bundled with this version: '
-                    'set the parameter checkpoint (e.g. -p checkpoint:=/path/model.pt, or the '
-                    'authors\' model.pth with -p variant:=iros22), or -p random_weights:=true '
-                    'for an UNTRAINED demo model')
-            path = DEFAULT_WEIGHTS
+            path = default_checkpoint(
+                'set the parameter checkpoint (e.g. -p checkpoint:=/path/model.pt, or the '
+                'authors\' model.pth with -p variant:=iros22), or -p random_weights:=true for an '
+                'UNTRAINED demo model')
         model = siamsa_core.load_model(os.path.expanduser(path), variant=settings.variant or None,
                                        device=settings.device)
         description = f'{model.config.variant} model from {path}'

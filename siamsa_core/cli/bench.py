@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 
-from siamsa_core.cli.common import DEFAULT_WEIGHTS, add_model_arguments, load_cli_backend
+from siamsa_core.cli.common import add_model_arguments, load_cli_backend
 from siamsa_core.errors import ConfigError
 
 
@@ -33,10 +32,12 @@ def run(args: argparse.Namespace) -> int:
     if args.steps < 1:
         raise ConfigError('--steps must be >= 1')
     if not args.checkpoint and not args.random_weights:
-        # The bundled model; without one, random weights (speed does not depend on the values).
-        if os.path.isfile(DEFAULT_WEIGHTS):
-            args.checkpoint = DEFAULT_WEIGHTS
-        else:
+        # The default model; without one, random weights (speed does not depend on the values).
+        from siamsa_core.checkpoint import default_checkpoint
+
+        try:
+            args.checkpoint = default_checkpoint()
+        except ConfigError:
             args.random_weights = True
     model, backend = load_cli_backend(args)
     label = f'{"onnxruntime" if args.backend == "onnx" else "torch"}-{args.precision}'

@@ -3,13 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 from siamsa_core.errors import ConfigError
-
-DEFAULT_WEIGHTS = os.path.join(os.path.dirname(os.path.dirname(__file__)), 'weights',
-                               'default.pt')
 
 
 def parse_box(text: str):
@@ -66,12 +62,11 @@ def load_cli_model(args: argparse.Namespace):
         return build_random_model(config, args.seed).to(resolve_device(args.device))
     path = args.checkpoint
     if path is None:
-        if not os.path.isfile(DEFAULT_WEIGHTS):
-            raise ConfigError(
-                'no default weights are bundled with this version of siamsa yet: pass '
-                '--checkpoint PATH (e.g. the authors\' model.pth with --variant iros22|tii22), '
-                'or --random-weights for an untrained pipeline check')
-        path = DEFAULT_WEIGHTS
+        from siamsa_core.checkpoint import default_checkpoint
+
+        path = default_checkpoint(
+            'pass --checkpoint PATH (e.g. the authors\' model.pth with --variant iros22|tii22), '
+            'or --random-weights for an untrained pipeline check')
     model = siamsa_core.load_model(path, variant=args.variant, device=args.device)
     print(f'model: {model.config.variant} from {path}', file=sys.stderr)
     return model

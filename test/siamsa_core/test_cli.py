@@ -17,9 +17,10 @@ from test.conftest import VAL_DATASET
 from test.siamsa_core.test_datasets import make_dataset
 
 
-def siamsa(*args, check=True):
+def siamsa(*args, check=True, env=None):
     proc = subprocess.run([sys.executable, '-m', 'siamsa_core.cli', *args],
-                          capture_output=True, text=True, timeout=900)
+                          capture_output=True, text=True, timeout=900,
+                          env=None if env is None else dict(os.environ, **env))
     if check and proc.returncode != 0:
         raise AssertionError(f'siamsa {args} failed ({proc.returncode}):\n{proc.stderr}')
     return proc
@@ -54,12 +55,13 @@ def test_run_ope_on_the_val_set(converted_checkpoint, val_dataset_root, tmp_path
     assert os.path.isfile(os.path.join(out, 'speed.json'))
 
 
-def test_run_ope_without_weights_says_none_are_bundled(val_dataset_root, tmp_path):
+def test_run_ope_with_a_missing_default_model_says_so(val_dataset_root, tmp_path):
+    missing = str(tmp_path / 'nowhere.pt')
     proc = siamsa('run-ope', '--dataset', val_dataset_root, '--out', str(tmp_path),
-                  '--videos', 'VOT_ball1', check=False)
+                  '--videos', 'VOT_ball1', check=False, env={'SIAMSA_DEFAULT_WEIGHTS': missing})
     assert proc.returncode == 2
-    assert 'no default weights are bundled' in proc.stderr
-    assert 'Traceback' not in proc.stderr
+    assert f'SIAMSA_DEFAULT_WEIGHTS={missing} does not exist' in proc.stderr
+    assert '--checkpoint PATH' in proc.stderr and 'Traceback' not in proc.stderr
 
 
 def test_track_folder_writes_boxes_and_video(converted_checkpoint, tmp_path):

@@ -90,8 +90,9 @@ def test_compare_errors(tmp_path):
     proc = siamsa('compare', '--dataset', root, '--trackers', 'nano', '--peers',
                   str(tmp_path), check=False)
     assert proc.returncode == 2 and 'nano: model file not found' in proc.stderr
-    proc = siamsa('compare', '--dataset', root, '--trackers', 'siamsa', check=False)
-    assert proc.returncode == 2 and 'no default weights are bundled' in proc.stderr
+    proc = siamsa('compare', '--dataset', root, '--trackers', 'siamsa', check=False,
+                  env={'SIAMSA_DEFAULT_WEIGHTS': str(tmp_path / 'none.pt')})
+    assert proc.returncode == 2 and 'SIAMSA_DEFAULT_WEIGHTS' in proc.stderr
     proc = siamsa('compare', '--dataset', root, '--trackers', 'foo', check=False)
     assert proc.returncode == 2 and 'unknown peer tracker' in proc.stderr
     assert 'Traceback' not in proc.stderr

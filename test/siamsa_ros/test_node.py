@@ -287,8 +287,9 @@ def test_missing_and_invalid_camera_info(env):
     assert harness.recorder.received['position'] == []
 
 
-def test_no_checkpoint_fails_to_start_with_a_clear_message():
-    with pytest.raises(ConfigError, match='no default weights are bundled'):
+def test_a_missing_default_model_fails_to_start_with_a_clear_message(monkeypatch, tmp_path):
+    monkeypatch.setenv('SIAMSA_DEFAULT_WEIGHTS', str(tmp_path / 'none.pt'))
+    with pytest.raises(ConfigError, match='does not exist: set the parameter checkpoint'):
         InProcess({})
 
 

@@ -42,11 +42,12 @@ def test_package_xml_is_format_3_ament_python():
 def test_resolved_tracker_runs_from_the_install_and_explains_a_missing_checkpoint(
         install_prefix):
     env = installed_env(install_prefix)
+    env['SIAMSA_DEFAULT_WEIGHTS'] = os.path.join(install_prefix, 'no_such_model.pt')
     command = executable_path('siamsa_ros', 'tracker', env['AMENT_PREFIX_PATH'])
     proc = subprocess.run([command, '--ros-args', '-p', 'threads:=1'], env=env,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
-    assert 'no default weights are bundled' in proc.stderr
+    assert 'no_such_model.pt does not exist' in proc.stderr
     assert 'Traceback' not in proc.stderr
     where = subprocess.run([sys.executable, '-c', 'import siamsa_ros; print(siamsa_ros.__file__)'],
                            env=env, capture_output=True, text=True, check=True,
