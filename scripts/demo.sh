@@ -18,7 +18,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 100) + 120 ))}
 export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$PWD/config/fastdds_large_images.xml}
 MODEL_PARAMS=()
-if [ ! -f siamsa_core/weights/default.pt ]; then
+if [ -z "${SIAMSA_DEFAULT_WEIGHTS:-}" ] && [ ! -f siamsa_core/weights/default.pt ]; then
   echo "[demo] no bundled default weights yet: the node runs an UNTRAINED model (pipeline check)"
   MODEL_PARAMS=(-p random_weights:=true)
 fi
