@@ -3,11 +3,16 @@
 
 Inputs: the training run folder (``log.json``: per-epoch loss, wall time, held-back validation),
 the ``siamsa compare --json`` of ``datasets/val`` (SiamSA next to the peers) and any number of
-``siamsa bench --json`` files. Example (what ``make model-card`` runs)::
+``siamsa bench --json`` files (``scripts/speed_report.sh`` writes them). How the bundled card
+was made::
 
+    .venv/bin/siamsa compare --dataset ../shared/datasets/val --trackers siamsa,nano,vit,mil \
+        --peers ../shared/peers --threads 1 --json results/final/val_compare.json
+    scripts/speed_report.sh results/speed
     .venv/bin/python scripts/model_card.py --run runs/default \
-        --checkpoint siamsa_core/weights/default.pt --compare results/default_eval/val.json \
-        --bench results/default_eval/bench_*.json --out siamsa_core/weights/MODEL_CARD.md
+        --checkpoint siamsa_core/weights/default.pt --compare results/final/val_compare.json \
+        --bench results/speed/default_*.json \
+        --notes siamsa_core/weights/MODEL_CARD_NOTES.md --out siamsa_core/weights/MODEL_CARD.md
 """
 
 import argparse

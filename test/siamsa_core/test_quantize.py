@@ -8,10 +8,11 @@ import pytest
 
 import siamsa_core
 from siamsa_core import ConfigError, ExportError, SiamSATracker
-from siamsa_core.backends import OnnxBackend, build_backend
-from siamsa_core.export import MANIFEST_FILE, export_onnx
+from siamsa_core.backends import OnnxBackend, TorchBackend, build_backend
+from siamsa_core.checkpoint import BUNDLED_WEIGHTS
+from siamsa_core.export import MANIFEST_FILE, export_onnx, real_crop_pairs
 from siamsa_core.quantize import TRACK_INT8_FILE, calibration_pairs, quantize_track_graph
-from test.conftest import SHARED, reference_file
+from test.conftest import SHARED, VAL_DATASET, reference_file
 
 TRAIN_DATASET = os.path.join(SHARED, 'datasets', 'train')
 
@@ -41,6 +42,25 @@ def test_int8_graph_is_written_with_metadata(quantized):
     assert {'QuantizeLinear', 'DequantizeLinear'} <= ops
     with open(os.path.join(out, MANIFEST_FILE)) as handle:
         assert json.load(handle)['files']['track_int8'] == TRACK_INT8_FILE
+
+
+def test_int8_outputs_follow_fp32_on_the_bundled_model(tmp_path):
+    # The trained default model (an untrained or random net's near-zero outputs say nothing).
+    model = siamsa_core.load_model(BUNDLED_WEIGHTS)
+    export_onnx(model, str(tmp_path))
+    quantize_track_graph(str(tmp_path), calibration_pairs(
+        TRAIN_DATASET, ['UAV123_10fps_bike1', 'UAVDT_S1606'], 2), 'two train videos')
+    int8, fp32 = OnnxBackend(str(tmp_path), precision='int8'), TorchBackend(model)
+    for z_crop, x_crop in real_crop_pairs(VAL_DATASET, 'VOT_ball1', 2):
+        got = int8.track(x_crop, int8.template(z_crop))
+        want = fp32.track(x_crop, fp32.template(z_crop))
+        for name, value in want.items():
+            spread = float(value.max() - value.min())
+            assert 0.0 < float(np.abs(got[name] - value).max()) < 0.25 * spread, name
+        # The most confident cell (what the tracker picks, before its window) stays put.
+        best = [np.unravel_index(np.argmax(o['cls2'][0, 1]), o['cls2'].shape[2:])
+                for o in (got, want)]
+        assert max(abs(a - b) for a, b in zip(*best)) <= 1
 
 
 def test_int8_backend_tracks(quantized):

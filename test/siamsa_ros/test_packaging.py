@@ -53,6 +53,11 @@ def test_resolved_tracker_runs_from_the_install_and_explains_a_missing_checkpoin
                            env=env, capture_output=True, text=True, check=True,
                            cwd=install_prefix).stdout
     assert where.startswith(install_prefix)
+    weights = subprocess.run(
+        [sys.executable, '-c', 'import siamsa_core.checkpoint as c; print(c.BUNDLED_WEIGHTS)'],
+        env=env, capture_output=True, text=True, check=True, cwd=install_prefix).stdout.strip()
+    assert weights.startswith(install_prefix) and os.path.isfile(weights)
+    assert os.path.isfile(os.path.join(os.path.dirname(weights), 'MODEL_CARD.md'))
 
 
 def test_msg_conventions_documents_every_parameter_and_topic():
