@@ -32,7 +32,8 @@ def _table(rows, header):
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--run', required=True, help='training run folder (log.json)')
+    parser.add_argument('--run', required=True, nargs='+',
+                        help='training run folder(s) (log.json), in stage order')
     parser.add_argument('--checkpoint', required=True, help='the bundled checkpoint')
     parser.add_argument('--compare', required=True, help='siamsa compare --json of val')
     parser.add_argument('--bench', nargs='*', default=(), help='siamsa bench --json files')
@@ -42,14 +43,16 @@ def main() -> int:
 
     import siamsa_core
 
-    with open(os.path.join(args.run, 'log.json'), encoding='utf-8') as handle:
-        log = json.load(handle)
+    logs = []
+    for run in args.run:
+        with open(os.path.join(run, 'log.json'), encoding='utf-8') as handle:
+            logs.append(json.load(handle))
     with open(args.compare, encoding='utf-8') as handle:
         compare = json.load(handle)
     model = siamsa_core.load_model(args.checkpoint)
     meta = model.checkpoint_metadata.get('provenance', {})
-    config = log['config']
-    epochs = log['epochs']
+    config = logs[-1]['config']
+    epochs = [dict(e, stage=n + 1) for n, log in enumerate(logs) for e in log['epochs']]
     wall_h = sum(e['seconds'] for e in epochs) / 3600
     params = sum(p.numel() for p in model.parameters())
     size_mb = os.path.getsize(args.checkpoint) / 2 ** 20
@@ -65,8 +68,9 @@ def main() -> int:
            f'convolutions at scales {list(model.config.scales)}, SA-APN and PSAN heads with '
            f'{model.config.head_channels} channels. Tracker settings: the released '
            f'`{model.config.variant}` preset.',
-           f'- Trained from scratch (no pretrained backbone is available offline), '
-           f'epoch {meta.get("epoch")} of {config["epochs"]}, step {meta.get("step")}.',
+           f'- Trained from scratch (no pretrained backbone is available offline) in '
+           f'{len(logs)} stage(s); this file is stage {len(logs)}, epoch {meta.get("epoch")} of '
+           f'{config["epochs"]}, step {meta.get("step")}.',
            '', '## Training data', '']
     for source in config['sources']:
         extra = ''
@@ -78,20 +82,28 @@ def main() -> int:
                    f'(weight {source["weight"]}, frame range {source["frame_range"]}{extra})')
     out += ['', 'The crop511 folders are made by `scripts/train_default.sh` from '
             '`../shared/datasets/{train,train_extra,train_images}` and 16 simulated approaches '
-            '(`siamsa sim approach`, seeds 1000-1015; the demo clip is another seed). '
+            '(`siamsa sim approach`, seeds 1000-1015; the demo clip is seed 2022). '
             '`datasets/val` is never read in training or model selection.', '',
             '## Recipe', '',
-            '```bash', 'scripts/train_default.sh      # configs/train_default.json', '```', '',
-            f'{config["pairs_per_epoch"]:,} pairs per epoch, batch {config["batch_size"]}, SGD '
-            f'(lr {config["optim"]["base_lr"]} after {config["optim"]["warmup_epochs"]} warm-up '
-            f'epoch(s), log decay to {config["optim"]["end_lr"]}), bf16 autocast '
-            f'{"on" if config["bf16"] else "off"}, {config["threads"]} torch thread(s), seed '
-            f'{config["seed"]}. Wall time: {wall_h:.2f} h on this project\'s 2-core CPU (shared '
-            'with other work), no GPU.', '',
+            '```bash', 'scripts/train_default.sh      # configs/train_default*.json', '```', '']
+    for n, log in enumerate(logs, 1):
+        stage = log['config']
+        start = os.path.relpath(stage['init_checkpoint'], REPO) if stage.get(
+            'init_checkpoint') else 'a seeded random model'
+        out.append(f'- Stage {n}: {stage["epochs"]} epochs of {stage["pairs_per_epoch"]:,} '
+                   f'pairs, batch {stage["batch_size"]}, from {start}; SGD (lr '
+                   f'{stage["optim"]["base_lr"]} after {stage["optim"]["warmup_epochs"]} warm-up '
+                   f'epoch(s), log decay to '
+                   f'{stage["optim"]["end_lr"]}), bf16 autocast '
+                   f'{"on" if stage["bf16"] else "off"}, {stage["threads"]} torch thread(s), seed '
+                   f'{stage["seed"]}.')
+    out += ['', f'Wall time: {wall_h:.2f} h on this project\'s 2-core CPU (shared with other '
+            'work), no GPU.', '',
             '## Training log (validation: held-back train videos, release-mode AUC)', '',
-            _table([(e['epoch'], f'{e["loss"]:.3f}', f'{e["seconds"] / 60:.1f}',
+            _table([(e['stage'], e['epoch'], f'{e["loss"]:.3f}', f'{e["seconds"] / 60:.1f}',
                      f'{e["validation"]["auc"]:.3f}' if e.get('validation') else '-')
-                    for e in epochs], ['epoch', 'mean loss', 'minutes', 'validation AUC']), '',
+                    for e in epochs], ['stage', 'epoch', 'mean loss', 'minutes',
+                                       'validation AUC']), '',
             f'## Accuracy on `datasets/val` ({compare["dataset"]}, {compare["mode"]} mode, '
             'one `siamsa compare` run)', '']
     rows = []
