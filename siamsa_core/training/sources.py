@@ -118,13 +118,18 @@ def uamt_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track
     return tracks
 
 
+def _json_index(root: str, name: str, what: str):
+    """The JSON index ``root/name`` of a source; a clear error when it is missing."""
+    path = os.path.join(root, name)
+    if not os.path.isfile(path):
+        raise DatasetError(f'{root}: no {what}')
+    with open(path, encoding='utf-8') as handle:
+        return json.load(handle)
+
+
 def image_tracks(source: SourceConfig) -> List[Track]:
     """One single-frame track per box of a still-image collection (``boxes.json``)."""
-    index_path = os.path.join(source.root, 'boxes.json')
-    if not os.path.isfile(index_path):
-        raise DatasetError(f'{source.root}: no boxes.json')
-    with open(index_path, encoding='utf-8') as handle:
-        index = json.load(handle)
+    index = _json_index(source.root, 'boxes.json', 'boxes.json')
     prefix = os.path.basename(os.path.normpath(source.root))
     tracks = []
     for image in sorted(index):
@@ -158,11 +163,7 @@ def crop511_tracks(source: SourceConfig) -> List[Track]:
 
     A track whose frames are ``{'000000': box}`` only (COCO, DET) is a still image.
     """
-    index_path = os.path.join(source.root, source.anno_file)
-    if not os.path.isfile(index_path):
-        raise DatasetError(f'{source.root}: no index {source.anno_file}')
-    with open(index_path, encoding='utf-8') as handle:
-        index = json.load(handle)
+    index = _json_index(source.root, source.anno_file, f'index {source.anno_file}')
     prefix = os.path.basename(os.path.normpath(source.root))
     tracks = []
     for video in sorted(index):
