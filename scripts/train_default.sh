@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
-# Reproduce the bundled default model: synthetic approaches, pre-cropping, training.
-#   scripts/train_default.sh            # everything (resumes a stopped run)
+# Reproduce the bundled default model: synthetic approaches, pre-cropping, training in stages.
+#   scripts/train_default.sh            # everything (resumes a stopped stage)
 #   SKIP_DATA=1 scripts/train_default.sh  # data already in runs/default_data
+#   STAGES=1 scripts/train_default.sh     # stage 1 only (configs/train_default.json)
+# Stage 1 trains from scratch (runs/default); stage 3 continues from its last epoch with photo-
+# textured approaches (configs/train_default_stage3.json, runs/default_stage3). Stage 2 was
+# abandoned (see the model card). Which epoch is shipped: the model card's selection rule.
 # Reads ../shared/datasets/{train,train_extra,train_images}; never datasets/val.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,7 +30,22 @@ if [ -z "${SKIP_DATA:-}" ]; then
     "$SIAMSA" prepare --kind images --root "$SHARED/train_images" --out "$DATA/c511/train_images"
   [ -f "$DATA/c511/sim/train.json" ] || \
     "$SIAMSA" prepare --kind uamt --root "$DATA/sim_train" --out "$DATA/c511/sim"
+  # Stage 3's 16 approaches with photo textures (seeds 1100-1115).
+  for i in $(seq 0 15); do
+    seed=$((1100 + i))
+    [ -f "$DATA/sim_photo/anno/approach_$seed.txt" ] && continue
+    "$SIAMSA" sim approach --out "$DATA/sim_photo" --seed "$seed" --frames 80 \
+      --profile "${profiles[$((i % 3))]}" --size 640x480 --camera-info 496,496,319.5,239.5 \
+      --textures photo
+  done
+  [ -f "$DATA/c511/sim_photo/train.json" ] || \
+    "$SIAMSA" prepare --kind uamt --root "$DATA/sim_photo" --out "$DATA/c511/sim_photo"
 fi
-resume=()
-[ -f runs/default/train_state.pt ] && resume=(--resume)
-exec "$SIAMSA" train --config configs/train_default.json "${resume[@]}"
+train_stage() {  # config, output folder
+  local resume=()
+  [ -f "$2/train_state.pt" ] && resume=(--resume)
+  "$SIAMSA" train --config "$1" "${resume[@]}"
+}
+train_stage configs/train_default.json runs/default
+[ "${STAGES:-3}" = 1 ] && exit 0
+train_stage configs/train_default_stage3.json runs/default_stage3
