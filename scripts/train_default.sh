@@ -3,9 +3,10 @@
 #   scripts/train_default.sh            # everything (resumes a stopped stage)
 #   SKIP_DATA=1 scripts/train_default.sh  # data already in runs/default_data
 #   STAGES=1 scripts/train_default.sh     # stage 1 only (configs/train_default.json)
-# Stage 1 trains from scratch (runs/default); stage 3 continues from its last epoch with photo-
-# textured approaches (configs/train_default_stage3.json, runs/default_stage3). Stage 2 was
-# abandoned (see the model card). Which epoch is shipped: the model card's selection rule.
+# Stage 1 trains from scratch (runs/default); stages 3 and 3b continue from its last epoch with
+# photo-textured approaches (configs/train_default_stage3*.json: 3 restarts the learning rate,
+# 3b keeps it low). Stage 2 was abandoned (see the model card). Which epoch is shipped: the
+# model card's selection rule.
 # Reads ../shared/datasets/{train,train_extra,train_images}; never datasets/val.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -49,3 +50,4 @@ train_stage() {  # config, output folder
 train_stage configs/train_default.json runs/default
 [ "${STAGES:-3}" = 1 ] && exit 0
 train_stage configs/train_default_stage3.json runs/default_stage3
+train_stage configs/train_default_stage3b.json runs/default_stage3b
