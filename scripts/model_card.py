@@ -37,6 +37,8 @@ def main() -> int:
     parser.add_argument('--checkpoint', required=True, help='the bundled checkpoint')
     parser.add_argument('--compare', required=True, help='siamsa compare --json of val')
     parser.add_argument('--bench', nargs='*', default=(), help='siamsa bench --json files')
+    parser.add_argument('--stage-names', default='',
+                        help='comma-separated labels of the --run stages (default 1,2,...)')
     parser.add_argument('--notes', default='', help='a markdown file appended as is')
     parser.add_argument('--out', required=True)
     args = parser.parse_args()
@@ -52,7 +54,10 @@ def main() -> int:
     model = siamsa_core.load_model(args.checkpoint)
     meta = model.checkpoint_metadata.get('provenance', {})
     config = logs[-1]['config']
-    epochs = [dict(e, stage=n + 1) for n, log in enumerate(logs) for e in log['epochs']]
+    names = [n for n in args.stage_names.split(',') if n] or [str(n + 1) for n in range(len(logs))]
+    if len(names) != len(logs):
+        parser.error('--stage-names needs one label per --run folder')
+    epochs = [dict(e, stage=names[n]) for n, log in enumerate(logs) for e in log['epochs']]
     wall_h = sum(e['seconds'] for e in epochs) / 3600
     params = sum(p.numel() for p in model.parameters())
     size_mb = os.path.getsize(args.checkpoint) / 2 ** 20
@@ -69,7 +74,8 @@ def main() -> int:
            f'{model.config.head_channels} channels. Tracker settings: the released '
            f'`{model.config.variant}` preset.',
            f'- Trained from scratch (no pretrained backbone is available offline) in '
-           f'{len(logs)} stage(s); this file is stage {len(logs)}, epoch {meta.get("epoch")} of '
+           f'{len(logs)} stage(s) ({", ".join(names)}); this file is stage {names[-1]}, epoch '
+           f'{meta.get("epoch")} of '
            f'{config["epochs"]}, step {meta.get("step")}.',
            '', '## Training data', '']
     for source in config['sources']:
@@ -80,13 +86,17 @@ def main() -> int:
             extra += '; shrinking tracks also played backwards (approach data)'
         out.append(f'- `{source["kind"]}` `{os.path.relpath(source["root"], REPO)}` '
                    f'(weight {source["weight"]}, frame range {source["frame_range"]}{extra})')
+    photo = any(os.path.basename(os.path.normpath(s['root'])) == 'sim_photo'
+                for s in config['sources'])
     out += ['', 'The crop511 folders are made by `scripts/train_default.sh` from '
             '`../shared/datasets/{train,train_extra,train_images}` and 16 simulated approaches '
-            '(`siamsa sim approach`, seeds 1000-1015; the demo clip is seed 2022). '
+            '(`siamsa sim approach`, seeds 1000-1015'
+            + ('; `sim_photo`: 16 more with photo textures, seeds 1100-1115' if photo else '')
+            + '; the demo clip is seed 2022). '
             '`datasets/val` is never read in training or model selection.', '',
             '## Recipe', '',
             '```bash', 'scripts/train_default.sh      # configs/train_default*.json', '```', '']
-    for n, log in enumerate(logs, 1):
+    for n, log in zip(names, logs):
         stage = log['config']
         start = os.path.relpath(stage['init_checkpoint'], REPO) if stage.get(
             'init_checkpoint') else 'a seeded random model'

@@ -3,10 +3,10 @@
 #   scripts/train_default.sh            # everything (resumes a stopped stage)
 #   SKIP_DATA=1 scripts/train_default.sh  # data already in runs/default_data
 #   STAGES=1 scripts/train_default.sh     # stage 1 only (configs/train_default.json)
-# Stage 1 trains from scratch (runs/default); stages 3 and 3b continue from its last epoch with
-# photo-textured approaches (configs/train_default_stage3*.json: 3 restarts the learning rate,
-# 3b keeps it low). Stage 2 was abandoned (see the model card). Which epoch is shipped: the
-# model card's selection rule.
+# Stage 1 trains from scratch (runs/default); stages 3, 3b and 4 each continue from its last
+# epoch with photo-textured approaches (configs/train_default_stage*.json: 3 restarts the
+# learning rate, 3b keeps it low, 4 adds mirrored, grey and more negative pairs). Stage 2 was
+# abandoned (see the model card). Which epoch is shipped: the model card's selection rule.
 # Reads ../shared/datasets/{train,train_extra,train_images}; never datasets/val.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -42,12 +42,14 @@ if [ -z "${SKIP_DATA:-}" ]; then
   [ -f "$DATA/c511/sim_photo/train.json" ] || \
     "$SIAMSA" prepare --kind uamt --root "$DATA/sim_photo" --out "$DATA/c511/sim_photo"
 fi
-train_stage() {  # config, output folder
+train_stage() {  # config, output folder, extra train options
   local resume=()
   [ -f "$2/train_state.pt" ] && resume=(--resume)
-  "$SIAMSA" train --config "$1" "${resume[@]}"
+  "$SIAMSA" train --config "$1" "${resume[@]}" "${@:3}"
 }
 train_stage configs/train_default.json runs/default
-[ "${STAGES:-3}" = 1 ] && exit 0
-train_stage configs/train_default_stage3.json runs/default_stage3
+[ "${STAGES:-all}" = 1 ] && exit 0
+# Stage 3 was stopped after 3 of its 6 epochs (its held-back AUC stayed low).
+train_stage configs/train_default_stage3.json runs/default_stage3 --stop-after-epoch 3
 train_stage configs/train_default_stage3b.json runs/default_stage3b
+train_stage configs/train_default_stage4.json runs/default_stage4

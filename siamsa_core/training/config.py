@@ -63,7 +63,11 @@ class SourceConfig:
 @dataclass(frozen=True)
 class AugmentConfig:
     """Crop augmentation of the release (pysot ``Augmentation``): shift in output px, scale as
-    a relative jitter ``1 +- scale``, blur and colour probabilities."""
+    a relative jitter ``1 +- scale``, blur and colour probabilities.
+
+    ``flip`` (not in the iros22 recipe, default 0) is the probability of mirroring a pair:
+    template and search crops flipped left-right together, the target with them.
+    """
 
     template_shift: float = 4
     template_scale: float = 0.05
@@ -75,6 +79,7 @@ class AugmentConfig:
     search_color: float = 1.0
     gray: float = 0.0
     negative: float = 0.05
+    flip: float = 0.0
 
 
 @dataclass(frozen=True)

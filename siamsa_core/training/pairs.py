@@ -174,6 +174,7 @@ class PairDataset(torch.utils.data.Dataset):
     Items are dicts: ``template (3, 127, 127)`` and ``search (3, 287, 287)`` float32 BGR 0..255,
     ``target (4,)`` float32 ``(cx, cy, w, h)`` relative to the search-crop centre, px, and
     ``negative`` (bool; its target is that of the other video's object and carries no label).
+    A mirrored pair (``augment.flip``) has both crops flipped and ``cx`` negated.
     """
 
     def __init__(self, sampler: PairSampler, augment: AugmentConfig,
@@ -204,6 +205,10 @@ class PairDataset(torch.utils.data.Dataset):
         search, target = augmented_crop(s_image, s_track.boxes_xywh[spec.search_entry],
                                         SEARCH_SIZE, aug.search_shift, aug.search_scale,
                                         aug.search_color, aug.search_blur, aug.gray, rng)
+        # Drawn last and only when enabled, so the pairs of flip-free configs stay the same.
+        if aug.flip > 0 and aug.flip > rng.random():
+            template, search = template[:, ::-1], search[:, ::-1]
+            target = target * np.array([-1.0, 1.0, 1.0, 1.0])
         return {'template': torch.from_numpy(template.transpose(2, 0, 1).astype(np.float32)),
                 'search': torch.from_numpy(search.transpose(2, 0, 1).astype(np.float32)),
                 'target': torch.from_numpy(target.astype(np.float32)),

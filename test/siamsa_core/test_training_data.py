@@ -209,7 +209,9 @@ def test_cli_registers_train_and_prepare_and_parses_overrides():
 
     args = build_parser().parse_args(['train', '--config', 'c.json', '--resume',
                                       '--set', 'epochs=2', '--set', 'optim.base_lr=0.005'])
-    assert args.resume
+    assert args.resume and args.stop_after_epoch is None
+    assert build_parser().parse_args(['train', '--config', 'c.json', '--stop-after-epoch',
+                                      '3']).stop_after_epoch == 3
     assert parse_overrides(args.set) == {'epochs': 2, 'optim': {'base_lr': 0.005}}
     assert parse_overrides(['output_dir=runs/x']) == {'output_dir': 'runs/x'}
     with pytest.raises(ConfigError):
@@ -250,3 +252,25 @@ def test_got10k_raw_layout(tmp_path):
     counts = prepare_crop511(SourceConfig('got10k', str(root)), str(tmp_path / 'c511'),
                              progress=False)
     assert counts == {'videos': 2, 'crops': 5}
+
+
+def test_flip_mirrors_both_crops_and_the_target(tmp_path):
+    from siamsa_core.training.config import AugmentConfig
+    from siamsa_core.training.pairs import PairDataset
+
+    image = np.full((120, 160, 3), 40, np.uint8)
+    image[30:70, 50:80] = (200, 120, 60)  # box x=50, y=30, w=30, h=40
+    image[30:70, 50:55] = 255             # a bright left edge: the flip moves it right
+    cv2.imwrite(str(tmp_path / 'f.jpg'), image)
+    track = Track('v/1', 'v', (0, 1), (str(tmp_path / 'f.jpg'),) * 2,
+                  np.tile([50.0, 30.0, 30.0, 40.0], (2, 1)), 1, False)
+    sampler = PairSampler([[track]], [1.0], negative=0.0, seed=3)
+    items = [PairDataset(sampler, AugmentConfig(flip=p), 4)[2] for p in (0.0, 1.0)]
+    for key in ('template', 'search'):
+        assert np.array_equal(items[1][key].numpy(), items[0][key].numpy()[:, :, ::-1])
+    plain, mirrored = items[0]['target'].numpy(), items[1]['target'].numpy()
+    assert mirrored[0] == -plain[0] and np.array_equal(mirrored[1:], plain[1:])
+    # The object in the mirrored search crop sits where the mirrored target says.
+    search = items[1]['search'].numpy()
+    xs = np.nonzero((search[0] > 100).any(axis=0))[0]
+    assert abs((xs.min() + xs.max()) / 2 - (287 - 1) / 2 - mirrored[0]) <= 1.5
