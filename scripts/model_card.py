@@ -11,7 +11,8 @@ was made::
     scripts/speed_report.sh results/speed
     .venv/bin/python scripts/model_card.py --run runs/default \
         --checkpoint siamsa_core/weights/default.pt --compare results/final/val_compare.json \
-        --bench results/speed/default_*.json \
+        --bench results/speed/default_*.json --tried 2=runs/default_stage2 \
+        3=runs/default_stage3 3b=runs/default_stage3b 4=runs/default_stage4 \
         --notes siamsa_core/weights/MODEL_CARD_NOTES.md --out siamsa_core/weights/MODEL_CARD.md
 """
 
@@ -39,6 +40,9 @@ def main() -> int:
     parser.add_argument('--bench', nargs='*', default=(), help='siamsa bench --json files')
     parser.add_argument('--stage-names', default='',
                         help='comma-separated labels of the --run stages (default 1,2,...)')
+    parser.add_argument('--tried', nargs='*', default=(), metavar='LABEL=DIR',
+                        help='training runs that continued from the shipped model but were not '
+                        'shipped (their per-epoch log is listed)')
     parser.add_argument('--notes', default='', help='a markdown file appended as is')
     parser.add_argument('--out', required=True)
     args = parser.parse_args()
@@ -114,7 +118,28 @@ def main() -> int:
                      f'{e["validation"]["auc"]:.3f}' if e.get('validation') else '-')
                     for e in epochs], ['stage', 'epoch', 'mean loss', 'minutes',
                                        'validation AUC']), '',
-            f'## Accuracy on `datasets/val` ({compare["dataset"]}, {compare["mode"]} mode, '
+            ]
+    if args.tried:
+        rows = []
+        for item in args.tried:
+            label, sep, run = item.partition('=')
+            if not sep:
+                parser.error(f'--tried expects LABEL=DIR, got {item!r}')
+            with open(os.path.join(run, 'log.json'), encoding='utf-8') as handle:
+                tried = json.load(handle)
+            optim = tried['config']['optim']
+            aug = tried['config']['augment']
+            what = (f'lr {optim["base_lr"]} to {optim["end_lr"]}, seed {tried["config"]["seed"]}'
+                    f', negatives {aug["negative"]}, grey {aug["gray"]}, mirror '
+                    f'{aug.get("flip", 0.0)}')
+            rows += [(label, e['epoch'], f'{tried["config"]["epochs"]}', what,
+                      f'{e["loss"]:.3f}', f'{e["seconds"] / 60:.1f}',
+                      f'{e["validation"]["auc"]:.3f}' if e.get('validation') else '-')
+                     for e in tried['epochs']]
+        out += ['## Stages tried after it, not shipped (same held-back videos)', '',
+                _table(rows, ['stage', 'epoch', 'of', 'settings', 'mean loss', 'minutes',
+                              'validation AUC']), '']
+    out += [f'## Accuracy on `datasets/val` ({compare["dataset"]}, {compare["mode"]} mode, '
             'one `siamsa compare` run)', '']
     rows = []
     for name, result in sorted(compare['trackers'].items(), key=lambda kv: -kv[1]['auc']):

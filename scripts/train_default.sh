@@ -15,13 +15,15 @@ DATA=runs/default_data
 SHARED=${SHARED:-../shared/datasets}
 if [ -z "${SKIP_DATA:-}" ]; then
   mkdir -p "$DATA"
-  # 16 synthetic approaches (seeds 1000-1015; the demo clip is seed 2022), three profiles.
+  # 16 synthetic approaches (seeds 1000-1015; the demo clip is seed 2022), three profiles,
+  # procedural textures as in stage 1 (the simulator's renderer has been refined since).
   profiles=(default stress calm)
   for i in $(seq 0 15); do
     seed=$((1000 + i))
     [ -f "$DATA/sim_train/anno/approach_$seed.txt" ] && continue
     "$SIAMSA" sim approach --out "$DATA/sim_train" --seed "$seed" --frames 80 \
-      --profile "${profiles[$((i % 3))]}" --size 640x480 --camera-info 496,496,319.5,239.5
+      --profile "${profiles[$((i % 3))]}" --size 640x480 --camera-info 496,496,319.5,239.5 \
+      --textures procedural
   done
   for name in train train_extra; do
     [ -f "$DATA/c511/$name/train.json" ] || \
