@@ -15,16 +15,21 @@ DATA=runs/default_data
 SHARED=${SHARED:-../shared/datasets}
 if [ -z "${SKIP_DATA:-}" ]; then
   mkdir -p "$DATA"
-  # 16 synthetic approaches (seeds 1000-1015; the demo clip is seed 2022), three profiles,
-  # procedural textures as in stage 1 (the simulator's renderer has been refined since).
-  profiles=(default stress calm)
-  for i in $(seq 0 15); do
-    seed=$((1000 + i))
-    [ -f "$DATA/sim_train/anno/approach_$seed.txt" ] && continue
-    "$SIAMSA" sim approach --out "$DATA/sim_train" --seed "$seed" --frames 80 \
-      --profile "${profiles[$((i % 3))]}" --size 640x480 --camera-info 496,496,319.5,239.5 \
-      --textures procedural
-  done
+  # 16 simulated approaches per set, three motion profiles; the demo clip is seed 2022.
+  render_approaches() {  # output folder, first seed, textures
+    local profiles=(default stress calm) i seed
+    for i in $(seq 0 15); do
+      seed=$(($2 + i))
+      [ -f "$1/anno/approach_$seed.txt" ] && continue
+      "$SIAMSA" sim approach --out "$1" --seed "$seed" --frames 80 \
+        --profile "${profiles[$((i % 3))]}" --size 640x480 --camera-info 496,496,319.5,239.5 \
+        --textures "$3"
+    done
+  }
+  # Stage 1: seeds 1000-1015, procedural textures (the renderer has been refined since).
+  render_approaches "$DATA/sim_train" 1000 procedural
+  # Stages 2-4: seeds 1100-1115, photo textures.
+  render_approaches "$DATA/sim_photo" 1100 photo
   for name in train train_extra; do
     [ -f "$DATA/c511/$name/train.json" ] || \
       "$SIAMSA" prepare --kind uamt --root "$SHARED/$name" --out "$DATA/c511/$name"
@@ -33,14 +38,6 @@ if [ -z "${SKIP_DATA:-}" ]; then
     "$SIAMSA" prepare --kind images --root "$SHARED/train_images" --out "$DATA/c511/train_images"
   [ -f "$DATA/c511/sim/train.json" ] || \
     "$SIAMSA" prepare --kind uamt --root "$DATA/sim_train" --out "$DATA/c511/sim"
-  # Stage 3's 16 approaches with photo textures (seeds 1100-1115).
-  for i in $(seq 0 15); do
-    seed=$((1100 + i))
-    [ -f "$DATA/sim_photo/anno/approach_$seed.txt" ] && continue
-    "$SIAMSA" sim approach --out "$DATA/sim_photo" --seed "$seed" --frames 80 \
-      --profile "${profiles[$((i % 3))]}" --size 640x480 --camera-info 496,496,319.5,239.5 \
-      --textures photo
-  done
   [ -f "$DATA/c511/sim_photo/train.json" ] || \
     "$SIAMSA" prepare --kind uamt --root "$DATA/sim_photo" --out "$DATA/c511/sim_photo"
 fi

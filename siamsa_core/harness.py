@@ -11,7 +11,7 @@ import math
 import os
 import time
 from dataclasses import asdict, dataclass
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -64,21 +64,27 @@ def _box_of(result) -> List[float]:
     return [float(v) for v in box]
 
 
-def track_video(tracker, video: Video, progress: bool = False) -> (List[List[float]], VideoRun):
-    """Run OPE on one video; returns the boxes (line 1 = the init box) and the timing."""
-    first_gt = video.gt_xywh[0]
+def track_frames(tracker, frames_bgr: Iterable[np.ndarray], first_gt_xywh: Sequence[float],
+                 name: str = '') -> Tuple[List[List[float]], List[float], float]:
+    """OPE on a frame sequence: init on frame 0 from its ground truth, then one update a frame.
+
+    Args:
+        tracker: anything with ``init(image_bgr, box_xywh)`` and ``update(image_bgr)``.
+        frames_bgr: BGR uint8 images ``(H, W, 3)`` in order (a list or a lazy iterator).
+        first_gt_xywh: ground truth of frame 0, ``x, y, w, h`` px.
+        name: the sequence's name, for the error message.
+
+    Returns:
+        ``boxes`` (``x, y, w, h`` px a frame; row 0 = the release's init box), the seconds of
+        every update, and the seconds of the init.
+    """
+    first_gt = np.asarray(first_gt_xywh, dtype=np.float64)
     if not np.all(np.isfinite(first_gt)) or first_gt[2] <= 0 or first_gt[3] <= 0:
-        raise DatasetError(f'video {video.name}: the first ground-truth box {first_gt} cannot '
+        raise DatasetError(f'video {name}: the first ground-truth box {first_gt} cannot '
                            'initialise a tracker')
     init_box = release_init_box(first_gt)
-    frames = video.frame_paths
-    iterator = range(len(frames))
-    if progress:
-        from tqdm import tqdm
-        iterator = tqdm(iterator, desc=video.name, unit='frame', leave=False)
     boxes, step_s, init_s = [], [], 0.0
-    for index in iterator:
-        image = read_image_bgr(frames[index])
+    for index, image in enumerate(frames_bgr):
         start = time.perf_counter()
         if index == 0:
             tracker.init(image, init_box)
@@ -88,9 +94,20 @@ def track_video(tracker, video: Video, progress: bool = False) -> (List[List[flo
         result = tracker.update(image)
         step_s.append(time.perf_counter() - start)
         boxes.append(_box_of(result))
+    return boxes, step_s, init_s
+
+
+def track_video(tracker, video: Video, progress: bool = False) -> (List[List[float]], VideoRun):
+    """Run OPE on one video; returns the boxes (line 1 = the init box) and the timing."""
+    paths = video.frame_paths
+    if progress:
+        from tqdm import tqdm
+        paths = tqdm(paths, desc=video.name, unit='frame', leave=False)
+    boxes, step_s, init_s = track_frames(tracker, (read_image_bgr(p) for p in paths),
+                                         video.gt_xywh[0], video.name)
     steps = np.asarray(step_s) * 1e3
     mean_ms = float(steps.mean()) if steps.size else math.nan
-    run = VideoRun(video.name, len(frames), init_s * 1e3, mean_ms,
+    run = VideoRun(video.name, len(video.frame_paths), init_s * 1e3, mean_ms,
                    float(np.median(steps)) if steps.size else math.nan,
                    1e3 / mean_ms if steps.size and mean_ms > 0 else math.nan, '')
     return boxes, run

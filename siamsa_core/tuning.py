@@ -20,7 +20,7 @@ import numpy as np
 from siamsa_core.config import TrackerConfig
 from siamsa_core.errors import ConfigError
 from siamsa_core.evaluation.metrics import evaluate_video
-from siamsa_core.harness import release_init_box
+from siamsa_core.harness import track_frames
 
 TUNED_FIELDS = ('penalty_k', 'window_influence', 'lr')
 
@@ -74,10 +74,7 @@ def load_clips(dataset, max_frames: int = 0) -> List[Clip]:
 
 def track_clip(make_tracker: Callable[[], object], clip: Clip) -> np.ndarray:
     """OPE on one clip, as the harness runs it; returns ``(n, 4)`` boxes (row 0 = init box)."""
-    tracker = make_tracker()
-    boxes = [release_init_box(clip.gt_xywh[0])]
-    tracker.init(clip.frames[0], boxes[0])
-    boxes += [list(tracker.update(frame).box_xywh) for frame in clip.frames[1:]]
+    boxes, _, _ = track_frames(make_tracker(), clip.frames, clip.gt_xywh[0], clip.name)
     return np.asarray(boxes, dtype=np.float64)
 
 

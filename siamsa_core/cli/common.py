@@ -19,6 +19,11 @@ def parse_box(text: str):
     return values
 
 
+def video_list(text):
+    """``--videos a,b`` as a list of names, or None (every video) when the option is unset."""
+    return [v for v in text.split(',') if v] if text else None
+
+
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options that choose the model (checkpoint, variant, device, threads)."""
     group = parser.add_argument_group('model')

@@ -6,7 +6,7 @@ import argparse
 import os
 import sys
 
-from siamsa_core.cli.common import add_model_arguments
+from siamsa_core.cli.common import add_model_arguments, video_list
 from siamsa_core.errors import ConfigError
 
 SPEED_COLUMNS = [('fps', 'frames/s', '8.1f')]
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError('--trackers lists no tracker')
     if len(set(names)) != len(names):
         raise ConfigError(f'--trackers lists a tracker twice: {names}')
-    videos = [v for v in args.videos.split(',') if v] if args.videos else None
+    videos = video_list(args.videos)
     dataset = open_dataset(args.dataset, videos)
     # Build every factory first, so a missing model or OpenCV module fails before any run.
     # A peer that this OpenCV build lacks is skipped with a notice; a missing model file is an

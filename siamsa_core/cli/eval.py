@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from siamsa_core.cli.common import video_list
+
 
 def register(commands) -> None:
     """Add the ``eval`` subcommand."""
@@ -30,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     from siamsa_core.evaluation import evaluate_trackers, scale_variation_profile
     from siamsa_core.evaluation.report import format_table, write_json, write_report
 
-    videos = [v for v in args.videos.split(',') if v] if args.videos else None
+    videos = video_list(args.videos)
     dataset = open_dataset(args.dataset, videos)
     results = evaluate_trackers(dataset, args.results, args.mode)
     print(f'{dataset.name}: {len(dataset)} videos, mode {args.mode}')

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from siamsa_core.cli.common import add_model_arguments, load_cli_backend
+from siamsa_core.cli.common import add_model_arguments, load_cli_backend, video_list
 
 
 def register(commands) -> None:
@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
     from siamsa_core.datasets import UAMTDataset
     from siamsa_core.harness import run_ope
 
-    videos = [v for v in args.videos.split(',') if v] if args.videos else None
+    videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)
     _, backend = load_cli_backend(args)
     config = siamsa_core.TrackerConfig.preset(backend.variant)

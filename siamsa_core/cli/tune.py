@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from siamsa_core.cli.common import add_model_arguments, load_cli_backend
+from siamsa_core.cli.common import add_model_arguments, load_cli_backend, video_list
 
 
 def _floats(text: str):
@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from siamsa_core.datasets import UAMTDataset
     from siamsa_core.tuning import load_clips, tune_tracker
 
-    videos = [v for v in args.videos.split(',') if v] if args.videos else None
+    videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)
     _, backend = load_cli_backend(args)
     base = siamsa_core.TrackerConfig.preset(backend.variant)
