@@ -127,6 +127,8 @@ def make_checkpoint(folder):
 
 def main():
     """Run the benchmark and print a JSON summary."""
+    from siamsa_core.config import BACKEND_PRECISIONS, PRECISION_CHOICES
+
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--frames', type=int, default=1000)
     parser.add_argument('--size', default='800x600', help='WxH px')
@@ -134,10 +136,11 @@ def main():
     parser.add_argument('--lockstep', action='store_true', help='lockstep instead of real time')
     parser.add_argument('--loop', type=int, default=1, help='play the bag N times')
     parser.add_argument('--raw', action='store_true', help='raw bgr8 Image instead of JPEG')
-    parser.add_argument('--checkpoint', help='default: an UNTRAINED width-0.25 model')
+    parser.add_argument('--checkpoint', help='default: the default model ($SIAMSA_DEFAULT_WEIGHTS '
+                        'or the bundled one), else an UNTRAINED width-0.25 model')
     parser.add_argument('--threads', type=int, default=1, help='torch threads of the node')
-    parser.add_argument('--backend', default='torch', choices=('torch', 'onnx'))
-    parser.add_argument('--precision', default='fp32', choices=('fp32', 'bf16', 'int8'))
+    parser.add_argument('--backend', default='torch', choices=tuple(BACKEND_PRECISIONS))
+    parser.add_argument('--precision', default='fp32', choices=PRECISION_CHOICES)
     parser.add_argument('--onnx-dir', help='graphs from siamsa export (int8 needs one)')
     parser.add_argument('--qos', default='sensor_data', choices=('sensor_data', 'reliable'))
     parser.add_argument('--json', help='write the summary here')
@@ -156,10 +159,15 @@ def main():
         kind = 'raw' if args.raw else 'jpeg'
         print(f'bag: {args.frames} frames {width}x{height} at {args.rate_hz:g} Hz ({kind}) '
               f'written in {time.perf_counter() - started:.1f} s', flush=True)
-        from siamsa_core.checkpoint import BUNDLED_WEIGHTS
+        from siamsa_core.checkpoint import default_checkpoint
+        from siamsa_core.errors import ConfigError
 
-        untrained = not args.checkpoint and not os.path.isfile(BUNDLED_WEIGHTS)
-        checkpoint = args.checkpoint or (make_checkpoint(work) if untrained else BUNDLED_WEIGHTS)
+        checkpoint, untrained = args.checkpoint, False
+        if not checkpoint:
+            try:
+                checkpoint = default_checkpoint()
+            except ConfigError:  # no default model installed: speed needs no trained weights
+                checkpoint, untrained = make_checkpoint(work), True
         command = [os.path.join(os.path.dirname(sys.executable), 'siamsa'), 'node',
                    '--ros-args', '-p', f'checkpoint:={checkpoint}', '-p',
                    f'threads:={args.threads}', '-p', f'image_qos:={args.qos}', '-p',

@@ -12,6 +12,7 @@ from typing import Any, Dict, Optional, Protocol
 import numpy as np
 import torch
 
+from siamsa_core.config import BACKEND_PRECISIONS
 from siamsa_core.network.model import OUTPUT_NAMES, SiamSA
 
 
@@ -29,8 +30,8 @@ class InferenceBackend(Protocol):
         """Map a ``(1, 3, 287, 287)`` float32 crop to float32 outputs ``cls1..shape``."""
 
 
-PRECISIONS = ('fp32', 'bf16')
-ONNX_PRECISIONS = ('fp32', 'int8')
+PRECISIONS = BACKEND_PRECISIONS['torch']
+ONNX_PRECISIONS = BACKEND_PRECISIONS['onnx']
 
 
 class TorchBackend:
@@ -161,10 +162,6 @@ class OnnxBackend:
     def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
         feeds = {'search': x_crop, **dict(zip(self._feature_names, features))}
         return dict(zip(OUTPUT_NAMES, self._track.run(list(OUTPUT_NAMES), feeds)))
-
-
-# The precisions each backend runs (CLI options, node parameters and build_backend use these).
-BACKEND_PRECISIONS = {'torch': PRECISIONS, 'onnx': ONNX_PRECISIONS}
 
 
 def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: str = 'fp32',

@@ -16,6 +16,10 @@ from typing import Any, Mapping, Tuple
 from siamsa_core.errors import ConfigError
 
 VARIANTS = ('iros22', 'tii22')
+# The numeric precisions each inference backend runs (siamsa_core.backends); CLI options and
+# node parameters take their choices from here.
+BACKEND_PRECISIONS = {'torch': ('fp32', 'bf16'), 'onnx': ('fp32', 'int8')}
+PRECISION_CHOICES = tuple(dict.fromkeys(p for ps in BACKEND_PRECISIONS.values() for p in ps))
 
 # AlexNet channel plan of the release (conv1..conv5 outputs) at width 1.
 _FULL_BACKBONE_CHANNELS = (96, 256, 384, 384, 256)

@@ -21,6 +21,7 @@ from siamsa_core.config import TrackerConfig
 from siamsa_core.errors import ConfigError
 from siamsa_core.evaluation.metrics import evaluate_video
 from siamsa_core.harness import track_frames
+from siamsa_core.tracker import SiamSATracker
 
 TUNED_FIELDS = ('penalty_k', 'window_influence', 'lr')
 
@@ -90,8 +91,6 @@ def tune_tracker(backend, base: TrackerConfig, clips: Sequence[Clip],
         grid: values to try per field of :data:`TUNED_FIELDS`; a missing field keeps ``base``.
         log: called with one progress line per grid point.
     """
-    from siamsa_core.tracker import SiamSATracker
-
     unknown = sorted(set(grid) - set(TUNED_FIELDS))
     if unknown:
         raise ConfigError(f'cannot tune {unknown}: the grid takes {TUNED_FIELDS}')

@@ -14,6 +14,7 @@ import sys
 from dataclasses import dataclass
 from typing import Any, Optional, Tuple
 
+from siamsa_core.config import BACKEND_PRECISIONS, PRECISION_CHOICES
 from siamsa_core.errors import ConfigError
 
 
@@ -43,10 +44,10 @@ PARAMETERS = (
     ParamSpec('random_seed', 0, 'seed of the random_weights model', minimum=0, maximum=2**31 - 1),
     ParamSpec('device', 'cpu', 'inference device: cpu, cuda, cuda:N or auto'),
     ParamSpec('backend', 'torch', 'inference backend: torch, or onnx (ONNX Runtime; CPU, or '
-              'CUDA / TensorRT providers when installed)', choices=('torch', 'onnx')),
+              'CUDA / TensorRT providers when installed)', choices=tuple(BACKEND_PRECISIONS)),
     ParamSpec('precision', 'fp32', 'fp32 (the release\'s numbers); bf16 (torch, AMX / '
               'AVX-512); int8 (onnx, needs onnx_dir from siamsa export --int8)',
-              choices=('fp32', 'bf16', 'int8')),
+              choices=PRECISION_CHOICES),
     ParamSpec('onnx_dir', '', 'graphs from siamsa export for backend onnx; empty: export the '
               'loaded model at start-up (fp32)', 'path'),
     ParamSpec('threads', 0, 'torch CPU threads; 0 = all cores', 'threads', minimum=0,
@@ -119,8 +120,6 @@ class NodeSettings:
             raise ConfigError('lost_score must not exceed low_confidence_score')
         if self.checkpoint and self.random_weights:
             raise ConfigError('checkpoint and random_weights exclude each other')
-        from siamsa_core.backends import BACKEND_PRECISIONS
-
         allowed = BACKEND_PRECISIONS[self.backend]
         if self.precision not in allowed:
             raise ConfigError(f'precision {self.precision!r} is not available with backend '

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from siamsa_core.config import BACKEND_PRECISIONS, PRECISION_CHOICES
 from siamsa_core.errors import ConfigError
 
 
@@ -40,9 +41,9 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--width', type=float, default=1.0,
                        help='width multiplier of the --random-weights model (default 1.0)')
     group.add_argument('--seed', type=int, default=0, help='seed of the --random-weights model')
-    group.add_argument('--backend', choices=('torch', 'onnx'), default='torch',
+    group.add_argument('--backend', choices=tuple(BACKEND_PRECISIONS), default='torch',
                        help='inference backend (default torch; onnx = ONNX Runtime)')
-    group.add_argument('--precision', choices=('fp32', 'bf16', 'int8'), default='fp32',
+    group.add_argument('--precision', choices=PRECISION_CHOICES, default='fp32',
                        help='fp32 (default, the release\'s numbers); bf16 (torch backend, '
                        'AMX/AVX-512); int8 (onnx backend, graphs from `siamsa export --int8`)')
     group.add_argument('--onnx-dir', help='graphs from `siamsa export` for --backend onnx '

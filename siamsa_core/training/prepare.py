@@ -19,8 +19,7 @@ import cv2
 from siamsa_core.datasets import read_image_bgr
 from siamsa_core.training.config import SourceConfig
 from siamsa_core.training.pairs import TEMPLATE_SIZE, context_size, crop_around
-from siamsa_core.training.sources import (CROP511_SIZE, got10k_tracks, image_tracks,
-                                          uamt_tracks)
+from siamsa_core.training.sources import CROP511_SIZE, load_tracks
 
 JPEG_QUALITY = 90
 
@@ -35,14 +34,10 @@ def prepare_crop511(source: SourceConfig, out_dir: str, progress: bool = True,
         progress: show a tqdm progress bar.
         limit: crop at most this many tracks (for tests).
     """
-    if source.kind == 'uamt':
-        tracks = uamt_tracks(SourceConfig('uamt', source.root, videos=source.videos))
-    elif source.kind == 'got10k':
-        tracks = got10k_tracks(SourceConfig('got10k', source.root, videos=source.videos))
-    elif source.kind == 'images':
-        tracks = image_tracks(source)
-    else:
+    if source.kind == 'crop511':
         raise ValueError(f'{source.kind} sources are already cropped')
+    # Every annotated frame once: no reversed copies, no held-back exclusions.
+    tracks = load_tracks(SourceConfig(source.kind, source.root, videos=source.videos))
     tracks = tracks[:limit] if limit else tracks
     jobs = []
     for track in tracks:
