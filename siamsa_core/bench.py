@@ -33,7 +33,7 @@ class ReleaseStyleBackend:
 
     def template(self, z_crop: np.ndarray):
         with torch.no_grad():
-            return self.model.backbone(torch.from_numpy(z_crop))
+            return self.model.backbone(torch.from_numpy(z_crop), self.model.template_cells)
 
     def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
         z4, z5 = features

@@ -14,6 +14,7 @@ from enum import Enum
 from typing import Any, Mapping, Tuple
 
 from siamsa_core.errors import ConfigError
+from siamsa_core import geometry
 
 VARIANTS = ('iros22', 'tii22')
 # The numeric precisions each inference backend runs (siamsa_core.backends); CLI options and
@@ -28,6 +29,16 @@ _FULL_HEAD_CHANNELS = 256
 _RELEASE_SCALES = (0.833, 1.0, 1.2)
 # Score-fusion weights (w1, w2, w3) of the released tracker configs.
 _SCORE_WEIGHTS = {'iros22': (1.7, 1.26, 0.9), 'tii22': (1.8, 1.3, 1.1)}
+
+
+def backbone_spec(name: str):
+    """The registry entry of backbone ``name`` (:data:`siamsa_core.network.backbone.BACKBONES`).
+    """
+    from siamsa_core.network.backbone import BACKBONES
+
+    if name not in BACKBONES:
+        raise ConfigError(f'unknown backbone {name!r}; expected one of {tuple(BACKBONES)}')
+    return BACKBONES[name]
 
 
 def _check_variant(variant: str) -> str:
@@ -51,8 +62,12 @@ class ModelConfig:
 
     Attributes:
         variant: ``'iros22'`` (scale-channel attention only) or ``'tii22'`` (adds HW attention).
-        backbone_channels: output channels of AlexNet layer1..layer5; layer4 gives ``f4``, layer5
-            ``f5``.
+        backbone: a name in :data:`siamsa_core.network.backbone.BACKBONES`: ``'alexnet'`` (the
+            release) or a pretrained EfficientNet-Lite0 cut (``'efficientnet_lite0'``,
+            ``'efficientnet_lite0_s4'``).
+        backbone_channels: the backbone's channel counts, as its registry entry names them:
+            AlexNet layer1..layer5 (layer4 gives ``f4``, layer5 ``f5``); for EfficientNet the
+            neck's ``f4`` and ``f5`` channels.
         head_channels: channels of the SA-APN and PSAN feature maps (``Cr`` in the spec).
         group_norm_groups: groups of the GroupNorm layers in the classification and regression
             towers.
@@ -62,21 +77,25 @@ class ModelConfig:
     """
 
     variant: str = 'iros22'
-    backbone_channels: Tuple[int, int, int, int, int] = _FULL_BACKBONE_CHANNELS
+    backbone_channels: Tuple[int, ...] = _FULL_BACKBONE_CHANNELS
     head_channels: int = _FULL_HEAD_CHANNELS
     group_norm_groups: int = 32
     scales: Tuple[float, ...] = _RELEASE_SCALES
     kernel_size: int = 3
     effective_size: int = 3
+    backbone: str = 'alexnet'
 
     def __post_init__(self) -> None:
         _check_variant(self.variant)
+        spec = backbone_spec(self.backbone)
         channels = tuple(int(c) for c in self.backbone_channels)
         object.__setattr__(self, 'backbone_channels', channels)
         object.__setattr__(self, 'scales', tuple(float(s) for s in self.scales))
-        if len(self.backbone_channels) != 5 or min(self.backbone_channels) < 1:
+        count = len(spec.channel_names)
+        if len(self.backbone_channels) != count or min(self.backbone_channels) < 1:
             raise ConfigError(
-                f'backbone_channels must be 5 positive ints, got {self.backbone_channels}')
+                f'backbone_channels of {self.backbone} must be {count} positive ints '
+                f'({", ".join(spec.channel_names)}), got {self.backbone_channels}')
         if self.head_channels < 1:
             raise ConfigError(f'head_channels must be positive, got {self.head_channels}')
         groups = self.group_norm_groups
@@ -90,6 +109,16 @@ class ModelConfig:
         if not 1 <= self.effective_size <= self.kernel_size:
             raise ConfigError(
                 f'effective_size must be in [1, kernel_size], got {self.effective_size}')
+
+    @property
+    def f4_channels(self) -> int:
+        """Channels of the backbone's ``f4`` output (the SA-APN f4 correlation)."""
+        return self.backbone_channels[-2]
+
+    @property
+    def f5_channels(self) -> int:
+        """Channels of the backbone's ``f5`` output (both heads' template and search branch)."""
+        return self.backbone_channels[-1]
 
     @property
     def spatial_attention(self) -> bool:
@@ -107,23 +136,30 @@ class ModelConfig:
         return self.effective_size ** 2
 
     @classmethod
-    def preset(cls, variant: str, width: float = 1.0) -> 'ModelConfig':
+    def preset(cls, variant: str, width: float = 1.0, backbone: str = 'alexnet'
+               ) -> 'ModelConfig':
         """Build the released architecture of ``variant``, optionally width-reduced.
 
         Args:
             variant: ``'iros22'`` or ``'tii22'``.
             width: multiplier of every channel count (truncated to int, as the release does for
                 the backbone); 1.0 gives the paper-size model.
+            backbone: a registered backbone name; the EfficientNet ones get a neck as wide as
+                the heads (``f4`` and ``f5`` of ``int(256 * width)`` channels).
         """
         _check_variant(variant)
+        spec = backbone_spec(backbone)
         if not (isinstance(width, (int, float)) and math.isfinite(width) and width > 0):
             raise ConfigError(f'width must be a positive number, got {width!r}')
-        backbone = tuple(int(c * width) for c in _FULL_BACKBONE_CHANNELS)
         head = int(_FULL_HEAD_CHANNELS * width)
-        if min(backbone) < 1 or head < 4:
+        if spec.name == 'alexnet':
+            channels = tuple(int(c * width) for c in _FULL_BACKBONE_CHANNELS)
+        else:
+            channels = (head,) * len(spec.channel_names)
+        if min(channels) < 1 or head < 4:
             raise ConfigError(f'width {width} leaves a layer without channels')
-        return cls(variant=variant, backbone_channels=backbone, head_channels=head,
-                   group_norm_groups=default_group_norm_groups(head))
+        return cls(variant=variant, backbone_channels=channels, head_channels=head,
+                   group_norm_groups=default_group_norm_groups(head), backbone=spec.name)
 
     def to_dict(self) -> dict:
         """Return the config as JSON-compatible plain data (for checkpoint metadata)."""
@@ -177,10 +213,10 @@ class TrackerConfig:
         lost_patience: consecutive frames below ``lost_score`` before the status is ``lost``.
     """
 
-    exemplar_size: int = 127
-    instance_size: int = 287
-    context_amount: float = 0.5
-    stride: int = 8
+    exemplar_size: int = geometry.EXEMPLAR_SIZE
+    instance_size: int = geometry.INSTANCE_SIZE
+    context_amount: float = geometry.CONTEXT_AMOUNT
+    stride: int = geometry.STRIDE
     penalty_k: float = 0.079
     window_influence: float = 0.44
     lr: float = 0.31
@@ -213,7 +249,7 @@ class TrackerConfig:
     @property
     def score_size(self) -> int:
         """Side of the score map: ``(instance - exemplar) // stride + 1`` (21 as released)."""
-        return (self.instance_size - self.exemplar_size) // self.stride + 1
+        return geometry.score_size(self.exemplar_size, self.instance_size, self.stride)
 
     @property
     def anchor_scale_px(self) -> int:

@@ -1,8 +1,14 @@
-"""AlexNet with batch norm, the SiamSA backbone (spec section 2)."""
+"""SiamSA backbones: AlexNet-BN as released (spec section 2) and pretrained alternatives.
+
+Every backbone maps a BGR 0..255 crop and the wanted number of ``f4`` cells (see
+:mod:`siamsa_core.network.geometry`) to ``(f4, f5)``; :data:`BACKBONES` is the registry that
+``ModelConfig.backbone`` names.
+"""
 
 from __future__ import annotations
 
-from typing import Sequence, Tuple
+from dataclasses import dataclass
+from typing import Dict, Optional, Sequence, Tuple
 
 import torch
 import torch.nn.functional as F
@@ -46,6 +52,84 @@ class AlexNetBackbone(nn.Module):
         self.layer4 = BackboneStage(c3, c4, 3)
         self.layer5 = BackboneStage(c4, c5, 3, relu=False)
 
-    def forward(self, x: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, x: torch.Tensor, cells: Optional[int] = None
+                ) -> Tuple[torch.Tensor, torch.Tensor]:
         f4 = self.layer4(self.layer3(self.layer2(self.layer1(x))))
+        if cells is not None and int(f4.shape[-1]) != cells:
+            raise ValueError(f'AlexNet gives {int(f4.shape[-1])} f4 cells, {cells} were needed')
         return f4, self.layer5(f4)
+
+
+class EfficientNetBackbone(nn.Module):
+    """EfficientNet-Lite0 features (stride 8) and an adapter neck giving SiamSA's ``f4`` / ``f5``.
+
+    ``f4 = ReLU(BN(conv1x1(centre_crop(features))))`` with ``c4`` channels and
+    ``f5 = BN(conv3x3_valid(f4))`` with ``c5`` channels (no ReLU, like AlexNet's layer5). The
+    centre crop keeps ``cells`` feature cells, so the template gives ``(N, c4, 8, 8)`` /
+    ``(N, c5, 6, 6)`` and the search region ``(N, c4, 28, 28)`` / ``(N, c5, 26, 26)`` exactly as
+    AlexNet does, and the heads, score map and anchors stay the release's.
+
+    Alignment: with "same" padding, cell ``j`` of a stride-8 map of a 127 or 287 px crop is
+    centred on crop pixel ``8 j + 6``; the template's and the search region's crops are both
+    3 px right / below of the crop centre, so the correlation grid is the release's
+    (score cell ``r`` at search pixel ``8 r + 63``).
+    """
+
+    def __init__(self, spec: 'BackboneSpec', channels: Sequence[int]) -> None:
+        super().__init__()
+        from siamsa_core.network.efficientnet import EfficientNetLiteFeatures
+
+        c4, c5 = channels
+        self.features = EfficientNetLiteFeatures(spec.last_stage, spec.dilate_from)
+        self.neck4 = nn.Sequential(nn.Conv2d(self.features.out_channels, c4, 1, bias=False),
+                                   nn.BatchNorm2d(c4), nn.ReLU())
+        self.neck5 = nn.Sequential(nn.Conv2d(c4, c5, 3, bias=False), nn.BatchNorm2d(c5))
+
+    def forward(self, x: torch.Tensor, cells: int) -> Tuple[torch.Tensor, torch.Tensor]:
+        feat = self.features(x)
+        size = int(feat.shape[-1])
+        if size < cells:
+            raise ValueError(f'backbone map of {size} cells is smaller than the {cells} needed')
+        start = (size - cells) // 2
+        feat = feat[:, :, start:start + cells, start:start + cells]
+        f4 = self.neck4(feat)
+        return f4, self.neck5(f4)
+
+
+@dataclass(frozen=True)
+class BackboneSpec:
+    """A registered backbone: how many channel counts it takes and how it is built.
+
+    Attributes:
+        name: the ``ModelConfig.backbone`` value.
+        channel_names: what ``ModelConfig.backbone_channels`` lists, in order.
+        pretrained: name of the ImageNet weights it starts training from ('' for none).
+        last_stage / dilate_from: (EfficientNet) cut point and first dilated stage.
+        description: one line for ``siamsa info`` and model cards.
+    """
+
+    name: str
+    channel_names: Tuple[str, ...]
+    pretrained: str = ''
+    last_stage: int = 0
+    dilate_from: Optional[int] = None
+    description: str = ''
+
+    def build(self, channels: Sequence[int]) -> nn.Module:
+        """The backbone module for ``channels`` (see ``channel_names``)."""
+        if self.name == 'alexnet':
+            return AlexNetBackbone(channels)
+        return EfficientNetBackbone(self, channels)
+
+
+BACKBONES: Dict[str, BackboneSpec] = {spec.name: spec for spec in (
+    BackboneSpec('alexnet', ('conv1', 'conv2', 'conv3', 'conv4', 'conv5'),
+                 description='AlexNet-BN (the release), no padding, stride 8'),
+    BackboneSpec('efficientnet_lite0', ('neck_f4', 'neck_f5'), pretrained='efficientnet_lite0',
+                 last_stage=2, dilate_from=None,
+                 description='EfficientNet-Lite0 stages 0-2 (40 ch, stride 8, ImageNet) + neck'),
+    BackboneSpec('efficientnet_lite0_s4', ('neck_f4', 'neck_f5'),
+                 pretrained='efficientnet_lite0', last_stage=4, dilate_from=3,
+                 description='EfficientNet-Lite0 stages 0-4 (112 ch, stages 3-4 dilated to '
+                             'stride 8, ImageNet) + neck'),
+)}

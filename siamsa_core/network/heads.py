@@ -67,7 +67,7 @@ class ScaleAwareAnchorProposal(nn.Module):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
-        c4, c5, cr = config.backbone_channels[3], config.backbone_channels[4], config.head_channels
+        c4, c5, cr = config.f4_channels, config.f5_channels, config.head_channels
         self.f4_corr_block = _z2h_block(config, c4, cr)
         self.search_f5_block = _z2h_block(config, c5, cr)
         self.template_f5_block = _z2h_block(config, c5, cr)
@@ -107,7 +107,7 @@ class PairwiseScaleChannelAttention(nn.Module):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
-        c5, cr = config.backbone_channels[4], config.head_channels
+        c5, cr = config.f5_channels, config.head_channels
         groups = config.group_norm_groups
         self.search_f5_block = _z2h_block(config, c5, cr)
         self.template_f5_block = _z2h_block(config, c5, cr)

@@ -7,9 +7,9 @@ from typing import Dict, NamedTuple
 import torch
 from torch import nn
 
-from siamsa_core.config import ModelConfig
+from siamsa_core import geometry
+from siamsa_core.config import ModelConfig, backbone_spec
 from siamsa_core.errors import InvalidInputError
-from siamsa_core.network.backbone import AlexNetBackbone
 from siamsa_core.network.heads import PairwiseScaleChannelAttention, ScaleAwareAnchorProposal
 
 OUTPUT_NAMES = ('cls1', 'cls2', 'cls3', 'loc', 'shape')
@@ -40,28 +40,32 @@ def _check_crop(name: str, crop: torch.Tensor, size: int) -> None:
 
 
 class SiamSA(nn.Module):
-    """SiamSA: AlexNet-BN backbone, SA-APN and PSAN heads.
+    """SiamSA: a backbone (AlexNet-BN as released, or a registered pretrained one), SA-APN and
+    PSAN heads.
 
-    Inputs are BGR crops with raw 0..255 values (no normalisation): the template
-    ``(N, 3, 127, 127)`` and the search region ``(N, 3, 287, 287)``.
+    Inputs are BGR crops with raw 0..255 values (a backbone that needs another normalisation
+    does it inside): the template ``(N, 3, 127, 127)`` and the search region
+    ``(N, 3, 287, 287)``.
     """
 
-    template_size = 127
-    search_size = 287
+    template_size = geometry.EXEMPLAR_SIZE
+    search_size = geometry.INSTANCE_SIZE
+    template_cells = geometry.template_cells()
+    search_cells = geometry.search_cells()
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         self.config = config
         # Provenance of the checkpoint this model was loaded from (empty for a fresh model).
         self.checkpoint_metadata: dict = {}
-        self.backbone = AlexNetBackbone(config.backbone_channels)
+        self.backbone = backbone_spec(config.backbone).build(config.backbone_channels)
         self.apn = ScaleAwareAnchorProposal(config)
         self.psan = PairwiseScaleChannelAttention(config)
 
     def template(self, z: torch.Tensor) -> TemplateFeatures:
         """Encode a template crop ``(N, 3, 127, 127)`` into :class:`TemplateFeatures`."""
         _check_crop('template crop', z, self.template_size)
-        z4, z5 = self.backbone(z)
+        z4, z5 = self.backbone(z, self.template_cells)
         return TemplateFeatures(z4, self.apn.template_kernel(z5), self.psan.template_kernel(z5))
 
     def track(self, x: torch.Tensor, features: TemplateFeatures) -> Dict[str, torch.Tensor]:
@@ -75,7 +79,7 @@ class SiamSA(nn.Module):
             units of ``287 // 4`` px.
         """
         _check_crop('search crop', x, self.search_size)
-        x4, x5 = self.backbone(x)
+        x4, x5 = self.backbone(x, self.search_cells)
         shape, apn = self.apn(x4, x5, features.z4, features.apn_kernel)
         outputs = self.psan(x5, features.psan_kernel, apn)
         outputs['shape'] = shape

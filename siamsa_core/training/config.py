@@ -67,6 +67,12 @@ class AugmentConfig:
 
     ``flip`` (not in the iros22 recipe, default 0) is the probability of mirroring a pair:
     template and search crops flipped left-right together, the target with them.
+
+    Aspect jitter (default 0, off) against a training set's shape prior: ``pair_aspect``
+    stretches template and search alike by ``exp(U(-a, a))`` in x (and its inverse in y), so the
+    targets' aspect ratios spread while template and target still agree; ``search_aspect``
+    stretches the search crop alone on top, so the box head must read the box from the search
+    region instead of copying the template's shape.
     """
 
     template_shift: float = 4
@@ -80,6 +86,8 @@ class AugmentConfig:
     gray: float = 0.0
     negative: float = 0.05
     flip: float = 0.0
+    pair_aspect: float = 0.0
+    search_aspect: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -108,7 +116,14 @@ class LossConfig:
 
 @dataclass(frozen=True)
 class OptimConfig:
-    """SGD with a warm-up then a log-decaying learning rate (per step), gradient clipping."""
+    """SGD with a warm-up then a log-decaying learning rate (per step), gradient clipping.
+
+    ``frozen_layers`` are backbone submodule names (``layer1`` for AlexNet; ``features``,
+    ``features.blocks.3`` for EfficientNet) whose parameters are not trained and whose batch
+    norms stay in eval mode. ``freeze_backbone_bn`` keeps every batch norm of a pretrained
+    backbone's ``features`` in eval mode (pysot's practice). From epoch ``unfreeze_epoch``
+    (1-based; 0 never) the ``unfreeze_layers`` train, at ``unfreeze_lr_scale`` times the LR.
+    """
 
     base_lr: float = 0.01
     end_lr: float = 0.0005
@@ -118,6 +133,16 @@ class OptimConfig:
     weight_decay: float = 1e-4
     grad_clip: float = 10.0
     frozen_layers: Tuple[str, ...] = ('layer1', 'layer2')
+    freeze_backbone_bn: bool = False
+    unfreeze_epoch: int = 0
+    unfreeze_layers: Tuple[str, ...] = ()
+    unfreeze_lr_scale: float = 0.1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'frozen_layers', tuple(self.frozen_layers))
+        object.__setattr__(self, 'unfreeze_layers', tuple(self.unfreeze_layers))
+        if self.unfreeze_epoch < 0 or self.unfreeze_lr_scale <= 0:
+            raise ConfigError('unfreeze_epoch must be >= 0 and unfreeze_lr_scale > 0')
 
 
 @dataclass(frozen=True)
@@ -141,6 +166,8 @@ class TrainConfig:
 
     variant: str = 'iros22'
     width: float = 1.0
+    backbone: str = 'alexnet'
+    pretrained_backbone: bool = False
     init_checkpoint: str = ''
     sources: Tuple[SourceConfig, ...] = ()
     augment: AugmentConfig = field(default_factory=AugmentConfig)
@@ -166,8 +193,8 @@ class TrainConfig:
         self.model_config()
 
     def model_config(self) -> ModelConfig:
-        """The network architecture: the variant's preset at ``width``."""
-        return ModelConfig.preset(self.variant, self.width)
+        """The network architecture: the variant's preset at ``width`` on ``backbone``."""
+        return ModelConfig.preset(self.variant, self.width, self.backbone)
 
     @property
     def steps_per_epoch(self) -> int:

@@ -62,21 +62,36 @@ def learning_rate(step: int, config: TrainConfig) -> float:
     return opt.base_lr * (opt.end_lr / opt.base_lr) ** progress
 
 
+def in_layers(name: str, layers) -> bool:
+    """True if parameter ``name`` lies in one of the backbone submodules ``layers``."""
+    return any(name.startswith(f'backbone.{layer}.') for layer in layers)
+
+
 def frozen_parameter(name: str, model: SiamSA, frozen_layers) -> bool:
     """True for parameters that are not trained: the frozen backbone layers, and those that
     never receive a gradient (``*_unused`` ones; the HW attention of an iros22 model)."""
-    if any(name.startswith(f'backbone.{layer}.') for layer in frozen_layers):
+    if in_layers(name, frozen_layers):
         return True
     if '_unused' in name:
         return True
     return not model.config.spatial_attention and name.startswith('psan.spatial_attention.')
 
 
-def set_train_mode(model: SiamSA, frozen_layers) -> None:
-    """Train mode, but frozen backbone layers keep their batch-norm statistics (eval)."""
+def set_train_mode(model: SiamSA, frozen_layers, freeze_backbone_bn: bool = False) -> None:
+    """Train mode, but frozen backbone layers keep their batch-norm statistics (eval), and so
+    does every batch norm of a pretrained backbone's ``features`` with ``freeze_backbone_bn``.
+    """
     model.train()
     for layer in frozen_layers:
-        getattr(model.backbone, layer).eval()
+        try:
+            model.backbone.get_submodule(layer).eval()
+        except AttributeError:
+            raise ConfigError(f'frozen layer {layer!r} is not a submodule of the '
+                              f'{model.config.backbone} backbone') from None
+    if freeze_backbone_bn and hasattr(model.backbone, 'features'):
+        for module in model.backbone.features.modules():
+            if isinstance(module, nn.modules.batchnorm._BatchNorm):
+                module.eval()
 
 
 class StepIndexSampler(torch.utils.data.Sampler):
@@ -148,29 +163,60 @@ class Trainer:
         np.random.seed(config.seed)
 
         self.model = self._build_model()
-        self.trainable = []
+        opt = config.optim
+        self.trainable, self.unfreezable = [], []
         for name, param in self.model.named_parameters():
-            frozen = frozen_parameter(name, self.model, config.optim.frozen_layers)
+            frozen = frozen_parameter(name, self.model, opt.frozen_layers)
             param.requires_grad_(not frozen)
             if not frozen:
                 self.trainable.append(param)
+            elif opt.unfreeze_epoch and in_layers(name, opt.unfreeze_layers):
+                self.unfreezable.append(param)
+        if opt.unfreeze_epoch and not self.unfreezable:
+            raise ConfigError(f'unfreeze_layers {opt.unfreeze_layers} name no frozen parameter')
         self.model.to(self.device)
-        self.optimizer = torch.optim.SGD(self.trainable, lr=config.optim.base_lr,
-                                         momentum=config.optim.momentum,
-                                         weight_decay=config.optim.weight_decay)
+        groups = [{'params': self.trainable, 'lr_scale': 1.0}]
+        if self.unfreezable:
+            groups.append({'params': self.unfreezable, 'lr_scale': opt.unfreeze_lr_scale})
+        self.optimizer = torch.optim.SGD(groups, lr=opt.base_lr, momentum=opt.momentum,
+                                         weight_decay=opt.weight_decay)
         self.step = 0
         self.epoch = 0
         self.history: List[Dict] = []
         if resume:
             self._load_state()
         self.network = self.model
-        if self.world > 1:
-            ids = [self.device.index] if self.device.type == 'cuda' else None
-            self.network = nn.parallel.DistributedDataParallel(self.model, device_ids=ids)
+        self._wrap()
         self.grid = Grid.from_config(device=self.device)
         self.dataset = PairDataset(self._sampler(), config.augment, config.pairs_per_epoch)
 
     # -- setup ----------------------------------------------------------------------------
+    def _wrap(self) -> None:
+        """(Re)wrap the model in DDP: needed again when the set of trained parameters grows."""
+        if self.world > 1:
+            ids = [self.device.index] if self.device.type == 'cuda' else None
+            self.network = nn.parallel.DistributedDataParallel(self.model, device_ids=ids)
+
+    @property
+    def frozen_now(self):
+        """Backbone layers frozen in the coming epoch (the unfreeze schedule applied)."""
+        opt = self.config.optim
+        if opt.unfreeze_epoch and self.epoch + 1 >= opt.unfreeze_epoch:
+            return tuple(layer for layer in opt.frozen_layers
+                         if layer not in opt.unfreeze_layers)
+        return opt.frozen_layers
+
+    def _apply_unfreeze(self) -> None:
+        opt = self.config.optim
+        unfrozen = bool(opt.unfreeze_epoch) and self.epoch + 1 >= opt.unfreeze_epoch
+        changed = any(p.requires_grad != unfrozen for p in self.unfreezable)
+        for param in self.unfreezable:
+            param.requires_grad_(unfrozen)
+        if changed and unfrozen:
+            self.log(f'epoch {self.epoch + 1}: training {list(opt.unfreeze_layers)} at '
+                     f'{opt.unfreeze_lr_scale} x LR')
+            self._wrap()
+
     def _device(self, name: str) -> torch.device:
         if name == 'auto':
             name = 'cuda' if torch.cuda.is_available() else 'cpu'
@@ -193,7 +239,12 @@ class Trainer:
             return model
         # Calibrated batch norms and near-zero heads: an untrained net fed 0..255 pixels would
         # otherwise start with overflowing boxes.
-        return build_random_model(cfg.model_config(), seed=cfg.seed)
+        model = build_random_model(cfg.model_config(), seed=cfg.seed,
+                                   pretrained_backbone=cfg.pretrained_backbone)
+        if cfg.pretrained_backbone:
+            self.log('backbone: ImageNet weights from '
+                     + model.checkpoint_metadata['pretrained']['backbone_weights'])
+        return model
 
     def _sampler(self) -> PairSampler:
         cfg = self.config
@@ -222,7 +273,8 @@ class Trainer:
             'source_layout': 'trained', 'variant': cfg.variant, 'width': cfg.width,
             'epoch': self.epoch, 'step': self.step, 'seed': cfg.seed,
             'processes': self.world, 'training_config': cfg.to_dict(),
-            'validation': self.history[-1].get('validation') if self.history else None})
+            'validation': self.history[-1].get('validation') if self.history else None,
+            'pretrained': self.model.checkpoint_metadata.get('pretrained')})
         state = {'epoch': self.epoch, 'step': self.step, 'checkpoint': os.path.basename(path),
                  'optimizer': self.optimizer.state_dict(), 'history': self.history,
                  'model_config': self.model.config.to_dict(),
@@ -272,7 +324,7 @@ class Trainer:
         cfg = self.config
         lr = learning_rate(self.step, cfg)
         for group in self.optimizer.param_groups:
-            group['lr'] = lr
+            group['lr'] = lr * group.get('lr_scale', 1.0)
         batch = {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
         with self._autocast():
             outputs = self.network(batch['template'], batch['search'])
@@ -283,7 +335,8 @@ class Trainer:
         losses = compute_losses(outputs, targets, batch['target'], cfg.loss)
         self.optimizer.zero_grad(set_to_none=True)
         losses['total'].backward()
-        grad_norm = nn.utils.clip_grad_norm_(self.trainable, cfg.optim.grad_clip)
+        grad_norm = nn.utils.clip_grad_norm_(self.trainable + self.unfreezable,
+                                             cfg.optim.grad_clip)
         self.optimizer.step()
         names = ('total', 'cls1', 'cls2', 'cls3', 'l1', 'iou', 'shape')
         values = torch.stack([losses[n].detach().float() for n in names])
@@ -322,7 +375,8 @@ class Trainer:
     def _run_epoch(self) -> None:
         cfg = self.config
         epoch_index = self.epoch
-        set_train_mode(self.model, cfg.optim.frozen_layers)
+        self._apply_unfreeze()
+        set_train_mode(self.model, self.frozen_now, cfg.optim.freeze_backbone_bn)
         loader = self._loader(epoch_index)
         if cfg.progress and self.rank == 0:
             from tqdm import tqdm
@@ -392,7 +446,7 @@ class Trainer:
             runs = run_ope(lambda: SiamSATracker(self.model), dataset, out_dir,
                            progress=False, log=None)
         finally:
-            set_train_mode(self.model, self.config.optim.frozen_layers)
+            set_train_mode(self.model, self.frozen_now, self.config.optim.freeze_backbone_bn)
         per_video = {}
         for name, run in runs.items():
             pred = np.loadtxt(run.result_file, delimiter=',', ndmin=2)

@@ -15,14 +15,15 @@ import cv2
 import numpy as np
 import torch
 
+from siamsa_core import geometry
 from siamsa_core.datasets import read_image_bgr
 from siamsa_core.errors import ConfigError
 from siamsa_core.training.config import AugmentConfig
 from siamsa_core.training.sources import Track
 
-TEMPLATE_SIZE = 127
-SEARCH_SIZE = 287
-CONTEXT_AMOUNT = 0.5
+TEMPLATE_SIZE = geometry.EXEMPLAR_SIZE
+SEARCH_SIZE = geometry.INSTANCE_SIZE
+CONTEXT_AMOUNT = geometry.CONTEXT_AMOUNT
 # pysot's colour PCA (ImageNet RGB eigenvectors scaled by their eigenvalues), used reversed as BGR.
 _RGB_VAR = np.array([[-0.55919361, 0.98062831, -0.41940627],
                      [1.72091413, 0.19879334, -1.82968581],
@@ -103,8 +104,8 @@ def context_size(w: float, h: float, context_amount: float = CONTEXT_AMOUNT) -> 
 
 
 def crop_around(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,
-                crop_side: float, shift_px: Tuple[float, float], pad_color) -> Tuple[
-                    np.ndarray, np.ndarray]:
+                crop_side: float, shift_px: Tuple[float, float], pad_color,
+                stretch: float = 1.0) -> Tuple[np.ndarray, np.ndarray]:
     """Crop a ``crop_side`` square around the target (moved by ``shift_px``), resized.
 
     The pixel mapping equals ``cv2.resize`` of the window (half-pixel centres), pixels beyond
@@ -117,6 +118,7 @@ def crop_around(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,
         crop_side: side of the window in image px.
         shift_px: ``(sx, sy)`` displacement of the target from the crop centre, output px.
         pad_color: BGR fill colour.
+        stretch: aspect change: x is scaled by ``sqrt(stretch)`` and y by its inverse (1: none).
 
     Returns:
         ``(out_size, out_size, 3)`` uint8 crop and the target ``(cx, cy, w, h)`` relative to
@@ -125,14 +127,15 @@ def crop_around(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,
     x, y, w, h = (float(v) for v in box_xywh)
     cx, cy = x + (w - 1) / 2, y + (h - 1) / 2
     scale = out_size / crop_side
+    scale_x, scale_y = scale * np.sqrt(stretch), scale / np.sqrt(stretch)
     centre_out = (out_size - 1) / 2
     # Output pixel of image pixel u: scale * (u - cx) + centre_out + shift.
-    matrix = np.array([[scale, 0, centre_out + shift_px[0] - scale * cx],
-                       [0, scale, centre_out + shift_px[1] - scale * cy]], np.float64)
+    matrix = np.array([[scale_x, 0, centre_out + shift_px[0] - scale_x * cx],
+                       [0, scale_y, centre_out + shift_px[1] - scale_y * cy]], np.float64)
     crop = cv2.warpAffine(image_bgr, matrix, (out_size, out_size), flags=cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_CONSTANT,
                           borderValue=tuple(float(c) for c in pad_color))
-    target = np.array([shift_px[0], shift_px[1], w * scale, h * scale], np.float64)
+    target = np.array([shift_px[0], shift_px[1], w * scale_x, h * scale_y], np.float64)
     return crop, target
 
 
@@ -152,19 +155,23 @@ def _augment_colour(crop: np.ndarray, rng: np.random.Generator, cfg_color: float
 
 def augmented_crop(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,
                    shift: float, scale: float, color: float, blur: float, gray: float,
-                   rng: np.random.Generator):
+                   rng: np.random.Generator, stretch: float = 1.0, aspect: float = 0.0):
     """Template (``out_size`` 127) or search (287) crop with the release's jitter.
 
     The crop side is the context square scaled to ``out_size / 127`` and jittered by
     ``1 +- scale``; the target moves up to ``shift`` output px from the centre (kept inside).
+    The crop is stretched by ``stretch`` times ``exp(U(-aspect, aspect))`` (drawn only when
+    ``aspect > 0``, so configs without it keep their pairs).
     """
     w, h = float(box_xywh[2]), float(box_xywh[3])
     side = context_size(w, h) * out_size / TEMPLATE_SIZE
     side /= 1.0 + float(rng.uniform(-scale, scale))
     limit = out_size / 2 - 1
     shift_xy = tuple(float(np.clip(rng.uniform(-shift, shift), -limit, limit)) for _ in 'xy')
+    if aspect > 0:
+        stretch *= float(np.exp(rng.uniform(-aspect, aspect)))
     pad = image_bgr.mean(axis=(0, 1))
-    crop, target = crop_around(image_bgr, box_xywh, out_size, side, shift_xy, pad)
+    crop, target = crop_around(image_bgr, box_xywh, out_size, side, shift_xy, pad, stretch)
     return _augment_colour(crop, rng, color, blur, gray), target
 
 
@@ -199,12 +206,16 @@ class PairDataset(torch.utils.data.Dataset):
         s_track = self.sampler.tracks[spec.search_track]
         t_image = read_image_bgr(t_track.image_paths[spec.template_entry])
         s_image = read_image_bgr(s_track.image_paths[spec.search_entry])
+        stretch = (float(np.exp(rng.uniform(-aug.pair_aspect, aug.pair_aspect)))
+                   if aug.pair_aspect > 0 else 1.0)
         template, _ = augmented_crop(t_image, t_track.boxes_xywh[spec.template_entry],
                                      TEMPLATE_SIZE, aug.template_shift, aug.template_scale,
-                                     aug.template_color, aug.template_blur, aug.gray, rng)
+                                     aug.template_color, aug.template_blur, aug.gray, rng,
+                                     stretch)
         search, target = augmented_crop(s_image, s_track.boxes_xywh[spec.search_entry],
                                         SEARCH_SIZE, aug.search_shift, aug.search_scale,
-                                        aug.search_color, aug.search_blur, aug.gray, rng)
+                                        aug.search_color, aug.search_blur, aug.gray, rng,
+                                        stretch, aug.search_aspect)
         # Drawn last and only when enabled, so the pairs of flip-free configs stay the same.
         if aug.flip > 0 and aug.flip > rng.random():
             template, search = template[:, ::-1], search[:, ::-1]

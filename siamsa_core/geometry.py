@@ -1,0 +1,36 @@
+"""Crop and feature-map geometry of SiamSA, in one place.
+
+The tracker crops a ``EXEMPLAR_SIZE`` px template and an ``INSTANCE_SIZE`` px search region
+around the target (context ``CONTEXT_AMOUNT``); every backbone delivers features at ``STRIDE``
+px per cell, and the heads need ``f4`` maps of :func:`template_cells` (template) and
+:func:`search_cells` (search) cells, with ``f5`` two cells smaller (a 3x3 valid conv), so that the
+depthwise correlations give a score map of ``score_size()`` cells, as the release does.
+"""
+
+from __future__ import annotations
+
+EXEMPLAR_SIZE = 127
+INSTANCE_SIZE = 287
+CONTEXT_AMOUNT = 0.5
+STRIDE = 8
+# f5 is f4 after one more 3x3 convolution without padding.
+F5_SHRINK = 2
+
+
+def score_size(exemplar_size: int = EXEMPLAR_SIZE, instance_size: int = INSTANCE_SIZE,
+               stride: int = STRIDE) -> int:
+    """Side of the score map: ``(instance - exemplar) // stride + 1`` (21 as released)."""
+    return (instance_size - exemplar_size) // stride + 1
+
+
+def template_cells(exemplar_size: int = EXEMPLAR_SIZE, stride: int = STRIDE) -> int:
+    """Side of the template ``f4`` map: the cells covering the target, which spans half of the
+    template crop (context 0.5): ``ceil((exemplar // 2) / stride)``, 8 as released."""
+    return -(-(exemplar_size // 2) // stride)
+
+
+def search_cells(exemplar_size: int = EXEMPLAR_SIZE, instance_size: int = INSTANCE_SIZE,
+                 stride: int = STRIDE) -> int:
+    """Side of the search ``f4`` map: ``template_cells + score_size - 1`` (28 as released)."""
+    return template_cells(exemplar_size, stride) + score_size(exemplar_size, instance_size,
+                                                              stride) - 1
