@@ -274,3 +274,38 @@ def test_flip_mirrors_both_crops_and_the_target(tmp_path):
     search = items[1]['search'].numpy()
     xs = np.nonzero((search[0] > 100).any(axis=0))[0]
     assert abs((xs.min() + xs.max()) / 2 - (287 - 1) / 2 - mirrored[0]) <= 1.5
+
+
+def test_stretched_crop_puts_the_target_where_it_says():
+    image = np.zeros((200, 300, 3), np.uint8)
+    image[50:90, 100:160] = 255  # box x=100, y=50, w=60, h=40
+    crop, target = crop_around(image, [100, 50, 60, 40], 287, 143.5, (20.0, -10.0), (0, 0, 0),
+                               stretch=2.25)
+    assert target.tolist() == pytest.approx([20.0, -10.0, 180.0, 80.0 / 1.5])
+    ys, xs = np.nonzero(crop[:, :, 0] > 127)
+    centre = (287 - 1) / 2
+    assert abs((xs.min() + xs.max()) / 2 - centre - 20) <= 1
+    assert abs((ys.min() + ys.max()) / 2 - centre + 10) <= 1
+    assert abs(xs.max() - xs.min() + 1 - 180) <= 2 and abs(ys.max() - ys.min() + 1 - 53.3) <= 2
+
+
+def test_aspect_jitter_spreads_the_target_shapes_and_keeps_old_pairs(tmp_path):
+    from siamsa_core.training.config import AugmentConfig
+    from siamsa_core.training.pairs import PairDataset
+
+    image = np.full((240, 320, 3), 40, np.uint8)
+    image[80:160, 140:180] = (200, 120, 60)  # a tall 40x80 box
+    cv2.imwrite(str(tmp_path / 'f.jpg'), image)
+    track = Track('v/1', 'v', (0, 1), (str(tmp_path / 'f.jpg'),) * 2,
+                  np.tile([140.0, 80.0, 40.0, 80.0], (2, 1)), 1, False)
+    sampler = PairSampler([[track]], [1.0], negative=0.0, seed=5)
+    plain = PairDataset(sampler, AugmentConfig(), 64)
+    jittered = PairDataset(sampler, AugmentConfig(pair_aspect=0.5, search_aspect=0.2), 64)
+    ratios = {name: [float(d[i]['target'][2] / d[i]['target'][3]) for i in range(64)]
+              for name, d in (('plain', plain), ('jittered', jittered))}
+    assert max(ratios['plain']) == pytest.approx(0.5) == min(ratios['plain'])
+    # Aspect ratio times exp(U(-0.7, 0.7)): 0.5 spreads over about 0.25 .. 1.0.
+    assert max(ratios['jittered']) > 0.85 and min(ratios['jittered']) < 0.3
+    # Off by default: the pairs of configs without it are unchanged.
+    again = PairDataset(sampler, AugmentConfig(pair_aspect=0.0), 64)
+    assert np.array_equal(again[3]['search'].numpy(), plain[3]['search'].numpy())
