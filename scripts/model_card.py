@@ -31,6 +31,24 @@ def _table(rows, header):
     return '\n'.join(lines)
 
 
+def _freezing(optim) -> str:
+    frozen = optim.get('frozen_layers') or []
+    text = f'backbone parts frozen: {", ".join(frozen)}' if frozen else 'nothing frozen'
+    if optim.get('freeze_backbone_bn'):
+        text += ' (backbone batch norms frozen throughout)'
+    if optim.get('unfreeze_epoch'):
+        text += (f', from epoch {optim["unfreeze_epoch"]} {", ".join(optim["unfreeze_layers"])}'
+                 f' train at {optim["unfreeze_lr_scale"]} x LR')
+    return text
+
+
+def _augmentation(aug) -> str:
+    return (f'search shift {aug["search_shift"]} px, scale +-{aug["search_scale"]}, aspect '
+            f'exp(+-{aug.get("pair_aspect", 0.0)}) on both crops and exp(+-'
+            f'{aug.get("search_aspect", 0.0)}) on the search crop, mirror {aug.get("flip", 0.0)}'
+            f', grey {aug["gray"]}, blur {aug["search_blur"]}, negatives {aug["negative"]}')
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--run', required=True, nargs='+',
@@ -44,6 +62,10 @@ def main() -> int:
                         help='training runs that continued from the shipped model but were not '
                         'shipped (their per-epoch log is listed)')
     parser.add_argument('--notes', default='', help='a markdown file appended as is')
+    parser.add_argument('--recipe', default='scripts/train_default.sh',
+                        help='the command that reproduces the model (shown in the card)')
+    parser.add_argument('--data-note', default='',
+                        help='a sentence on how the training folders were made')
     parser.add_argument('--out', required=True)
     args = parser.parse_args()
 
@@ -55,8 +77,12 @@ def main() -> int:
             logs.append(json.load(handle))
     with open(args.compare, encoding='utf-8') as handle:
         compare = json.load(handle)
+    from siamsa_core.config import backbone_spec
+
     model = siamsa_core.load_model(args.checkpoint)
     meta = model.checkpoint_metadata.get('provenance', {})
+    spec = backbone_spec(model.config.backbone)
+    pretrained = meta.get('pretrained') or {}
     config = logs[-1]['config']
     names = [n for n in args.stage_names.split(',') if n] or [str(n + 1) for n in range(len(logs))]
     if len(names) != len(logs):
@@ -73,14 +99,19 @@ def main() -> int:
            f'- File: `siamsa_core/weights/{os.path.basename(args.checkpoint)}` '
            f'({size_mb:.2f} MB, {params:,} parameters).',
            f'- Architecture: SiamSA `{model.config.variant}` at width {config["width"]}: '
-           f'AlexNet-BN backbone channels {list(model.config.backbone_channels)}, SE '
-           f'convolutions at scales {list(model.config.scales)}, SA-APN and PSAN heads with '
-           f'{model.config.head_channels} channels. Tracker settings: the released '
+           f'{spec.description} (`{spec.name}`, channels {list(model.config.backbone_channels)}'
+           f'), SE convolutions at scales {list(model.config.scales)}, SA-APN and PSAN heads '
+           f'with {model.config.head_channels} channels. Tracker settings: the released '
            f'`{model.config.variant}` preset.',
-           f'- Trained from scratch (no pretrained backbone is available offline) in '
-           f'{len(logs)} stage(s) ({", ".join(names)}); this file is stage {names[-1]}, epoch '
-           f'{meta.get("epoch")} of '
-           f'{config["epochs"]}, step {meta.get("step")}.',
+           (f'- Backbone initialised from {pretrained["backbone_origin"]}: '
+            f'`{pretrained["backbone_weights"]}` (SHA-256 '
+            f'`{pretrained["backbone_weights_sha256"][:16]}...`), licence '
+            f'{pretrained["backbone_licence"]}. The wheel is read at training start only; '
+            'this checkpoint carries the backbone.' if pretrained else
+            '- Trained from scratch (no pretrained backbone).'),
+           f'- Trained in {len(logs)} stage(s) ({", ".join(names)}); this file is stage '
+           f'{names[-1]}, epoch {meta.get("epoch")} of {config["epochs"]}, step '
+           f'{meta.get("step")}.',
            '', '## Training data', '']
     for source in config['sources']:
         extra = ''
@@ -90,16 +121,8 @@ def main() -> int:
             extra += '; shrinking tracks also played backwards (approach data)'
         out.append(f'- `{source["kind"]}` `{os.path.relpath(source["root"], REPO)}` '
                    f'(weight {source["weight"]}, frame range {source["frame_range"]}{extra})')
-    photo = any(os.path.basename(os.path.normpath(s['root'])) == 'sim_photo'
-                for s in config['sources'])
-    out += ['', 'The crop511 folders are made by `scripts/train_default.sh` from '
-            '`../shared/datasets/{train,train_extra,train_images}` and 16 simulated approaches '
-            '(`siamsa sim approach`, seeds 1000-1015'
-            + ('; `sim_photo`: 16 more with photo textures, seeds 1100-1115' if photo else '')
-            + '; the demo clip is seed 2022). '
-            '`datasets/val` is never read in training or model selection.', '',
-            '## Recipe', '',
-            '```bash', 'scripts/train_default.sh      # configs/train_default*.json', '```', '']
+    out += ['', f'{args.data_note} `datasets/val` is never read in training or model '
+            'selection.', '', '## Recipe', '', '```bash', args.recipe, '```', '']
     for n, log in zip(names, logs):
         stage = log['config']
         start = os.path.relpath(stage['init_checkpoint'], REPO) if stage.get(
@@ -108,7 +131,8 @@ def main() -> int:
                    f'pairs, batch {stage["batch_size"]}, from {start}; SGD (lr '
                    f'{stage["optim"]["base_lr"]} after {stage["optim"]["warmup_epochs"]} warm-up '
                    f'epoch(s), log decay to '
-                   f'{stage["optim"]["end_lr"]}), bf16 autocast '
+                   f'{stage["optim"]["end_lr"]}), {_freezing(stage["optim"])}; augmentation '
+                   f'{_augmentation(stage["augment"])}; bf16 autocast '
                    f'{"on" if stage["bf16"] else "off"}, {stage["threads"]} torch thread(s), seed '
                    f'{stage["seed"]}.')
     out += ['', f'Wall time: {wall_h:.2f} h on this project\'s 2-core CPU (shared with other '
