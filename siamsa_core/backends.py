@@ -164,14 +164,107 @@ class OnnxBackend:
         return dict(zip(OUTPUT_NAMES, self._track.run(list(OUTPUT_NAMES), feeds)))
 
 
+OPENVINO_PRECISIONS = BACKEND_PRECISIONS['openvino']
+OPENVINO_REQUIREMENT = 'openvino==2026.4.1'
+
+
+def _graph_metadata(path: str) -> Dict[str, str]:
+    from siamsa_core.errors import ExportError
+    from siamsa_core.export import _require_onnx
+
+    onnx, _ = _require_onnx()
+    try:
+        proto = onnx.load(path)
+    except Exception as exc:  # onnx raises DecodeError, OSError, ...
+        raise ExportError(f'cannot read {path}: {exc}') from None
+    return {p.key: p.value for p in proto.metadata_props}
+
+
+class OpenVinoBackend:
+    """Runs the two exported ONNX graphs with OpenVINO on the CPU.
+
+    Args:
+        export_dir: a folder written by :func:`siamsa_core.export.export_onnx`.
+        precision: ``'fp32'`` or ``'bf16'`` (OpenVINO's inference precision hint: AMX /
+            AVX-512-BF16 kernels where the CPU has them, f32 elsewhere; outputs change at the
+            1e-2 level, so measure accuracy before relying on it). Both graphs run at it.
+        num_threads: inference threads (default: all cores); one stream, latency hint: the
+            tracker runs batch 1, one frame at a time.
+        cache_dir: OpenVINO's compiled-model cache (a restart then skips compilation);
+            None: no cache.
+    """
+
+    def __init__(self, export_dir: str, precision: str = 'fp32',
+                 num_threads: Optional[int] = None, cache_dir: Optional[str] = None) -> None:
+        import json
+        import os
+
+        from siamsa_core.errors import ExportError
+        from siamsa_core.export import TEMPLATE_FILE, TRACK_FILE
+
+        if precision not in OPENVINO_PRECISIONS:
+            raise ExportError(f'OpenVINO precision must be one of {OPENVINO_PRECISIONS}, got '
+                              f'{precision!r}')
+        try:
+            import openvino
+        except ImportError:
+            raise ExportError('the openvino backend needs the openvino package: pip install '
+                              f"'{OPENVINO_REQUIREMENT}'") from None
+        core = openvino.Core()
+        if cache_dir:
+            os.makedirs(cache_dir, exist_ok=True)
+            core.set_property({'CACHE_DIR': cache_dir})
+        config = {'INFERENCE_PRECISION_HINT': 'bf16' if precision == 'bf16' else 'f32',
+                  'INFERENCE_NUM_THREADS': int(num_threads or (os.cpu_count() or 1)),
+                  'PERFORMANCE_HINT': 'LATENCY', 'NUM_STREAMS': 1}
+        compiled, metadata = {}, {}
+        for kind, name in (('template', TEMPLATE_FILE), ('track', TRACK_FILE)):
+            path = os.path.join(export_dir, name)
+            if not os.path.isfile(path):
+                raise ExportError(f'{path} not found: export the model with `siamsa export`')
+            metadata[kind] = _graph_metadata(path)
+            if metadata[kind].get('siamsa.graph') != kind:
+                raise ExportError(f'{path} is not a SiamSA {kind} graph')
+            try:
+                compiled[kind] = core.compile_model(path, 'CPU', config)
+            except RuntimeError as exc:
+                raise ExportError(f'OpenVINO cannot compile {path}: {exc}') from None
+        if (metadata['template'].get('siamsa.weights_sha256')
+                != metadata['track'].get('siamsa.weights_sha256')):
+            raise ExportError(f'{export_dir}: template and track graphs come from different '
+                              'weights')
+        self._template = compiled['template'].create_infer_request()
+        self._track = compiled['track'].create_infer_request()
+        self._track_outputs = [compiled['track'].output(n) for n in OUTPUT_NAMES]
+        self._template_outputs = list(compiled['template'].outputs)
+        self._feature_names = [i.get_any_name() for i in compiled['track'].inputs][1:]
+        self.precision = precision
+        self.metadata = dict(metadata['track'])
+        self.variant = self.metadata['siamsa.variant']
+        contract = json.loads(self.metadata['siamsa.input_contract'])
+        self.template_size = contract['template']['template'][-1]
+        self.search_size = contract['track']['search'][-1]
+
+    def template(self, z_crop: np.ndarray):
+        results = self._template.infer({'template': z_crop})
+        return tuple(np.array(results[o]) for o in self._template_outputs)
+
+    def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
+        feeds = {'search': x_crop, **dict(zip(self._feature_names, features))}
+        results = self._track.infer(feeds)
+        return {name: np.array(results[o]) for name, o in zip(OUTPUT_NAMES, self._track_outputs)}
+
+
 def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: str = 'fp32',
                   onnx_dir: Optional[str] = None, num_threads: Optional[int] = None):
     """The inference backend that the CLI options and node parameters select.
 
     Args:
-        model: the loaded network (None only with ``backend='onnx'`` and an ``onnx_dir``).
-        backend: ``'torch'`` or ``'onnx'``.
-        precision: torch: ``'fp32'`` or ``'bf16'``; onnx: ``'fp32'`` or ``'int8'``.
+        model: the loaded network (None only with ``backend='onnx'`` / ``'openvino'`` and an
+            ``onnx_dir``).
+        backend: ``'torch'``, ``'onnx'`` (ONNX Runtime) or ``'openvino'``.
+        precision: torch: ``'fp32'`` or ``'bf16'``; onnx: ``'fp32'`` or ``'int8'``; openvino:
+            ``'fp32'`` or ``'bf16'``.
         onnx_dir: graphs from ``siamsa export`` (int8 needs ``--int8``); default for fp32: the
             model exported to a new temporary folder.
         num_threads: ONNX Runtime intra-op threads (default: all cores).
@@ -202,8 +295,8 @@ def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: st
 
         onnx_dir = tempfile.mkdtemp(prefix='siamsa_onnx_')
         export_onnx(model.cpu(), onnx_dir)
-        return OnnxBackend(onnx_dir, num_threads=num_threads, precision=precision)
-    runner = OnnxBackend(onnx_dir, num_threads=num_threads, precision=precision)
+        return _runtime_backend(backend, onnx_dir, precision, num_threads)
+    runner = _runtime_backend(backend, onnx_dir, precision, num_threads)
     if model is not None:
         from siamsa_core.export import weights_sha256
 
@@ -212,3 +305,9 @@ def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: st
                               'the selected checkpoint: export it again, or leave the '
                               'checkpoint out to run the graphs alone')
     return runner
+
+
+def _runtime_backend(backend: str, onnx_dir: str, precision: str, num_threads: Optional[int]):
+    if backend == 'openvino':
+        return OpenVinoBackend(onnx_dir, precision=precision, num_threads=num_threads)
+    return OnnxBackend(onnx_dir, num_threads=num_threads, precision=precision)

@@ -42,11 +42,14 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                        help='width multiplier of the --random-weights model (default 1.0)')
     group.add_argument('--seed', type=int, default=0, help='seed of the --random-weights model')
     group.add_argument('--backend', choices=tuple(BACKEND_PRECISIONS), default='torch',
-                       help='inference backend (default torch; onnx = ONNX Runtime)')
+                       help='inference backend (default torch; onnx = ONNX Runtime; openvino '
+                       '= OpenVINO on the CPU, needs the openvino package)')
     group.add_argument('--precision', choices=PRECISION_CHOICES, default='fp32',
-                       help='fp32 (default, the release\'s numbers); bf16 (torch backend, '
-                       'AMX/AVX-512); int8 (onnx backend, graphs from `siamsa export --int8`)')
-    group.add_argument('--onnx-dir', help='graphs from `siamsa export` for --backend onnx '
+                       help='fp32 (default, the release\'s numbers); bf16 (torch / openvino '
+                       'backends, AMX/AVX-512); int8 (onnx backend, graphs from `siamsa export '
+                       '--int8`)')
+    group.add_argument('--onnx-dir', help='graphs from `siamsa export` for --backend onnx / '
+                       'openvino '
                        '(default: export the selected model to a temporary folder)')
 
 
