@@ -16,7 +16,7 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 from siamsa_core.config import ModelConfig
 from siamsa_core.errors import ConfigError
 
-SOURCE_KINDS = ('uamt', 'images', 'crop511', 'got10k')
+SOURCE_KINDS = ('uamt', 'images', 'crop511', 'got10k', 'patches')
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,9 @@ class SourceConfig:
         kind: ``'uamt'`` (``data_seq/`` + ``anno/`` sequences), ``'images'`` (still images and a
             ``boxes.json`` of ``[x, y, w, h, class]`` lists: template and search from the same
             image, as the release does with COCO), ``'crop511'`` (pysot pre-cropped layout) or
-            ``'got10k'`` (GOT-10k as downloaded: ``root`` is its ``train`` or ``val`` folder).
+            ``'got10k'`` (GOT-10k as downloaded: ``root`` is its ``train`` or ``val`` folder) or
+            ``'patches'`` (self-supervised: random boxes on the frames of a UAMT-layout
+            ``root``, template and search from the same frame; no labels are read).
         root: dataset folder.
         frame_range: largest frame distance between template and search, in stored frames
             (the release: VID 100, YTBB 3, COCO 1, GOT 50).
@@ -37,8 +39,10 @@ class SourceConfig:
         shrink_ratio: area ratio last / first below which a track counts as shrinking.
         anno_file: (crop511) name of the JSON index in ``root`` (default ``train.json``).
         videos: optional subset of video names (uamt, got10k).
-        exclude_videos: video names left out (uamt, crop511, got10k): validation sequences
-            held back from a pre-cropped copy of a training set, for example.
+        exclude_videos: video names left out (uamt, crop511, got10k, patches): validation
+            sequences held back from a pre-cropped copy of a training set, for example.
+        patches_per_frame: (patches) random boxes drawn on each used frame.
+        patch_frame_step: (patches) use every n-th stored frame.
     """
 
     kind: str
@@ -50,8 +54,12 @@ class SourceConfig:
     anno_file: str = 'train.json'
     videos: Tuple[str, ...] = ()
     exclude_videos: Tuple[str, ...] = ()
+    patches_per_frame: int = 2
+    patch_frame_step: int = 2
 
     def __post_init__(self) -> None:
+        if self.patches_per_frame < 1 or self.patch_frame_step < 1:
+            raise ConfigError('patches_per_frame and patch_frame_step must be >= 1')
         if self.kind not in SOURCE_KINDS:
             raise ConfigError(f'source kind {self.kind!r} is not one of {SOURCE_KINDS}')
         if self.frame_range < 0 or self.weight <= 0:

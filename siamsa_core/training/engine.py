@@ -235,7 +235,12 @@ class Trainer:
             model = load_model(cfg.init_checkpoint, variant=cfg.variant)
             if model.config != cfg.model_config():
                 raise ConfigError(f'init_checkpoint {cfg.init_checkpoint} holds another '
-                                  f'architecture than {cfg.variant} width {cfg.width}')
+                                  f'architecture than {cfg.variant} width {cfg.width} '
+                                  f'backbone {cfg.backbone}')
+            # Keep the backbone's origin in the provenance of what this run writes.
+            pretrained = model.checkpoint_metadata.get('provenance', {}).get('pretrained')
+            if pretrained:
+                model.checkpoint_metadata['pretrained'] = pretrained
             return model
         # Calibrated batch norms and near-zero heads: an untrained net fed 0..255 pixels would
         # otherwise start with overflowing boxes.
@@ -252,7 +257,7 @@ class Trainer:
         val_root = os.path.normpath(cfg.validation.root) if cfg.validation.root else None
         groups = []
         for source in cfg.sources:
-            exclude = held_back if (source.kind == 'uamt' and val_root
+            exclude = held_back if (source.kind in ('uamt', 'patches') and val_root
                                     and os.path.normpath(source.root) == val_root) else ()
             groups.append(load_tracks(source, exclude))
         self.log('training data: ' + ', '.join(

@@ -12,6 +12,10 @@ Readers:
   one single-frame track per box, template and search from the same image (COCO-style).
 - :func:`got10k_tracks` — GOT-10k's raw layout (``<split>/list.txt``, ``<split>/<seq>/
   00000001.jpg ...``, ``groundtruth.txt``, ``absence.label``, ``cover.label``).
+- :func:`patch_tracks` — self-supervised pairs: seeded random boxes (any aspect from 1:3 to 3:1,
+  2 to 25 % of the frame area) on the frames of a UAMT-layout dataset, one single-frame track
+  each; the augmentation's shift, scale and aspect jitter make the search crop. Generic "find
+  this patch again" pairs with no shape prior.
 - :func:`crop511_tracks` — pysot's pre-cropped layout: ``<root>/<video>/<frame:06d>.<track:02d>
   .x.jpg`` 511x511 crops centred on the target and a JSON index ``{video: {track: {frame:
   [x1, y1, x2, y2]}}}`` of boxes in the *original* frame; the box in the crop is recovered as
@@ -244,10 +248,49 @@ def got10k_tracks(source: SourceConfig) -> List[Track]:
     return tracks
 
 
+PATCH_ASPECT_RANGE = (1 / 3, 3.0)
+PATCH_AREA_RANGE = (0.02, 0.25)
+
+
+def patch_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
+    """Random-box single-frame tracks on the frames of a UAMT-layout dataset (seeded by the
+    frame path, so the boxes do not change between runs)."""
+    import zlib
+
+    import cv2
+
+    dataset = UAMTDataset(source.root, list(source.videos) or None)
+    prefix = dataset.name
+    tracks = []
+    for name in dataset.video_names:
+        if name in exclude or name in source.exclude_videos:
+            continue
+        paths = dataset.video(name).frame_paths[::source.patch_frame_step]
+        first = cv2.imread(paths[0], cv2.IMREAD_GRAYSCALE) if paths else None
+        if first is None:
+            continue
+        height, width = first.shape
+        for index, path in enumerate(paths):
+            rng = np.random.default_rng(zlib.crc32(os.path.relpath(path, source.root).encode()))
+            for number in range(source.patches_per_frame):
+                area = rng.uniform(*PATCH_AREA_RANGE) * width * height
+                aspect = math.exp(rng.uniform(*np.log(PATCH_ASPECT_RANGE)))
+                w = min(math.sqrt(area * aspect), 0.9 * width)
+                h = min(math.sqrt(area / aspect), 0.9 * height)
+                box = [rng.uniform(0, width - w), rng.uniform(0, height - h), w, h]
+                track = _track(f'{prefix}/{name}/{index}/patch{number}', f'{prefix}/{name}',
+                               [0], [path], [box], 0)
+                if track is not None:
+                    tracks.append(track)
+    return tracks
+
+
 def load_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
-    """Read one source; ``exclude`` names held-back videos (uamt only)."""
+    """Read one source; ``exclude`` names held-back videos (uamt and patches)."""
     if source.kind == 'uamt':
         tracks = uamt_tracks(source, exclude)
+    elif source.kind == 'patches':
+        tracks = patch_tracks(source, exclude)
     elif source.kind == 'images':
         tracks = image_tracks(source)
     elif source.kind == 'got10k':

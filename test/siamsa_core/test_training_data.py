@@ -13,8 +13,10 @@ from siamsa_core.training.engine import learning_rate
 from siamsa_core.training.pairs import PairSampler, crop_around
 from siamsa_core.training.sources import (Track, crop511_box_xywh, crop511_tracks, got10k_tracks,
                                           image_tracks, uamt_tracks)
+from test.conftest import SHARED
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SHARED_DATASETS = os.path.join(SHARED, 'datasets')
 
 
 def _track(name, key, n, frame_range, forward_only=False, step=1):
@@ -309,3 +311,24 @@ def test_aspect_jitter_spreads_the_target_shapes_and_keeps_old_pairs(tmp_path):
     # Off by default: the pairs of configs without it are unchanged.
     again = PairDataset(sampler, AugmentConfig(pair_aspect=0.0), 64)
     assert np.array_equal(again[3]['search'].numpy(), plain[3]['search'].numpy())
+
+
+def test_patch_source_draws_seeded_random_boxes_inside_the_frames():
+    from siamsa_core.training.sources import PATCH_ASPECT_RANGE, load_tracks
+
+    root = os.path.join(SHARED_DATASETS, 'train')
+    source = SourceConfig('patches', root, patches_per_frame=3, patch_frame_step=5,
+                          videos=('OTB_Human3', 'UAV123_10fps_car10'))
+    tracks = load_tracks(source, exclude=('UAV123_10fps_car10',))
+    assert tracks and all('UAV123_10fps_car10' not in t.name for t in tracks)
+    again = load_tracks(source, exclude=('UAV123_10fps_car10',))
+    assert all(np.array_equal(a.boxes_xywh, b.boxes_xywh) for a, b in zip(tracks, again))
+    frame = cv2.imread(tracks[0].image_paths[0])
+    boxes = np.concatenate([t.boxes_xywh for t in tracks])
+    assert (boxes[:, 0] >= 0).all() and (boxes[:, 1] >= 0).all()
+    assert (boxes[:, 0] + boxes[:, 2] <= frame.shape[1]).all()
+    assert (boxes[:, 1] + boxes[:, 3] <= frame.shape[0]).all()
+    aspects = boxes[:, 2] / boxes[:, 3]
+    assert aspects.min() >= PATCH_ASPECT_RANGE[0] - 1e-6 and aspects.max() > 1.5
+    assert len({tuple(b) for b in boxes}) == len(boxes)
+    assert all(len(t) == 1 and t.frame_range == 0 for t in tracks)
