@@ -82,6 +82,7 @@ def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box, steps: int 
     report: Dict[str, object] = {
         'backend': label or type(backend).__name__,
         'variant': model.config.variant,
+        'backbone': model.config.backbone,
         'backbone_channels': list(model.config.backbone_channels),
         'frame_size': list(frames[0].shape[:2][::-1]),
         'steps': steps,

@@ -40,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
         except ConfigError:
             args.random_weights = True
     model, backend = load_cli_backend(args)
-    label = f'{"onnxruntime" if args.backend == "onnx" else "torch"}-{args.precision}'
+    runtime = {'onnx': 'onnxruntime'}.get(args.backend, args.backend)
+    label = f'{runtime}-{args.precision}'
     if args.dataset is None:
         import tempfile
 
@@ -55,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     report = run_bench(model, frames, release_init_box(video.gt_xywh[0]), args.steps, backend,
                        baseline=not args.no_baseline, label=label)
     report['video'] = video.name
-    print(f'{label} {report["variant"]} widths {report["backbone_channels"]} on '
+    print(f'{label} {report["variant"]} {report["backbone"]} widths '
+          f'{report["backbone_channels"]} on '
           f'{video.name} {report["frame_size"][0]}x{report["frame_size"][1]}, '
           f'{report["steps"]} steps, {report["torch_threads"]} threads')
     print(f'  tracker step  p50 {report["ms_p50"]:7.1f} ms  p90 {report["ms_p90"]:7.1f}  '
