@@ -281,7 +281,17 @@ def load_state_strict(model: SiamSA, state: Mapping[str, torch.Tensor],
                     f'{source}: stored SE basis {file_name[key]} differs from the basis '
                     f'recomputed for scales {model.config.scales} (max diff {diff:.3g}); the '
                     'checkpoint was made with another scale list or kernel size')
+    _check_finite(mapped, file_name, source)
     model.load_state_dict(mapped, strict=True)
+
+
+def _check_finite(state: Mapping[str, torch.Tensor], file_name: Mapping[str, str],
+                  source: str) -> None:
+    """Refuse NaN / inf in floating-point tensors: they make every score NaN at run time."""
+    bad = [file_name.get(k, k) for k, v in state.items()
+           if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise ModelLoadError(f'{source} has non-finite (NaN / inf) values in: {_describe(bad)}')
 
 
 def load_model(path: str, variant: Optional[str] = None, device='cpu',

@@ -8,6 +8,12 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+# The largest padded canvas built the release's way (pad, slice, resize), px: 1024 x 1024 (3 MiB
+# as uint8 BGR). Larger crops that overhang the image (a target of more than about 250 px at a
+# border, or a box larger than the image) are resampled straight from the image instead, so a
+# crop never costs more than this, whatever the box.
+MAX_CANVAS_PX = 1024 * 1024
+
 
 def crop_window_px(center_xy: Sequence[float], crop_size: float):
     """Return the inclusive pixel window ``(xmin, ymin, xmax, ymax)`` of a crop.
@@ -21,12 +27,17 @@ def crop_window_px(center_xy: Sequence[float], crop_size: float):
 
 
 def crop_subwindow(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: int,
-                   crop_size: float, pad_color_bgr: np.ndarray) -> np.ndarray:
+                   crop_size: float, pad_color_bgr: np.ndarray,
+                   max_canvas_px: int = MAX_CANVAS_PX) -> np.ndarray:
     """Crop a ``crop_size`` square centred on ``center_xy`` and resize it to ``out_size``.
 
     Pixels outside the image take ``pad_color_bgr`` written into a uint8 canvas (so a fractional
     mean is truncated, as in the release). Only the crop-sized canvas is allocated, not the whole
-    padded image; the pixels are the same.
+    padded image; the pixels are the same. A crop that overhangs the image with a canvas of more
+    than ``max_canvas_px`` pixels is instead resampled from the image with the same bilinear
+    pixel-centre mapping (:func:`cv2.warpAffine`, pad colour as the border), so its cost and
+    memory do not grow with ``crop_size``; its pixels then differ from the release's by
+    interpolation rounding only.
 
     Args:
         image_bgr: ``(H, W, 3)`` uint8 image.
@@ -34,6 +45,7 @@ def crop_subwindow(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: 
         out_size: side of the returned crop, px.
         crop_size: side of the crop in image px (an integer value; may exceed the image).
         pad_color_bgr: ``(3,)`` fill colour, BGR.
+        max_canvas_px: largest canvas built the release's way, px.
 
     Returns:
         ``(1, 3, out_size, out_size)`` float32 crop, BGR, values 0..255.
@@ -42,10 +54,12 @@ def crop_subwindow(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: 
     xmin, ymin, xmax, ymax = crop_window_px(center_xy, crop_size)
     xmin, ymin, xmax, ymax = int(xmin), int(ymin), int(xmax), int(ymax)
     inside = xmin >= 0 and ymin >= 0 and xmax < width and ymax < height
+    side_y, side_x = ymax - ymin + 1, xmax - xmin + 1
     if inside:
         patch = image_bgr[ymin:ymax + 1, xmin:xmax + 1]
+    elif side_x * side_y > max_canvas_px:
+        patch = _resample_from_image(image_bgr, xmin, ymin, side_x, out_size, pad_color_bgr)
     else:
-        side_y, side_x = ymax - ymin + 1, xmax - xmin + 1
         patch = np.empty((side_y, side_x, 3), np.uint8)
         patch[:] = np.asarray(pad_color_bgr, dtype=np.float64)  # truncated into uint8
         x0, y0 = max(xmin, 0), max(ymin, 0)
@@ -55,3 +69,21 @@ def crop_subwindow(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: 
     if patch.shape[0] != out_size or patch.shape[1] != out_size:
         patch = cv2.resize(patch, (out_size, out_size))
     return np.ascontiguousarray(patch.transpose(2, 0, 1)[np.newaxis], dtype=np.float32)
+
+
+def _resample_from_image(image_bgr: np.ndarray, xmin: int, ymin: int, side: int, out_size: int,
+                         pad_color_bgr: np.ndarray) -> np.ndarray:
+    """``(out_size, out_size, 3)`` uint8: the crop ``[xmin, xmin + side)`` resampled directly.
+
+    ``cv2.resize`` maps output pixel ``d`` to canvas ``(d + 0.5) side / out - 0.5``; the same
+    map, shifted by the crop origin, is applied to the image with the pad colour as border.
+    """
+    scale = side / out_size
+    offset = 0.5 * scale - 0.5
+    inverse = np.array([[scale, 0.0, xmin + offset], [0.0, scale, ymin + offset]], np.float64)
+    fill = np.empty(3, np.uint8)
+    fill[:] = np.asarray(pad_color_bgr, dtype=np.float64)  # truncated into uint8, as above
+    return cv2.warpAffine(image_bgr, inverse, (out_size, out_size),
+                          flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_CONSTANT,
+                          borderValue=tuple(float(v) for v in fill))

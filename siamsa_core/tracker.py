@@ -153,8 +153,9 @@ class SiamSATracker:
         outputs = self.backend.track(x_crop, state.features)
         self._check_outputs(outputs)
 
-        # An untrained or diverging network can give negative anchor sizes; NaN then flows
-        # through as in the release, without a warning per frame.
+        # An untrained or diverging network can give negative anchor sizes or NaN outputs; a
+        # NaN wins np.argmax as in the release, and the step is then "lost" (below), without a
+        # warning per frame.
         with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
             anchors = self._anchors(outputs['shape'][0])
             boxes = self._decode(outputs['loc'][0], anchors)
@@ -172,9 +173,10 @@ class SiamSATracker:
             pscore = (penalty * score * (1 - cfg.window_influence)
                       + self._window * cfg.window_influence)
             best = int(np.argmax(pscore))
-
-        box = boxes[:, best] / scale_z
-        lr = penalty[best] * score[best] * cfg.lr
+            box = boxes[:, best] / scale_z
+            lr = penalty[best] * score[best] * cfg.lr
+        if not (np.all(np.isfinite(box)) and np.isfinite(lr) and np.isfinite(pscore[best])):
+            return self._lost_on_non_finite(state)
         if cfg.clamp_lr:
             lr = min(max(lr, 0.0), 1.0)
         img_h, img_w = image.shape[:2]
@@ -192,6 +194,18 @@ class SiamSATracker:
         result = TrackResult(new_state.box_xywh, best_score,
                              self.status_for(best_score, below), new_state.frame_index)
         return new_state, result
+
+    def _lost_on_non_finite(self, state: TrackerState) -> Tuple[TrackerState, TrackResult]:
+        """A step whose chosen output is NaN / inf: the box stays, the score is NaN, ``lost``.
+
+        NaN never reaches the state (it would poison every later crop), and a diverged network
+        is never reported as ``tracking``.
+        """
+        below = max(state.frames_below_lost + 1, self.config.lost_patience)
+        new_state = dataclasses.replace(state, score=float('nan'), frames_below_lost=below,
+                                        frame_index=state.frame_index + 1)
+        return new_state, TrackResult(new_state.box_xywh, float('nan'), TrackStatus.LOST,
+                                      new_state.frame_index)
 
     # -- stateful convenience -------------------------------------------------------------
     def init(self, image_bgr: np.ndarray, box_xywh) -> None:

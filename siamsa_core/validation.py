@@ -9,6 +9,11 @@ import numpy as np
 
 from siamsa_core.errors import InvalidInputError
 
+# The largest box accepted, relative to the image: width <= MAX_BOX_TO_IMAGE * image width and
+# height <= MAX_BOX_TO_IMAGE * image height. A target that fills the view may overhang the image a
+# little; a box many times the image is a wrong unit or a corrupt message.
+MAX_BOX_TO_IMAGE = 2.0
+
 
 def check_image_bgr(image: object, name: str = 'image') -> np.ndarray:
     """Check that ``image`` is a non-empty ``(H, W, 3)`` uint8 BGR array and return it."""
@@ -27,8 +32,9 @@ def check_box_xywh(box: object, image_shape: Tuple[int, ...],
                    name: str = 'box') -> Tuple[float, float, float, float]:
     """Check a ``(x, y, w, h)`` box (top-left corner and size, px) against an image.
 
-    The box must hold four finite numbers, have positive width and height and overlap the image
-    with a positive area. Returns the box as four Python floats.
+    The box must hold four finite numbers, have positive width and height, be at most
+    :data:`MAX_BOX_TO_IMAGE` times the image in each dimension and overlap the image with a
+    positive area. Returns the box as four Python floats.
     """
     try:
         values = np.asarray(box, dtype=np.float64).reshape(-1)
@@ -42,6 +48,10 @@ def check_box_xywh(box: object, image_shape: Tuple[int, ...],
     if w <= 0 or h <= 0:
         raise InvalidInputError(f'{name} must have positive width and height, got w={w}, h={h}')
     height, width = image_shape[:2]
+    if w > MAX_BOX_TO_IMAGE * width or h > MAX_BOX_TO_IMAGE * height:
+        raise InvalidInputError(
+            f'{name} {(x, y, w, h)} is larger than {MAX_BOX_TO_IMAGE:g} times the {width}x'
+            f'{height} image')
     if x >= width or y >= height or x + w <= 0 or y + h <= 0:
         raise InvalidInputError(
             f'{name} {(x, y, w, h)} lies entirely outside the {width}x{height} image')

@@ -3,13 +3,18 @@
 Images become ``(H, W, 3)`` uint8 BGR arrays (OpenCV order, what :mod:`siamsa_core` takes);
 boxes are ``(x, y, w, h)`` in image px (top-left corner and size, continuous coordinates, pixel
 ``(0, 0)`` covers ``0 .. 1``). Every check is explicit and raises :class:`MessageError` with a
-message that says what was wrong, so the node can log it and skip the message.
+message that says what was wrong, so the node can log it and skip the message; an image larger
+than the pixel cap (:data:`DEFAULT_MAX_IMAGE_PIXELS`, the node's ``max_image_pixels``) raises
+:class:`ImageTooLargeError` before any pixel buffer is allocated (for compressed images: from
+the JPEG / PNG / BMP / WebP / PNM header, before decoding; other formats after decoding).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Sequence, Tuple
+import re
+import struct
+from typing import Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -19,6 +24,14 @@ from siamsa_core.errors import InvalidInputError
 
 class MessageError(InvalidInputError):
     """A ROS message cannot be used (bad encoding, sizes, data length, values)."""
+
+
+class ImageTooLargeError(MessageError):
+    """An image (raw, or compressed once decoded) has more pixels than the node accepts."""
+
+
+# The largest image accepted by default: 4096 x 4096 px (48 MiB as BGR), above 4K UHD.
+DEFAULT_MAX_IMAGE_PIXELS = 4096 * 4096
 
 
 # encoding -> (channels, bytes per channel, cv2 conversion to BGR or None when already BGR)
@@ -45,6 +58,15 @@ _ENCODINGS = {
     'yuyv': (2, 1, cv2.COLOR_YUV2BGR_YUY2),
 }
 SUPPORTED_ENCODINGS = tuple(sorted(_ENCODINGS))
+# YUV 4:2:2 packs two pixels in one (U, Y, V, Y) group: the width must be even.
+_PAIRED_ENCODINGS = frozenset({'yuv422', 'uyvy', 'yuv422_yuy2', 'yuyv'})
+
+
+def check_pixel_count(width: int, height: int, max_pixels: int, what: str = 'image') -> None:
+    """Raise :class:`ImageTooLargeError` when ``width * height`` exceeds ``max_pixels``."""
+    if width * height > max_pixels:
+        raise ImageTooLargeError(f'{what} of {width}x{height} px ({width * height} px) exceeds '
+                                 f'the cap of {max_pixels} px (max_image_pixels)')
 
 
 def _as_bytes_view(data) -> np.ndarray:
@@ -55,16 +77,18 @@ def _as_bytes_view(data) -> np.ndarray:
         return np.asarray(data, dtype=np.uint8).reshape(-1)
 
 
-def image_to_bgr(msg) -> np.ndarray:
+def image_to_bgr(msg, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> np.ndarray:
     """Convert a ``sensor_msgs/Image`` to an ``(H, W, 3)`` uint8 BGR array.
 
     Honours ``step`` (row padding) and ``is_bigendian`` (16-bit encodings, scaled to 8 bits by
     keeping the high byte). Returns a view of the message's buffer when no conversion is needed
-    (``bgr8`` / ``8UC3``), else a new array.
+    (``bgr8`` / ``8UC3``) and ``data`` holds exactly the image, else a new array (so the result
+    never keeps more memory alive than its own pixels).
 
     Raises:
-        MessageError: unsupported encoding, zero size, ``step`` smaller than a row, ``data``
-            shorter than ``step * height``.
+        ImageTooLargeError: more than ``max_pixels`` pixels.
+        MessageError: unsupported encoding, zero size, odd width for YUV 4:2:2, ``step``
+            smaller than a row, ``data`` shorter than ``step * height``.
     """
     encoding = str(msg.encoding)
     if encoding not in _ENCODINGS:
@@ -74,6 +98,10 @@ def image_to_bgr(msg) -> np.ndarray:
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
     if height == 0 or width == 0:
         raise MessageError(f'image is empty: {width}x{height}')
+    check_pixel_count(width, height, max_pixels)
+    if encoding in _PAIRED_ENCODINGS and width % 2:
+        raise MessageError(f'{encoding} needs an even width (two pixels share U and V), got '
+                           f'{width}')
     row_bytes = width * channels * depth
     if step < row_bytes:
         raise MessageError(f'step {step} is smaller than a {encoding} row of width {width} '
@@ -91,16 +119,88 @@ def image_to_bgr(msg) -> np.ndarray:
     else:
         pixels = rows.reshape(height, width, channels) if channels > 1 else rows
     if conversion is None:
-        return pixels if pixels.flags.c_contiguous else np.ascontiguousarray(pixels)
-    return cv2.cvtColor(np.ascontiguousarray(pixels), conversion)
+        exact = pixels.flags.c_contiguous and data.size == needed
+        return pixels if exact else np.ascontiguousarray(pixels).copy()
+    try:
+        return cv2.cvtColor(np.ascontiguousarray(pixels), conversion)
+    except cv2.error as exc:  # a size the conversion does not support
+        reason = str(exc).strip().splitlines()[-1]
+        raise MessageError(f'cannot convert a {width}x{height} {encoding} image: '
+                           f'{reason}') from None
 
 
-def compressed_to_bgr(msg) -> np.ndarray:
+def _jpeg_size(data: bytes) -> Optional[Tuple[int, int]]:
+    """``(width, height)`` from a JPEG's SOF segment, None if not found before the scan."""
+    index = 2
+    while index + 4 <= len(data):
+        if data[index] != 0xFF:
+            return None
+        marker = data[index + 1]
+        if marker == 0xFF:  # fill byte
+            index += 1
+            continue
+        if marker in (0x01, *range(0xD0, 0xD8)):  # standalone markers
+            index += 2
+            continue
+        if marker == 0xDA:  # start of scan: no frame header before it
+            return None
+        (length,) = struct.unpack('>H', data[index + 2:index + 4])
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            if index + 9 > len(data):
+                return None
+            height, width = struct.unpack('>HH', data[index + 5:index + 9])
+            return (width, height) if height else None  # height 0: defined later (DNL)
+        index += 2 + length
+    return None
+
+
+def _webp_size(data: bytes) -> Optional[Tuple[int, int]]:
+    chunk = data[12:16]
+    if chunk == b'VP8X' and len(data) >= 30:
+        return (int.from_bytes(data[24:27], 'little') + 1,
+                int.from_bytes(data[27:30], 'little') + 1)
+    if chunk == b'VP8L' and len(data) >= 25:
+        bits = int.from_bytes(data[21:25], 'little')
+        return (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1
+    if chunk == b'VP8 ' and len(data) >= 30:
+        width, height = struct.unpack('<HH', data[26:30])
+        return width & 0x3FFF, height & 0x3FFF
+    return None
+
+
+_PNM_HEADER = re.compile(rb'^P[1-6]\s*(?:#[^\n]*\s*)*(\d+)\s+(?:#[^\n]*\s*)*(\d+)')
+
+
+def compressed_image_size(data: bytes) -> Optional[Tuple[int, int]]:
+    """``(width, height)`` px read from the header of JPEG, PNG, BMP, WebP or PNM bytes.
+
+    Returns None for other formats or a header that does not give the size (the caller then
+    checks the size after decoding).
+    """
+    if data[:2] == b'\xff\xd8':
+        return _jpeg_size(data)
+    if data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) >= 24 and data[12:16] == b'IHDR':
+        return struct.unpack('>II', data[16:24])
+    if data[:2] == b'BM' and len(data) >= 26:
+        width, height = struct.unpack('<ii', data[18:26])
+        return abs(width), abs(height)
+    if data[:4] == b'RIFF' and data[8:12] == b'WEBP':
+        return _webp_size(data)
+    match = _PNM_HEADER.match(data[:256])
+    if match:
+        return int(match.group(1)), int(match.group(2))
+    return None
+
+
+def compressed_to_bgr(msg, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> np.ndarray:
     """Decode a ``sensor_msgs/CompressedImage`` (JPEG, PNG, ...) to ``(H, W, 3)`` uint8 BGR.
 
-    ``cv2.imdecode`` gives exactly the pixels that ``cv2.imread`` gives for the same file.
+    ``cv2.imdecode`` gives exactly the pixels that ``cv2.imread`` gives for the same file. The
+    pixel count is checked from the header before decoding where the format allows
+    (:func:`compressed_image_size`), and always after decoding.
 
     Raises:
+        ImageTooLargeError: more than ``max_pixels`` pixels.
         MessageError: empty data, ``compressedDepth`` format, or bytes OpenCV cannot decode.
     """
     fmt = str(msg.format)
@@ -109,10 +209,19 @@ def compressed_to_bgr(msg) -> np.ndarray:
     data = _as_bytes_view(msg.data)
     if data.size == 0:
         raise MessageError('compressed image has no data')
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    size = compressed_image_size(data[:1 << 18].tobytes())
+    if size is not None:
+        check_pixel_count(size[0], size[1], max_pixels, 'compressed image (header)')
+    try:
+        image = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    except cv2.error as exc:
+        reason = str(exc).strip().splitlines()[-1]
+        raise MessageError(f'cannot decode compressed image ({data.size} bytes, format '
+                           f'{fmt!r}): {reason}') from None
     if image is None or image.size == 0:
         raise MessageError(f'cannot decode compressed image ({data.size} bytes, format '
                            f'{fmt!r})')
+    check_pixel_count(image.shape[1], image.shape[0], max_pixels, 'decoded compressed image')
     return image
 
 

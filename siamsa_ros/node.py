@@ -2,14 +2,17 @@
 
 Topics, QoS and parameters are documented in ``msg_conventions.md``. The node keeps only the
 latest image (depth-1 subscription; a step slower than the camera drops stale frames in the
-middleware instead of queueing them) plus a short buffer for stamped init boxes. Every output
-copies ``header.stamp`` and ``header.frame_id`` of the image it was computed from. Bad messages
-are logged (throttled per kind) and skipped; the node never dies on input.
+middleware instead of queueing them) plus a short buffer for stamped init boxes, bounded in
+frames and in bytes. Every output copies ``header.stamp`` and ``header.frame_id`` of the image
+it was computed from. Bad messages are logged (throttled per kind) and skipped; the node never
+dies on input, and every image it decodes is answered on ``~/status``.
 """
 
 from __future__ import annotations
 
 import collections
+import functools
+import logging
 import sys
 import time
 import traceback
@@ -30,13 +33,15 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import ImageMarker
 
 from siamsa_core.errors import SiamSAError
-from siamsa_ros.conversions import (MessageError, box_corners_xy, check_image_size,
-                                    compressed_to_bgr, image_to_bgr, polygon_to_box_xywh,
-                                    roi_to_box_xywh, stamp_to_ns)
+from siamsa_ros.conversions import (ImageTooLargeError, MessageError, box_corners_xy,
+                                    check_image_size, compressed_to_bgr, image_to_bgr,
+                                    polygon_to_box_xywh, roi_to_box_xywh, stamp_to_ns)
 from siamsa_ros.geometry import PinholeCamera, position_m, relative_scale
 from siamsa_ros.params import NodeSettings, build_tracker, declare_and_read
 
 NODE_NAME = 'siamsa_tracker'
+# Where a message about a message goes when the node's own logger fails (never on purpose).
+_FALLBACK_LOG = logging.getLogger(__name__)
 STATUS_IDLE = 'idle'
 STATUS_LEVELS = {'tracking': DiagnosticStatus.OK, 'low_confidence': DiagnosticStatus.WARN,
                  'lost': DiagnosticStatus.ERROR, STATUS_IDLE: DiagnosticStatus.STALE}
@@ -62,6 +67,38 @@ class Frame:
     header: object
     image: np.ndarray
 
+    @property
+    def nbytes(self) -> int:
+        """Bytes the frame keeps alive (its pixels; the converters never return a larger view)."""
+        return int(self.image.nbytes)
+
+
+class FrameBuffer:
+    """The last ``max_frames`` frames, dropping the oldest beyond ``max_bytes`` (newest kept)."""
+
+    def __init__(self, max_frames: int, max_bytes: int) -> None:
+        self._frames = collections.deque(maxlen=max_frames)
+        self.max_bytes = max_bytes
+        self.nbytes = 0
+
+    def append(self, frame: Frame) -> None:
+        """Add the newest frame, then drop old ones until the buffer is within its bounds."""
+        if len(self._frames) == self._frames.maxlen:
+            self.nbytes -= self._frames[0].nbytes
+        self._frames.append(frame)
+        self.nbytes += frame.nbytes
+        while len(self._frames) > 1 and self.nbytes > self.max_bytes:
+            self.nbytes -= self._frames.popleft().nbytes
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    def __iter__(self):
+        return iter(self._frames)
+
+    def __getitem__(self, index: int) -> Frame:
+        return self._frames[index]
+
 
 class TrackerNode(Node):
     """``siamsa_tracker``: images + an init box in; box, position, scale and status out.
@@ -77,7 +114,8 @@ class TrackerNode(Node):
         self.get_logger().info(f'tracker: {description}')
         if self.settings.random_weights:
             self.get_logger().warning('random_weights is set: the model is UNTRAINED')
-        self._frames = collections.deque(maxlen=self.settings.frame_buffer_size)
+        self._frames = FrameBuffer(self.settings.frame_buffer_size,
+                                   self.settings.frame_buffer_mb * 1024 * 1024)
         self._state = None
         self._init_box: Optional[Tuple[float, float, float, float]] = None
         self._pending: Optional[Tuple[Tuple[float, ...], Optional[int], str]] = None
@@ -87,14 +125,16 @@ class TrackerNode(Node):
         self.last_warning = {}
 
         qos = image_qos(self.settings.image_qos)
+        max_pixels = self.settings.max_image_pixels
         if self.settings.image_transport == 'compressed':
+            decode = functools.partial(compressed_to_bgr, max_pixels=max_pixels)
             self._image_sub = self.create_subscription(
                 CompressedImage, 'image_raw/compressed',
-                self._guarded(lambda msg: self._on_image(msg, compressed_to_bgr)), qos)
+                self._guarded(lambda msg: self._on_image(msg, decode)), qos)
         else:
+            decode = functools.partial(image_to_bgr, max_pixels=max_pixels)
             self._image_sub = self.create_subscription(
-                Image, 'image_raw', self._guarded(lambda msg: self._on_image(msg, image_to_bgr)),
-                qos)
+                Image, 'image_raw', self._guarded(lambda msg: self._on_image(msg, decode)), qos)
         self._info_sub = self.create_subscription(
             CameraInfo, 'camera_info', self._guarded(self._on_camera_info), qos)
         self._roi_sub = self.create_subscription(
@@ -125,19 +165,33 @@ class TrackerNode(Node):
         received_s = time.perf_counter()
         try:
             image = decode(msg)
+        except ImageTooLargeError as exc:
+            self._reject('image_too_large', f'image skipped (stamp '
+                         f'{stamp_to_ns(msg.header.stamp)}): {exc}')
+            return
         except MessageError as exc:
             self._reject('image', f'image skipped (stamp {stamp_to_ns(msg.header.stamp)}): '
                                   f'{exc}')
             return
         frame = Frame(stamp_to_ns(msg.header.stamp), msg.header, image)
+        try:
+            self._process(frame, received_s)
+        except Exception:  # a bug: logged, and the image is still answered
+            self._reject('internal', 'error while processing an image:\n'
+                         + traceback.format_exc(), error=True)
+            status = 'lost' if self._state is not None else STATUS_IDLE
+            self._publish_status(frame.header, status, float('nan'), -1, received_s)
+
+    def _process(self, frame: Frame, received_s: float) -> None:
+        """Buffer a decoded frame, apply a pending init, track; always answers on ~/status."""
         self._frames.append(frame)
         if self._pending is not None:
             box, stamp_ns, source = self._pending
             if stamp_ns is None or stamp_ns == frame.stamp_ns:
                 self._pending = None
-                self._start(frame, box, source, received_s)
-                return
-            if stamp_ns < frame.stamp_ns:
+                if self._start(frame, box, source, received_s):
+                    return
+            elif stamp_ns < frame.stamp_ns:
                 self._pending = None
                 self._reject('init', f'{source} dropped: no image with stamp {stamp_ns} '
                                      f'arrived (next image has {frame.stamp_ns})')
@@ -221,6 +275,7 @@ class TrackerNode(Node):
             self._state, result = self.tracker.step(self._state, frame.image)
         except SiamSAError as exc:
             self._reject('image', f'tracker step failed on image {frame.stamp_ns}: {exc}')
+            self._publish_status(frame.header, 'lost', float('nan'), -1, received_s)
             return
         step_ms = (time.perf_counter() - start_s) * 1e3
         self._publish(frame, result.box_xywh, result.score, result.status.value,
@@ -245,14 +300,18 @@ class TrackerNode(Node):
                 self._reject('camera_info', 'no valid camera_info received on '
                              f'{self._info_sub.topic_name}: ~/position not published')
             else:
-                x, y, z = position_m(
-                    box, self._init_box, self._camera,
-                    object_width_m=self.settings.object_width_m if source == 'object_width'
-                    else None,
-                    initial_range_m=self.settings.initial_range_m if source == 'initial_range'
-                    else None)
-                self._position_pub.publish(PointStamped(header=header,
-                                                        point=Point(x=x, y=y, z=z)))
+                try:
+                    x, y, z = position_m(
+                        box, self._init_box, self._camera,
+                        object_width_m=self.settings.object_width_m if source == 'object_width'
+                        else None,
+                        initial_range_m=self.settings.initial_range_m
+                        if source == 'initial_range' else None)
+                except MessageError as exc:
+                    self._reject('position', f'~/position not published: {exc}')
+                else:
+                    self._position_pub.publish(PointStamped(header=header,
+                                                            point=Point(x=x, y=y, z=z)))
         if self._marker_pub is not None:
             marker = ImageMarker(header=header, ns='siamsa', id=0, type=ImageMarker.POLYGON,
                                  action=ImageMarker.ADD, scale=2.0,
@@ -285,7 +344,12 @@ class TrackerNode(Node):
         return guarded
 
     def _reject(self, kind: str, text: str, error: bool = False) -> None:
-        """Count a skipped input of ``kind`` and log it, at most once per ``log_throttle_s``."""
+        """Count a skipped input of ``kind`` and log it, at most once per ``log_throttle_s``.
+
+        rclpy fixes a logger call's severity per call site (a second severity at one site
+        raises ``ValueError``), so warnings and errors have a call site each. Should the ROS
+        logger itself fail, the message goes to Python's ``logging`` instead of raising.
+        """
         self.rejected[kind] += 1
         self.last_warning[kind] = text
         now = time.monotonic()
@@ -294,9 +358,19 @@ class TrackerNode(Node):
             return
         self._last_warning_s[kind] = now
         count = self.rejected[kind]
-        suffix = f' ({count} {kind} problems so far)' if count > 1 else ''
-        logger = self.get_logger()
-        (logger.error if error else logger.warning)(text + suffix)
+        line = text + (f' ({count} {kind} problems so far)' if count > 1 else '')
+        try:
+            if error:
+                self.get_logger().error(line)
+            else:
+                self.get_logger().warning(line)
+        except Exception:  # noqa: BLE001 - logging must never take the node down
+            _FALLBACK_LOG.exception('ROS logger failed; the message was: %s', line)
+
+    def log_rejected_summary(self) -> None:
+        """Log how many inputs of each kind were skipped (one line, at shutdown)."""
+        counts = ', '.join(f'{kind}={count}' for kind, count in sorted(self.rejected.items()))
+        self.get_logger().info(f'skipped inputs: {counts or "none"}')
 
 
 def main(args=None) -> int:
@@ -319,6 +393,7 @@ def main(args=None) -> int:
         code = 2
     finally:
         if node is not None:
+            node.log_rejected_summary()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

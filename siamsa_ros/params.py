@@ -50,8 +50,8 @@ PARAMETERS = (
               choices=PRECISION_CHOICES),
     ParamSpec('onnx_dir', '', 'graphs from siamsa export for backend onnx; empty: export the '
               'loaded model at start-up (fp32)', 'path'),
-    ParamSpec('threads', 0, 'torch CPU threads; 0 = all cores', 'threads', minimum=0,
-              maximum=1024),
+    ParamSpec('threads', 1, 'torch CPU threads; 0 = all cores (1 is fastest on a CPU shared '
+              'with other busy processes, see README)', 'threads', minimum=0, maximum=1024),
     ParamSpec('image_transport', 'raw', 'raw: sensor_msgs/Image on image_raw; compressed: '
               'sensor_msgs/CompressedImage on image_raw/compressed',
               choices=('raw', 'compressed')),
@@ -71,6 +71,12 @@ PARAMETERS = (
               'frames', minimum=1, maximum=10000),
     ParamSpec('frame_buffer_size', 10, 'recent images kept so that a stamped init box can '
               'start on the image with its stamp', 'frames', minimum=1, maximum=300),
+    ParamSpec('max_image_pixels', 4096 * 4096, 'largest image accepted (width x height, raw '
+              'or decoded compressed); larger images are skipped with a warning', 'px',
+              minimum=1, maximum=2**28),
+    ParamSpec('frame_buffer_mb', 512, 'memory bound of the frame buffer; the oldest frames '
+              'are dropped beyond it (the newest is always kept)', 'MiB', minimum=1,
+              maximum=65536),
     ParamSpec('publish_marker', False, 'publish a visualization_msgs/ImageMarker of the box on '
               '~/marker'),
     ParamSpec('log_throttle_s', 5.0, 'shortest interval between two warnings of one kind',
@@ -92,7 +98,7 @@ class NodeSettings:
     backend: str = 'torch'
     precision: str = 'fp32'
     onnx_dir: str = ''
-    threads: int = 0
+    threads: int = 1
     image_transport: str = 'raw'
     image_qos: str = 'sensor_data'
     object_width_m: float = 0.0
@@ -101,6 +107,8 @@ class NodeSettings:
     lost_score: float = 0.15
     lost_patience: int = 3
     frame_buffer_size: int = 10
+    max_image_pixels: int = 4096 * 4096
+    frame_buffer_mb: int = 512
     publish_marker: bool = False
     log_throttle_s: float = 5.0
 

@@ -18,7 +18,8 @@ def register(commands) -> None:
     convert.add_argument('--note', help='free text stored in the provenance')
     convert.set_defaults(func=run_convert)
 
-    info = commands.add_parser('info', help='print a checkpoint\'s layout, config, provenance')
+    info = commands.add_parser('info', help='check that a checkpoint loads strictly; print its '
+                               'layout, config, provenance')
     info.add_argument('checkpoint')
     info.set_defaults(func=run_info)
 
@@ -38,11 +39,17 @@ def run_convert(args: argparse.Namespace) -> int:
 
 
 def run_info(args: argparse.Namespace) -> int:
-    """Run ``siamsa info``."""
-    from siamsa_core.checkpoint import read_checkpoint
+    """Run ``siamsa info``: exit 2 unless the tensors load strictly into the stored model.
+
+    A release-layout file is checked against the iros22 architecture inferred from its shapes
+    (both variants have the same layout).
+    """
+    from siamsa_core.checkpoint import load_model, read_checkpoint
 
     contents = read_checkpoint(args.checkpoint)
-    info = {'layout': contents.layout, 'tensors': len(contents.state_dict),
+    load_model(args.checkpoint, variant=None if contents.layout == 'siamsa' else 'iros22')
+    info = {'layout': contents.layout, 'loads_strictly': True,
+            'tensors': len(contents.state_dict),
             'parameters': int(sum(t.numel() for k, t in contents.state_dict.items()
                                   if not k.endswith(('running_mean', 'running_var',
                                                      'num_batches_tracked', 'basis'))))}

@@ -28,7 +28,7 @@ from torch import nn
 
 from siamsa_core.checkpoint import load_model, load_state_strict, save_checkpoint
 from siamsa_core.datasets import UAMTDataset, Video
-from siamsa_core.errors import ConfigError
+from siamsa_core.errors import ConfigError, ModelLoadError
 from siamsa_core.network.model import SiamSA
 from siamsa_core.random_model import build_random_model
 from siamsa_core.training.config import TrainConfig
@@ -287,7 +287,10 @@ class Trainer:
         path = os.path.join(self.config.output_dir, STATE_FILE)
         if not os.path.isfile(path):
             raise ConfigError(f'--resume: no {STATE_FILE} in {self.config.output_dir}')
-        state = torch.load(path, map_location='cpu', weights_only=True)
+        try:
+            state = torch.load(path, map_location='cpu', weights_only=True)
+        except Exception as exc:  # torch raises many types for corrupt or truncated files
+            raise ModelLoadError(f'--resume: cannot read {path}: {exc}') from None
         if state['model_config'] != self.model.config.to_dict():
             raise ConfigError(f'--resume: {path} was written for another model architecture')
         model = load_model(os.path.join(self.config.output_dir, state['checkpoint']))

@@ -18,6 +18,14 @@ os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', os.path.join(
     'fastdds_large_images.xml'))
 
 
+@pytest.fixture(autouse=True)
+def _restore_torch_threads():
+    """A node sets torch's thread count (default 1); later exact-match tests need theirs."""
+    threads = torch.get_num_threads()
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture(scope='session')
 def ros_checkpoint(tmp_path_factory):
     """A random width-0.25 iros22 model saved in the release layout and converted (own format)."""
