@@ -12,7 +12,7 @@ from siamsa_core.errors import InvalidInputError
 # The largest box accepted, relative to the image: width <= MAX_BOX_TO_IMAGE * image width and
 # height <= MAX_BOX_TO_IMAGE * image height. A target that fills the view may overhang the image a
 # little; a box many times the image is a wrong unit or a corrupt message.
-MAX_BOX_TO_IMAGE = 2.0
+MAX_BOX_TO_IMAGE = 4.0
 
 
 def check_image_bgr(image: object, name: str = 'image') -> np.ndarray:

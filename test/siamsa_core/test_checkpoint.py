@@ -152,3 +152,16 @@ def test_cuda_request_without_cuda_is_a_config_error():
         pytest.skip('this machine has CUDA')
     with pytest.raises(ConfigError, match='CUDA'):
         siamsa_core.load_model(reference_file('iros22', '.pth'), 'iros22', device='cuda')
+
+
+@pytest.mark.parametrize('value', [float('nan'), float('inf')])
+def test_non_finite_weights_are_refused_at_load(tmp_path, value):
+    from siamsa_core.checkpoint import save_checkpoint
+
+    model = build_random_model(ModelConfig.preset('iros22', 0.125), seed=2)
+    with torch.no_grad():
+        model.state_dict()['psan.cls1_out.weight'].view(-1)[3] = value
+    path = str(tmp_path / 'bad.pt')
+    save_checkpoint(model, path)
+    with pytest.raises(ModelLoadError, match=r'non-finite .*psan\.cls1_out\.weight'):
+        siamsa_core.load_model(path)

@@ -159,3 +159,44 @@ def test_export_int8_then_bench_and_ope_with_it(converted_checkpoint, tmp_path):
     failed = siamsa('export', '--checkpoint', converted_checkpoint, '--out', onnx_dir, '--int8',
                     check=False)
     assert failed.returncode != 0 and '--calibration-dataset' in failed.stderr
+
+
+@pytest.mark.parametrize('damage,message', [
+    ('missing', 'missing keys: backbone.layer1.0.weight'),
+    ('shape', 'wrong shapes: new.cls1.weight'),
+    ('extra', 'unexpected keys: extra.weight'),
+    ('nan', 'non-finite'),
+])
+@pytest.mark.parametrize('layout', ['release', 'siamsa'])
+def test_info_exits_2_on_a_checkpoint_that_does_not_load(tmp_path, capsys, damage, message,
+                                                         layout):
+    from siamsa_core.checkpoint import save_checkpoint
+    from siamsa_core.cli import main
+
+    model = build_random_model(ModelConfig.preset('iros22', 0.125), seed=5)
+    state = to_release_state_dict(model)
+    if damage == 'missing':
+        del state['backbone.layer1.0.weight']
+    elif damage == 'shape':
+        state['new.cls1.weight'] = torch.zeros(3, 3)
+    elif damage == 'extra':
+        state['extra.weight'] = torch.zeros(2)
+    else:
+        state['new.cls1.weight'] = torch.full_like(state['new.cls1.weight'], float('nan'))
+    path = str(tmp_path / 'model.pth')
+    torch.save({'state_dict': state}, path)
+    if layout == 'siamsa':  # the same damage in the project's own format
+        good = str(tmp_path / 'good.pt')
+        save_checkpoint(model, good)
+        payload = torch.load(good, weights_only=True)
+        from siamsa_core.checkpoint import release_to_internal_name
+
+        payload['state_dict'] = {release_to_internal_name(k) or k: v for k, v in state.items()}
+        torch.save(payload, path)
+        message = message.replace('backbone.layer1.0.', 'backbone.layer1.conv.').replace(
+            'new.cls1.', 'psan.cls1_out.')
+    assert main(['info', path]) == 2
+    assert message in capsys.readouterr().err
+    save_checkpoint(model, str(tmp_path / 'fine.pt'))
+    assert main(['info', str(tmp_path / 'fine.pt')]) == 0
+    assert '"loads_strictly": true' in capsys.readouterr().out

@@ -76,3 +76,29 @@ def test_pad_colour_is_truncated_to_uint8(image):
 def test_window_rounding():
     # c = (4 + 1) / 2 = 2.5, xmin = floor(10 - 2.5 + 0.5) = 8, xmax = 11.
     assert crop_window_px((10.0, 20.0), 4) == (8, 18, 11, 21)
+
+
+@pytest.mark.parametrize('center,crop_size', [((80.0, 60.0), 1100), ((10.0, 100.0), 1500),
+                                              ((-30.0, 60.0), 2001)])
+def test_crops_beyond_the_canvas_cap_are_resampled_like_the_release(image, center, crop_size):
+    pad = np.mean(image, axis=(0, 1))
+    smooth = cv2.GaussianBlur(image, (9, 9), 3)  # camera-like: no pixel-to-pixel noise
+    for picture, max_diff, mean_diff in ((smooth, 1.0, 0.05), (image, 8.0, 0.5)):
+        ours = crop_subwindow(picture, center, 255, crop_size, pad)
+        theirs = release_subwindow(picture, center, 255, crop_size, pad)
+        # bilinear weights rounded differently (warpAffine vs resize), nothing else
+        difference = np.abs(ours - theirs)
+        assert difference.max() <= max_diff and difference.mean() < mean_diff
+
+
+def test_a_crop_of_any_size_costs_no_more_than_its_output(image):
+    import time
+
+    pad = np.mean(image, axis=(0, 1))
+    start = time.perf_counter()
+    for crop_size in (10 ** 5, 10 ** 7, 4294967295):  # the release would pad a 10^19 px canvas
+        crop = crop_subwindow(image, (80.0, 60.0), 127, crop_size, pad)
+        assert crop.shape == (1, 3, 127, 127)
+    assert time.perf_counter() - start < 1.0
+    # nearly all the crop is padding; the image shrinks to a few px in its centre
+    assert crop[0, :, 0, 0].tolist() == [float(int(v)) for v in pad]

@@ -210,3 +210,64 @@ def test_box_partly_outside_and_target_larger_than_image_track():
     tracker.init(_frame(60, 80), (-10.0, -10.0, 200.0, 150.0))
     result = tracker.update(_frame(60, 80))
     assert all(np.isfinite(result.box_xywh))
+
+
+@pytest.mark.parametrize('box', [(0, 0, 100000, 100000), (0, 0, 4294967295, 4294967295),
+                                 (-1e300, -1e300, 2e300, 2e300), (0, 0, 3000, 3000),
+                                 (0, 0, 1281, 10), (0, 0, 10, 961)])
+def test_boxes_far_larger_than_the_image_are_rejected_before_any_crop(box):
+    backend = ScriptedBackend()
+    with pytest.raises(InvalidInputError, match='larger than 4 times the 320x240 image'):
+        SiamSATracker(backend).init(_frame(), box)
+    assert backend.template_calls == 0
+
+
+def test_an_init_box_of_any_accepted_size_costs_about_one_normal_step():
+    import time
+
+    from siamsa_core.random_model import build_random_model
+
+    model = build_random_model(siamsa_core.ModelConfig.preset('iros22', 0.125), seed=3)
+    tracker = SiamSATracker(model)
+    image = np.random.default_rng(4).integers(0, 256, (600, 800, 3), dtype=np.uint8)
+    state = tracker.start(image, (350, 250, 100, 80))
+    normal = []
+    for _ in range(7):
+        start = time.perf_counter()
+        state, _ = tracker.step(state, image)
+        normal.append(time.perf_counter() - start)
+    for box in [(0, 0, 3200, 2400), (-1500, -1100, 3199, 2399), (500, 350, 700, 500)]:
+        costs = []
+        for _ in range(3):
+            start = time.perf_counter()
+            big = tracker.start(image, box)
+            tracker.step(big, image)
+            costs.append(time.perf_counter() - start)
+        # init (template) + first step against two normal steps
+        assert min(costs) <= 2 * 2 * float(np.median(normal)), (box, costs, normal)
+
+
+class NonFiniteBackend(ScriptedBackend):
+    """Scripted outputs with NaN or inf everywhere in one output."""
+
+    def __init__(self, name, value):
+        super().__init__()
+        self.name, self.value = name, value
+
+    def track(self, x_crop, features):
+        outputs = super().track(x_crop, features)
+        outputs[self.name] = np.full_like(outputs[self.name], self.value)
+        return outputs
+
+
+@pytest.mark.parametrize('name,value', [('cls1', np.nan), ('cls3', np.nan), ('cls3', np.inf),
+                                        ('loc', np.nan), ('shape', np.nan), ('loc', np.inf)])
+def test_non_finite_network_outputs_are_lost_never_tracking(name, value):
+    tracker = SiamSATracker(NonFiniteBackend(name, value))
+    tracker.init(_frame(), (100.0, 80.0, 40.0, 30.0))
+    before = tracker.state.box_xywh
+    for index in range(1, 3):
+        result = tracker.update(_frame())
+        assert result.status == TrackStatus.LOST and np.isnan(result.score)
+        assert result.box_xywh == before and result.frame_index == index
+    assert np.all(np.isfinite(tracker.state.center_xy))

@@ -119,3 +119,16 @@ def test_torchrun_two_processes(tmp_path):
     assert [int(r['step']) for r in rows] == [1, 2]
     model = load_model(str(tmp_path / 'run' / 'epoch_001.pt'))
     assert model.checkpoint_metadata['provenance']['processes'] == 2
+
+
+@pytest.mark.parametrize('content', [b'', b'not a torch file', b'PK\x03\x04truncated'])
+def test_resume_from_an_unreadable_state_is_a_model_load_error(tmp_path, content):
+    from siamsa_core.errors import ModelLoadError
+    from siamsa_core.training.engine import STATE_FILE
+
+    cfg = _config(tmp_path)
+    os.makedirs(cfg.output_dir, exist_ok=True)
+    with open(os.path.join(cfg.output_dir, STATE_FILE), 'wb') as handle:
+        handle.write(content)
+    with pytest.raises(ModelLoadError, match='--resume: cannot read'):
+        Trainer(cfg, resume=True, log=lambda m: None)

@@ -111,3 +111,64 @@ def test_init_boxes():
         polygon_to_box_xywh([Point32(x=1.0, y=1.0), Point32(x=1.0, y=5.0)])
     with pytest.raises(MessageError, match='no area'):
         roi_to_box_xywh(make_roi(0, 0, 0, 0))
+
+
+@pytest.mark.parametrize('encoding', ['yuv422', 'uyvy', 'yuv422_yuy2', 'yuyv'])
+@pytest.mark.parametrize('width', [1, 3, 801])
+def test_odd_width_yuv422_is_a_message_error(encoding, width):
+    msg = Image(height=2, width=width, encoding=encoding, step=2 * width,
+                data=b'\x80' * (4 * width))
+    with pytest.raises(MessageError, match='needs an even width'):
+        image_to_bgr(msg)
+
+
+def test_raw_images_above_the_pixel_cap_are_rejected_before_reading_data():
+    from siamsa_ros.conversions import ImageTooLargeError
+
+    # data is absent: the size alone decides, nothing is allocated
+    msg = Image(height=100000, width=100000, encoding='bgr8', step=300000)
+    with pytest.raises(ImageTooLargeError, match='exceeds the cap of 16777216 px'):
+        image_to_bgr(msg)
+    small = _msg(_bgr(), 'bgr8')
+    with pytest.raises(ImageTooLargeError, match='exceeds the cap of 34 px'):
+        image_to_bgr(small, max_pixels=34)
+    assert image_to_bgr(small, max_pixels=35).shape == (5, 7, 3)
+
+
+def test_a_bgr8_view_never_keeps_a_larger_buffer_alive():
+    bgr = _bgr()
+    msg = _msg(bgr, 'bgr8')
+    msg.data = msg.data.tobytes() + b'\x00' * 10_000 if hasattr(msg.data, 'tobytes') else (
+        bytes(msg.data) + b'\x00' * 10_000)
+    out = image_to_bgr(msg)
+    np.testing.assert_array_equal(out, bgr)
+    assert out.base is None or out.base.nbytes == out.nbytes
+
+
+@pytest.mark.parametrize('ext', ['.jpg', '.png', '.bmp', '.webp', '.ppm'])
+def test_compressed_sizes_are_read_from_the_header(ext):
+    from siamsa_ros.conversions import ImageTooLargeError, compressed_image_size
+
+    data = cv2.imencode(ext, _bgr(37, 53))[1].tobytes()
+    assert compressed_image_size(data) == (53, 37)
+    msg = CompressedImage(format=ext[1:], data=data)
+    assert compressed_to_bgr(msg).shape == (37, 53, 3)
+    with pytest.raises(ImageTooLargeError, match=r'compressed image \(header\) of 53x37'):
+        compressed_to_bgr(msg, max_pixels=53 * 37 - 1)
+
+
+def test_a_jpeg_header_claiming_a_huge_size_is_rejected_before_decoding():
+    from siamsa_ros.conversions import ImageTooLargeError
+
+    data = bytearray(cv2.imencode('.jpg', _bgr(8, 8))[1].tobytes())
+    sof = data.index(b'\xff\xc0')
+    data[sof + 5:sof + 9] = (60000).to_bytes(2, 'big') + (60000).to_bytes(2, 'big')
+    with pytest.raises(ImageTooLargeError, match='60000x60000'):
+        compressed_to_bgr(CompressedImage(format='jpeg', data=bytes(data)))
+
+
+def test_undecodable_bytes_never_raise_a_raw_cv2_error():
+    for data in (b'\xff\xd8\xff', b'\x89PNG\r\n\x1a\n' + b'\x00' * 30, b'BM' + b'\xff' * 60,
+                 b'RIFF\x00\x00\x00\x00WEBPVP8 ' + b'\x00' * 20, b'P6\n1 1\n255\n'):
+        with pytest.raises(MessageError):
+            compressed_to_bgr(CompressedImage(format='jpeg', data=data))

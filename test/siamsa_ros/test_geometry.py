@@ -63,3 +63,43 @@ def test_bad_camera_info(k, d, model, message):
         msg.d = d
     with pytest.raises(MessageError, match=message):
         PinholeCamera.from_camera_info(msg)
+
+
+@pytest.mark.parametrize('model,terms,ok', [
+    ('plumb_bob', 3, False), ('plumb_bob', 4, False), ('plumb_bob', 5, True),
+    ('plumb_bob', 8, False), ('rational_polynomial', 5, False),
+    ('rational_polynomial', 8, True), ('equidistant', 4, False)])
+def test_distortion_is_validated_by_model_and_length(model, terms, ok):
+    msg = make_camera_info(500.0, 500.0, 320.0, 240.0)
+    msg.distortion_model, msg.d = model, [0.01] * terms
+    if ok:
+        camera = PinholeCamera.from_camera_info(msg)
+        assert math.isfinite(position_m((300, 200, 40, 40), (300, 200, 40, 40), camera,
+                                        object_width_m=0.5)[0])
+    else:
+        with pytest.raises(MessageError, match='terms|unsupported distortion model'):
+            PinholeCamera.from_camera_info(msg)
+
+
+def test_all_zero_d_of_any_length_means_no_distortion():
+    msg = make_camera_info(500.0, 500.0, 320.0, 240.0)
+    msg.d = [0.0] * 3
+    camera = PinholeCamera.from_camera_info(msg)
+    assert camera.undistort_px(10.0, 20.0) == (10.0, 20.0)
+
+
+@pytest.mark.parametrize('index,value', [(0, 1e308), (4, 1e308), (0, 2e6), (1, 600.0),
+                                         (2, 1e308), (5, -1e9), (2, 2000.0), (8, 0.0),
+                                         (6, 1.0)])
+def test_implausible_intrinsics_are_rejected(index, value):
+    msg = make_camera_info(500.0, 500.0, 320.0, 240.0, 640, 480)
+    msg.k[index] = value
+    with pytest.raises(MessageError, match='implausible|intrinsic matrix'):
+        PinholeCamera.from_camera_info(msg)
+
+
+def test_a_non_finite_position_is_an_error_not_a_message():
+    camera = PinholeCamera(500.0, 500.0, 320.0, 240.0)
+    with pytest.raises(MessageError, match='not finite'):
+        position_m((0.0, 0.0, 1e-320, 10.0), (0.0, 0.0, 10.0, 10.0), camera,
+                   object_width_m=1.0)

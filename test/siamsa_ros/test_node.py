@@ -349,3 +349,187 @@ def test_an_unexpected_error_in_a_callback_is_logged_not_raised(env, monkeypatch
     monkeypatch.undo()
     harness.node._image_sub.callback(make_image(images[2], T0 + 200_000_000))
     assert wait_outputs(harness, 2)
+
+
+# -- hostile input (issue 13): every case once, each followed by a frame that must be answered --
+def _statuses(harness):
+    return [{kv.key: kv.value for kv in m.status[0].values}
+            for m in harness.recorder.received['status']]
+
+
+def _answered(harness, count):
+    """Spin until ``count`` ~/status answers arrived; return them."""
+    assert harness.spin_until(lambda: len(harness.recorder.received['status']) >= count), (
+        len(harness.recorder.received['status']))
+    return _statuses(harness)
+
+
+def test_a_warning_then_an_unexpected_error_does_not_kill_the_node(env, monkeypatch):
+    harness = env()
+    images = frames(3)
+    feed(harness, images[:1])
+    harness.node._on_init_roi(make_roi(*INIT))
+    harness.node._image_sub.callback(_bad(images[1], encoding='xyz16'))  # a warning first
+
+    def broken(*args):
+        raise RuntimeError('simulated bug')
+
+    monkeypatch.setattr(harness.node.tracker, 'step', broken)
+    harness.node._image_sub.callback(make_image(images[1], T0 + 100_000_000))  # then an error
+    harness.node._image_sub.callback(_bad(images[1], encoding='xyz16'))  # and a warning again
+    assert harness.node.rejected['internal'] == 1 and harness.node.rejected['image'] == 2
+    monkeypatch.undo()
+    harness.node._image_sub.callback(make_image(images[2], T0 + 200_000_000))
+    # the frame that met the bug is answered too (status lost), then tracking goes on
+    statuses = _answered(harness, 3)
+    assert statuses[1]['status'] == 'lost' and statuses[2]['frame_index'] == '1'
+
+
+def test_odd_width_yuv422_is_rejected_not_raised(env):
+    harness = env()
+    msg = Image(height=600, width=801, encoding='yuv422', step=1602, data=b'\x80' * 1602 * 600)
+    harness.node._image_sub.callback(msg)
+    assert 'needs an even width' in harness.node.last_warning['image']
+    feed(harness, frames(1))
+    assert _answered(harness, 1)[0]['status'] == 'idle'
+
+
+@pytest.mark.parametrize('roi', [(0, 0, 100000, 100000), (0, 0, 4294967295, 4294967295)])
+def test_a_huge_init_roi_is_rejected_without_allocating(env, roi):
+    harness = env()
+    feed(harness, frames(1))
+    harness.node._roi_sub.callback(make_roi(*roi))
+    assert not harness.node.tracking
+    assert 'larger than 4 times the 320x240 image' in harness.node.last_warning['init']
+    feed(harness, frames(2)[1:], start=1)
+    assert _answered(harness, 2)[1]['status'] == 'idle'
+
+
+def test_a_finite_box_much_larger_than_the_image_costs_at_most_a_normal_step(env):
+    harness = env()
+    images = [textured_frame(600, 800, (350 + i, 250), 80, seed=i) for i in range(12)]
+    harness.node._on_image(make_image(images[0], T0), image_to_bgr)
+    harness.node._on_init_roi(make_roi(350, 250, 80, 80))
+    for index in range(1, 8):
+        harness.node._on_image(make_image(images[index], T0 + index), image_to_bgr)
+    steps = [float(s['step_ms']) for s in _answered(harness, 8)[1:]]
+    harness.node._on_init_roi(make_roi(0, 0, 3000, 3000))  # rejected: > 4x the image height
+    assert 'larger than 4 times' in harness.node.last_warning['init']
+    harness.node._on_init_box(_polygon((-1500.0, -1100.0, 3199.0, 2399.0), 0))  # accepted
+    assert harness.node.tracking
+    for index in range(8, 12):
+        harness.node._on_image(make_image(images[index], T0 + index), image_to_bgr)
+    big = [float(s['step_ms']) for s in _answered(harness, 13)[-4:]]
+    assert min(big) <= 2 * sorted(steps)[len(steps) // 2], (big, steps)
+
+
+def test_plumb_bob_with_three_d_terms_is_rejected_and_frames_are_answered(env):
+    harness = env(object_width_m=0.5)
+    info = make_camera_info(FX, FY, CX, CY, 320, 240)
+    info.d = [0.1, -0.05, 0.001]
+    harness.node._info_sub.callback(info)
+    assert 'D has 3 terms; plumb_bob needs 5' in harness.node.last_warning['camera_info']
+    feed(harness, frames(1))
+    harness.node._on_init_roi(make_roi(*INIT))
+    feed(harness, frames(3)[1:], start=1)
+    assert [s['frame_index'] for s in _answered(harness, 3)] == ['0', '1', '2']
+
+
+def test_a_compressed_image_decoding_to_8000_square_is_capped_before_decoding(env):
+    harness = env(image_transport='compressed')
+    png = png_of_zeros(8000, 8000)
+    assert len(png) < 1_000_000  # under 1 MB of bytes, 192 MB of pixels
+    harness.node._image_sub.callback(CompressedImage(format='png', data=png))
+    assert 'exceeds the cap of 16777216 px' in harness.node.last_warning['image_too_large']
+    assert harness.node.rejected['image_too_large'] == 1 and not len(harness.node._frames)
+    image = frames(1)[0]
+    good = CompressedImage(format='jpeg', data=cv2.imencode('.jpg', image)[1].tobytes())
+    harness.node._image_sub.callback(good)
+    assert _answered(harness, 1)[0]['status'] == 'idle'
+
+
+def png_of_zeros(width, height):
+    """A valid black RGB PNG of any size, built row by row (never the whole image in memory)."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return (struct.pack('>I', len(data)) + kind + data
+                + struct.pack('>I', zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    rows = 100  # height must be a multiple
+    packer, block = zlib.compressobj(1), b'\x00' * ((1 + 3 * width) * rows)
+    body = b''.join(packer.compress(block) for _ in range(height // rows)) + packer.flush()
+    header = struct.pack('>IIBBBBB', width, height, 8, 2, 0, 0, 0)
+    return (b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', header) + chunk(b'IDAT', body)
+            + chunk(b'IEND', b''))
+
+
+@pytest.mark.parametrize('k,message', [
+    ([1e308, 0.0, 1e308, 0.0, 1e308, 1e308, 0.0, 0.0, 1.0], 'implausible'),
+    ([FX, 0.0, 1e12, 0.0, FY, CY, 0.0, 0.0, 1.0], 'cx=1000000000000.0 is implausible'),
+    ([FX, 0.0, CX, 0.0, FY, CY, 0.0, 0.0, 0.0], 'not an intrinsic matrix'),
+])
+def test_implausible_intrinsics_are_rejected_and_no_inf_position_is_published(env, k, message):
+    harness = env(object_width_m=0.5)
+    info = make_camera_info(FX, FY, CX, CY, 320, 240)
+    info.k = k
+    harness.node._info_sub.callback(info)
+    assert message in harness.node.last_warning['camera_info']
+    feed(harness, frames(1))
+    harness.node._on_init_roi(make_roi(*INIT))
+    _answered(harness, 1)
+    assert harness.recorder.received['position'] == []
+
+
+def test_non_finite_network_outputs_are_status_lost(env, monkeypatch):
+    import numpy as np
+
+    harness = env()
+    feed(harness, frames(1))
+    harness.node._on_init_roi(make_roi(*INIT))
+    track = harness.node.tracker.backend.track
+
+    def nan_track(x_crop, features):
+        outputs = track(x_crop, features)
+        return {name: np.full_like(value, np.nan) for name, value in outputs.items()}
+
+    monkeypatch.setattr(harness.node.tracker.backend, 'track', nan_track)
+    feed(harness, frames(3)[1:], start=1)
+    statuses = _answered(harness, 3)
+    assert [s['status'] for s in statuses[1:]] == ['lost', 'lost']
+    assert all(s['score'] == 'nan' for s in statuses[1:])
+
+
+def test_a_checkpoint_with_a_nan_weight_fails_to_start(ros_checkpoint, tmp_path):
+    payload = torch.load(ros_checkpoint, weights_only=True)
+    payload['state_dict']['psan.cls1_out.bias'][0] = float('nan')
+    bad = str(tmp_path / 'nan.pt')
+    torch.save(payload, bad)
+    with pytest.raises(SiamSAError, match='non-finite'):
+        InProcess({'checkpoint': bad, 'threads': 1})
+
+
+def test_threads_default_is_one_for_a_shared_cpu():
+    from siamsa_ros.params import PARAMETERS, NodeSettings
+
+    assert NodeSettings().threads == 1
+    assert {p.name: p.default for p in PARAMETERS}['threads'] == 1
+
+
+def test_frame_buffer_is_bounded_in_bytes(env):
+    harness = env(frame_buffer_size=50, frame_buffer_mb=1)  # 1 MiB: four 320x240 frames
+    feed(harness, frames(10))
+    assert len(harness.node._frames) == 4 and harness.node._frames.nbytes <= 1024 * 1024
+    assert harness.node._frames[-1].stamp_ns == T0 + 9 * 100_000_000
+    big = textured_frame(600, 800, (10, 10), 20)  # 1.4 MB: larger than the bound, kept alone
+    harness.node._on_image(make_image(big, T0 + 10 ** 10), image_to_bgr)
+    assert len(harness.node._frames) == 1
+
+
+def test_a_raw_image_above_the_pixel_cap_is_skipped_before_conversion(env):
+    harness = env(max_image_pixels=320 * 240 - 1)
+    harness.node._image_sub.callback(make_image(frames(1)[0], T0, 'rgb8'))
+    assert 'exceeds the cap of 76799 px' in harness.node.last_warning['image_too_large']
+    harness.node._image_sub.callback(make_image(frames(1)[0][:200], T0 + 1))
+    assert _answered(harness, 1)[0]['status'] == 'idle'
