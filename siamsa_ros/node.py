@@ -376,6 +376,11 @@ class TrackerNode(Node):
 def main(args=None) -> int:
     """Run the node until Ctrl-C (exit 0); a bad parameter or model exits 2 with a message."""
     rclpy.init(args=args)
+    # OpenCV logs its own line for every undecodable image; the node reports each rejection
+    # itself (throttled), so a flood of bad images must not flood the log through OpenCV.
+    import cv2
+
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
     node = None
     code = 0
     try:

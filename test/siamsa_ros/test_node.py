@@ -381,8 +381,8 @@ def test_a_warning_then_an_unexpected_error_does_not_kill_the_node(env, monkeypa
     monkeypatch.undo()
     harness.node._image_sub.callback(make_image(images[2], T0 + 200_000_000))
     # the frame that met the bug is answered too (status lost), then tracking goes on
-    statuses = _answered(harness, 3)
-    assert statuses[1]['status'] == 'lost' and statuses[2]['frame_index'] == '1'
+    statuses = _answered(harness, 4)  # idle, init, the bug's frame, the next frame
+    assert statuses[2]['status'] == 'lost' and statuses[3]['frame_index'] == '1'
 
 
 def test_odd_width_yuv422_is_rejected_not_raised(env):
@@ -432,7 +432,7 @@ def test_plumb_bob_with_three_d_terms_is_rejected_and_frames_are_answered(env):
     feed(harness, frames(1))
     harness.node._on_init_roi(make_roi(*INIT))
     feed(harness, frames(3)[1:], start=1)
-    assert [s['frame_index'] for s in _answered(harness, 3)] == ['0', '1', '2']
+    assert [s['frame_index'] for s in _answered(harness, 4)] == ['-1', '0', '1', '2']
 
 
 def test_a_compressed_image_decoding_to_8000_square_is_capped_before_decoding(env):
@@ -496,9 +496,9 @@ def test_non_finite_network_outputs_are_status_lost(env, monkeypatch):
 
     monkeypatch.setattr(harness.node.tracker.backend, 'track', nan_track)
     feed(harness, frames(3)[1:], start=1)
-    statuses = _answered(harness, 3)
-    assert [s['status'] for s in statuses[1:]] == ['lost', 'lost']
-    assert all(s['score'] == 'nan' for s in statuses[1:])
+    statuses = _answered(harness, 4)  # idle, init, then the two NaN steps
+    assert [s['status'] for s in statuses[2:]] == ['lost', 'lost']
+    assert all(s['score'] == 'nan' for s in statuses[2:])
 
 
 def test_a_checkpoint_with_a_nan_weight_fails_to_start(ros_checkpoint, tmp_path):
