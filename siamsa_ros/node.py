@@ -380,7 +380,7 @@ def main(args=None) -> int:
     # itself (throttled), so a flood of bad images must not flood the log through OpenCV.
     import cv2
 
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    cv2.setLogLevel(0)  # LOG_LEVEL_SILENT
     node = None
     code = 0
     try:
