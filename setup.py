@@ -21,7 +21,7 @@ setup(
     # matplotlib: `siamsa eval --report` plots; scikit-image: the photographs of the
     # simulator's default textures (`siamsa sim approach`, `siamsa bench`'s demo clip); contrib
     # OpenCV: CSRT / KCF peers (benchmarks only, replaces opencv-python-headless).
-    extras_require={'test': ['pytest', 'flake8', 'pep257'], 'eval': ['matplotlib'],
+    extras_require={'test': ['pytest', 'flake8', 'pep257', 'hypothesis'], 'eval': ['matplotlib'],
                     'sim': ['scikit-image'],
                     'peers': ['opencv-contrib-python-headless'], 'bag': ['rosbags']},
     zip_safe=True,

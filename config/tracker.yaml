@@ -5,7 +5,7 @@ siamsa_tracker:
     checkpoint: ''              # path of a converted checkpoint (siamsa convert) or model.pth
     variant: ''                 # iros22 | tii22 (needed for the authors' model.pth)
     device: cpu                 # cpu | cuda | cuda:N | auto
-    threads: 0                  # torch CPU threads, 0 = all cores
+    threads: 1                  # torch CPU threads, 0 = all cores (1: fastest on a shared CPU)
     image_transport: raw        # raw (image_raw) | compressed (image_raw/compressed)
     image_qos: sensor_data      # sensor_data (best effort) | reliable
     object_width_m: 0.0         # known target width [m]; or set initial_range_m [m]
