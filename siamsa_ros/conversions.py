@@ -119,8 +119,9 @@ def image_to_bgr(msg, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> np.ndarray:
     else:
         pixels = rows.reshape(height, width, channels) if channels > 1 else rows
     if conversion is None:
-        exact = pixels.flags.c_contiguous and data.size == needed
-        return pixels if exact else np.ascontiguousarray(pixels).copy()
+        if pixels.flags.c_contiguous and data.size == needed:
+            return pixels
+        return pixels.copy()  # C order, only the image's own pixels
     try:
         return cv2.cvtColor(np.ascontiguousarray(pixels), conversion)
     except cv2.error as exc:  # a size the conversion does not support

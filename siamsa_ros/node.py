@@ -367,10 +367,10 @@ class TrackerNode(Node):
         except Exception:  # noqa: BLE001 - logging must never take the node down
             _FALLBACK_LOG.exception('ROS logger failed; the message was: %s', line)
 
-    def log_rejected_summary(self) -> None:
-        """Log how many inputs of each kind were skipped (one line, at shutdown)."""
+    def rejected_summary(self) -> str:
+        """``skipped inputs: kind=count, ...``: how many inputs of each kind were skipped."""
         counts = ', '.join(f'{kind}={count}' for kind, count in sorted(self.rejected.items()))
-        self.get_logger().info(f'skipped inputs: {counts or "none"}')
+        return f'skipped inputs: {counts or "none"}'
 
 
 def main(args=None) -> int:
@@ -398,7 +398,8 @@ def main(args=None) -> int:
         code = 2
     finally:
         if node is not None:
-            node.log_rejected_summary()
+            # printed, not logged: after Ctrl-C the context (and /rosout) is already shut down
+            print(f'{NODE_NAME}: {node.rejected_summary()}', file=sys.stderr)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
