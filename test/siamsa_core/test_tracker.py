@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import torch
 
 import siamsa_core
 from siamsa_core import (InvalidInputError, NotInitializedError, SiamSATracker, TrackerConfig,
@@ -230,21 +231,26 @@ def test_an_init_box_of_any_accepted_size_costs_about_one_normal_step():
     model = build_random_model(siamsa_core.ModelConfig.preset('iros22', 0.125), seed=3)
     tracker = SiamSATracker(model)
     image = np.random.default_rng(4).integers(0, 256, (600, 800, 3), dtype=np.uint8)
-    state = tracker.start(image, (350, 250, 100, 80))
-    normal = []
-    for _ in range(7):
-        start = time.perf_counter()
-        state, _ = tracker.step(state, image)
-        normal.append(time.perf_counter() - start)
-    for box in [(0, 0, 3200, 2400), (-1500, -1100, 3199, 2399), (500, 350, 700, 500)]:
-        costs = []
-        for _ in range(3):
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # two threads beside a busy process inflate every step
+    try:
+        state = tracker.start(image, (350, 250, 100, 80))
+        normal = []
+        for _ in range(7):
             start = time.perf_counter()
-            big = tracker.start(image, box)
-            tracker.step(big, image)
-            costs.append(time.perf_counter() - start)
-        # init (template) + first step against two normal steps
-        assert min(costs) <= 2 * 2 * float(np.median(normal)), (box, costs, normal)
+            state, _ = tracker.step(state, image)
+            normal.append(time.perf_counter() - start)
+        for box in [(0, 0, 3200, 2400), (-1500, -1100, 3199, 2399), (500, 350, 700, 500)]:
+            costs = []
+            for _ in range(3):
+                start = time.perf_counter()
+                big = tracker.start(image, box)
+                tracker.step(big, image)
+                costs.append(time.perf_counter() - start)
+            # init (template) + first step against two normal steps
+            assert min(costs) <= 2 * 2 * float(np.median(normal)), (box, costs, normal)
+    finally:
+        torch.set_num_threads(threads)
 
 
 class NonFiniteBackend(ScriptedBackend):
