@@ -364,7 +364,7 @@ class TrackerNode(Node):
                 self.get_logger().error(line)
             else:
                 self.get_logger().warning(line)
-        except Exception:  # noqa: BLE001 - logging must never take the node down
+        except Exception:  # logging must never take the node down
             _FALLBACK_LOG.exception('ROS logger failed; the message was: %s', line)
 
     def rejected_summary(self) -> str:

@@ -12,6 +12,7 @@ import struct
 import cv2
 import numpy as np
 import pytest
+import torch
 from geometry_msgs.msg import Point32, PolygonStamped
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -35,6 +36,7 @@ class Fuzzed:
     """A node in a private context, a spy on its status answers and the valid frame feeder."""
 
     def __init__(self, overrides):
+        self.threads = torch.get_num_threads()  # the node sets its own; later tests need theirs
         self.harness = InProcess(overrides)
         self.node = self.harness.node
         self.answered = []
@@ -63,6 +65,7 @@ class Fuzzed:
 
     def close(self):
         self.harness.close()
+        torch.set_num_threads(self.threads)
 
 
 @pytest.fixture(scope='module')
