@@ -12,7 +12,6 @@ the JPEG / PNG / BMP / WebP / PNM header, before decoding; other formats after d
 from __future__ import annotations
 
 import math
-import re
 import struct
 from typing import Optional, Sequence, Tuple
 
@@ -169,7 +168,24 @@ def _webp_size(data: bytes) -> Optional[Tuple[int, int]]:
     return None
 
 
-_PNM_HEADER = re.compile(rb'^P[1-6]\s*(?:#[^\n]*\s*)*(\d+)\s+(?:#[^\n]*\s*)*(\d+)')
+def _pnm_size(data: bytes) -> Optional[Tuple[int, int]]:
+    """``(width, height)`` from a PNM header (``P1`` .. ``P6``, ``#`` comments), linear time."""
+    numbers, index, limit = [], 2, min(len(data), 256)
+    while index < limit and len(numbers) < 2:
+        char = data[index:index + 1]
+        if char == b'#':
+            end = data.find(b'\n', index, limit)
+            index = limit if end < 0 else end + 1
+        elif char.isspace():
+            index += 1
+        elif char.isdigit():
+            start = index
+            while index < limit and data[index:index + 1].isdigit():
+                index += 1
+            numbers.append(int(data[start:index]))
+        else:
+            return None
+    return (numbers[0], numbers[1]) if len(numbers) == 2 else None
 
 
 def compressed_image_size(data: bytes) -> Optional[Tuple[int, int]]:
@@ -187,9 +203,8 @@ def compressed_image_size(data: bytes) -> Optional[Tuple[int, int]]:
         return abs(width), abs(height)
     if data[:4] == b'RIFF' and data[8:12] == b'WEBP':
         return _webp_size(data)
-    match = _PNM_HEADER.match(data[:256])
-    if match:
-        return int(match.group(1)), int(match.group(2))
+    if data[:1] == b'P' and data[1:2] in b'123456' and len(data) > 2:
+        return _pnm_size(data)
     return None
 
 

@@ -172,3 +172,16 @@ def test_undecodable_bytes_never_raise_a_raw_cv2_error():
                  b'RIFF\x00\x00\x00\x00WEBPVP8 ' + b'\x00' * 20, b'P6\n1 1\n255\n'):
         with pytest.raises(MessageError):
             compressed_to_bgr(CompressedImage(format='jpeg', data=data))
+
+
+def test_header_parsing_takes_linear_time_on_hostile_bytes():
+    import time
+
+    from siamsa_ros.conversions import compressed_image_size
+
+    start = time.perf_counter()
+    for data in (b'P6' + b'#' * 250 + b'x', b'P6' + b' #' * 125, b'\xff\xd8' + b'\xff' * 70000,
+                 b'P6\n# c\n 12 # x\n 7\n255\n'):
+        compressed_image_size(data)
+    assert time.perf_counter() - start < 0.5
+    assert compressed_image_size(b'P6\n# c\n 12 # x\n 7\n255\n') == (12, 7)
