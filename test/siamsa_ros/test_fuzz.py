@@ -1,13 +1,15 @@
 """Property tests: every subscription callback of the node with generated messages (issue 13).
 
 Each generated message goes through the callback the middleware calls (the guarded one), then
-one valid frame follows; the node must answer that frame on ``~/status`` and must never log an
-internal error (an exception the callbacks did not map to a rejection). ``SIAMSA_FUZZ_EXAMPLES``
-raises the number of examples per message type (default 40).
+one valid frame follows; the node must answer that frame on ``~/status``, must never log an
+internal error (an exception the callbacks did not map to a rejection) and must handle each
+message in bounded time. ``SIAMSA_FUZZ_EXAMPLES`` raises the number of examples per message
+type (default 40).
 """
 
 import os
 import struct
+import time
 
 import cv2
 import numpy as np
@@ -87,7 +89,10 @@ def compressed_node(ros_checkpoint):
 
 def _check(fuzzed, callback, msg):
     internal = fuzzed.node.rejected['internal']
+    start = time.perf_counter()
     callback(msg)  # the guarded callback: it must not raise
+    # no message costs more than a few frames (a stamped init may catch up 4 buffered ones)
+    assert time.perf_counter() - start < 3.0
     assert fuzzed.valid_frame_is_answered(), fuzzed.node.last_warning
     assert fuzzed.node.rejected['internal'] == internal, fuzzed.node.last_warning['internal']
 
