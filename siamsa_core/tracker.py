@@ -176,7 +176,7 @@ class SiamSATracker:
             box = boxes[:, best] / scale_z
             lr = penalty[best] * score[best] * cfg.lr
         if not (np.all(np.isfinite(box)) and np.isfinite(lr) and np.isfinite(pscore[best])):
-            return self._lost_on_non_finite(state)
+            return self._lost_on_non_finite(state, float(score[best]))
         if cfg.clamp_lr:
             lr = min(max(lr, 0.0), 1.0)
         img_h, img_w = image.shape[:2]
@@ -195,16 +195,19 @@ class SiamSATracker:
                              self.status_for(best_score, below), new_state.frame_index)
         return new_state, result
 
-    def _lost_on_non_finite(self, state: TrackerState) -> Tuple[TrackerState, TrackResult]:
-        """A step whose chosen output is NaN / inf: the box stays, the score is NaN, ``lost``.
+    def _lost_on_non_finite(self, state: TrackerState,
+                            score: float) -> Tuple[TrackerState, TrackResult]:
+        """A step whose chosen output is NaN / inf: the box stays and the status is ``lost``.
 
         NaN never reaches the state (it would poison every later crop), and a diverged network
-        is never reported as ``tracking``.
+        is never reported as ``tracking``. The score is the chosen cell's when finite (the box
+        may be the non-finite part), else NaN.
         """
+        score = score if np.isfinite(score) else float('nan')
         below = max(state.frames_below_lost + 1, self.config.lost_patience)
-        new_state = dataclasses.replace(state, score=float('nan'), frames_below_lost=below,
+        new_state = dataclasses.replace(state, score=score, frames_below_lost=below,
                                         frame_index=state.frame_index + 1)
-        return new_state, TrackResult(new_state.box_xywh, float('nan'), TrackStatus.LOST,
+        return new_state, TrackResult(new_state.box_xywh, score, TrackStatus.LOST,
                                       new_state.frame_index)
 
     # -- stateful convenience -------------------------------------------------------------

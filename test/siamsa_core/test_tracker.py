@@ -274,6 +274,8 @@ def test_non_finite_network_outputs_are_lost_never_tracking(name, value):
     before = tracker.state.box_xywh
     for index in range(1, 3):
         result = tracker.update(_frame())
-        assert result.status == TrackStatus.LOST and np.isnan(result.score)
+        assert result.status == TrackStatus.LOST
+        # a NaN score is reported as NaN; with only the box non-finite, the finite score
+        assert np.isnan(result.score) == name.startswith('cls')
         assert result.box_xywh == before and result.frame_index == index
     assert np.all(np.isfinite(tracker.state.center_xy))
