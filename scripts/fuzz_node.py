@@ -365,6 +365,9 @@ def run_phase(transport, seconds, seed, args, work):
                                    ) if skipped and skipped[-1] != 'none' else {}
     figures['internal_errors'] = int(figures['node_skipped'].get('internal', 0))
     figures['tracebacks_in_log'] = text.count('Traceback')
+    if figures['tracebacks_in_log'] or figures['exit_code'] != 0:
+        start = max(0, text.find('Traceback') - 500)
+        figures['log_excerpt'] = text[start:start + 4000] if 'Traceback' in text else text[-4000:]
     figures['sent'] = sent
     figures['unanswered'] = figures['valid_sent'] - figures['valid_answered']
     return figures

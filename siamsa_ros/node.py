@@ -388,14 +388,16 @@ def main(args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RCLError:
-        # SIGINT shuts the context down from rclpy's signal handler; an executor that was
-        # building its wait set at that moment raises RCLError instead of the exceptions above.
-        if rclpy.ok():
-            raise
     except SiamSAError as exc:
         print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
         code = 2
+    except (RCLError, RuntimeError):
+        # SIGINT shuts the context down from rclpy's signal handler; an executor that was
+        # building its wait set, or taking a message, at that moment raises RCLError or a
+        # RuntimeError of the bindings ("Unable to convert call argument '0' to Python object",
+        # seen in the fuzz runs) instead of the exceptions above.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             # printed, not logged: after Ctrl-C the context (and /rosout) is already shut down
