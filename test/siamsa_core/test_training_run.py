@@ -103,6 +103,19 @@ def test_resume_without_state_is_an_error(tmp_path):
         Trainer(_config(tmp_path), resume=True, log=lambda m: None)
 
 
+@pytest.mark.parametrize('content', [b'', b'not a torch file', b'PK\x03\x04truncated'])
+def test_resume_from_an_unreadable_state_is_a_model_load_error(tmp_path, content):
+    from siamsa_core.errors import ModelLoadError
+    from siamsa_core.training.engine import STATE_FILE
+
+    cfg = _config(tmp_path)
+    os.makedirs(cfg.output_dir, exist_ok=True)
+    with open(os.path.join(cfg.output_dir, STATE_FILE), 'wb') as handle:
+        handle.write(content)
+    with pytest.raises(ModelLoadError, match='--resume: cannot read'):
+        Trainer(cfg, resume=True, log=lambda m: None)
+
+
 def test_torchrun_two_processes(tmp_path):
     config = {'preset': 'smoke', 'progress': False, 'output_dir': str(tmp_path / 'run'),
               'pairs_per_epoch': 4, 'batch_size': 2,
@@ -120,15 +133,3 @@ def test_torchrun_two_processes(tmp_path):
     model = load_model(str(tmp_path / 'run' / 'epoch_001.pt'))
     assert model.checkpoint_metadata['provenance']['processes'] == 2
 
-
-@pytest.mark.parametrize('content', [b'', b'not a torch file', b'PK\x03\x04truncated'])
-def test_resume_from_an_unreadable_state_is_a_model_load_error(tmp_path, content):
-    from siamsa_core.errors import ModelLoadError
-    from siamsa_core.training.engine import STATE_FILE
-
-    cfg = _config(tmp_path)
-    os.makedirs(cfg.output_dir, exist_ok=True)
-    with open(os.path.join(cfg.output_dir, STATE_FILE), 'wb') as handle:
-        handle.write(content)
-    with pytest.raises(ModelLoadError, match='--resume: cannot read'):
-        Trainer(cfg, resume=True, log=lambda m: None)
