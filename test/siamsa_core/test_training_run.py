@@ -132,4 +132,3 @@ def test_torchrun_two_processes(tmp_path):
     assert [int(r['step']) for r in rows] == [1, 2]
     model = load_model(str(tmp_path / 'run' / 'epoch_001.pt'))
     assert model.checkpoint_metadata['provenance']['processes'] == 2
-
