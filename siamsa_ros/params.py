@@ -43,10 +43,11 @@ PARAMETERS = (
               minimum=0.05, maximum=1.0),
     ParamSpec('random_seed', 0, 'seed of the random_weights model', minimum=0, maximum=2**31 - 1),
     ParamSpec('device', 'cpu', 'inference device: cpu, cuda, cuda:N or auto'),
-    ParamSpec('backend', 'torch', 'inference backend: torch, or onnx (ONNX Runtime; CPU, or '
-              'CUDA / TensorRT providers when installed)', choices=tuple(BACKEND_PRECISIONS)),
-    ParamSpec('precision', 'fp32', 'fp32 (the release\'s numbers); bf16 (torch, AMX / '
-              'AVX-512); int8 (onnx, needs onnx_dir from siamsa export --int8)',
+    ParamSpec('backend', 'torch', 'inference backend: torch, onnx (ONNX Runtime; CPU, or '
+              'CUDA / TensorRT providers when installed) or openvino (OpenVINO on the CPU)',
+              choices=tuple(BACKEND_PRECISIONS)),
+    ParamSpec('precision', 'fp32', 'fp32 (the release\'s numbers); bf16 (torch or openvino, '
+              'AMX / AVX-512); int8 (onnx, needs onnx_dir from siamsa export --int8)',
               choices=PRECISION_CHOICES),
     ParamSpec('onnx_dir', '', 'graphs from siamsa export for backend onnx; empty: export the '
               'loaded model at start-up (fp32)', 'path'),
