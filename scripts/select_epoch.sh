@@ -7,13 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 SIAMSA=${SIAMSA:-.venv/bin/siamsa}
 SEL=runs/data/sim_select
-profiles=(default stress calm)
-for i in $(seq 0 5); do
-  seed=$((3000 + i))
-  [ -f "$SEL/anno/approach_$seed.txt" ] && continue
-  "$SIAMSA" sim approach --out "$SEL" --seed "$seed" --frames 80 --profile "${profiles[$((i % 3))]}" \
-    --size 640x480 --camera-info 496,496,319.5,239.5 --textures photo > /dev/null
-done
+scripts/render_approaches.sh "$SEL" 3000 6 photo > /dev/null
 for run in "$@"; do
   for ckpt in "$run"/epoch_*.pt; do
     name=$(basename "$run")_$(basename "$ckpt" .pt)

@@ -17,16 +17,7 @@ SHARED=${SHARED:-../shared/datasets}
 if [ -z "${SKIP_DATA:-}" ]; then
   mkdir -p "$DATA"
   # 16 simulated approaches per set, three motion profiles; the demo clip is seed 2022.
-  render_approaches() {  # output folder, first seed, textures
-    local profiles=(default stress calm) i seed
-    for i in $(seq 0 15); do
-      seed=$(($2 + i))
-      [ -f "$1/anno/approach_$seed.txt" ] && continue
-      "$SIAMSA" sim approach --out "$1" --seed "$seed" --frames 80 \
-        --profile "${profiles[$((i % 3))]}" --size 640x480 --camera-info 496,496,319.5,239.5 \
-        --textures "$3"
-    done
-  }
+  render_approaches() { scripts/render_approaches.sh "$1" "$2" 16 "$3"; }  # folder, seed, textures
   # Stage 1: seeds 1000-1015, procedural textures (the renderer has been refined since).
   render_approaches "$DATA/sim_train" 1000 procedural
   # Stages 2-4: seeds 1100-1115, photo textures.

@@ -15,14 +15,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SIAMSA=${SIAMSA:-.venv/bin/siamsa}
-SIM=runs/data/sim_photo
-profiles=(default stress calm)
-for i in $(seq 0 11); do
-  seed=$((1100 + i))
-  [ -f "$SIM/anno/approach_$seed.txt" ] && continue
-  "$SIAMSA" sim approach --out "$SIM" --seed "$seed" --frames 80 --profile "${profiles[$((i % 3))]}" \
-    --size 640x480 --camera-info 496,496,319.5,239.5 --textures photo
-done
+scripts/render_approaches.sh runs/data/sim_photo 1100 12 photo
 train_stage() {  # config, output folder, extra train options
   local resume=()
   [ -f "$2/train_state.pt" ] && resume=(--resume)

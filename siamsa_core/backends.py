@@ -7,7 +7,7 @@ interface, so torch and other runtimes (ONNX Runtime) are interchangeable behind
 from __future__ import annotations
 
 import contextlib
-from typing import Any, Dict, Optional, Protocol
+from typing import Any, Dict, Optional, Protocol, Tuple
 
 import numpy as np
 import torch
@@ -103,7 +103,6 @@ class OnnxBackend:
 
     def __init__(self, export_dir: str, providers=None, num_threads=None,
                  precision: str = 'fp32') -> None:
-        import json
         import os
 
         from siamsa_core.errors import ExportError
@@ -125,7 +124,7 @@ class OnnxBackend:
         options = ort.SessionOptions()
         options.intra_op_num_threads = num_threads or (os.cpu_count() or 1)
         options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        sessions = {}
+        sessions, graphs = {}, {}
         track_file = TRACK_INT8_FILE if precision == 'int8' else TRACK_FILE
         for kind, name in (('template', TEMPLATE_FILE), ('track', track_file)):
             path = os.path.join(export_dir, name)
@@ -137,22 +136,11 @@ class OnnxBackend:
                 sessions[kind] = ort.InferenceSession(path, options, providers=providers)
             except Exception as exc:
                 raise ExportError(f'ONNX Runtime cannot load {path}: {exc}') from None
-            meta = sessions[kind].get_modelmeta().custom_metadata_map
-            if meta.get('siamsa.graph') != kind:
-                raise ExportError(f'{path} is not a SiamSA {kind} graph (metadata '
-                                  f'siamsa.graph={meta.get("siamsa.graph")!r})')
-        meta_t = sessions['template'].get_modelmeta().custom_metadata_map
-        meta_k = sessions['track'].get_modelmeta().custom_metadata_map
-        if meta_t.get('siamsa.weights_sha256') != meta_k.get('siamsa.weights_sha256'):
-            raise ExportError(f'{export_dir}: template and track graphs come from different '
-                              'weights')
+            graphs[kind] = (path, sessions[kind].get_modelmeta().custom_metadata_map)
         self._template, self._track = sessions['template'], sessions['track']
         self.precision = precision
-        self.metadata = dict(meta_k)
-        self.variant = meta_k['siamsa.variant']
-        contract = json.loads(meta_k['siamsa.input_contract'])
-        self.template_size = contract['template']['template'][-1]
-        self.search_size = contract['track']['search'][-1]
+        (self.metadata, self.variant, self.template_size,
+         self.search_size) = _graph_pair_contract(export_dir, graphs)
         self.providers = self._track.get_providers()
         self._feature_names = [i.name for i in self._track.get_inputs()][1:]
 
@@ -166,6 +154,30 @@ class OnnxBackend:
 
 OPENVINO_PRECISIONS = BACKEND_PRECISIONS['openvino']
 OPENVINO_REQUIREMENT = 'openvino==2026.4.1'
+
+
+def _graph_pair_contract(export_dir: str, graphs) -> Tuple[Dict[str, str], str, int, int]:
+    """Check a template / track pair's SiamSA metadata; return the track graph's metadata,
+    the variant and the template and search crop sizes.
+
+    Args:
+        graphs: ``{'template': (path, metadata), 'track': (path, metadata)}``.
+    """
+    import json
+
+    from siamsa_core.errors import ExportError
+
+    for kind, (path, meta) in graphs.items():
+        if meta.get('siamsa.graph') != kind:
+            raise ExportError(f'{path} is not a SiamSA {kind} graph (metadata '
+                              f'siamsa.graph={meta.get("siamsa.graph")!r})')
+    meta_t, meta_k = graphs['template'][1], graphs['track'][1]
+    if meta_t.get('siamsa.weights_sha256') != meta_k.get('siamsa.weights_sha256'):
+        raise ExportError(f'{export_dir}: template and track graphs come from different '
+                          'weights')
+    contract = json.loads(meta_k['siamsa.input_contract'])
+    return (dict(meta_k), meta_k['siamsa.variant'], contract['template']['template'][-1],
+            contract['track']['search'][-1])
 
 
 def _graph_metadata(path: str) -> Dict[str, str]:
@@ -196,7 +208,6 @@ class OpenVinoBackend:
 
     def __init__(self, export_dir: str, precision: str = 'fp32',
                  num_threads: Optional[int] = None, cache_dir: Optional[str] = None) -> None:
-        import json
         import os
 
         from siamsa_core.errors import ExportError
@@ -217,33 +228,24 @@ class OpenVinoBackend:
         config = {'INFERENCE_PRECISION_HINT': 'bf16' if precision == 'bf16' else 'f32',
                   'INFERENCE_NUM_THREADS': int(num_threads or (os.cpu_count() or 1)),
                   'PERFORMANCE_HINT': 'LATENCY', 'NUM_STREAMS': 1}
-        compiled, metadata = {}, {}
+        compiled, graphs = {}, {}
         for kind, name in (('template', TEMPLATE_FILE), ('track', TRACK_FILE)):
             path = os.path.join(export_dir, name)
             if not os.path.isfile(path):
                 raise ExportError(f'{path} not found: export the model with `siamsa export`')
-            metadata[kind] = _graph_metadata(path)
-            if metadata[kind].get('siamsa.graph') != kind:
-                raise ExportError(f'{path} is not a SiamSA {kind} graph')
+            graphs[kind] = (path, _graph_metadata(path))
             try:
                 compiled[kind] = core.compile_model(path, 'CPU', config)
             except RuntimeError as exc:
                 raise ExportError(f'OpenVINO cannot compile {path}: {exc}') from None
-        if (metadata['template'].get('siamsa.weights_sha256')
-                != metadata['track'].get('siamsa.weights_sha256')):
-            raise ExportError(f'{export_dir}: template and track graphs come from different '
-                              'weights')
+        (self.metadata, self.variant, self.template_size,
+         self.search_size) = _graph_pair_contract(export_dir, graphs)
         self._template = compiled['template'].create_infer_request()
         self._track = compiled['track'].create_infer_request()
         self._track_outputs = [compiled['track'].output(n) for n in OUTPUT_NAMES]
         self._template_outputs = list(compiled['template'].outputs)
         self._feature_names = [i.get_any_name() for i in compiled['track'].inputs][1:]
         self.precision = precision
-        self.metadata = dict(metadata['track'])
-        self.variant = self.metadata['siamsa.variant']
-        contract = json.loads(self.metadata['siamsa.input_contract'])
-        self.template_size = contract['template']['template'][-1]
-        self.search_size = contract['track']['search'][-1]
 
     def template(self, z_crop: np.ndarray):
         results = self._template.infer({'template': z_crop})

@@ -9,7 +9,6 @@ trained checkpoint carries its backbone.
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import os
 from dataclasses import dataclass
@@ -50,14 +49,6 @@ PRETRAINED: Dict[str, PretrainedWeights] = {
 }
 
 
-def _sha256(path: str) -> str:
-    digest = hashlib.sha256()
-    with open(path, 'rb') as handle:
-        for block in iter(lambda: handle.read(1 << 20), b''):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def weights_path(name: str) -> str:
     """Path of the ImageNet file ``name`` inside its installed package, SHA-256 checked.
 
@@ -76,7 +67,9 @@ def weights_path(name: str) -> str:
     if not os.path.isfile(path):
         raise ModelLoadError(f'{info.requirement} is installed but has no {info.relative_path}; '
                              f'reinstall it: {info.install_hint}')
-    found = _sha256(path)
+    from siamsa_core.checkpoint import file_sha256
+
+    found = file_sha256(path)
     if found != info.sha256:
         raise ModelLoadError(f'{path} has SHA-256 {found}, expected {info.sha256} (a changed '
                              f'or corrupt file); reinstall: {info.install_hint}')

@@ -17,6 +17,8 @@ from siamsa_core.config import ModelConfig
 from siamsa_core.errors import ConfigError
 
 SOURCE_KINDS = ('uamt', 'images', 'crop511', 'got10k', 'patches')
+# Kinds that read a UAMT-layout root: validation videos held back from the same root leave them.
+UAMT_LAYOUT_KINDS = ('uamt', 'patches')
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from siamsa_core.datasets import UAMTDataset, Video
 from siamsa_core.errors import ConfigError, ModelLoadError
 from siamsa_core.network.model import SiamSA
 from siamsa_core.random_model import build_random_model
-from siamsa_core.training.config import TrainConfig
+from siamsa_core.training.config import UAMT_LAYOUT_KINDS, TrainConfig
 from siamsa_core.training.labels import Grid, build_targets
 from siamsa_core.training.losses import compute_losses
 from siamsa_core.training.pairs import PairDataset, PairSampler
@@ -257,7 +257,7 @@ class Trainer:
         val_root = os.path.normpath(cfg.validation.root) if cfg.validation.root else None
         groups = []
         for source in cfg.sources:
-            exclude = held_back if (source.kind in ('uamt', 'patches') and val_root
+            exclude = held_back if (source.kind in UAMT_LAYOUT_KINDS and val_root
                                     and os.path.normpath(source.root) == val_root) else ()
             groups.append(load_tracks(source, exclude))
         self.log('training data: ' + ', '.join(

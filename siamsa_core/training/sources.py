@@ -103,15 +103,19 @@ def _reversed_if_shrinking(track: Track, source: SourceConfig,
                   track.frame_range, forward_only=True)]
 
 
+def _uamt_videos(source: SourceConfig, exclude: Sequence[str]):
+    """``(dataset name, video name, video)`` of a UAMT-layout source, minus ``exclude`` and the
+    source's ``exclude_videos``."""
+    dataset = UAMTDataset(source.root, list(source.videos) or None)
+    for name in dataset.video_names:
+        if name not in exclude and name not in source.exclude_videos:
+            yield dataset.name, name, dataset.video(name)
+
+
 def uamt_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
     """Tracks of a UAMT-layout dataset (one per video), minus the ``exclude`` videos."""
-    dataset = UAMTDataset(source.root, list(source.videos) or None)
-    prefix = dataset.name
     tracks = []
-    for name in dataset.video_names:
-        if name in exclude or name in source.exclude_videos:
-            continue
-        video = dataset.video(name)
+    for prefix, name, video in _uamt_videos(source, exclude):
         indices = list(range(len(video)))
         track = _track(f'{prefix}/{name}', f'{prefix}/{name}', indices, video.frame_paths,
                        list(video.gt_xywh), source.frame_range)
@@ -259,13 +263,9 @@ def patch_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Trac
 
     import cv2
 
-    dataset = UAMTDataset(source.root, list(source.videos) or None)
-    prefix = dataset.name
     tracks = []
-    for name in dataset.video_names:
-        if name in exclude or name in source.exclude_videos:
-            continue
-        paths = dataset.video(name).frame_paths[::source.patch_frame_step]
+    for prefix, name, video in _uamt_videos(source, exclude):
+        paths = video.frame_paths[::source.patch_frame_step]
         first = cv2.imread(paths[0], cv2.IMREAD_GRAYSCALE) if paths else None
         if first is None:
             continue

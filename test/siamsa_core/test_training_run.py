@@ -117,10 +117,8 @@ def test_resume_from_an_unreadable_state_is_a_model_load_error(tmp_path, content
         Trainer(cfg, resume=True, log=lambda m: None)
 
 
-def test_torchrun_two_processes(tmp_path):
-    config = {'preset': 'smoke', 'progress': False, 'output_dir': str(tmp_path / 'run'),
-              'pairs_per_epoch': 4, 'batch_size': 2,
-              'sources': [{'kind': 'uamt', 'root': TRAIN, 'frame_range': 10}]}
+def _torchrun_two_processes(tmp_path, config):
+    """Run ``siamsa train`` on ``config`` with 2 torchrun processes; fail with their output."""
     path = tmp_path / 'tiny.json'
     path.write_text(json.dumps(config))
     env = dict(os.environ, OMP_NUM_THREADS='1')
@@ -129,6 +127,13 @@ def test_torchrun_two_processes(tmp_path):
          '-m', 'siamsa_core.cli', 'train', '--config', str(path)],
         capture_output=True, text=True, timeout=240, env=env)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+
+
+def test_torchrun_two_processes(tmp_path):
+    config = {'preset': 'smoke', 'progress': False, 'output_dir': str(tmp_path / 'run'),
+              'pairs_per_epoch': 4, 'batch_size': 2,
+              'sources': [{'kind': 'uamt', 'root': TRAIN, 'frame_range': 10}]}
+    _torchrun_two_processes(tmp_path, config)
     rows = _steps(tmp_path / 'run')
     assert [int(r['step']) for r in rows] == [1, 2]
     model = load_model(str(tmp_path / 'run' / 'epoch_001.pt'))
@@ -190,14 +195,7 @@ def test_torchrun_two_processes_pretrained_backbone_unfreezes(tmp_path):
     config = {'preset': 'smoke', 'progress': False, 'output_dir': str(tmp_path / 'run'),
               'batch_size': 2, 'sources': [{'kind': 'uamt', 'root': TRAIN, 'frame_range': 10}],
               **dict(_EFFNET, pairs_per_epoch=4)}
-    path = tmp_path / 'tiny.json'
-    path.write_text(json.dumps(config))
-    env = dict(os.environ, OMP_NUM_THREADS='1')
-    result = subprocess.run(
-        [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node', '2',
-         '-m', 'siamsa_core.cli', 'train', '--config', str(path)],
-        capture_output=True, text=True, timeout=240, env=env)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    _torchrun_two_processes(tmp_path, config)
     first = load_model(str(tmp_path / 'run' / 'epoch_001.pt')).state_dict()
     second = load_model(str(tmp_path / 'run' / 'epoch_002.pt')).state_dict()
     moved = 'backbone.features.blocks.4.project_conv.weight'
