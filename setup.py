@@ -1,12 +1,19 @@
 """ament_python package siamsa_ros, installing the siamsa_core engine and the ROS 2 node."""
 
+import os
+import re
+
 from setuptools import find_packages, setup
 
 PACKAGE_NAME = 'siamsa_ros'
+# The version lives in siamsa_core/_version.py only (read as text: setup.py imports no torch).
+with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), 'siamsa_core',
+                       '_version.py'), encoding='utf-8') as _handle:
+    VERSION = re.search(r"^__version__ = '([^']+)'", _handle.read(), re.M).group(1)
 
 setup(
     name=PACKAGE_NAME,
-    version='0.1.0',
+    version=VERSION,
     packages=find_packages(include=['siamsa_core', 'siamsa_core.*',
                                     'siamsa_ros', 'siamsa_ros.*']),
     package_data={'siamsa_core': ['weights/*.pt', 'weights/*.md']},

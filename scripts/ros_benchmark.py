@@ -59,7 +59,7 @@ def write_bag(path, frames, width, height, rate_hz, raw):
     from siamsa_ros import bag
     from siamsa_ros.conversions import bgr_to_image_fields
 
-    writer = bag._BagWriter(path)
+    writer = bag.BagWriter(path)
     intrinsics = bag.default_intrinsics(width, height)
     for index, (image, box) in enumerate(synthetic_frames(frames, width, height)):
         stamp = bag.START_STAMP_NS + round(index * 1e9 / rate_hz)
@@ -71,7 +71,7 @@ def write_bag(path, frames, width, height, rate_hz, raw):
                                   data=cv2.imencode('.jpg', image, [cv2.IMWRITE_JPEG_QUALITY,
                                                                     90])[1].tobytes())
             topic, msgtype = bag.COMPRESSED_TOPIC, 'sensor_msgs/msg/CompressedImage'
-        bag._set_stamp(msg.header, stamp)
+        bag.set_stamp(msg.header, stamp)
         writer.write(topic, msgtype, stamp, msg)
         writer.write(bag.CAMERA_INFO_TOPIC, 'sensor_msgs/msg/CameraInfo', stamp,
                      bag.camera_info_msg(width, height, intrinsics, stamp))
@@ -114,8 +114,8 @@ def make_checkpoint(folder):
     import torch
 
     from siamsa_core import ModelConfig
-    from siamsa_core.checkpoint import convert_release_checkpoint, to_release_state_dict
-    from siamsa_core.random_model import build_random_model
+    from siamsa_core.network.checkpoint import convert_release_checkpoint, to_release_state_dict
+    from siamsa_core.network.random_model import build_random_model
 
     release = os.path.join(folder, 'model.pth')
     model = build_random_model(ModelConfig.preset('iros22', 0.25), seed=5)
@@ -159,7 +159,7 @@ def main():
         kind = 'raw' if args.raw else 'jpeg'
         print(f'bag: {args.frames} frames {width}x{height} at {args.rate_hz:g} Hz ({kind}) '
               f'written in {time.perf_counter() - started:.1f} s', flush=True)
-        from siamsa_core.checkpoint import default_checkpoint
+        from siamsa_core.network.checkpoint import default_checkpoint
         from siamsa_core.errors import ConfigError
 
         checkpoint, untrained = args.checkpoint, False

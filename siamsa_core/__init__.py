@@ -18,10 +18,11 @@ import os as _os
 # wins. On a heavily loaded computer prefer fewer threads (CLI --threads, node param threads).
 _os.environ.setdefault('GOMP_SPINCOUNT', '20000')
 
-__version__ = '0.1.0'
+from siamsa_core._version import __version__  # noqa: E402,F401
 
-from siamsa_core.checkpoint import (convert_release_checkpoint, load_model,  # noqa: E402
-                                    read_checkpoint, save_checkpoint, to_release_state_dict)
+from siamsa_core.network.checkpoint import (convert_release_checkpoint,  # noqa: E402
+                                            load_model, read_checkpoint, save_checkpoint,
+                                            to_release_state_dict)
 from siamsa_core.config import ModelConfig, TrackerConfig, TrackStatus  # noqa: E402
 from siamsa_core.errors import (ConfigError, DatasetError, ExportError,  # noqa: E402
                                 InvalidInputError, ModelLoadError, NotInitializedError,
@@ -35,6 +36,10 @@ __all__ = [
     'read_checkpoint', 'save_checkpoint', 'to_release_state_dict',
 ]
 
-from siamsa_core.tracker import SiamSATracker, TrackerState, TrackResult  # noqa: E402
+from siamsa_core.tracking.tracker import SiamSATracker, TrackerState, TrackResult  # noqa: E402
 
 __all__ += ['SiamSATracker', 'TrackResult', 'TrackerState']
+
+from siamsa_core import _moved  # noqa: E402
+
+_moved.install()

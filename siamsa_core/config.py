@@ -17,8 +17,8 @@ from siamsa_core.errors import ConfigError
 from siamsa_core import geometry
 
 VARIANTS = ('iros22', 'tii22')
-# The numeric precisions each inference backend runs (siamsa_core.backends); CLI options and
-# node parameters take their choices from here.
+# The numeric precisions each inference backend runs (siamsa_core.tracking.backend,
+# siamsa_core.deploy.runtimes); CLI options and node parameters take their choices from here.
 BACKEND_PRECISIONS = {'torch': ('fp32', 'bf16'), 'onnx': ('fp32', 'int8'),
                       'openvino': ('fp32', 'bf16')}
 PRECISION_CHOICES = tuple(dict.fromkeys(p for ps in BACKEND_PRECISIONS.values() for p in ps))

@@ -9,6 +9,8 @@ depthwise correlations give a score map of ``score_size()`` cells, as the releas
 
 from __future__ import annotations
 
+import numpy as np
+
 EXEMPLAR_SIZE = 127
 INSTANCE_SIZE = 287
 CONTEXT_AMOUNT = 0.5
@@ -34,3 +36,16 @@ def search_cells(exemplar_size: int = EXEMPLAR_SIZE, instance_size: int = INSTAN
     """Side of the search ``f4`` map: ``template_cells + score_size - 1`` (28 as released)."""
     return template_cells(exemplar_size, stride) + score_size(exemplar_size, instance_size,
                                                               stride) - 1
+
+
+def context_size(w, h, context_amount: float = CONTEXT_AMOUNT):
+    """Side of the template context square ``sqrt((w + p)(h + p))``, ``p = context (w + h)``.
+
+    The one crop-geometry rule of the release, used by the tracker (template and search crop
+    sides, the scale-change penalty), the training pairs and the export's parity crops. ``w``
+    and ``h`` are target sizes in px (floats or numpy arrays, which keep their dtype); the
+    result is in the same px. The template crop is this side resized to ``EXEMPLAR_SIZE``,
+    the search crop ``side * INSTANCE_SIZE / EXEMPLAR_SIZE`` resized to ``INSTANCE_SIZE``.
+    """
+    pad = context_amount * (w + h)
+    return np.sqrt((w + pad) * (h + pad))

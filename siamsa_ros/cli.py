@@ -12,6 +12,7 @@ import os
 import sys
 
 from siamsa_core.cli.common import parse_box
+from siamsa_ros.params import NODE_NAME
 
 
 def register(commands) -> None:
@@ -28,8 +29,8 @@ def register(commands) -> None:
 
     init = commands.add_parser('init-box', help='send an init box x,y,w,h to a running node')
     init.add_argument('box', type=parse_box, help='x,y,w,h in px of the image')
-    init.add_argument('--node', default='siamsa_tracker', help='node name (default '
-                      'siamsa_tracker)')
+    init.add_argument('--node', default=NODE_NAME, help='node name (default '
+                      f'{NODE_NAME})')
     init.add_argument('--stamp-ns', type=int, default=0,
                       help='stamp of the image the box belongs to (default 0: the latest '
                       'image the node received)')
@@ -40,8 +41,8 @@ def register(commands) -> None:
     init.set_defaults(func=run_init_box)
 
     echo = commands.add_parser('echo', help='print a running node\'s results, one line a frame')
-    echo.add_argument('--node', default='siamsa_tracker', help='node name (default '
-                      'siamsa_tracker)')
+    echo.add_argument('--node', default=NODE_NAME, help='node name (default '
+                      f'{NODE_NAME})')
     echo.add_argument('--count', type=int, default=0,
                       help='stop after this many frames (default 0: until Ctrl-C)')
     echo.set_defaults(func=run_echo)
@@ -72,8 +73,8 @@ def register(commands) -> None:
                       help='with --record: also write images with the box drawn in')
     play.add_argument('--results-out', help='release-format results file (one x,y,w,h line '
                       'per frame from the init frame on)')
-    play.add_argument('--node', default='siamsa_tracker', help='node name (default '
-                      'siamsa_tracker)')
+    play.add_argument('--node', default=NODE_NAME, help='node name (default '
+                      f'{NODE_NAME})')
     play.add_argument('--allow-missing', action='store_true',
                       help='accept frames without an answer (NaN lines in --results-out)')
     play.add_argument('--timeout', type=float, default=30.0,
@@ -88,8 +89,8 @@ def register(commands) -> None:
     score = tools.add_parser('eval', help='score recorded outputs against the ground truth')
     score.add_argument('recorded', help='bag written by replay --record')
     score.add_argument('--gt', help='bag holding /ground_truth/bbox (default: the recorded bag)')
-    score.add_argument('--node', default='siamsa_tracker', help='node name (default '
-                       'siamsa_tracker)')
+    score.add_argument('--node', default=NODE_NAME, help='node name (default '
+                       f'{NODE_NAME})')
     score.add_argument('--allow-missing', action='store_true',
                        help='score frames without a box as failures instead of refusing')
     score.add_argument('--json', help='write the scores to this JSON file')

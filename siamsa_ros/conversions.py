@@ -262,21 +262,44 @@ def roi_to_box_xywh(roi) -> Tuple[float, float, float, float]:
     return _check_box((roi.x_offset, roi.y_offset, roi.width, roi.height), 'init ROI')
 
 
+def polygon_bounds_xywh(points) -> Tuple[float, float, float, float]:
+    """Axis-aligned ``(x, y, w, h)`` px around polygon points; NaN x 4 when there are none or
+    one is not finite (a "no target" box, as the ground truth of a bag writes it)."""
+    xs = [float(p.x) for p in points]
+    ys = [float(p.y) for p in points]
+    if not xs or not all(math.isfinite(v) for v in xs + ys):
+        return (math.nan,) * 4
+    return min(xs), min(ys), max(xs) - min(xs), max(ys) - min(ys)
+
+
 def polygon_to_box_xywh(points) -> Tuple[float, float, float, float]:
     """Axis-aligned ``(x, y, w, h)`` px around the points of a ``geometry_msgs/Polygon``."""
     if len(points) < 2:
         raise MessageError(f'init polygon needs at least 2 points, got {len(points)}')
-    xs = [float(p.x) for p in points]
-    ys = [float(p.y) for p in points]
-    if not all(math.isfinite(v) for v in xs + ys):
+    box = polygon_bounds_xywh(points)
+    if not all(math.isfinite(v) for v in box):
+        xs, ys = [float(p.x) for p in points], [float(p.y) for p in points]
         raise MessageError(f'init polygon has non-finite points: {list(zip(xs, ys))}')
-    return _check_box((min(xs), min(ys), max(xs) - min(xs), max(ys) - min(ys)), 'init polygon')
+    return _check_box(box, 'init polygon')
 
 
 def box_corners_xy(box_xywh: Sequence[float]) -> Tuple[Tuple[float, float], ...]:
     """The 4 corners of a box, clockwise from the top-left: ``(x, y), (x+w, y), ...`` px."""
     x, y, w, h = (float(v) for v in box_xywh)
     return (x, y), (x + w, y), (x + w, y + h), (x, y + h)
+
+
+def box_marker(header, box_xywh: Sequence[float]):
+    """``visualization_msgs/ImageMarker``: the box as a green 2 px polygon, on ``header``."""
+    from geometry_msgs.msg import Point
+    from std_msgs.msg import ColorRGBA
+    from visualization_msgs.msg import ImageMarker
+
+    marker = ImageMarker(header=header, ns='siamsa', id=0, type=ImageMarker.POLYGON,
+                         action=ImageMarker.ADD, scale=2.0,
+                         outline_color=ColorRGBA(r=0.0, g=1.0, b=0.0, a=1.0))
+    marker.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in box_corners_xy(box_xywh)]
+    return marker
 
 
 def stamp_to_ns(stamp) -> int:

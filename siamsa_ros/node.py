@@ -23,23 +23,21 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Point32, PointStamped, PolygonStamped, Vector3Stamped
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, RegionOfInterest
-from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import ImageMarker
 
 from siamsa_core.errors import SiamSAError
 from siamsa_ros.conversions import (ImageTooLargeError, MessageError, box_corners_xy,
-                                    check_image_size, compressed_to_bgr, image_to_bgr,
-                                    polygon_to_box_xywh, roi_to_box_xywh, stamp_to_ns)
+                                    box_marker, check_image_size, compressed_to_bgr,
+                                    image_to_bgr, polygon_to_box_xywh, roi_to_box_xywh,
+                                    stamp_to_ns)
 from siamsa_ros.geometry import PinholeCamera, position_m, relative_scale
-from siamsa_ros.params import NodeSettings, build_tracker, declare_and_read
+from siamsa_ros.params import NODE_NAME, NodeSettings, build_tracker, declare_and_read
 
-NODE_NAME = 'siamsa_tracker'
 # Where a message about a message goes when the node's own logger fails (never on purpose).
 _FALLBACK_LOG = logging.getLogger(__name__)
 STATUS_IDLE = 'idle'
@@ -313,12 +311,7 @@ class TrackerNode(Node):
                     self._position_pub.publish(PointStamped(header=header,
                                                             point=Point(x=x, y=y, z=z)))
         if self._marker_pub is not None:
-            marker = ImageMarker(header=header, ns='siamsa', id=0, type=ImageMarker.POLYGON,
-                                 action=ImageMarker.ADD, scale=2.0,
-                                 outline_color=ColorRGBA(r=0.0, g=1.0, b=0.0, a=1.0))
-            marker.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in
-                             box_corners_xy(box)]
-            self._marker_pub.publish(marker)
+            self._marker_pub.publish(box_marker(header, box))
         self._publish_status(header, status, score, frame_index, received_s, step_ms)
 
     def _publish_status(self, header, status: str, score: float, frame_index: int,
@@ -391,10 +384,11 @@ def main(args=None) -> int:
     except SiamSAError as exc:
         print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
         code = 2
-    except (RCLError, RuntimeError):
+    except RuntimeError:
         # SIGINT shuts the context down from rclpy's signal handler; an executor that was
-        # building its wait set, or taking a message, at that moment raises RCLError or a
-        # RuntimeError of the bindings ("Unable to convert call argument '0' to Python object",
+        # building its wait set, or taking a message, at that moment raises the bindings'
+        # RCLError (a RuntimeError subclass, so no private rclpy import is needed) or a plain
+        # RuntimeError ("Unable to convert call argument '0' to Python object",
         # seen in the fuzz runs) instead of the exceptions above.
         if rclpy.ok():
             raise

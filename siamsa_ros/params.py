@@ -17,6 +17,9 @@ from typing import Any, Optional, Tuple
 from siamsa_core.config import BACKEND_PRECISIONS, PRECISION_CHOICES
 from siamsa_core.errors import ConfigError
 
+# The node's default name (``ros2 run siamsa_ros tracker``); the bag tools and the CLI use it.
+NODE_NAME = 'siamsa_tracker'
+
 
 @dataclass(frozen=True)
 class ParamSpec:
@@ -200,12 +203,12 @@ def build_tracker(settings: NodeSettings, log=None):
         ModelLoadError: the checkpoint cannot be loaded.
     """
     import siamsa_core
-    from siamsa_core.checkpoint import default_checkpoint
+    from siamsa_core.network.checkpoint import default_checkpoint
     from siamsa_core.runtime import configure_threads, resolve_device
 
     configure_threads(settings.threads or None)
     if settings.random_weights:
-        from siamsa_core.random_model import build_random_model
+        from siamsa_core.network.random_model import build_random_model
 
         variant = settings.variant or 'iros22'
         config = siamsa_core.ModelConfig.preset(variant, settings.random_width)
@@ -223,7 +226,7 @@ def build_tracker(settings: NodeSettings, log=None):
         model = siamsa_core.load_model(os.path.expanduser(path), variant=settings.variant or None,
                                        device=settings.device)
         description = f'{model.config.variant} model from {path}'
-    from siamsa_core.backends import build_backend
+    from siamsa_core.deploy.builder import build_backend
 
     onnx_dir = os.path.expanduser(settings.onnx_dir) if settings.onnx_dir else None
     backend = build_backend(model, settings.backend, settings.precision, onnx_dir,

@@ -1,9 +1,19 @@
-"""Dependencies point one way: siamsa_core never imports ROS; the code passes flake8."""
+"""Dependencies point one way: the layering rules of the packages, checked on their source.
+
+Rules (README, *Repository layout*): the core never imports ROS; evaluation never imports the
+network, the tracker or the backends (it scores boxes); the network knows no tracker, training,
+deployment or runs; the simulator needs no model; inference (network, tracking, deploy) never
+imports training code; and no module imports another that imports it back, even from inside a
+function (the old backends / export / quantize circle). Imports inside functions count.
+"""
 
 import ast
 import os
 import subprocess
 import sys
+import warnings
+
+import pytest
 
 from test.conftest import REPO_ROOT
 
@@ -11,31 +21,145 @@ ROS_MODULES = ('rclpy', 'sensor_msgs', 'geometry_msgs', 'std_msgs', 'std_srvs', 
                'siamsa_ros', 'builtin_interfaces', 'rosidl_runtime_py')
 
 
+def _module_name(path):
+    rel = os.path.relpath(path, REPO_ROOT)[:-3].replace(os.sep, '.')
+    return rel[:-len('.__init__')] if rel.endswith('.__init__') else rel
+
+
+def _modules(package):
+    found = {}
+    for folder, _, files in os.walk(os.path.join(REPO_ROOT, package)):
+        for name in files:
+            if name.endswith('.py'):
+                path = os.path.join(folder, name)
+                found[_module_name(path)] = path
+    return found
+
+
+def _imports(path, known):
+    """Every absolute import of a file (module level and inside functions), as module names:
+    ``from a.b import c`` is ``a.b.c`` when that is a module, else ``a.b``."""
+    with open(path, encoding='utf-8') as handle:
+        tree = ast.parse(handle.read())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            subs = {f'{node.module}.{a.name}' for a in node.names} & set(known)
+            names.update(subs)
+            if len(subs) < len(node.names):
+                names.add(node.module)
+    return names
+
+
+CORE = _modules('siamsa_core')
+GRAPH = {name: _imports(path, CORE) for name, path in CORE.items()}
+
+
+def _within(name, prefixes):
+    return any(name == p or name.startswith(p + '.') for p in prefixes)
+
+
+# (who, what it must never import, why)
+RULES = [
+    (('siamsa_core',), ROS_MODULES, 'the core never imports ROS'),
+    (('siamsa_core.evaluation',),
+     ('siamsa_core.network', 'siamsa_core.tracking', 'siamsa_core.deploy', 'torch'),
+     'evaluation scores boxes: no network, tracker or backend'),
+    (('siamsa_core.network',),
+     ('siamsa_core.tracking', 'siamsa_core.training', 'siamsa_core.deploy', 'siamsa_core.runs'),
+     'the network knows no tracker or training code'),
+    (('siamsa_core.sim',),
+     ('siamsa_core.network', 'siamsa_core.tracking', 'siamsa_core.deploy', 'torch'),
+     'the simulator needs no model'),
+    (('siamsa_core.network', 'siamsa_core.tracking', 'siamsa_core.deploy'),
+     ('siamsa_core.training',), 'inference never imports training code'),
+    (('siamsa_core.datasets',),
+     ('siamsa_core.network', 'siamsa_core.tracking', 'siamsa_core.deploy',
+      'siamsa_core.training', 'torch'), 'dataset readers read files, nothing more'),
+]
+
+
+@pytest.mark.parametrize('who,forbidden,why', RULES, ids=[r[2] for r in RULES])
+def test_layering_rule(who, forbidden, why):
+    offenders = sorted(f'{module} imports {name}' for module, names in GRAPH.items()
+                       if _within(module, who) for name in names if _within(name, forbidden))
+    assert offenders == [], why
+
+
+def test_no_import_cycles():
+    index, low, stack, on_stack, cycles = {}, {}, [], set(), []
+
+    def visit(module):  # Tarjan's strongly connected components
+        index[module] = low[module] = len(index)
+        stack.append(module)
+        on_stack.add(module)
+        for other in sorted(GRAPH[module] & set(GRAPH)):
+            if other not in index:
+                visit(other)
+                low[module] = min(low[module], low[other])
+            elif other in on_stack:
+                low[module] = min(low[module], index[other])
+        if low[module] == index[module]:
+            component = []
+            while True:
+                other = stack.pop()
+                on_stack.discard(other)
+                component.append(other)
+                if other == module:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for module in sorted(GRAPH):
+        if module not in index:
+            visit(module)
+    assert cycles == []
+
+
+def test_every_subpackage_says_what_it_is():
+    for name, path in CORE.items():
+        if path.endswith('__init__.py'):
+            with open(path, encoding='utf-8') as handle:
+                doc = ast.get_docstring(ast.parse(handle.read()))
+            assert doc and doc.strip(), f'{name} has no docstring'
+
+
+def test_the_scan_sees_the_imports():
+    """Function-level imports are found (so a rule cannot pass by seeing nothing)."""
+    assert 'siamsa_core.network.pretrained' in GRAPH['siamsa_core.network.random_model']
+    assert 'siamsa_core.evaluation' in GRAPH['siamsa_core.training.engine']
+    assert 'torch' in GRAPH['siamsa_core.network.model']
+    assert len(CORE) > 50
+
+
+def test_old_module_paths_still_import_with_a_warning():
+    from siamsa_core import _moved
+
+    for old in _moved.MOVED:
+        code = ('import importlib, warnings; import siamsa_core; '
+                'warnings.simplefilter("error", DeprecationWarning); '
+                f'importlib.import_module({old!r})')
+        proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                              cwd=REPO_ROOT)
+        assert proc.returncode != 0 and 'moved to' in proc.stderr, (old, proc.stderr)
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', DeprecationWarning)
+        import siamsa_core.tracker
+        import siamsa_core.tracking.tracker
+        from siamsa_core.backends import OnnxBackend, TorchBackend, build_backend  # noqa: F401
+        from siamsa_core.export import TEMPLATE_FILE, _require_onnx  # noqa: F401
+    assert siamsa_core.tracker is siamsa_core.tracking.tracker
+    assert siamsa_core.tracker.__spec__.name == 'siamsa_core.tracking.tracker'
+
+
 def test_importing_siamsa_core_loads_no_ros():
-    code = ('import sys, siamsa_core, siamsa_core.cli, siamsa_core.harness; '
+    code = ('import sys, siamsa_core, siamsa_core.cli, siamsa_core.runs.ope; '
             f'print([m for m in sys.modules if m.split(".")[0] in {ROS_MODULES!r}])')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True, cwd=REPO_ROOT).stdout
     assert out.strip() == '[]'
-
-
-def test_no_siamsa_core_module_imports_ros():
-    offenders = []
-    for folder, _, files in os.walk(os.path.join(REPO_ROOT, 'siamsa_core')):
-        for name in files:
-            if not name.endswith('.py'):
-                continue
-            path = os.path.join(folder, name)
-            with open(path, encoding='utf-8') as handle:
-                tree = ast.parse(handle.read())
-            for node in ast.walk(tree):
-                names = []
-                if isinstance(node, ast.Import):
-                    names = [a.name for a in node.names]
-                elif isinstance(node, ast.ImportFrom) and node.module:
-                    names = [node.module]
-                offenders += [f'{path}: {n}' for n in names if n.split('.')[0] in ROS_MODULES]
-    assert offenders == []
 
 
 def test_flake8():

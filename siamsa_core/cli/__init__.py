@@ -33,7 +33,7 @@ COMMAND_MODULES = (
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of the ``siamsa`` command."""
-    from siamsa_core import __version__
+    from siamsa_core._version import __version__
 
     parser = argparse.ArgumentParser(prog='siamsa', description='SiamSA tracker tools.')
     parser.add_argument('--version', action='version', version=f'siamsa {__version__}')

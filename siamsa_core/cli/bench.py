@@ -25,15 +25,15 @@ def register(commands) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the command."""
-    from siamsa_core.bench import run_bench
+    from siamsa_core.deploy.bench import run_bench
     from siamsa_core.datasets import UAMTDataset, read_image_bgr
-    from siamsa_core.harness import release_init_box
+    from siamsa_core.runs.ope import release_init_box
 
     if args.steps < 1:
         raise ConfigError('--steps must be >= 1')
     if not args.checkpoint and not args.random_weights:
         # The default model; without one, random weights (speed does not depend on the values).
-        from siamsa_core.checkpoint import default_checkpoint
+        from siamsa_core.network.checkpoint import default_checkpoint
 
         try:
             args.checkpoint = default_checkpoint()

@@ -26,7 +26,7 @@ def register(commands) -> None:
 
 def run_convert(args: argparse.Namespace) -> int:
     """Run ``siamsa convert``."""
-    from siamsa_core.checkpoint import convert_release_checkpoint
+    from siamsa_core.network.checkpoint import convert_release_checkpoint
 
     model = convert_release_checkpoint(args.input, args.out, args.variant,
                                        group_norm_groups=args.group_norm_groups,
@@ -44,7 +44,7 @@ def run_info(args: argparse.Namespace) -> int:
     A release-layout file is checked against the iros22 architecture inferred from its shapes
     (both variants have the same layout).
     """
-    from siamsa_core.checkpoint import load_model, read_checkpoint
+    from siamsa_core.network.checkpoint import load_model, read_checkpoint
 
     contents = read_checkpoint(args.checkpoint)
     load_model(args.checkpoint, variant=None if contents.layout == 'siamsa' else 'iros22')

@@ -62,7 +62,7 @@ def load_cli_model(args: argparse.Namespace):
     if args.checkpoint and args.random_weights:
         raise ConfigError('--checkpoint and --random-weights exclude each other')
     if args.random_weights:
-        from siamsa_core.random_model import build_random_model
+        from siamsa_core.network.random_model import build_random_model
 
         variant = args.variant or 'iros22'
         config = siamsa_core.ModelConfig.preset(variant, args.width)
@@ -71,7 +71,7 @@ def load_cli_model(args: argparse.Namespace):
         return build_random_model(config, args.seed).to(resolve_device(args.device))
     path = args.checkpoint
     if path is None:
-        from siamsa_core.checkpoint import default_checkpoint
+        from siamsa_core.network.checkpoint import default_checkpoint
 
         path = default_checkpoint(
             'pass --checkpoint PATH (e.g. the authors\' model.pth with --variant iros22|tii22), '
@@ -86,7 +86,7 @@ def load_cli_backend(args: argparse.Namespace):
 
     ``model`` is None when ``--backend onnx --onnx-dir`` runs exported graphs alone.
     """
-    from siamsa_core.backends import build_backend
+    from siamsa_core.deploy.builder import build_backend
 
     if args.backend == 'onnx' and args.onnx_dir and not (args.checkpoint or args.random_weights):
         from siamsa_core.runtime import configure_threads

@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from siamsa_core.evaluation import evaluate_trackers, scale_variation_profile
     from siamsa_core.evaluation.peers import PeerUnavailableError, peer_factory
     from siamsa_core.evaluation.report import format_table, write_json, write_report
-    from siamsa_core.harness import run_ope
+    from siamsa_core.runs.ope import run_ope
     from siamsa_core.runtime import configure_threads
 
     names = [n.strip() for n in args.trackers.split(',') if n.strip()]

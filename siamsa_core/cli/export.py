@@ -34,8 +34,9 @@ def register(commands) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the command."""
-    from siamsa_core.backends import OnnxBackend
-    from siamsa_core.export import PARITY_TOLERANCE, compare_outputs, export_onnx, real_crop_pairs
+    from siamsa_core.deploy.onnx_export import (PARITY_TOLERANCE, compare_outputs, export_onnx,
+                                                real_crop_pairs)
+    from siamsa_core.deploy.runtimes import OnnxBackend
 
     if args.int8 and not args.calibration_dataset:
         raise ExportError('--int8 needs --calibration-dataset (real crops set the ranges)')
@@ -66,9 +67,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _quantize(args: argparse.Namespace, model, parity_pairs) -> None:
-    from siamsa_core.backends import OnnxBackend
-    from siamsa_core.export import compare_outputs
-    from siamsa_core.quantize import calibration_pairs, quantize_track_graph
+    from siamsa_core.deploy.runtimes import OnnxBackend
+    from siamsa_core.deploy.onnx_export import compare_outputs
+    from siamsa_core.deploy.quantize import calibration_pairs, quantize_track_graph
 
     pairs = calibration_pairs(args.calibration_dataset, args.calibration_videos,
                               args.calibration_pairs)

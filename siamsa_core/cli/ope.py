@@ -23,7 +23,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the command."""
     import siamsa_core
     from siamsa_core.datasets import UAMTDataset
-    from siamsa_core.harness import run_ope
+    from siamsa_core.runs.ope import run_ope
 
     videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)

@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
 
     from siamsa_core.sim.approach import PROFILES, ApproachConfig, CameraIntrinsics, \
         render_approach
-    from siamsa_core.sim.export import export_uamt
+    from siamsa_core.sim.uamt_writer import export_uamt
 
     try:
         width, height = (int(v) for v in args.size.lower().split('x'))

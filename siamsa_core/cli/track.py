@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     import cv2
 
     import siamsa_core
-    from siamsa_core.harness import format_box_line
+    from siamsa_core.runs.ope import format_box_line
 
     _, backend = load_cli_backend(args)
     tracker = siamsa_core.SiamSATracker(backend, siamsa_core.TrackerConfig.preset(

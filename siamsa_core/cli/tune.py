@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the command."""
     import siamsa_core
     from siamsa_core.datasets import UAMTDataset
-    from siamsa_core.tuning import load_clips, tune_tracker
+    from siamsa_core.runs.tuning import load_clips, tune_tracker
 
     videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)

@@ -3,7 +3,7 @@
 Boxes are ``(n, 4)`` float arrays of ``x, y, w, h`` in px (top-left corner and size), one row per
 frame, the first frame included. Nothing here mutates its inputs.
 
-Modes (``../shared/docs/evaluation.md``):
+Modes (the project's evaluation protocol, written out here):
 
 ``release``
     The authors' Python toolkit (pysot-toolkit's OPE benchmark), reproduced operation for

@@ -1,8 +1,10 @@
-"""Peer trackers from OpenCV's tracking API, behind the harness's ``init`` / ``update`` protocol.
+"""Peer trackers from OpenCV's tracking API, behind the OPE runner's ``init`` / ``update``
+protocol.
 
-Benchmark-only extras, never needed by the product: NanoTrack and VitTrack (ONNX models, e.g.
-``../shared/peers``) and MIL come with ``opencv-python-headless``; CSRT and KCF only with
-``opencv-contrib-python-headless`` and are reported as unavailable otherwise.
+Benchmark-only extras, never needed by the product: NanoTrack and VitTrack (ONNX models in the
+folder that ``--peers DIR`` or ``$SIAMSA_PEERS`` names) and MIL come with
+``opencv-python-headless``; CSRT and KCF only with ``opencv-contrib-python-headless`` and are
+reported as unavailable otherwise.
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""The SiamSA network modules (pure torch, no tracker logic)."""
+"""The SiamSA network (pure torch, no tracker logic), its strict checkpoint loader and seeded
+random models."""
 
 from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures, build_model
 

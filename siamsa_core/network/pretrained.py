@@ -67,7 +67,7 @@ def weights_path(name: str) -> str:
     if not os.path.isfile(path):
         raise ModelLoadError(f'{info.requirement} is installed but has no {info.relative_path}; '
                              f'reinstall it: {info.install_hint}')
-    from siamsa_core.checkpoint import file_sha256
+    from siamsa_core.network.checkpoint import file_sha256
 
     found = file_sha256(path)
     if found != info.sha256:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 
 from siamsa_core.sim.approach import ApproachConfig, CameraIntrinsics, Disturbances
-from siamsa_core.sim.export import export_uamt
+from siamsa_core.sim.uamt_writer import export_uamt
 
 DEMO_NAME = 'demo_approach'
 # Same as: siamsa sim approach --name demo_approach --frames 80 --seed 2022 --start-range 3.0

@@ -26,11 +26,11 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
-from siamsa_core.checkpoint import load_model, load_state_strict, save_checkpoint
+from siamsa_core.network.checkpoint import load_model, load_state_strict, save_checkpoint
 from siamsa_core.datasets import UAMTDataset, Video
 from siamsa_core.errors import ConfigError, ModelLoadError
 from siamsa_core.network.model import SiamSA
-from siamsa_core.random_model import build_random_model
+from siamsa_core.network.random_model import build_random_model
 from siamsa_core.training.config import UAMT_LAYOUT_KINDS, TrainConfig
 from siamsa_core.training.labels import Grid, build_targets
 from siamsa_core.training.losses import compute_losses
@@ -441,8 +441,8 @@ class Trainer:
 
     def validate(self) -> Optional[Dict]:
         """OPE on the held-back sequences with the current weights; None if none configured."""
-        from siamsa_core.harness import run_ope
-        from siamsa_core.tracker import SiamSATracker
+        from siamsa_core.runs.ope import run_ope
+        from siamsa_core.tracking.tracker import SiamSATracker
 
         cfg = self.config.validation
         if not cfg.root or not cfg.videos:

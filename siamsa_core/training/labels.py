@@ -1,9 +1,10 @@
 """Training targets of every head, on the 21x21 score map (spec section 8).
 
 All functions work on batches of torch tensors. Positions are search-crop px relative to the
-crop centre (the frame of :mod:`siamsa_core.anchors`); ``K = 21 * 21`` cells, row-major; target
-boxes are ``(N, 4)`` ``(cx, cy, w, h)``; ``negative`` ``(N,)`` bool marks pairs whose search
-region does not hold the template's object (no positive labels, no regression).
+crop centre (the frame of :mod:`siamsa_core.tracking.anchors`); ``K = 21 * 21`` cells,
+row-major; target boxes are ``(N, 4)`` ``(cx, cy, w, h)``; ``negative`` ``(N,)`` bool marks
+pairs whose search region does not hold the template's object (no positive labels, no
+regression).
 
 Choices where the spec leaves details open (chosen to train well; documented here once):
 - ``cls2`` positives: cells inside the central ``center_region`` fraction (0.5) of the target box;
@@ -23,7 +24,7 @@ from typing import Optional
 
 import torch
 
-from siamsa_core.anchors import anchors_from_shape, grid_xy_px
+from siamsa_core.tracking.anchors import anchors_from_shape, grid_xy_px
 from siamsa_core.config import TrackerConfig
 from siamsa_core.training.config import LossConfig
 

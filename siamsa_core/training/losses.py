@@ -12,7 +12,7 @@ from typing import Dict
 import torch
 import torch.nn.functional as F
 
-from siamsa_core.anchors import decode_boxes
+from siamsa_core.tracking.anchors import decode_boxes
 from siamsa_core.training.config import LossConfig
 from siamsa_core.training.labels import IGNORE, Targets, box_iou
 

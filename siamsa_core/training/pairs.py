@@ -98,9 +98,8 @@ class PairSampler:
 
 
 def context_size(w: float, h: float, context_amount: float = CONTEXT_AMOUNT) -> float:
-    """Template context side ``sqrt((w + p)(h + p))``, ``p = context (w + h)``, px."""
-    pad = context_amount * (w + h)
-    return float(np.sqrt((w + pad) * (h + pad)))
+    """Template context side (:func:`siamsa_core.geometry.context_size`) as a float, px."""
+    return float(geometry.context_size(w, h, context_amount))
 
 
 def crop_around(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,

@@ -32,6 +32,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from siamsa_core import geometry
 from siamsa_core.datasets import UAMTDataset
 from siamsa_core.errors import DatasetError
 from siamsa_core.training.config import SourceConfig
@@ -150,8 +151,9 @@ def image_tracks(source: SourceConfig) -> List[Track]:
     return tracks
 
 
-def crop511_box_xywh(box_xyxy: Sequence[float], context_amount: float = 0.5,
-                     exemplar_size: int = 127) -> List[float]:
+def crop511_box_xywh(box_xyxy: Sequence[float],
+                     context_amount: float = geometry.CONTEXT_AMOUNT,
+                     exemplar_size: int = geometry.EXEMPLAR_SIZE) -> List[float]:
     """The target box inside a 511 crop made by pysot's ``par_crop.py`` (pysot ``_get_bbox``).
 
     The crop is centred on the target and scaled so that the template context ``s_z`` becomes
@@ -159,8 +161,7 @@ def crop511_box_xywh(box_xyxy: Sequence[float], context_amount: float = 0.5,
     """
     x1, y1, x2, y2 = (float(v) for v in box_xyxy)
     w, h = x2 - x1, y2 - y1
-    context = context_amount * (w + h)
-    scale = exemplar_size / math.sqrt((w + context) * (h + context))
+    scale = exemplar_size / float(geometry.context_size(w, h, context_amount))
     w, h = w * scale, h * scale
     centre = (CROP511_SIZE - 1) / 2
     return [centre - (w - 1) / 2, centre - (h - 1) / 2, w, h]

@@ -30,8 +30,8 @@ def _restore_torch_threads():
 def ros_checkpoint(tmp_path_factory):
     """A random width-0.25 iros22 model saved in the release layout and converted (own format)."""
     from siamsa_core import ModelConfig
-    from siamsa_core.checkpoint import convert_release_checkpoint, to_release_state_dict
-    from siamsa_core.random_model import build_random_model
+    from siamsa_core.network.checkpoint import convert_release_checkpoint, to_release_state_dict
+    from siamsa_core.network.random_model import build_random_model
 
     folder = tmp_path_factory.mktemp('ros_ckpt')
     release = str(folder / 'model.pth')

@@ -1,7 +1,6 @@
 """Bag tools end to end: a val sequence to a bag, lockstep replay through the node process,
 boxes equal to ``siamsa run-ope``; corrupt bags and other bad input to the bag tools."""
 
-import importlib.util
 import os
 import shutil
 import subprocess
@@ -122,8 +121,6 @@ def test_recorded_bag_has_outputs_markers_annotated_images_and_truth(lockstep_ru
 
 
 def test_eval_of_the_recorded_replay(lockstep_run, tmp_path):
-    if importlib.util.find_spec('siamsa_core.evaluation') is None:
-        pytest.skip('siamsa_core.evaluation (OPE metrics) is not in this branch yet')
     scores = run('bag', 'eval', lockstep_run['record'], '--json', str(tmp_path / 's.json'))
     for key in ('auc', 'p20', 'np20', 'np_auc'):
         assert f'"{key}"' in scores.stdout
@@ -131,9 +128,9 @@ def test_eval_of_the_recorded_replay(lockstep_run, tmp_path):
 
 def _recorded_from_truth(sequence_bag, out, drop=()):
     """A bag like a replay's record whose boxes are the ground truth (minus ``drop`` frames)."""
-    from siamsa_ros.bag import _BagWriter
+    from siamsa_ros.bag import BagWriter
 
-    writer = _BagWriter(out)
+    writer = BagWriter(out)
     for index, message in enumerate(read_bag(sequence_bag, [GROUND_TRUTH_TOPIC])):
         writer.write(GROUND_TRUTH_TOPIC, message.msgtype, message.t_ns, message.data)
         if index not in drop:
@@ -150,15 +147,11 @@ def test_eval_refuses_missing_boxes_unless_allowed(sequence_bag, tmp_path):
         evaluate(recorded)
     with pytest.raises(BagError, match='no recorded boxes'):
         evaluate(sequence_bag)
-    if importlib.util.find_spec('siamsa_core.evaluation') is None:
-        pytest.skip('siamsa_core.evaluation (OPE metrics) is not in this branch yet')
     scores = evaluate(recorded, allow_missing=True)
     assert scores['missing'] == 2 and 0 < scores['auc'] < 1
 
 
 def test_eval_of_perfect_boxes(sequence_bag, tmp_path):
-    if importlib.util.find_spec('siamsa_core.evaluation') is None:
-        pytest.skip('siamsa_core.evaluation (OPE metrics) is not in this branch yet')
     recorded = _recorded_from_truth(sequence_bag, str(tmp_path / 'rec'))
     proc = run('bag', 'eval', recorded, '--gt', sequence_bag)
     import json

@@ -39,6 +39,17 @@ def test_package_xml_is_format_3_ament_python():
     assert os.path.isfile(os.path.join(REPO_ROOT, 'resource', 'siamsa_ros'))
 
 
+def test_one_version_everywhere():
+    import siamsa_core
+    from siamsa_core._version import __version__
+
+    root = ElementTree.parse(os.path.join(REPO_ROOT, 'package.xml')).getroot()
+    assert root.findtext('version') == __version__ == siamsa_core.__version__
+    setup_py = subprocess.run([sys.executable, 'setup.py', '--version'], cwd=REPO_ROOT,
+                              capture_output=True, text=True, check=True).stdout
+    assert setup_py.strip().splitlines()[-1] == __version__
+
+
 def test_resolved_tracker_runs_from_the_install_and_explains_a_missing_checkpoint(
         install_prefix):
     env = installed_env(install_prefix)
@@ -54,7 +65,8 @@ def test_resolved_tracker_runs_from_the_install_and_explains_a_missing_checkpoin
                            cwd=install_prefix).stdout
     assert where.startswith(install_prefix)
     weights = subprocess.run(
-        [sys.executable, '-c', 'import siamsa_core.checkpoint as c; print(c.BUNDLED_WEIGHTS)'],
+        [sys.executable, '-c',
+         'import siamsa_core.network.checkpoint as c; print(c.BUNDLED_WEIGHTS)'],
         env=env, capture_output=True, text=True, check=True, cwd=install_prefix).stdout.strip()
     assert weights.startswith(install_prefix) and os.path.isfile(weights)
     assert os.path.isfile(os.path.join(os.path.dirname(weights), 'MODEL_CARD.md'))

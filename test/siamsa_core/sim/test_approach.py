@@ -143,7 +143,7 @@ def test_out_of_view_gives_nan_boxes_and_export(tmp_path):
 
 
 def test_sim_command_textures_option(tmp_path):
-    from test.siamsa_core.test_cli import siamsa
+    from test.siamsa_core.cli.test_cli import siamsa
 
     root = str(tmp_path / 'sim')
     siamsa('sim', 'approach', '--out', root, '--frames', '3', '--size', '160x120',
@@ -153,7 +153,7 @@ def test_sim_command_textures_option(tmp_path):
 
 
 def test_sim_command_feeds_run_ope(tmp_path):
-    from test.siamsa_core.test_cli import siamsa
+    from test.siamsa_core.cli.test_cli import siamsa
 
     root = str(tmp_path / 'sim')
     proc = siamsa('sim', 'approach', '--out', root, '--frames', '6', '--size', '160x120',
@@ -185,7 +185,7 @@ def test_simulated_approaches_have_more_severe_scale_variation_than_uav123(tmp_p
 
 def test_demo_config_is_the_clip_that_make_demo_renders(tmp_path):
     from siamsa_core.sim.demo import DEMO_COMMAND, DEMO_NAME, render_demo_sequence
-    from test.siamsa_core.test_cli import siamsa
+    from test.siamsa_core.cli.test_cli import siamsa
 
     ours = render_demo_sequence(str(tmp_path / 'a'))
     siamsa(*DEMO_COMMAND, '--out', str(tmp_path / 'b'))

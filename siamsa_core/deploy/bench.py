@@ -1,0 +1,100 @@
+"""Latency benchmark of the whole tracker step (crop + network + post-processing) on real frames.
+
+In the same run it measures a baseline that behaves like the authors' release: eager fp32,
+the template branches of SA-APN and PSAN recomputed every frame from the stored template
+features, and the SE kernels recombined from the basis every frame. The speed-up is then a
+ratio of two numbers from one run on one machine.
+"""
+
+from __future__ import annotations
+
+import platform
+import resource
+import time
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+import torch
+
+from siamsa_core.tracking.backend import TorchBackend
+from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
+from siamsa_core.network.se_conv import kernel_cache
+from siamsa_core.tracking.tracker import SiamSATracker
+
+
+class ReleaseStyleBackend:
+    """The release's per-frame behaviour, for the baseline: nothing cached beyond ``z4, z5``."""
+
+    def __init__(self, model: SiamSA) -> None:
+        self.model = model.eval()
+        self.variant = model.config.variant
+        self.template_size = model.template_size
+        self.search_size = model.search_size
+
+    def template(self, z_crop: np.ndarray):
+        with torch.no_grad():
+            return self.model.backbone(torch.from_numpy(z_crop), self.model.template_cells)
+
+    def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
+        z4, z5 = features
+        with torch.no_grad(), kernel_cache(False):
+            full = TemplateFeatures(z4, self.model.apn.template_kernel(z5),
+                                    self.model.psan.template_kernel(z5))
+            outputs = self.model.track(torch.from_numpy(x_crop), full)
+        return {name: outputs[name].numpy() for name in OUTPUT_NAMES}
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def time_tracker(tracker: SiamSATracker, frames: Sequence[np.ndarray], init_box,
+                 steps: int, warmup: int = 3) -> np.ndarray:
+    """Time ``steps`` tracker updates over ``frames`` (cycled), after ``warmup`` updates.
+
+    Returns the per-step latencies in ms.
+    """
+    tracker.init(frames[0], init_box)
+    times: List[float] = []
+    for index in range(warmup + steps):
+        frame = frames[1 + index % (len(frames) - 1)]
+        start = time.perf_counter()
+        tracker.update(frame)
+        if index >= warmup:
+            times.append((time.perf_counter() - start) * 1e3)
+    return np.asarray(times)
+
+
+def summarize(times_ms: np.ndarray, prefix: str = '') -> Dict[str, float]:
+    """p50 / p90 / p99 / mean in ms and FPS (from the mean)."""
+    mean = float(times_ms.mean())
+    return {f'{prefix}ms_p50': float(np.percentile(times_ms, 50)),
+            f'{prefix}ms_p90': float(np.percentile(times_ms, 90)),
+            f'{prefix}ms_p99': float(np.percentile(times_ms, 99)),
+            f'{prefix}ms_mean': mean, f'{prefix}fps': 1e3 / mean}
+
+
+def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box, steps: int = 50,
+              backend=None, baseline: bool = True, warmup: int = 3,
+              label: Optional[str] = None) -> Dict[str, object]:
+    """Benchmark ``backend`` (default: torch fp32) and, if asked, the release-style baseline."""
+    backend = backend or TorchBackend(model)
+    report: Dict[str, object] = {
+        'backend': label or type(backend).__name__,
+        'variant': model.config.variant,
+        'backbone': model.config.backbone,
+        'backbone_channels': list(model.config.backbone_channels),
+        'frame_size': list(frames[0].shape[:2][::-1]),
+        'steps': steps,
+        'torch_threads': torch.get_num_threads(),
+        'cpu': platform.processor() or platform.machine(),
+    }
+    report.update(summarize(time_tracker(SiamSATracker(backend), frames, init_box, steps,
+                                         warmup)))
+    report['peak_rss_mb'] = _peak_rss_mb()
+    if baseline:
+        base = time_tracker(SiamSATracker(ReleaseStyleBackend(model)), frames, init_box, steps,
+                            warmup)
+        report.update(summarize(base, 'baseline_'))
+        report['speedup_p50'] = report['baseline_ms_p50'] / report['ms_p50']
+    return report

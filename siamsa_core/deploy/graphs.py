@@ -1,0 +1,77 @@
+"""The exported-graph contract: file names, metadata checks and weight checksums.
+
+Everything the exporter, the quantiser and the ONNX Runtime / OpenVINO backends agree on lives
+here, so none of them imports another (the export folder is the only thing they share).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Dict, Tuple
+
+import numpy as np
+
+from siamsa_core.errors import ExportError
+from siamsa_core.network.model import SiamSA, TemplateFeatures
+
+OPSET = 17
+TEMPLATE_FILE = 'template.onnx'
+TRACK_FILE = 'track.onnx'
+TRACK_INT8_FILE = 'track_int8.onnx'
+MANIFEST_FILE = 'manifest.json'
+FEATURE_NAMES = TemplateFeatures._fields
+
+# A template crop (1, 3, 127, 127) and a search crop (1, 3, 287, 287), float32 BGR 0..255.
+CropPair = Tuple[np.ndarray, np.ndarray]
+
+
+def require_onnx():
+    """Import and return ``(onnx, onnxruntime)``, or raise :class:`ExportError` naming them."""
+    try:
+        import onnx
+        import onnxruntime
+    except ImportError as exc:
+        raise ExportError(f'ONNX support needs the onnx and onnxruntime packages ({exc}); '
+                          'install the pinned versions from requirements.txt') from None
+    return onnx, onnxruntime
+
+
+def weights_sha256(model: SiamSA) -> str:
+    """SHA-256 over the model's state dict (names, shapes and float32 bytes, in order)."""
+    digest = hashlib.sha256()
+    for name, tensor in model.state_dict().items():
+        digest.update(name.encode())
+        digest.update(str(tuple(tensor.shape)).encode())
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()
+
+
+def graph_pair_contract(export_dir: str, graphs) -> Tuple[Dict[str, str], str, int, int]:
+    """Check a template / track pair's SiamSA metadata; return the track graph's metadata,
+    the variant and the template and search crop sizes.
+
+    Args:
+        graphs: ``{'template': (path, metadata), 'track': (path, metadata)}``.
+    """
+    for kind, (path, meta) in graphs.items():
+        if meta.get('siamsa.graph') != kind:
+            raise ExportError(f'{path} is not a SiamSA {kind} graph (metadata '
+                              f'siamsa.graph={meta.get("siamsa.graph")!r})')
+    meta_t, meta_k = graphs['template'][1], graphs['track'][1]
+    if meta_t.get('siamsa.weights_sha256') != meta_k.get('siamsa.weights_sha256'):
+        raise ExportError(f'{export_dir}: template and track graphs come from different '
+                          'weights')
+    contract = json.loads(meta_k['siamsa.input_contract'])
+    return (dict(meta_k), meta_k['siamsa.variant'], contract['template']['template'][-1],
+            contract['track']['search'][-1])
+
+
+def graph_metadata(path: str) -> Dict[str, str]:
+    """The ``metadata_props`` of the ONNX file at ``path`` as a dict."""
+    onnx, _ = require_onnx()
+    try:
+        proto = onnx.load(path)
+    except Exception as exc:  # onnx raises DecodeError, OSError, ...
+        raise ExportError(f'cannot read {path}: {exc}') from None
+    return {p.key: p.value for p in proto.metadata_props}

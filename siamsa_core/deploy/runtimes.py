@@ -1,0 +1,143 @@
+"""ONNX Runtime and OpenVINO inference backends over the two exported graphs.
+
+Both implement :class:`siamsa_core.tracking.backend.InferenceBackend` on a folder written by
+:func:`siamsa_core.deploy.onnx_export.export_onnx`; they check its metadata
+(:mod:`siamsa_core.deploy.graphs`) and never import the exporter.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Dict, Optional
+
+import numpy as np
+
+from siamsa_core.config import BACKEND_PRECISIONS
+from siamsa_core.deploy.graphs import (TEMPLATE_FILE, TRACK_FILE, TRACK_INT8_FILE,
+                                       graph_metadata, graph_pair_contract, require_onnx)
+from siamsa_core.errors import ExportError
+from siamsa_core.network.model import OUTPUT_NAMES
+
+ONNX_PRECISIONS = BACKEND_PRECISIONS['onnx']
+
+
+class OnnxBackend:
+    """Runs the two exported ONNX graphs with ONNX Runtime.
+
+    Args:
+        export_dir: a folder written by :func:`siamsa_core.deploy.onnx_export.export_onnx`.
+        providers: ONNX Runtime execution providers in order of preference; default: CUDA and
+            TensorRT when this onnxruntime build has them, then the CPU.
+        num_threads: intra-op threads of the CPU provider (default: all cores).
+        precision: ``'fp32'`` (``track.onnx``) or ``'int8'`` (``track_int8.onnx`` from
+            :func:`siamsa_core.deploy.quantize.quantize_track_graph`; the template graph stays
+            fp32).
+    """
+
+    def __init__(self, export_dir: str, providers=None, num_threads=None,
+                 precision: str = 'fp32') -> None:
+        if precision not in ONNX_PRECISIONS:
+            raise ExportError(f'ONNX precision must be one of {ONNX_PRECISIONS}, got '
+                              f'{precision!r}')
+        _, ort = require_onnx()
+        available = ort.get_available_providers()
+        if providers is None:
+            providers = [p for p in ('TensorrtExecutionProvider', 'CUDAExecutionProvider')
+                         if p in available] + ['CPUExecutionProvider']
+        missing = [p for p in providers if p not in available]
+        if missing:
+            raise ExportError(f'ONNX Runtime providers not available here: {missing} '
+                              f'(available: {available})')
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = num_threads or (os.cpu_count() or 1)
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        sessions, graphs = {}, {}
+        track_file = TRACK_INT8_FILE if precision == 'int8' else TRACK_FILE
+        for kind, name in (('template', TEMPLATE_FILE), ('track', track_file)):
+            path = os.path.join(export_dir, name)
+            if not os.path.isfile(path):
+                hint = ' --int8 --calibration-dataset DIR' if name == TRACK_INT8_FILE else ''
+                raise ExportError(f'{path} not found: export the model with `siamsa export'
+                                  f'{hint}`')
+            try:
+                sessions[kind] = ort.InferenceSession(path, options, providers=providers)
+            except Exception as exc:
+                raise ExportError(f'ONNX Runtime cannot load {path}: {exc}') from None
+            graphs[kind] = (path, sessions[kind].get_modelmeta().custom_metadata_map)
+        self._template, self._track = sessions['template'], sessions['track']
+        self.precision = precision
+        (self.metadata, self.variant, self.template_size,
+         self.search_size) = graph_pair_contract(export_dir, graphs)
+        self.providers = self._track.get_providers()
+        self._feature_names = [i.name for i in self._track.get_inputs()][1:]
+
+    def template(self, z_crop: np.ndarray):
+        return tuple(self._template.run(None, {'template': z_crop}))
+
+    def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
+        feeds = {'search': x_crop, **dict(zip(self._feature_names, features))}
+        return dict(zip(OUTPUT_NAMES, self._track.run(list(OUTPUT_NAMES), feeds)))
+
+
+OPENVINO_PRECISIONS = BACKEND_PRECISIONS['openvino']
+OPENVINO_REQUIREMENT = 'openvino==2026.4.1'
+
+
+class OpenVinoBackend:
+    """Runs the two exported ONNX graphs with OpenVINO on the CPU.
+
+    Args:
+        export_dir: a folder written by :func:`siamsa_core.deploy.onnx_export.export_onnx`.
+        precision: ``'fp32'`` or ``'bf16'`` (OpenVINO's inference precision hint: AMX /
+            AVX-512-BF16 kernels where the CPU has them, f32 elsewhere; outputs change at the
+            1e-2 level, so measure accuracy before relying on it). Both graphs run at it.
+        num_threads: inference threads (default: all cores); one stream, latency hint: the
+            tracker runs batch 1, one frame at a time.
+        cache_dir: OpenVINO's compiled-model cache (a restart then skips compilation);
+            None: no cache.
+    """
+
+    def __init__(self, export_dir: str, precision: str = 'fp32',
+                 num_threads: Optional[int] = None, cache_dir: Optional[str] = None) -> None:
+        if precision not in OPENVINO_PRECISIONS:
+            raise ExportError(f'OpenVINO precision must be one of {OPENVINO_PRECISIONS}, got '
+                              f'{precision!r}')
+        try:
+            import openvino
+        except ImportError:
+            raise ExportError('the openvino backend needs the openvino package: pip install '
+                              f"'{OPENVINO_REQUIREMENT}'") from None
+        core = openvino.Core()
+        if cache_dir:
+            os.makedirs(cache_dir, exist_ok=True)
+            core.set_property({'CACHE_DIR': cache_dir})
+        config = {'INFERENCE_PRECISION_HINT': 'bf16' if precision == 'bf16' else 'f32',
+                  'INFERENCE_NUM_THREADS': int(num_threads or (os.cpu_count() or 1)),
+                  'PERFORMANCE_HINT': 'LATENCY', 'NUM_STREAMS': 1}
+        compiled, graphs = {}, {}
+        for kind, name in (('template', TEMPLATE_FILE), ('track', TRACK_FILE)):
+            path = os.path.join(export_dir, name)
+            if not os.path.isfile(path):
+                raise ExportError(f'{path} not found: export the model with `siamsa export`')
+            graphs[kind] = (path, graph_metadata(path))
+            try:
+                compiled[kind] = core.compile_model(path, 'CPU', config)
+            except RuntimeError as exc:
+                raise ExportError(f'OpenVINO cannot compile {path}: {exc}') from None
+        (self.metadata, self.variant, self.template_size,
+         self.search_size) = graph_pair_contract(export_dir, graphs)
+        self._template = compiled['template'].create_infer_request()
+        self._track = compiled['track'].create_infer_request()
+        self._track_outputs = [compiled['track'].output(n) for n in OUTPUT_NAMES]
+        self._template_outputs = list(compiled['template'].outputs)
+        self._feature_names = [i.get_any_name() for i in compiled['track'].inputs][1:]
+        self.precision = precision
+
+    def template(self, z_crop: np.ndarray):
+        results = self._template.infer({'template': z_crop})
+        return tuple(np.array(results[o]) for o in self._template_outputs)
+
+    def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
+        feeds = {'search': x_crop, **dict(zip(self._feature_names, features))}
+        results = self._track.infer(feeds)
+        return {name: np.array(results[o]) for name, o in zip(OUTPUT_NAMES, self._track_outputs)}

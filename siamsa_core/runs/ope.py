@@ -1,0 +1,145 @@
+"""One-pass evaluation (OPE) runner: any tracker over a dataset, release-format result files.
+
+The OPE runner knows nothing of SiamSA: a tracker is anything with ``init(image_bgr, box_xywh)``
+and ``update(image_bgr)`` returning an object with ``box_xywh`` or a 4-sequence.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from siamsa_core.datasets import UAMTDataset, Video, read_image_bgr
+from siamsa_core.errors import DatasetError
+
+SPEED_FILE = 'speed.json'
+
+
+def release_init_box(gt_first_xywh: Sequence[float]) -> List[float]:
+    """The released protocol's init box for a ground-truth first box: ``(x+0.5, y+0.5, w, h)``.
+
+    The release computes it as ``cx - (w - 1) / 2`` from the centre ``x + w / 2``.
+    """
+    x, y, w, h = (float(v) for v in gt_first_xywh)
+    cx, cy = x + w / 2, y + h / 2
+    return [cx - (w - 1) / 2, cy - (h - 1) / 2, w, h]
+
+
+def format_box_line(box_xywh: Sequence[float]) -> str:
+    """One result-file line, ``x,y,w,h`` with commas, floats as Python prints them."""
+    return ','.join(repr(float(v)) for v in box_xywh)
+
+
+def write_results(path: str, boxes_xywh: Sequence[Sequence[float]]) -> None:
+    """Write a release-format result file (one box a line)."""
+    with open(path, 'w', encoding='utf-8') as handle:
+        for box in boxes_xywh:
+            handle.write(format_box_line(box) + '\n')
+
+
+@dataclass
+class VideoRun:
+    """Outcome of one video: frames, tracker-step time and speed.
+
+    ``step_ms_*`` time ``update`` alone (crop + network + post-processing), not image decoding.
+    """
+
+    video: str
+    frames: int
+    init_ms: float
+    step_ms_mean: float
+    step_ms_p50: float
+    fps: float
+    result_file: str
+
+
+def _box_of(result) -> List[float]:
+    box = getattr(result, 'box_xywh', result)
+    return [float(v) for v in box]
+
+
+def track_frames(tracker, frames_bgr: Iterable[np.ndarray], first_gt_xywh: Sequence[float],
+                 name: str = '') -> Tuple[List[List[float]], List[float], float]:
+    """OPE on a frame sequence: init on frame 0 from its ground truth, then one update a frame.
+
+    Args:
+        tracker: anything with ``init(image_bgr, box_xywh)`` and ``update(image_bgr)``.
+        frames_bgr: BGR uint8 images ``(H, W, 3)`` in order (a list or a lazy iterator).
+        first_gt_xywh: ground truth of frame 0, ``x, y, w, h`` px.
+        name: the sequence's name, for the error message.
+
+    Returns:
+        ``boxes`` (``x, y, w, h`` px a frame; row 0 = the release's init box), the seconds of
+        every update, and the seconds of the init.
+    """
+    first_gt = np.asarray(first_gt_xywh, dtype=np.float64)
+    if not np.all(np.isfinite(first_gt)) or first_gt[2] <= 0 or first_gt[3] <= 0:
+        raise DatasetError(f'video {name}: the first ground-truth box {first_gt} cannot '
+                           'initialise a tracker')
+    init_box = release_init_box(first_gt)
+    boxes, step_s, init_s = [], [], 0.0
+    for index, image in enumerate(frames_bgr):
+        start = time.perf_counter()
+        if index == 0:
+            tracker.init(image, init_box)
+            init_s = time.perf_counter() - start
+            boxes.append(init_box)
+            continue
+        result = tracker.update(image)
+        step_s.append(time.perf_counter() - start)
+        boxes.append(_box_of(result))
+    return boxes, step_s, init_s
+
+
+def track_video(tracker, video: Video, progress: bool = False) -> (List[List[float]], VideoRun):
+    """Run OPE on one video; returns the boxes (line 1 = the init box) and the timing."""
+    paths = video.frame_paths
+    if progress:
+        from tqdm import tqdm
+        paths = tqdm(paths, desc=video.name, unit='frame', leave=False)
+    boxes, step_s, init_s = track_frames(tracker, (read_image_bgr(p) for p in paths),
+                                         video.gt_xywh[0], video.name)
+    steps = np.asarray(step_s) * 1e3
+    mean_ms = float(steps.mean()) if steps.size else math.nan
+    run = VideoRun(video.name, len(video.frame_paths), init_s * 1e3, mean_ms,
+                   float(np.median(steps)) if steps.size else math.nan,
+                   1e3 / mean_ms if steps.size and mean_ms > 0 else math.nan, '')
+    return boxes, run
+
+
+def run_ope(make_tracker: Callable[[], object], dataset: UAMTDataset, out_dir: str,
+            progress: bool = True, log: Optional[Callable[[str], None]] = print
+            ) -> Dict[str, VideoRun]:
+    """Run one-pass evaluation over ``dataset`` and write ``out_dir/<video>.txt``.
+
+    A fresh tracker from ``make_tracker()`` serves each video. Also writes
+    ``out_dir/speed.json`` with per-video step timings. Returns the runs by video name.
+    """
+    os.makedirs(out_dir, exist_ok=True)
+    runs: Dict[str, VideoRun] = {}
+    for number, name in enumerate(dataset.video_names, 1):
+        video = dataset.video(name)
+        boxes, run = track_video(make_tracker(), video, progress=progress)
+        run.result_file = os.path.join(out_dir, name + '.txt')
+        write_results(run.result_file, boxes)
+        runs[name] = run
+        if log:
+            log(f'[{number:>3}/{len(dataset)}] {name:<32} {run.frames:>5} frames  '
+                f'{run.fps:7.1f} fps  (step p50 {run.step_ms_p50:6.1f} ms)')
+    total_frames = sum(r.frames - 1 for r in runs.values())
+    total_ms = sum(r.step_ms_mean * (r.frames - 1) for r in runs.values() if r.frames > 1)
+    summary = {'videos': {n: asdict(r) for n, r in runs.items()},
+               'total_tracked_frames': total_frames,
+               'mean_fps': total_frames / (total_ms / 1e3) if total_ms > 0 else None}
+    with open(os.path.join(out_dir, SPEED_FILE), 'w', encoding='utf-8') as handle:
+        json.dump(summary, handle, indent=2)
+    if log and summary['mean_fps']:
+        log(f'{len(runs)} videos, {total_frames} tracked frames, '
+            f'{summary["mean_fps"]:.1f} fps overall; results in {out_dir}')
+    return runs

@@ -1,0 +1,90 @@
+"""Inference backends: the small interface between the tracker and a network implementation.
+
+A backend turns crops (numpy) into network outputs (numpy). The tracker only sees this
+interface, so torch and other runtimes are interchangeable behind it: this module holds the
+Protocol and the torch implementation; the ONNX Runtime and OpenVINO ones are in
+:mod:`siamsa_core.deploy.runtimes`, the factory that picks one in
+:mod:`siamsa_core.deploy.builder`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any, Dict, Protocol
+
+import numpy as np
+import torch
+
+from siamsa_core.config import BACKEND_PRECISIONS
+from siamsa_core.errors import ConfigError
+from siamsa_core.network.model import OUTPUT_NAMES, SiamSA
+
+
+class InferenceBackend(Protocol):
+    """What the tracker needs from a network implementation."""
+
+    variant: str
+    template_size: int
+    search_size: int
+
+    def template(self, z_crop: np.ndarray) -> Any:
+        """Encode a ``(1, 3, 127, 127)`` float32 BGR crop into opaque template features."""
+
+    def track(self, x_crop: np.ndarray, features: Any) -> Dict[str, np.ndarray]:
+        """Map a ``(1, 3, 287, 287)`` float32 crop to float32 outputs ``cls1..shape``."""
+
+
+PRECISIONS = BACKEND_PRECISIONS['torch']
+
+
+class TorchBackend:
+    """Runs a :class:`SiamSA` module with torch on the model's device, without autograd.
+
+    Args:
+        model: the network.
+        precision: ``'fp32'`` (default, the release's numbers) or ``'bf16'`` (autocast to
+            bfloat16: oneDNN uses AMX / AVX-512-BF16 where the CPU has them; outputs change at
+            the 1e-2 level, so measure accuracy before relying on it).
+    """
+
+    def __init__(self, model: SiamSA, precision: str = 'fp32') -> None:
+        if precision not in PRECISIONS:
+            raise ConfigError(f'precision must be one of {PRECISIONS}, got {precision!r}')
+        self.model = model.eval()
+        self.precision = precision
+        self.variant = model.config.variant
+        self.template_size = model.template_size
+        self.search_size = model.search_size
+
+    @property
+    def device(self) -> torch.device:
+        """Device of the model's parameters."""
+        return next(self.model.parameters()).device
+
+    def _tensor(self, crop: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(crop).to(self.device)
+
+    def _context(self):
+        if self.precision == 'bf16':
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def template(self, z_crop: np.ndarray):
+        with torch.no_grad(), self._context():
+            return self.model.template(self._tensor(z_crop))
+
+    def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
+        with torch.no_grad(), self._context():
+            outputs = self.model.track(self._tensor(x_crop), features)
+        return {name: outputs[name].float().cpu().numpy() for name in OUTPUT_NAMES}
+
+
+def as_backend(model_or_backend) -> InferenceBackend:
+    """Wrap a :class:`SiamSA` module in a :class:`TorchBackend`; pass a backend through."""
+    if isinstance(model_or_backend, SiamSA):
+        return TorchBackend(model_or_backend)
+    for attribute in ('template', 'track', 'variant', 'template_size', 'search_size'):
+        if not hasattr(model_or_backend, attribute):
+            raise TypeError(f'{type(model_or_backend).__name__} is neither a SiamSA model nor '
+                            f'an inference backend (no {attribute!r})')
+    return model_or_backend

@@ -1,0 +1,270 @@
+"""The SiamSA tracker: crops, network outputs and explicit state to a box (spec section 7).
+
+Boxes are ``(x, y, w, h)`` in image px (top-left corner and size); centres ``(cx, cy)`` use the
+release's convention ``cx = x + (w - 1) / 2`` at init. Per-target state is a
+:class:`TrackerState` value that :meth:`SiamSATracker.step` takes and returns, so it can be
+inspected, copied and restored; :meth:`SiamSATracker.init` / :meth:`SiamSATracker.update` keep
+one such state for the common single-target use.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Dict, Optional, Tuple
+
+import numpy as np
+
+from siamsa_core.tracking.anchors import anchors_from_shape, decode_boxes, grid_xy_px
+from siamsa_core.tracking.backend import InferenceBackend, as_backend
+from siamsa_core.config import TrackerConfig, TrackStatus
+from siamsa_core.geometry import CONTEXT_AMOUNT, context_size
+from siamsa_core.tracking.crop import crop_subwindow
+from siamsa_core.errors import ConfigError, NotInitializedError
+from siamsa_core.tracking.validation import check_box_xywh, check_image_bgr
+
+
+@dataclass
+class TrackerState:
+    """Everything the tracker knows about one target between frames.
+
+    Attributes:
+        center_xy: target centre ``(cx, cy)``, image px, float64 ``(2,)``.
+        size_wh: target size ``(w, h)``, image px, float64 ``(2,)``.
+        pad_color_bgr: per-channel mean of the init image, used to fill crops beyond the image,
+            float64 ``(3,)``.
+        features: backend template features, computed once at init (read-only).
+        score: score of the last step (1.0 right after init).
+        frames_below_lost: consecutive frames whose score was below ``lost_score``.
+        frame_index: frames processed since init (0 at init).
+    """
+
+    center_xy: np.ndarray
+    size_wh: np.ndarray
+    pad_color_bgr: np.ndarray
+    features: Any
+    score: float = 1.0
+    frames_below_lost: int = 0
+    frame_index: int = 0
+
+    def copy(self) -> 'TrackerState':
+        """Return an independent copy (the template features are shared: they never change)."""
+        return dataclasses.replace(self, center_xy=self.center_xy.copy(),
+                                   size_wh=self.size_wh.copy(),
+                                   pad_color_bgr=self.pad_color_bgr.copy())
+
+    @property
+    def box_xywh(self) -> Tuple[float, float, float, float]:
+        """Current box ``(cx - w/2, cy - h/2, w, h)``, image px."""
+        (cx, cy), (w, h) = self.center_xy, self.size_wh
+        return float(cx - w / 2), float(cy - h / 2), float(w), float(h)
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """The tracker's answer for one frame.
+
+    Attributes:
+        box_xywh: ``(x, y, w, h)`` of the target, image px.
+        score: fused score of the chosen position, as released (not a probability: ``cls3`` enters
+            as a raw logit, so it can leave [0, 1]).
+        status: see :meth:`SiamSATracker.status_for`; it never changes the box.
+        frame_index: frames since init (1 for the first update).
+    """
+
+    box_xywh: Tuple[float, float, float, float]
+    score: float
+    status: TrackStatus
+    frame_index: int
+
+    def as_dict(self) -> Dict[str, Any]:
+        """Return the result as plain data (box, score, status string, frame index)."""
+        return {'box_xywh': list(self.box_xywh), 'score': self.score,
+                'status': self.status.value, 'frame_index': self.frame_index}
+
+
+def _softmax_foreground(logits: np.ndarray) -> np.ndarray:
+    """Foreground probability of ``(2, H, W)`` two-class logits, flattened row-major."""
+    flat = logits.reshape(2, -1)
+    shifted = np.exp(flat - flat.max(axis=0, keepdims=True))
+    return shifted[1] / shifted.sum(axis=0)
+
+
+def _change(ratio: np.ndarray) -> np.ndarray:
+    return np.maximum(ratio, 1.0 / (ratio + 1e-5))
+
+
+class SiamSATracker:
+    """Single-target SiamSA tracker over any :class:`InferenceBackend`.
+
+    Args:
+        model: a :class:`siamsa_core.SiamSA` module (run with torch) or an inference backend.
+        config: tracker hyper-parameters; defaults to the preset of the model's variant.
+    """
+
+    def __init__(self, model, config: Optional[TrackerConfig] = None) -> None:
+        self.backend: InferenceBackend = as_backend(model)
+        self.config = config if config is not None else TrackerConfig.preset(
+            self.backend.variant)
+        cfg = self.config
+        if (cfg.exemplar_size, cfg.instance_size) != (self.backend.template_size,
+                                                      self.backend.search_size):
+            raise ConfigError(
+                f'tracker crops {cfg.exemplar_size}/{cfg.instance_size} px do not match the '
+                f'network inputs {self.backend.template_size}/{self.backend.search_size} px')
+        size = cfg.score_size
+        hanning = np.hanning(size)
+        self._window = np.outer(hanning, hanning).reshape(-1)
+        # Score-map cell centres relative to the search-crop centre, px, row-major.
+        self._grid_x, self._grid_y = grid_xy_px(size, cfg.stride, cfg.grid_offset_px)
+        self.state: Optional[TrackerState] = None
+
+    # -- functional interface -------------------------------------------------------------
+    def start(self, image_bgr: np.ndarray, box_xywh) -> TrackerState:
+        """Encode the target in ``box_xywh`` of ``image_bgr`` and return its initial state."""
+        image = check_image_bgr(image_bgr)
+        x, y, w, h = check_box_xywh(box_xywh, image.shape, 'init box')
+        center = np.array([x + (w - 1) / 2, y + (h - 1) / 2])
+        size = np.array([w, h])
+        pad_color = np.mean(image, axis=(0, 1))
+        # max(1, .) only matters for sub-pixel boxes, where the release would crash.
+        crop_size = max(1, round(self._context_size(size)))
+        z_crop = crop_subwindow(image, center, self.config.exemplar_size, crop_size, pad_color)
+        features = self.backend.template(z_crop)
+        return TrackerState(center, size, pad_color, features)
+
+    def step(self, state: TrackerState, image_bgr: np.ndarray) -> Tuple[TrackerState,
+                                                                        TrackResult]:
+        """Track the target of ``state`` into ``image_bgr``; return the new state and result.
+
+        ``state`` is not modified.
+        """
+        cfg = self.config
+        image = check_image_bgr(image_bgr)
+        s_z = self._context_size(state.size_wh)
+        scale_z = cfg.exemplar_size / s_z
+        s_x = s_z * (cfg.instance_size / cfg.exemplar_size)
+        x_crop = crop_subwindow(image, state.center_xy, cfg.instance_size, max(1, round(s_x)),
+                                state.pad_color_bgr)
+        outputs = self.backend.track(x_crop, state.features)
+        self._check_outputs(outputs)
+
+        # An untrained or diverging network can give negative anchor sizes or NaN outputs; a
+        # NaN wins np.argmax as in the release, and the step is then "lost" (below), without a
+        # warning per frame.
+        with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
+            anchors = self._anchors(outputs['shape'][0])
+            boxes = self._decode(outputs['loc'][0], anchors)
+            w1, w2, w3 = cfg.score_weights
+            # cls3 enters raw (a logit, no sigmoid), as released.
+            score = (_softmax_foreground(outputs['cls1'][0]) * np.float32(w1)
+                     + _softmax_foreground(outputs['cls2'][0]) * np.float32(w2)
+                     + outputs['cls3'][0].reshape(-1) * np.float32(w3)) / 3
+
+            width, height = state.size_wh
+            # The release's scale penalty uses context 0.5 whatever context_amount is.
+            scale_change = _change(context_size(boxes[2], boxes[3], CONTEXT_AMOUNT)
+                                   / context_size(width * scale_z, height * scale_z,
+                                                  CONTEXT_AMOUNT))
+            ratio_change = _change((width / (height + 1e-5)) / (boxes[2] / (boxes[3] + 1e-5)))
+            penalty = np.exp(-(ratio_change * scale_change - 1) * cfg.penalty_k)
+            pscore = (penalty * score * (1 - cfg.window_influence)
+                      + self._window * cfg.window_influence)
+            best = int(np.argmax(pscore))
+            box = boxes[:, best] / scale_z
+            lr = penalty[best] * score[best] * cfg.lr
+        if not (np.all(np.isfinite(box)) and np.isfinite(lr) and np.isfinite(pscore[best])):
+            return self._lost_on_non_finite(state, float(score[best]))
+        if cfg.clamp_lr:
+            lr = min(max(lr, 0.0), 1.0)
+        img_h, img_w = image.shape[:2]
+        cx = max(0.0, min(float(box[0] + state.center_xy[0]), img_w))
+        cy = max(0.0, min(float(box[1] + state.center_xy[1]), img_h))
+        new_w = max(cfg.min_size_px, min(float(width * (1 - lr) + box[2] * lr), img_w))
+        new_h = max(cfg.min_size_px, min(float(height * (1 - lr) + box[3] * lr), img_h))
+
+        best_score = float(score[best])
+        below = state.frames_below_lost + 1 if best_score < cfg.lost_score else 0
+        new_state = dataclasses.replace(state, center_xy=np.array([cx, cy]),
+                                        size_wh=np.array([new_w, new_h]), score=best_score,
+                                        frames_below_lost=below,
+                                        frame_index=state.frame_index + 1)
+        result = TrackResult(new_state.box_xywh, best_score,
+                             self.status_for(best_score, below), new_state.frame_index)
+        return new_state, result
+
+    def _lost_on_non_finite(self, state: TrackerState,
+                            score: float) -> Tuple[TrackerState, TrackResult]:
+        """A step whose chosen output is NaN / inf: the box stays and the status is ``lost``.
+
+        NaN never reaches the state (it would poison every later crop), and a diverged network
+        is never reported as ``tracking``. The score is the chosen cell's when finite (the box
+        may be the non-finite part), else NaN.
+        """
+        score = score if np.isfinite(score) else float('nan')
+        below = max(state.frames_below_lost + 1, self.config.lost_patience)
+        new_state = dataclasses.replace(state, score=score, frames_below_lost=below,
+                                        frame_index=state.frame_index + 1)
+        return new_state, TrackResult(new_state.box_xywh, score, TrackStatus.LOST,
+                                      new_state.frame_index)
+
+    # -- stateful convenience -------------------------------------------------------------
+    def init(self, image_bgr: np.ndarray, box_xywh) -> None:
+        """Start tracking the target in ``box_xywh`` ``(x, y, w, h)`` of ``image_bgr``."""
+        self.state = self.start(image_bgr, box_xywh)
+
+    def update(self, image_bgr: np.ndarray) -> TrackResult:
+        """Track the current target into the next frame and return its result."""
+        if self.state is None:
+            raise NotInitializedError('call init(image, box) before update(image)')
+        self.state, result = self.step(self.state, image_bgr)
+        return result
+
+    def reset(self) -> None:
+        """Forget the current target."""
+        self.state = None
+
+    # -- rules ----------------------------------------------------------------------------
+    def status_for(self, score: float, frames_below_lost: int) -> TrackStatus:
+        """Status rule: ``lost`` after ``lost_patience`` consecutive frames with score below
+        ``lost_score``; else ``low_confidence`` when the score is below
+        ``low_confidence_score``; else ``tracking``.
+        """
+        cfg = self.config
+        if frames_below_lost >= cfg.lost_patience:
+            return TrackStatus.LOST
+        if score < cfg.low_confidence_score:
+            return TrackStatus.LOW_CONFIDENCE
+        return TrackStatus.TRACKING
+
+    def _context_size(self, size_wh: np.ndarray) -> float:
+        """Side of the template context square (:func:`siamsa_core.geometry.context_size`)."""
+        return float(context_size(size_wh[0], size_wh[1], self.config.context_amount))
+
+    def _check_outputs(self, outputs: Dict[str, np.ndarray]) -> None:
+        size = self.config.score_size
+        for name, channels in (('cls1', 2), ('cls2', 2), ('cls3', 1), ('loc', 4), ('shape', 4)):
+            shape = getattr(outputs.get(name), 'shape', None)
+            if shape is None or tuple(shape[1:]) != (channels, size, size):
+                raise ConfigError(f'network output {name} has shape {shape}; the tracker '
+                                  f'config expects (1, {channels}, {size}, {size})')
+
+    def _anchors(self, shape: np.ndarray) -> np.ndarray:
+        """Scale-aware anchors ``(4, K)`` ``(cx, cy, w, h)`` from the SA-APN shape map.
+
+        ``shape`` is ``(4, S, S)`` left/right/top/bottom distances in units of
+        ``instance // 4`` px; the anchor centre is offset from its grid cell by them.
+        """
+        return anchors_from_shape(shape.reshape(4, -1), self._grid_x, self._grid_y,
+                                  self.config.anchor_scale_px)
+
+    @staticmethod
+    def _decode(loc: np.ndarray, anchors: np.ndarray) -> np.ndarray:
+        """Boxes ``(4, K)`` ``(dx, dy, w, h)`` relative to the search-crop centre, crop px.
+
+        Stored in float32, as the release's in-place decoding into the float32 output does.
+        """
+        return decode_boxes(loc.reshape(4, -1), anchors)
+
+
+__all__ = ['SiamSATracker', 'TrackResult', 'TrackerState']

@@ -1,0 +1,49 @@
+"""The benchmark: the release-style baseline computes the same boxes; the report has its keys."""
+
+import numpy as np
+
+from siamsa_core import ModelConfig, SiamSATracker
+from siamsa_core.tracking.backend import TorchBackend
+from siamsa_core.deploy.bench import ReleaseStyleBackend, run_bench
+from siamsa_core.datasets import UAMTDataset
+from siamsa_core.network.random_model import build_random_model
+from test.conftest import VAL_DATASET
+
+
+def _frames(count=6):
+    video = UAMTDataset(VAL_DATASET, ['VOT_ball1']).video('VOT_ball1')
+    return list(video.frames())[:count], video.gt_xywh[0]
+
+
+def test_baseline_and_fast_path_give_identical_results():
+    model = build_random_model(ModelConfig.preset('tii22', 0.25), seed=2)
+    frames, box = _frames()
+    fast, slow = SiamSATracker(TorchBackend(model)), SiamSATracker(ReleaseStyleBackend(model))
+    fast.init(frames[0], box)
+    slow.init(frames[0], box)
+    for frame in frames[1:]:
+        a, b = fast.update(frame), slow.update(frame)
+        np.testing.assert_array_equal(a.box_xywh, b.box_xywh)
+        assert a.score == b.score
+
+
+def test_bench_report_keys():
+    model = build_random_model(ModelConfig.preset('iros22', 0.25))
+    frames, box = _frames(4)
+    report = run_bench(model, frames, box, steps=3, warmup=1)
+    for key in ('ms_p50', 'ms_p90', 'ms_p99', 'fps', 'baseline_ms_p50', 'peak_rss_mb',
+                'speedup_p50'):
+        assert report[key] > 0, key
+    assert report['ms_p50'] <= report['ms_p99']
+
+
+def test_bf16_backend_runs_close_to_fp32():
+    model = build_random_model(ModelConfig.preset('iros22', 0.25))
+    frames, box = _frames(3)
+    results = {}
+    for precision in ('fp32', 'bf16'):
+        tracker = SiamSATracker(TorchBackend(model, precision))
+        tracker.init(frames[0], box)
+        results[precision] = [tracker.update(f).box_xywh for f in frames[1:]]
+    assert np.isfinite(results['bf16']).all()
+    assert np.abs(np.subtract(results['fp32'], results['bf16'])).max() < 20.0

@@ -1,0 +1,107 @@
+"""ONNX export: checked graphs with metadata, parity with torch, the ONNX Runtime backend."""
+
+import dataclasses
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+import siamsa_core
+from siamsa_core import ExportError, SiamSATracker
+from siamsa_core.deploy.graphs import MANIFEST_FILE, TEMPLATE_FILE
+from siamsa_core.deploy.onnx_export import compare_outputs, export_onnx, real_crop_pairs
+from siamsa_core.deploy.runtimes import OnnxBackend
+from test.conftest import VAL_DATASET, reference_file
+
+
+@pytest.fixture(scope='module', params=['iros22', 'tii22'])
+def exported(request, tmp_path_factory):
+    variant = request.param
+    model = siamsa_core.load_model(reference_file(variant, '.pth'), variant=variant)
+    out = str(tmp_path_factory.mktemp(f'onnx_{variant}'))
+    export_onnx(model, out)
+    return variant, model, out
+
+
+def test_graphs_carry_metadata(exported):
+    import onnx
+
+    variant, model, out = exported
+    with open(os.path.join(out, MANIFEST_FILE)) as handle:
+        manifest = json.load(handle)
+    assert manifest['siamsa.variant'] == variant
+    for name in ('template.onnx', 'track.onnx'):
+        proto = onnx.load(os.path.join(out, name))
+        onnx.checker.check_model(proto, full_check=True)
+        meta = {p.key: p.value for p in proto.metadata_props}
+        assert json.loads(meta['siamsa.model_config']) == model.config.to_dict()
+        assert meta['siamsa.weights_sha256'] == manifest['siamsa.weights_sha256']
+        contract = json.loads(meta['siamsa.input_contract'])
+        assert contract['track']['search'] == [1, 3, 287, 287]
+        assert proto.opset_import[0].version == 17
+        # Static shapes only.
+        for value in list(proto.graph.input) + list(proto.graph.output):
+            dims = value.type.tensor_type.shape.dim
+            assert all(d.dim_value > 0 for d in dims), value.name
+
+
+def test_parity_on_reference_vectors_and_real_crops(exported):
+    variant, model, out = exported
+    ref = np.load(reference_file(variant, '_network.npz'))
+    pairs = [(ref['template'], ref['search'])] + real_crop_pairs(VAL_DATASET, 'VOT_ball1')
+    diffs = compare_outputs(model, OnnxBackend(out), pairs)
+    assert max(diffs.values()) <= 1e-4, diffs
+    backend = OnnxBackend(out)
+    outputs = backend.track(ref['search'], backend.template(ref['template']))
+    for name in ('cls1', 'cls2', 'cls3', 'loc', 'shape'):
+        np.testing.assert_allclose(outputs[name], ref[name], atol=1e-4, rtol=1e-4)
+
+
+def test_onnx_tracker_on_the_reference_clip(exported):
+    variant, _, out = exported
+    clip = np.load(reference_file(variant, '_tracker.npz'))
+    tracker = SiamSATracker(OnnxBackend(out))
+    assert tracker.config == siamsa_core.TrackerConfig.preset(variant)
+    start = tracker.start(clip['frames'][0], clip['init_box'])
+    errors = []
+    for t in range(1, len(clip['frames'])):
+        before = clip['state_before'][t - 1]
+        state = dataclasses.replace(start, center_xy=before[:2].copy(),
+                                    size_wh=before[2:].copy())
+        _, result = tracker.step(state, clip['frames'][t])
+        errors.append((np.abs(np.subtract(result.box_xywh, clip['bbox'][t - 1])).max(),
+                       abs(result.score - clip['best_score'][t - 1])))
+    errors = np.array(errors)
+    exact = (errors[:, 0] <= 1e-3) & (errors[:, 1] <= 1e-5)
+    if variant == 'iros22':
+        assert exact.all(), errors
+    else:
+        # tii22's HW attention has energies in the thousands on real frames: ONNX Runtime's
+        # different (equally valid) float32 summation order moves one near-tie of the reference
+        # clip (frames 1 and 9) by a fraction of a pixel. Every other step is exact.
+        assert exact.sum() >= len(exact) - 2, errors
+        assert errors[:, 0].max() <= 0.25 and errors[:, 1].max() <= 0.02, errors
+    if variant == 'iros22':
+        tracker.init(clip['frames'][0], clip['init_box'])
+        for t in range(1, len(clip['frames'])):
+            result = tracker.update(clip['frames'][t])
+            np.testing.assert_allclose(result.box_xywh, clip['bbox'][t - 1], atol=1e-3, rtol=0)
+
+
+def test_backend_rejects_bad_folders(exported, tmp_path):
+    _, _, out = exported
+    with pytest.raises(ExportError, match='not found'):
+        OnnxBackend(str(tmp_path))
+    other = siamsa_core.load_model(reference_file('iros22', '.pth'), variant='iros22')
+    with np.errstate(all='ignore'):
+        for p in other.parameters():
+            p.data.mul_(1.5)
+    mixed = str(tmp_path / 'mixed')
+    export_onnx(other, mixed)
+    shutil.copy(os.path.join(out, TEMPLATE_FILE), os.path.join(mixed, TEMPLATE_FILE))
+    with pytest.raises(ExportError, match='different weights'):
+        OnnxBackend(mixed)
+    with pytest.raises(ExportError, match='not available'):
+        OnnxBackend(out, providers=['NoSuchExecutionProvider'])

@@ -1,0 +1,84 @@
+"""The OpenVINO backend: parity with torch, bf16, the reference clip, errors."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import siamsa_core
+import siamsa_core.tracking.backend
+from siamsa_core import ConfigError, ExportError, SiamSATracker
+from siamsa_core.deploy.builder import build_backend
+from siamsa_core.deploy.onnx_export import compare_outputs, export_onnx, real_crop_pairs
+from siamsa_core.deploy.runtimes import OpenVinoBackend
+from test.conftest import VAL_DATASET, reference_file
+
+pytest.importorskip('openvino')
+
+
+@pytest.fixture(scope='module')
+def exported(tmp_path_factory):
+    model = siamsa_core.load_model(reference_file('iros22', '.pth'), variant='iros22')
+    out = str(tmp_path_factory.mktemp('onnx_iros22'))
+    export_onnx(model, out)
+    return model, out
+
+
+def test_fp32_matches_torch_on_reference_vectors_and_real_crops(exported, tmp_path):
+    model, out = exported
+    ref = np.load(reference_file('iros22', '_network.npz'))
+    pairs = [(ref['template'], ref['search'])] + real_crop_pairs(VAL_DATASET, 'VOT_ball1', 2)
+    backend = OpenVinoBackend(out, num_threads=2, cache_dir=str(tmp_path / 'cache'))
+    diffs = compare_outputs(model, backend, pairs)
+    assert max(diffs.values()) <= 1e-4, diffs
+    # A second backend reads the compiled-model cache.
+    assert any((tmp_path / 'cache').iterdir())
+    again = OpenVinoBackend(out, num_threads=2, cache_dir=str(tmp_path / 'cache'))
+    assert max(compare_outputs(model, again, pairs[:1]).values()) <= 1e-4
+
+
+def test_fp32_reproduces_the_reference_clip(exported):
+    _, out = exported
+    clip = np.load(reference_file('iros22', '_tracker.npz'))
+    tracker = SiamSATracker(OpenVinoBackend(out, num_threads=2))
+    start = tracker.start(clip['frames'][0], clip['init_box'])
+    for t in range(1, len(clip['frames'])):
+        before = clip['state_before'][t - 1]
+        state = dataclasses.replace(start, center_xy=before[:2].copy(),
+                                    size_wh=before[2:].copy())
+        _, result = tracker.step(state, clip['frames'][t])
+        assert np.abs(np.subtract(result.box_xywh, clip['bbox'][t - 1])).max() <= 1e-3
+        assert abs(result.score - clip['best_score'][t - 1]) <= 1e-5
+
+
+def test_bf16_runs_close_to_fp32(exported):
+    model, out = exported
+    pairs = real_crop_pairs(VAL_DATASET, 'VOT_ball1', 2)
+    backend = OpenVinoBackend(out, precision='bf16', num_threads=2)
+    diffs = compare_outputs(model, backend, pairs)
+    reference = siamsa_core.tracking.backend.TorchBackend(model)
+    z_crop, x_crop = pairs[0]
+    outputs = reference.track(x_crop, reference.template(z_crop))
+    spread = max(float(np.ptp(v)) for v in outputs.values())
+    assert 0.0 < max(diffs[n] for n in ('cls1', 'cls2', 'loc')) < 0.2 * spread, diffs
+
+
+def test_build_backend_and_errors(exported, tmp_path, monkeypatch):
+    model, out = exported
+    assert isinstance(build_backend(model, 'openvino', 'fp32', out), OpenVinoBackend)
+    with pytest.raises(ConfigError, match='runs'):
+        build_backend(model, 'openvino', 'int8', out)
+    with pytest.raises(ExportError, match='not found'):
+        OpenVinoBackend(str(tmp_path))
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_openvino(name, *args, **kwargs):
+        if name == 'openvino':
+            raise ImportError('no openvino')
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, '__import__', no_openvino)
+    with pytest.raises(ExportError, match='pip install'):
+        OpenVinoBackend(out)
