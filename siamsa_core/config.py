@@ -17,6 +17,9 @@ from siamsa_core.errors import ConfigError
 from siamsa_core import geometry
 
 VARIANTS = ('iros22', 'tii22')
+# Width multiplier of the seeded UNTRAINED model (``--random-weights``, node parameter
+# ``random_width``): small, so a pipeline check runs fast; its boxes mean nothing at any width.
+RANDOM_MODEL_WIDTH = 0.25
 # The numeric precisions each inference backend runs (siamsa_core.tracking.backend,
 # siamsa_core.deploy.runtimes); CLI options and node parameters take their choices from here.
 BACKEND_PRECISIONS = {'torch': ('fp32', 'bf16'), 'onnx': ('fp32', 'int8'),
@@ -32,7 +35,7 @@ _RELEASE_SCALES = (0.833, 1.0, 1.2)
 _SCORE_WEIGHTS = {'iros22': (1.7, 1.26, 0.9), 'tii22': (1.8, 1.3, 1.1)}
 
 
-def backbone_spec(name: str):
+def backbone_spec(name: str) -> Any:
     """The registry entry of backbone ``name`` (:data:`siamsa_core.network.backbone.BACKBONES`).
     """
     from siamsa_core.network.backbone import BACKBONES

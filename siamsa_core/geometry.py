@@ -10,6 +10,7 @@ depthwise correlations give a score map of ``score_size()`` cells, as the releas
 from __future__ import annotations
 
 import numpy as np
+from typing import Union
 
 EXEMPLAR_SIZE = 127
 INSTANCE_SIZE = 287
@@ -17,6 +18,8 @@ CONTEXT_AMOUNT = 0.5
 STRIDE = 8
 # f5 is f4 after one more 3x3 convolution without padding.
 F5_SHRINK = 2
+# A px size: a float or a numpy array of them.
+ArrayOrFloat = Union[float, np.ndarray]
 
 
 def score_size(exemplar_size: int = EXEMPLAR_SIZE, instance_size: int = INSTANCE_SIZE,
@@ -38,7 +41,8 @@ def search_cells(exemplar_size: int = EXEMPLAR_SIZE, instance_size: int = INSTAN
                                                               stride) - 1
 
 
-def context_size(w, h, context_amount: float = CONTEXT_AMOUNT):
+def context_size(w: ArrayOrFloat, h: ArrayOrFloat, context_amount: float = CONTEXT_AMOUNT
+                 ) -> ArrayOrFloat:
     """Side of the template context square ``sqrt((w + p)(h + p))``, ``p = context (w + h)``.
 
     The one crop-geometry rule of the release, used by the tracker (template and search crop

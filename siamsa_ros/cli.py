@@ -10,12 +10,13 @@ import argparse
 import json
 import os
 import sys
+from typing import Optional, Sequence
 
 from siamsa_core.cli.common import parse_box
 from siamsa_ros.params import NODE_NAME
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add ``node``, ``init-box`` and ``bag`` to the ``siamsa`` command."""
     node = commands.add_parser('node', help='run the ROS 2 tracking node (same as ros2 run '
                                'siamsa_ros tracker)', add_help=False,
@@ -204,7 +205,8 @@ def run_eval(args: argparse.Namespace) -> int:
     return 0
 
 
-def format_result_line(stamp_ns: int, box, position, status: dict) -> str:
+def format_result_line(stamp_ns: int, box: Optional[Sequence[float]],
+                       position: Optional[Sequence[float]], status: dict) -> str:
     """One ``siamsa echo`` line: stamp, status, score, box (px) and position (m) of a frame."""
     parts = [f'{stamp_ns / 1e9:.3f}', f'{status.get("status", "?"):<14}',
              f'score {float(status.get("score", "nan")):7.3f}']

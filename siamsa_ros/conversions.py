@@ -13,12 +13,19 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
 
 from siamsa_core.errors import InvalidInputError
+
+if TYPE_CHECKING:  # message classes for the annotations only: no ROS import at run time
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import Point32
+    from sensor_msgs.msg import CompressedImage, Image, RegionOfInterest
+    from std_msgs.msg import Header
+    from visualization_msgs.msg import ImageMarker
 
 
 class MessageError(InvalidInputError):
@@ -76,7 +83,7 @@ def _as_bytes_view(data) -> np.ndarray:
         return np.asarray(data, dtype=np.uint8).reshape(-1)
 
 
-def image_to_bgr(msg, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> np.ndarray:
+def image_to_bgr(msg: Image, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> np.ndarray:
     """Convert a ``sensor_msgs/Image`` to an ``(H, W, 3)`` uint8 BGR array.
 
     Honours ``step`` (row padding) and ``is_bigendian`` (16-bit encodings, scaled to 8 bits by
@@ -208,7 +215,8 @@ def compressed_image_size(data: bytes) -> Optional[Tuple[int, int]]:
     return None
 
 
-def compressed_to_bgr(msg, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> np.ndarray:
+def compressed_to_bgr(msg: CompressedImage, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS
+                      ) -> np.ndarray:
     """Decode a ``sensor_msgs/CompressedImage`` (JPEG, PNG, ...) to ``(H, W, 3)`` uint8 BGR.
 
     ``cv2.imdecode`` gives exactly the pixels that ``cv2.imread`` gives for the same file. The
@@ -257,12 +265,12 @@ def _check_box(box_xywh: Sequence[float], what: str) -> Tuple[float, float, floa
     return x, y, w, h
 
 
-def roi_to_box_xywh(roi) -> Tuple[float, float, float, float]:
+def roi_to_box_xywh(roi: RegionOfInterest) -> Tuple[float, float, float, float]:
     """``sensor_msgs/RegionOfInterest`` to ``(x, y, w, h)`` px (a zero-size ROI is an error)."""
     return _check_box((roi.x_offset, roi.y_offset, roi.width, roi.height), 'init ROI')
 
 
-def polygon_bounds_xywh(points) -> Tuple[float, float, float, float]:
+def polygon_bounds_xywh(points: Sequence[Point32]) -> Tuple[float, float, float, float]:
     """Axis-aligned ``(x, y, w, h)`` px around polygon points; NaN x 4 when there are none or
     one is not finite (a "no target" box, as the ground truth of a bag writes it)."""
     xs = [float(p.x) for p in points]
@@ -272,7 +280,7 @@ def polygon_bounds_xywh(points) -> Tuple[float, float, float, float]:
     return min(xs), min(ys), max(xs) - min(xs), max(ys) - min(ys)
 
 
-def polygon_to_box_xywh(points) -> Tuple[float, float, float, float]:
+def polygon_to_box_xywh(points: Sequence[Point32]) -> Tuple[float, float, float, float]:
     """Axis-aligned ``(x, y, w, h)`` px around the points of a ``geometry_msgs/Polygon``."""
     if len(points) < 2:
         raise MessageError(f'init polygon needs at least 2 points, got {len(points)}')
@@ -289,7 +297,7 @@ def box_corners_xy(box_xywh: Sequence[float]) -> Tuple[Tuple[float, float], ...]
     return (x, y), (x + w, y), (x + w, y + h), (x, y + h)
 
 
-def box_marker(header, box_xywh: Sequence[float]):
+def box_marker(header: Header, box_xywh: Sequence[float]) -> ImageMarker:
     """``visualization_msgs/ImageMarker``: the box as a green 2 px polygon, on ``header``."""
     from geometry_msgs.msg import Point
     from std_msgs.msg import ColorRGBA
@@ -302,7 +310,7 @@ def box_marker(header, box_xywh: Sequence[float]):
     return marker
 
 
-def stamp_to_ns(stamp) -> int:
+def stamp_to_ns(stamp: Time) -> int:
     """``builtin_interfaces/Time`` to integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Optional, Sequence, Tuple
 
 import numpy as np
 
 from siamsa_ros.conversions import MessageError
+
+if TYPE_CHECKING:
+    from sensor_msgs.msg import CameraInfo
 
 # Distortion models cv2.undistortPoints applies, with the number of D terms each one has.
 DISTORTION_TERMS = {'plumb_bob': (5,), 'rational_polynomial': (8,)}
@@ -38,7 +41,7 @@ class PinholeCamera:
     distortion_model: str = ''
 
     @classmethod
-    def from_camera_info(cls, msg) -> 'PinholeCamera':
+    def from_camera_info(cls, msg: CameraInfo) -> 'PinholeCamera':
         """Build from a ``sensor_msgs/CameraInfo``, checking that the intrinsics are plausible.
 
         ``K = [fx, s, cx, 0, fy, cy, 0, 0, 1]``: ``0 < fx, fy <= MAX_FOCAL_PX``, ``|s| <= fx``,

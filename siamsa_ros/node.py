@@ -17,7 +17,7 @@ import sys
 import time
 import traceback
 from dataclasses import dataclass
-from typing import Optional, Sequence, Tuple
+from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 import rclpy
@@ -105,7 +105,7 @@ class TrackerNode(Node):
     ...). Raises :class:`~siamsa_core.SiamSAError` when the parameters or the model are invalid.
     """
 
-    def __init__(self, node_name: str = NODE_NAME, **kwargs) -> None:
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.settings: NodeSettings = declare_and_read(self)
         self.tracker, description = build_tracker(self.settings)
@@ -366,7 +366,7 @@ class TrackerNode(Node):
         return f'skipped inputs: {counts or "none"}'
 
 
-def main(args=None) -> int:
+def main(args: Optional[List[str]] = None) -> int:
     """Run the node until Ctrl-C (exit 0); a bad parameter or model exits 2 with a message."""
     rclpy.init(args=args)
     # OpenCV logs its own line for every undecodable image; the node reports each rejection

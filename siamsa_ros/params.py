@@ -12,13 +12,24 @@ import dataclasses
 import os
 import sys
 from dataclasses import dataclass
-from typing import Any, Optional, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Optional, Tuple
 
-from siamsa_core.config import BACKEND_PRECISIONS, PRECISION_CHOICES
+from siamsa_core.config import (BACKEND_PRECISIONS, PRECISION_CHOICES, RANDOM_MODEL_WIDTH,
+                                VARIANTS, TrackerConfig)
 from siamsa_core.errors import ConfigError
+
+if TYPE_CHECKING:  # annotations only: the table imports neither rclpy nor torch
+    from rclpy.node import Node
+
+    from siamsa_core.deploy.builder import ModelChoice
+    from siamsa_core.tracking.tracker import SiamSATracker
 
 # The node's default name (``ros2 run siamsa_ros tracker``); the bag tools and the CLI use it.
 NODE_NAME = 'siamsa_tracker'
+IMAGE_TRANSPORTS = ('raw', 'compressed')
+IMAGE_QOS_PROFILES = ('sensor_data', 'reliable')
+# The status thresholds are the tracker's own defaults (TrackerConfig), not a second copy.
+_TRACKER_DEFAULTS = TrackerConfig()
 
 
 @dataclass(frozen=True)
@@ -39,11 +50,11 @@ PARAMETERS = (
               'the authors\' model.pth (then set variant); empty: the bundled default model '
               '($SIAMSA_DEFAULT_WEIGHTS replaces it)', 'path'),
     ParamSpec('variant', '', 'SiamSA variant; required for release-layout checkpoints; empty: '
-              'the one stored in the checkpoint', choices=('', 'iros22', 'tii22')),
+              'the one stored in the checkpoint', choices=('',) + VARIANTS),
     ParamSpec('random_weights', False, 'DEMO ONLY: run a seeded UNTRAINED model instead of a '
               'checkpoint (checks the pipeline; its boxes mean nothing)'),
-    ParamSpec('random_width', 0.25, 'channel-width multiplier of the random_weights model',
-              minimum=0.05, maximum=1.0),
+    ParamSpec('random_width', RANDOM_MODEL_WIDTH, 'channel-width multiplier of the '
+              'random_weights model', minimum=0.05, maximum=1.0),
     ParamSpec('random_seed', 0, 'seed of the random_weights model', minimum=0, maximum=2**31 - 1),
     ParamSpec('device', 'cpu', 'inference device: cpu, cuda, cuda:N or auto'),
     ParamSpec('backend', 'torch', 'inference backend: torch, onnx (ONNX Runtime; CPU, or '
@@ -58,21 +69,23 @@ PARAMETERS = (
               'with other busy processes, see README)', 'threads', minimum=0, maximum=1024),
     ParamSpec('image_transport', 'raw', 'raw: sensor_msgs/Image on image_raw; compressed: '
               'sensor_msgs/CompressedImage on image_raw/compressed',
-              choices=('raw', 'compressed')),
+              choices=IMAGE_TRANSPORTS),
     ParamSpec('image_qos', 'sensor_data', 'QoS of the image and camera_info subscriptions: '
               'sensor_data (best effort, keep last 1) or reliable (reliable, keep last 1)',
-              choices=('sensor_data', 'reliable')),
+              choices=IMAGE_QOS_PROFILES),
     ParamSpec('object_width_m', 0.0, 'known width of the target; gives Z = fx W / w; 0 = '
               'unknown (set this or initial_range_m to get ~/position)', 'm', minimum=0.0,
               maximum=1e4),
     ParamSpec('initial_range_m', 0.0, 'range Z of the target at init; gives Z = Z0 / s; 0 = '
               'unknown', 'm', minimum=0.0, maximum=1e5),
-    ParamSpec('low_confidence_score', 0.3, 'status is low_confidence below this score',
-              'score', minimum=-1e3, maximum=1e3),
-    ParamSpec('lost_score', 0.15, 'status is lost after lost_patience frames below this score',
-              'score', minimum=-1e3, maximum=1e3),
-    ParamSpec('lost_patience', 3, 'consecutive frames below lost_score before status lost',
-              'frames', minimum=1, maximum=10000),
+    ParamSpec('low_confidence_score', _TRACKER_DEFAULTS.low_confidence_score,
+              'status is low_confidence below this score', 'score', minimum=-1e3, maximum=1e3),
+    ParamSpec('lost_score', _TRACKER_DEFAULTS.lost_score,
+              'status is lost after lost_patience frames below this score', 'score',
+              minimum=-1e3, maximum=1e3),
+    ParamSpec('lost_patience', _TRACKER_DEFAULTS.lost_patience,
+              'consecutive frames below lost_score before status lost', 'frames', minimum=1,
+              maximum=10000),
     ParamSpec('frame_buffer_size', 10, 'recent images kept so that a stamped init box can '
               'start on the image with its stamp', 'frames', minimum=1, maximum=300),
     ParamSpec('max_image_pixels', 4096 * 4096, 'largest image accepted (width x height, raw '
@@ -87,34 +100,38 @@ PARAMETERS = (
               's', minimum=0.0, maximum=3600.0),
 )
 PARAMETER_NAMES = tuple(p.name for p in PARAMETERS)
+DEFAULTS = {p.name: p.default for p in PARAMETERS}
 
 
 @dataclass(frozen=True)
 class NodeSettings:
-    """The validated parameter values (see :data:`PARAMETERS` for meanings and units)."""
+    """The validated parameter values (see :data:`PARAMETERS` for meanings and units).
 
-    checkpoint: str = ''
-    variant: str = ''
-    random_weights: bool = False
-    random_width: float = 0.25
-    random_seed: int = 0
-    device: str = 'cpu'
-    backend: str = 'torch'
-    precision: str = 'fp32'
-    onnx_dir: str = ''
-    threads: int = 1
-    image_transport: str = 'raw'
-    image_qos: str = 'sensor_data'
-    object_width_m: float = 0.0
-    initial_range_m: float = 0.0
-    low_confidence_score: float = 0.3
-    lost_score: float = 0.15
-    lost_patience: int = 3
-    frame_buffer_size: int = 10
-    max_image_pixels: int = 4096 * 4096
-    frame_buffer_mb: int = 512
-    publish_marker: bool = False
-    log_throttle_s: float = 5.0
+    One field per parameter, in the table's order, with the table's default.
+    """
+
+    checkpoint: str = DEFAULTS['checkpoint']
+    variant: str = DEFAULTS['variant']
+    random_weights: bool = DEFAULTS['random_weights']
+    random_width: float = DEFAULTS['random_width']
+    random_seed: int = DEFAULTS['random_seed']
+    device: str = DEFAULTS['device']
+    backend: str = DEFAULTS['backend']
+    precision: str = DEFAULTS['precision']
+    onnx_dir: str = DEFAULTS['onnx_dir']
+    threads: int = DEFAULTS['threads']
+    image_transport: str = DEFAULTS['image_transport']
+    image_qos: str = DEFAULTS['image_qos']
+    object_width_m: float = DEFAULTS['object_width_m']
+    initial_range_m: float = DEFAULTS['initial_range_m']
+    low_confidence_score: float = DEFAULTS['low_confidence_score']
+    lost_score: float = DEFAULTS['lost_score']
+    lost_patience: int = DEFAULTS['lost_patience']
+    frame_buffer_size: int = DEFAULTS['frame_buffer_size']
+    max_image_pixels: int = DEFAULTS['max_image_pixels']
+    frame_buffer_mb: int = DEFAULTS['frame_buffer_mb']
+    publish_marker: bool = DEFAULTS['publish_marker']
+    log_throttle_s: float = DEFAULTS['log_throttle_s']
 
     def __post_init__(self) -> None:
         for spec in PARAMETERS:
@@ -168,7 +185,7 @@ def _descriptor(spec: ParamSpec):
     return descriptor
 
 
-def declare_and_read(node) -> NodeSettings:
+def declare_and_read(node: Node) -> NodeSettings:
     """Declare every parameter of :data:`PARAMETERS` on ``node`` and return the settings.
 
     Raises:
@@ -186,7 +203,7 @@ def declare_and_read(node) -> NodeSettings:
     return NodeSettings(**values)
 
 
-def tracker_config(settings: NodeSettings, variant: str):
+def tracker_config(settings: NodeSettings, variant: str) -> TrackerConfig:
     """The :class:`~siamsa_core.TrackerConfig` of ``variant`` with the node's thresholds."""
     from siamsa_core import TrackerConfig
 
@@ -195,7 +212,26 @@ def tracker_config(settings: NodeSettings, variant: str):
                                 lost_patience=settings.lost_patience)
 
 
-def build_tracker(settings: NodeSettings, log=None):
+MISSING_MODEL_HINT = ('set the parameter checkpoint (e.g. -p checkpoint:=/path/model.pt, or the '
+                      'authors\' model.pth with -p variant:=iros22), or -p random_weights:=true '
+                      'for an UNTRAINED demo model')
+
+
+def model_choice(settings: NodeSettings) -> ModelChoice:
+    """The :class:`~siamsa_core.deploy.builder.ModelChoice` of the node's parameters."""
+    from siamsa_core.deploy.builder import ModelChoice
+
+    return ModelChoice(
+        checkpoint=os.path.expanduser(settings.checkpoint) if settings.checkpoint else None,
+        variant=settings.variant or None, device=settings.device,
+        threads=settings.threads or None, random_weights=settings.random_weights,
+        random_width=settings.random_width, random_seed=settings.random_seed,
+        backend=settings.backend, precision=settings.precision,
+        onnx_dir=os.path.expanduser(settings.onnx_dir) if settings.onnx_dir else None)
+
+
+def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] = None
+                  ) -> Tuple[SiamSATracker, str]:
     """Load the model that ``settings`` select and return ``(SiamSATracker, description)``.
 
     Raises:
@@ -203,34 +239,16 @@ def build_tracker(settings: NodeSettings, log=None):
         ModelLoadError: the checkpoint cannot be loaded.
     """
     import siamsa_core
-    from siamsa_core.network.checkpoint import default_checkpoint
-    from siamsa_core.runtime import configure_threads, resolve_device
+    from siamsa_core.deploy.builder import load_inference
 
-    configure_threads(settings.threads or None)
-    if settings.random_weights:
-        from siamsa_core.network.random_model import build_random_model
-
-        variant = settings.variant or 'iros22'
-        config = siamsa_core.ModelConfig.preset(variant, settings.random_width)
-        model = build_random_model(config, settings.random_seed).to(
-            resolve_device(settings.device))
+    loaded = load_inference(model_choice(settings), MISSING_MODEL_HINT)
+    variant = loaded.model.config.variant
+    if loaded.untrained:
         description = (f'UNTRAINED {variant} model (width {settings.random_width}, seed '
                        f'{settings.random_seed}): boxes are meaningless, demo / pipeline only')
     else:
-        path = settings.checkpoint
-        if not path:
-            path = default_checkpoint(
-                'set the parameter checkpoint (e.g. -p checkpoint:=/path/model.pt, or the '
-                'authors\' model.pth with -p variant:=iros22), or -p random_weights:=true for an '
-                'UNTRAINED demo model')
-        model = siamsa_core.load_model(os.path.expanduser(path), variant=settings.variant or None,
-                                       device=settings.device)
-        description = f'{model.config.variant} model from {path}'
-    from siamsa_core.deploy.builder import build_backend
-
-    onnx_dir = os.path.expanduser(settings.onnx_dir) if settings.onnx_dir else None
-    backend = build_backend(model, settings.backend, settings.precision, onnx_dir,
-                            settings.threads or None)
+        description = f'{variant} model from {settings.checkpoint or loaded.checkpoint}'
+    backend = loaded.backend
     if settings.backend == 'onnx':
         description += (f', ONNX Runtime {settings.precision} '
                         f'({", ".join(backend.providers)})')
@@ -240,7 +258,7 @@ def build_tracker(settings: NodeSettings, log=None):
     return tracker, description
 
 
-def settings_with(**changes) -> NodeSettings:
+def settings_with(**changes: Any) -> NodeSettings:
     """A :class:`NodeSettings` with defaults and ``changes`` (validated), for tests and tools."""
     return dataclasses.replace(NodeSettings(), **changes)
 

@@ -9,7 +9,7 @@ from siamsa_core.cli.common import add_model_arguments, load_cli_backend
 from siamsa_core.errors import ConfigError
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``bench`` subcommand."""
     bench = commands.add_parser('bench', help='latency of the tracker step (p50/p90/p99, FPS)')
     bench.add_argument('--dataset', default=None,

@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 
+from siamsa_core.config import VARIANTS
 
-def register(commands) -> None:
+
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``convert`` and ``info`` subcommands."""
     convert = commands.add_parser('convert', help='release checkpoint -> project format')
     convert.add_argument('--input', required=True, help='the authors\' model.pth')
-    convert.add_argument('--variant', required=True, choices=('iros22', 'tii22'))
+    convert.add_argument('--variant', required=True, choices=VARIANTS)
     convert.add_argument('--out', required=True, help='output checkpoint (.pt)')
     convert.add_argument('--group-norm-groups', type=int, default=None,
                          help='GroupNorm groups of a width-reduced checkpoint (default: '

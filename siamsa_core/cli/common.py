@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING, List, Optional, Tuple
 
-from siamsa_core.config import BACKEND_PRECISIONS, PRECISION_CHOICES
-from siamsa_core.errors import ConfigError
+from siamsa_core.config import (BACKEND_PRECISIONS, PRECISION_CHOICES, RANDOM_MODEL_WIDTH,
+                                VARIANTS)
+
+if TYPE_CHECKING:  # torch-free at import: the CLI registers its commands fast
+    from siamsa_core.deploy.builder import ModelChoice
+    from siamsa_core.network.model import SiamSA
+    from siamsa_core.tracking.backend import InferenceBackend
 
 
-def parse_box(text: str):
+def parse_box(text: str) -> List[float]:
     """Parse ``x,y,w,h`` into four floats (an argparse type)."""
     try:
         values = [float(v) for v in text.replace(' ', '').split(',')]
@@ -20,7 +26,7 @@ def parse_box(text: str):
     return values
 
 
-def video_list(text):
+def video_list(text: Optional[str]) -> Optional[List[str]]:
     """``--videos a,b`` as a list of names, or None (every video) when the option is unset."""
     return [v for v in text.split(',') if v] if text else None
 
@@ -30,7 +36,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group('model')
     group.add_argument('--checkpoint', help='checkpoint: the authors\' release layout (needs '
                        '--variant) or this project\'s format; default: the bundled weights')
-    group.add_argument('--variant', choices=('iros22', 'tii22'),
+    group.add_argument('--variant', choices=VARIANTS,
                        help='SiamSA variant (required for release-layout checkpoints)')
     group.add_argument('--device', default='cpu', help='cpu (default), cuda, cuda:N or auto')
     group.add_argument('--threads', type=int, default=None,
@@ -38,8 +44,9 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--random-weights', action='store_true',
                        help='use a seeded UNTRAINED model (pipeline check only: its boxes '
                        'mean nothing)')
-    group.add_argument('--width', type=float, default=1.0,
-                       help='width multiplier of the --random-weights model (default 1.0)')
+    group.add_argument('--width', type=float, default=RANDOM_MODEL_WIDTH,
+                       help='width multiplier of the --random-weights model (default '
+                       f'{RANDOM_MODEL_WIDTH}; 1.0: the paper-size network)')
     group.add_argument('--seed', type=int, default=0, help='seed of the --random-weights model')
     group.add_argument('--backend', choices=tuple(BACKEND_PRECISIONS), default='torch',
                        help='inference backend (default torch; onnx = ONNX Runtime; openvino '
@@ -53,47 +60,50 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                        '(default: export the selected model to a temporary folder)')
 
 
-def load_cli_model(args: argparse.Namespace):
+def model_choice(args: argparse.Namespace) -> ModelChoice:
+    """The :class:`~siamsa_core.deploy.builder.ModelChoice` of the model options."""
+    from siamsa_core.deploy.builder import ModelChoice
+
+    return ModelChoice(checkpoint=args.checkpoint, variant=args.variant, device=args.device,
+                       threads=args.threads, random_weights=args.random_weights,
+                       random_width=args.width, random_seed=args.seed,
+                       backend=getattr(args, 'backend', 'torch'),
+                       precision=getattr(args, 'precision', 'fp32'),
+                       onnx_dir=getattr(args, 'onnx_dir', None))
+
+
+MISSING_MODEL_HINT = ('pass --checkpoint PATH (e.g. the authors\' model.pth with --variant '
+                      'iros22|tii22), or --random-weights for an untrained pipeline check')
+
+
+def _report(loaded, args: argparse.Namespace) -> None:
+    if loaded.untrained:
+        print(f'WARNING: untrained {loaded.model.config.variant} model (width {args.width}, '
+              f'seed {args.seed}): boxes are meaningless; this only checks the pipeline.',
+              file=sys.stderr)
+    elif loaded.model is not None:
+        print(f'model: {loaded.model.config.variant} from {loaded.checkpoint}', file=sys.stderr)
+
+
+def load_cli_model(args: argparse.Namespace) -> SiamSA:
     """Return the model that the model arguments select, explaining what was chosen."""
-    import siamsa_core
-    from siamsa_core.runtime import configure_threads, resolve_device
+    from siamsa_core.deploy.builder import load_choice_model
 
-    configure_threads(args.threads)
-    if args.checkpoint and args.random_weights:
-        raise ConfigError('--checkpoint and --random-weights exclude each other')
-    if args.random_weights:
-        from siamsa_core.network.random_model import build_random_model
-
-        variant = args.variant or 'iros22'
-        config = siamsa_core.ModelConfig.preset(variant, args.width)
-        print(f'WARNING: untrained {variant} model (width {args.width}, seed {args.seed}): '
-              'boxes are meaningless; this only checks the pipeline.', file=sys.stderr)
-        return build_random_model(config, args.seed).to(resolve_device(args.device))
-    path = args.checkpoint
-    if path is None:
-        from siamsa_core.network.checkpoint import default_checkpoint
-
-        path = default_checkpoint(
-            'pass --checkpoint PATH (e.g. the authors\' model.pth with --variant iros22|tii22), '
-            'or --random-weights for an untrained pipeline check')
-    model = siamsa_core.load_model(path, variant=args.variant, device=args.device)
-    print(f'model: {model.config.variant} from {path}', file=sys.stderr)
-    return model
+    loaded = load_choice_model(model_choice(args), MISSING_MODEL_HINT)
+    _report(loaded, args)
+    return loaded.model
 
 
-def load_cli_backend(args: argparse.Namespace):
+def load_cli_backend(args: argparse.Namespace
+                     ) -> Tuple[Optional[SiamSA], InferenceBackend]:
     """Return ``(model, backend)`` for the model and backend options.
 
     ``model`` is None when ``--backend onnx --onnx-dir`` runs exported graphs alone.
     """
-    from siamsa_core.deploy.builder import build_backend
+    from siamsa_core.deploy.builder import load_inference
 
-    if args.backend == 'onnx' and args.onnx_dir and not (args.checkpoint or args.random_weights):
-        from siamsa_core.runtime import configure_threads
-
-        configure_threads(args.threads)
-        model = None
-    else:
-        model = load_cli_model(args)
-    return model, build_backend(model, args.backend, args.precision, args.onnx_dir,
-                                args.threads)
+    graphs_alone = bool(args.backend == 'onnx' and args.onnx_dir
+                        and not (args.checkpoint or args.random_weights))
+    loaded = load_inference(model_choice(args), MISSING_MODEL_HINT, graphs_alone)
+    _report(loaded, args)
+    return loaded.model, loaded.backend

@@ -8,11 +8,12 @@ import sys
 
 from siamsa_core.cli.common import add_model_arguments, video_list
 from siamsa_core.errors import ConfigError
+from siamsa_core.evaluation.metrics import MODES
 
 SPEED_COLUMNS = [('fps', 'frames/s', '8.1f')]
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``compare`` subcommand."""
     parser = commands.add_parser(
         'compare', help='run SiamSA and peer trackers on the same sequences and compare',
@@ -29,7 +30,7 @@ def register(commands) -> None:
     parser.add_argument('--out', default=os.path.join('results', 'compare'),
                         help='folder for <tracker>/<video>.txt results (default: '
                         'results/compare)')
-    parser.add_argument('--mode', choices=('release', 'matlab'), default='release',
+    parser.add_argument('--mode', choices=MODES, default='release',
                         help='scoring mode (default: release)')
     parser.add_argument('--videos', help='comma-separated subset of videos')
     parser.add_argument('--json', help='write figures and speeds here')

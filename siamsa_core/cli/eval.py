@@ -6,9 +6,10 @@ import argparse
 import sys
 
 from siamsa_core.cli.common import video_list
+from siamsa_core.evaluation.metrics import MODES
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``eval`` subcommand."""
     parser = commands.add_parser(
         'eval', help='score OPE result folders (AUC, P@20, NP@0.2, NP-AUC)',
@@ -17,7 +18,7 @@ def register(commands) -> None:
     parser.add_argument('--dataset', required=True, help='dataset root or pysot JSON index')
     parser.add_argument('--results', required=True,
                         help='folder of <video>.txt files, or of one such folder per tracker')
-    parser.add_argument('--mode', choices=('release', 'matlab'), default='release',
+    parser.add_argument('--mode', choices=MODES, default='release',
                         help='release: the authors\' Python toolkit, bit for bit (default); '
                         'matlab: the OTB/UAV123 MATLAB convention of the published figures')
     parser.add_argument('--videos', help='comma-separated subset of videos')

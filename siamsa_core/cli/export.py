@@ -11,7 +11,7 @@ from siamsa_core.cli.common import add_model_arguments, load_cli_model
 from siamsa_core.errors import ExportError
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``export`` subcommand."""
     export = commands.add_parser('export', help='export template and track ONNX graphs')
     export.add_argument('--out', required=True, help='output folder')
@@ -45,8 +45,9 @@ def run(args: argparse.Namespace) -> int:
                            provenance=model.checkpoint_metadata.get('provenance'))
     print(f'wrote {exported.template_path} and {exported.track_path}')
     rng = np.random.default_rng(0)
-    pairs = [(rng.uniform(0, 255, (1, 3, 127, 127)).astype(np.float32),
-              rng.uniform(0, 255, (1, 3, 287, 287)).astype(np.float32))]
+    z_side, x_side = model.template_size, model.search_size
+    pairs = [(rng.uniform(0, 255, (1, 3, z_side, z_side)).astype(np.float32),
+              rng.uniform(0, 255, (1, 3, x_side, x_side)).astype(np.float32))]
     if args.parity_dataset:
         from siamsa_core.datasets import UAMTDataset
 

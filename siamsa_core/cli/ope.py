@@ -8,7 +8,7 @@ import sys
 from siamsa_core.cli.common import add_model_arguments, load_cli_backend, video_list
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``run-ope`` subcommand."""
     ope = commands.add_parser('run-ope', help='one-pass evaluation over a UAMT-layout dataset')
     ope.add_argument('--dataset', required=True, help='dataset root (data_seq/ and anno/)')
@@ -31,5 +31,5 @@ def run(args: argparse.Namespace) -> int:
     config = siamsa_core.TrackerConfig.preset(backend.variant)
     print(f'OPE on {dataset.root}: {len(dataset)} videos -> {args.out}', file=sys.stderr)
     run_ope(lambda: siamsa_core.SiamSATracker(backend, config), dataset, args.out,
-            progress=not args.no_progress)
+            progress=not args.no_progress, log=print)
     return 0

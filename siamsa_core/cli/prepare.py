@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 
+from siamsa_core.training.config import PREPARE_KINDS
 
-def register(commands) -> None:
+
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``prepare`` subcommand."""
     prepare = commands.add_parser('prepare', help='pre-crop training data to 511x511 crops '
                                   '(pysot crop511 layout + train.json)')
-    prepare.add_argument('--kind', choices=('uamt', 'got10k', 'images'), required=True,
+    prepare.add_argument('--kind', choices=PREPARE_KINDS, required=True,
                          help='uamt: data_seq/ + anno/; got10k: GOT-10k train or val folder '
                          '(list.txt); images: images + boxes.json')
     prepare.add_argument('--root', required=True, help='dataset folder')

@@ -18,7 +18,7 @@ def _intrinsics(text: str):
     return values
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``sim`` command group."""
     sim = commands.add_parser('sim', help='synthetic UAM approach sequences')
     kinds = sim.add_subparsers(dest='sim_command', metavar='KIND', required=True)
@@ -27,7 +27,7 @@ def register(commands) -> None:
     approach.add_argument('--name', default=None, help='video name (default approach_<seed>)')
     approach.add_argument('--seed', type=int, default=0)
     approach.add_argument('--frames', type=int, default=100)
-    approach.add_argument('--profile', choices=('calm', 'default', 'stress'), default='default',
+    approach.add_argument('--profile', choices=_profiles(), default='default',
                           help='which disturbances are on (default: wobble, wind, blur, '
                           'illumination, viewpoint)')
     approach.add_argument('--size', default='800x600', help='image size WxH (default 800x600)')
@@ -43,6 +43,12 @@ def register(commands) -> None:
                               choices=('on', 'off'), default=None,
                               help=f'switch {field.name} regardless of --profile')
     approach.set_defaults(func=run)
+
+
+def _profiles():
+    from siamsa_core.sim.approach import PROFILES
+
+    return tuple(PROFILES)
 
 
 def _texture_kinds():

@@ -6,12 +6,15 @@ import argparse
 import os
 import sys
 import time
+from typing import Iterator, Optional, Tuple
+
+import numpy as np
 
 from siamsa_core.cli.common import add_model_arguments, load_cli_backend, parse_box
 from siamsa_core.errors import ConfigError
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``track`` subcommand."""
     track = commands.add_parser('track', help='track one image folder or video file')
     track.add_argument('--input', required=True, help='image folder or video file')
@@ -24,7 +27,7 @@ def register(commands) -> None:
     track.set_defaults(func=run)
 
 
-def open_frames(source: str):
+def open_frames(source: str) -> Tuple[Iterator[np.ndarray], Optional[float]]:
     """Yield BGR frames of an image folder or a video file."""
     import cv2
 

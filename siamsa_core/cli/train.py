@@ -6,10 +6,11 @@ Distributed: ``torchrun --nproc_per_node N -m siamsa_core.cli train --config FIL
 from __future__ import annotations
 
 import argparse
+from typing import Optional, Sequence
 import json
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``train`` subcommand."""
     train = commands.add_parser('train', help='train a SiamSA model (config file: JSON/YAML)')
     train.add_argument('--config', required=True, help='training config (.json, or .yaml with '
@@ -25,7 +26,7 @@ def register(commands) -> None:
     train.set_defaults(func=run)
 
 
-def parse_overrides(items) -> dict:
+def parse_overrides(items: Optional[Sequence[str]]) -> dict:
     """``['a.b=1', 'c="x"']`` -> ``{'a': {'b': 1}, 'c': 'x'}`` (values are JSON, else text)."""
     from siamsa_core.errors import ConfigError
 
@@ -59,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     if args.stop_after_epoch is not None and args.stop_after_epoch < 1:
         raise ConfigError(f'--stop-after-epoch must be >= 1, got {args.stop_after_epoch}')
     config = load_config(args.config, parse_overrides(args.set))
-    trainer = Trainer(config, resume=args.resume)
+    trainer = Trainer(config, resume=args.resume, log=print)
     try:
         history = trainer.run(stop_after_epoch=args.stop_after_epoch)
     finally:

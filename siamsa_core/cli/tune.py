@@ -18,7 +18,7 @@ def _floats(text: str):
                                          ) from None
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``tune`` subcommand."""
     parser = commands.add_parser(
         'tune', help='grid-search the tracker hyper-parameters on held-back sequences',

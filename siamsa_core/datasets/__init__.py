@@ -8,7 +8,8 @@ Layout::
     <root>/attr/names.txt                  names of the 0/1 flags, in order (default: UAV123's)
 
 Also read: the pysot-toolkit JSON index (:class:`JSONIndexDataset`) and plain image folders with a
-``groundtruth_rect.txt`` (:class:`FolderDataset`); :func:`open_dataset` picks the reader.
+``groundtruth_rect.txt`` (:class:`FolderDataset`); :func:`open_dataset` picks the reader from
+:data:`READERS`. Every reader has the :class:`Dataset` interface.
 
 Boxes are top-left corner and size in px, used as written (no 1-based shift).
 """
@@ -19,7 +20,8 @@ import json
 import os
 import re
 from dataclasses import dataclass, field
-from typing import Dict, Iterator, List, Optional, Sequence, Tuple
+from typing import (Callable, Dict, Iterator, List, Optional, Protocol, Sequence, Tuple,
+                    runtime_checkable)
 
 import cv2
 import numpy as np
@@ -94,6 +96,30 @@ class Video:
         """Yield the frames as BGR uint8 images, in order."""
         for path in self.frame_paths:
             yield read_image_bgr(path)
+
+
+@runtime_checkable
+class Dataset(Protocol):
+    """What every dataset reader offers (evaluation, the OPE runner, training's UAMT sources).
+
+    ``video_names`` in order; ``video(name)`` loads one :class:`Video` (frames stay on disk);
+    ``annotation(name)`` gives only its ``(n, 4)`` ``x, y, w, h`` px boxes and attributes.
+    """
+
+    root: str
+    video_names: List[str]
+
+    def __len__(self) -> int:
+        """Number of videos."""
+
+    def __iter__(self) -> Iterator[Video]:
+        """The videos in order."""
+
+    def video(self, name: str) -> Video:
+        """One video's frame paths, ground truth and attributes."""
+
+    def annotation(self, name: str) -> Tuple[np.ndarray, List[str]]:
+        """One video's ground truth ``(n, 4)`` and attribute names."""
 
 
 class UAMTDataset:
@@ -302,24 +328,62 @@ class FolderDataset:
         return Video(name, frames, gt, attributes)
 
 
-def open_dataset(root: str, videos: Optional[Sequence[str]] = None):
-    """Open ``root`` with the reader its layout needs.
+def _json_file(root: str) -> Optional[str]:
+    return root if os.path.isfile(root) and root.endswith('.json') else None
+
+
+def _uamt_folder(root: str) -> Optional[str]:
+    is_uamt = (os.path.isdir(os.path.join(root, 'anno'))
+               and os.path.isdir(os.path.join(root, 'data_seq')))
+    return root if is_uamt else None
+
+
+def _folder_with_one_index(root: str) -> Optional[str]:
+    if not os.path.isdir(root):
+        return None
+    indexes = [n for n in os.listdir(root) if n.endswith('.json')]
+    return os.path.join(root, indexes[0]) if len(indexes) == 1 else None
+
+
+def _groundtruth_folders(root: str) -> Optional[str]:
+    if not os.path.isdir(root):
+        return None
+    found = any(os.path.isfile(os.path.join(root, n, GROUNDTRUTH_FILE)) for n in os.listdir(root))
+    return root if found else None
+
+
+# The readers open_dataset tries, in order: (name, probe, reader). A probe returns the path to
+# open when the layout is its reader's, else None; a new reader is a class with the Dataset
+# interface and one entry here (register_reader).
+READERS: List[Tuple[str, Callable[[str], Optional[str]], Callable[..., Dataset]]] = [
+    ('pysot-json', _json_file, JSONIndexDataset),
+    ('uamt', _uamt_folder, UAMTDataset),
+    ('pysot-json-folder', _folder_with_one_index, JSONIndexDataset),
+    ('otb-folders', _groundtruth_folders, FolderDataset),
+]
+
+
+def register_reader(name: str, probe: Callable[[str], Optional[str]],
+                    reader: Callable[..., Dataset], first: bool = False) -> None:
+    """Add a reader to :func:`open_dataset` (tried last, or first with ``first=True``)."""
+    entry = (name, probe, reader)
+    READERS.insert(0, entry) if first else READERS.append(entry)
+
+
+def open_dataset(root: str, videos: Optional[Sequence[str]] = None) -> Dataset:
+    """Open ``root`` with the reader its layout needs (the first of :data:`READERS` whose
+    probe accepts it).
 
     A ``.json`` file is a pysot-toolkit index; a folder with ``data_seq/`` and ``anno/`` is the
     UAMT layout; a folder holding exactly one ``.json`` index is read through it; a folder of
     ``<video>/groundtruth_rect.txt`` is read as plain image folders.
     """
     root = os.fspath(root)
-    if os.path.isfile(root) and root.endswith('.json'):
-        return JSONIndexDataset(root, videos)
+    for _, probe, reader in READERS:
+        target = probe(root)
+        if target is not None:
+            return reader(target, videos)
     if not os.path.isdir(root):
         raise DatasetError(f'dataset not found: {root}')
-    if os.path.isdir(os.path.join(root, 'anno')) and os.path.isdir(os.path.join(root, 'data_seq')):
-        return UAMTDataset(root, videos)
-    indexes = [n for n in os.listdir(root) if n.endswith('.json')]
-    if len(indexes) == 1:
-        return JSONIndexDataset(os.path.join(root, indexes[0]), videos)
-    if any(os.path.isfile(os.path.join(root, n, GROUNDTRUTH_FILE)) for n in os.listdir(root)):
-        return FolderDataset(root, videos)
     raise DatasetError(f'{root}: unknown dataset layout (expected data_seq/ + anno/, a pysot '
                        f'JSON index, or <video>/{GROUNDTRUTH_FILE} folders)')

@@ -11,12 +11,12 @@ from __future__ import annotations
 import platform
 import resource
 import time
-from typing import Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 import torch
 
-from siamsa_core.tracking.backend import TorchBackend
+from siamsa_core.tracking.backend import InferenceBackend, TorchBackend
 from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
 from siamsa_core.network.se_conv import kernel_cache
 from siamsa_core.tracking.tracker import SiamSATracker
@@ -31,11 +31,11 @@ class ReleaseStyleBackend:
         self.template_size = model.template_size
         self.search_size = model.search_size
 
-    def template(self, z_crop: np.ndarray):
+    def template(self, z_crop: np.ndarray) -> Any:
         with torch.no_grad():
             return self.model.backbone(torch.from_numpy(z_crop), self.model.template_cells)
 
-    def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
+    def track(self, x_crop: np.ndarray, features: Any) -> Dict[str, np.ndarray]:
         z4, z5 = features
         with torch.no_grad(), kernel_cache(False):
             full = TemplateFeatures(z4, self.model.apn.template_kernel(z5),
@@ -48,7 +48,7 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def time_tracker(tracker: SiamSATracker, frames: Sequence[np.ndarray], init_box,
+def time_tracker(tracker: SiamSATracker, frames: Sequence[np.ndarray], init_box: Sequence[float],
                  steps: int, warmup: int = 3) -> np.ndarray:
     """Time ``steps`` tracker updates over ``frames`` (cycled), after ``warmup`` updates.
 
@@ -74,8 +74,9 @@ def summarize(times_ms: np.ndarray, prefix: str = '') -> Dict[str, float]:
             f'{prefix}ms_mean': mean, f'{prefix}fps': 1e3 / mean}
 
 
-def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box, steps: int = 50,
-              backend=None, baseline: bool = True, warmup: int = 3,
+def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box: Sequence[float],
+              steps: int = 50,
+              backend: Optional[InferenceBackend] = None, baseline: bool = True, warmup: int = 3,
               label: Optional[str] = None) -> Dict[str, object]:
     """Benchmark ``backend`` (default: torch fp32) and, if asked, the release-style baseline."""
     backend = backend or TorchBackend(model)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Dict, Tuple
+from typing import Any, Dict, Tuple
 
 import numpy as np
 
@@ -26,7 +26,7 @@ FEATURE_NAMES = TemplateFeatures._fields
 CropPair = Tuple[np.ndarray, np.ndarray]
 
 
-def require_onnx():
+def require_onnx() -> Tuple[Any, Any]:
     """Import and return ``(onnx, onnxruntime)``, or raise :class:`ExportError` naming them."""
     try:
         import onnx
@@ -47,7 +47,8 @@ def weights_sha256(model: SiamSA) -> str:
     return digest.hexdigest()
 
 
-def graph_pair_contract(export_dir: str, graphs) -> Tuple[Dict[str, str], str, int, int]:
+def graph_pair_contract(export_dir: str, graphs: Dict[str, Tuple[str, Dict[str, str]]]
+                        ) -> Tuple[Dict[str, str], str, int, int]:
     """Check a template / track pair's SiamSA metadata; return the track graph's metadata,
     the variant and the template and search crop sizes.
 

@@ -28,7 +28,7 @@ from siamsa_core.deploy.graphs import (FEATURE_NAMES, MANIFEST_FILE, OPSET, TEMP
                                        TRACK_FILE, CropPair, require_onnx, weights_sha256)
 from siamsa_core.errors import ExportError
 from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
-from siamsa_core.tracking.backend import TorchBackend
+from siamsa_core.tracking.backend import InferenceBackend, TorchBackend
 from siamsa_core.tracking.crop import crop_subwindow
 
 PARITY_TOLERANCE = 1e-4
@@ -131,7 +131,8 @@ def export_onnx(model: SiamSA, out_dir: str, provenance: Optional[Dict[str, str]
     return ExportedModel(out_dir, paths['template'], paths['track'], metadata)
 
 
-def compare_outputs(model: SiamSA, backend, pairs: Iterable[Tuple[np.ndarray, np.ndarray]]
+def compare_outputs(model: SiamSA, backend: InferenceBackend,
+                    pairs: Iterable[Tuple[np.ndarray, np.ndarray]]
                     ) -> Dict[str, float]:
     """Largest absolute difference per output between torch and ``backend`` over crop pairs.
 

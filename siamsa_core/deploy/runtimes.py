@@ -8,7 +8,7 @@ Both implement :class:`siamsa_core.tracking.backend.InferenceBackend` on a folde
 from __future__ import annotations
 
 import os
-from typing import Dict, Optional
+from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -34,7 +34,8 @@ class OnnxBackend:
             fp32).
     """
 
-    def __init__(self, export_dir: str, providers=None, num_threads=None,
+    def __init__(self, export_dir: str, providers: Optional[Sequence[str]] = None,
+                 num_threads: Optional[int] = None,
                  precision: str = 'fp32') -> None:
         if precision not in ONNX_PRECISIONS:
             raise ExportError(f'ONNX precision must be one of {ONNX_PRECISIONS}, got '
@@ -71,10 +72,12 @@ class OnnxBackend:
         self.providers = self._track.get_providers()
         self._feature_names = [i.name for i in self._track.get_inputs()][1:]
 
-    def template(self, z_crop: np.ndarray):
+    def template(self, z_crop: np.ndarray) -> Tuple[np.ndarray, ...]:
+        """The three template features of a ``(1, 3, 127, 127)`` crop."""
         return tuple(self._template.run(None, {'template': z_crop}))
 
-    def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
+    def track(self, x_crop: np.ndarray, features: Sequence[np.ndarray]) -> Dict[str, np.ndarray]:
+        """The outputs ``cls1..shape`` for a ``(1, 3, 287, 287)`` crop."""
         feeds = {'search': x_crop, **dict(zip(self._feature_names, features))}
         return dict(zip(OUTPUT_NAMES, self._track.run(list(OUTPUT_NAMES), feeds)))
 
@@ -133,11 +136,13 @@ class OpenVinoBackend:
         self._feature_names = [i.get_any_name() for i in compiled['track'].inputs][1:]
         self.precision = precision
 
-    def template(self, z_crop: np.ndarray):
+    def template(self, z_crop: np.ndarray) -> Tuple[np.ndarray, ...]:
+        """The three template features of a ``(1, 3, 127, 127)`` crop."""
         results = self._template.infer({'template': z_crop})
         return tuple(np.array(results[o]) for o in self._template_outputs)
 
-    def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
+    def track(self, x_crop: np.ndarray, features: Sequence[np.ndarray]) -> Dict[str, np.ndarray]:
+        """The outputs ``cls1..shape`` for a ``(1, 3, 287, 287)`` crop."""
         feeds = {'search': x_crop, **dict(zip(self._feature_names, features))}
         results = self._track.infer(feeds)
         return {name: np.array(results[o]) for name, o in zip(OUTPUT_NAMES, self._track_outputs)}

@@ -7,11 +7,11 @@ line 1 the init box. A results folder holds one tracker's files, or one sub-fold
 from __future__ import annotations
 
 import os
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from siamsa_core.datasets import open_dataset, read_boxes_xywh
+from siamsa_core.datasets import Dataset, open_dataset, read_boxes_xywh
 from siamsa_core.errors import DatasetError
 from siamsa_core.evaluation.metrics import check_mode, evaluate_video, summarize_videos
 
@@ -25,7 +25,7 @@ def _as_dataset(dataset):
     return dataset
 
 
-def annotation(dataset, name: str):
+def annotation(dataset: Dataset, name: str) -> Tuple[np.ndarray, List[str]]:
     """``(gt_xywh, attributes)`` of one video: scoring needs no frames, so none are listed.
 
     Uses ``dataset.annotation(name)`` where the reader has it, else ``dataset.video(name)``.
@@ -71,7 +71,8 @@ def find_trackers(results_dir: str, video_names: Sequence[str]) -> Dict[str, str
     return trackers
 
 
-def evaluate_results(dataset, results_dir: str, mode: str = 'release') -> Dict[str, object]:
+def evaluate_results(dataset: Dataset, results_dir: str, mode: str = 'release'
+                     ) -> Dict[str, object]:
     """Score one tracker's result folder over a dataset.
 
     Args:
@@ -109,7 +110,7 @@ def evaluate_results(dataset, results_dir: str, mode: str = 'release') -> Dict[s
     return summary
 
 
-def evaluate_trackers(dataset, results_dir: str, mode: str = 'release',
+def evaluate_trackers(dataset: Dataset, results_dir: str, mode: str = 'release',
                       trackers: Optional[Dict[str, str]] = None) -> Dict[str, Dict[str, object]]:
     """Score every tracker of a results folder (:func:`find_trackers`); ``{tracker: result}``."""
     dataset = _as_dataset(dataset)
@@ -118,7 +119,7 @@ def evaluate_trackers(dataset, results_dir: str, mode: str = 'release',
     return {name: evaluate_results(dataset, folder, mode) for name, folder in trackers.items()}
 
 
-def scale_variation_profile(dataset) -> Dict[str, object]:
+def scale_variation_profile(dataset: Dataset) -> Dict[str, object]:
     """The paper's scale-variation (SV) histogram of a dataset's ground truth.
 
     ``R_t = area(gt_t) / area(gt_1)``; a frame shows SV when ``|log2 R_t| > 1``. Frames whose gt

@@ -156,7 +156,7 @@ def _scoring(gt: np.ndarray, pred: np.ndarray, mode: str) -> _Scoring:
                     len(gt) + np.finfo(np.float64).eps)
 
 
-def iou_per_frame(gt_xywh, pred_xywh, mode: str = 'release') -> np.ndarray:
+def iou_per_frame(gt_xywh: np.ndarray, pred_xywh: np.ndarray, mode: str = 'release') -> np.ndarray:
     """Per-frame IoU ``(n,)`` as the mode scores it; -1 marks a frame with invalid gt."""
     check_mode(mode)
     gt, pred = _check_boxes(gt_xywh, pred_xywh)

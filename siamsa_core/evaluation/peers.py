@@ -14,6 +14,8 @@ import os
 from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
+import numpy as np
+
 from siamsa_core.errors import ConfigError
 
 NANO_FILES = ('nanotrack_backbone_sim.onnx', 'nanotrack_head_sim.onnx')
@@ -51,14 +53,14 @@ class OpenCVTracker:
         self._tracker = None
         self._last: Tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
-    def init(self, image_bgr, box_xywh: Sequence[float]) -> None:
+    def init(self, image_bgr: np.ndarray, box_xywh: Sequence[float]) -> None:
         """Start tracking the target ``box_xywh`` (px, top-left corner and size)."""
         self._tracker = self._create()
         rect = _to_rect(box_xywh)
         self._tracker.init(image_bgr, rect)
         self._last = tuple(float(v) for v in box_xywh)
 
-    def update(self, image_bgr) -> PeerResult:
+    def update(self, image_bgr: np.ndarray) -> PeerResult:
         """Track one frame; returns the box and OpenCV's success flag."""
         if self._tracker is None:
             raise ConfigError('peer tracker updated before init')

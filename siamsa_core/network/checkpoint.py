@@ -15,7 +15,7 @@ import datetime
 import hashlib
 import os
 from dataclasses import dataclass, field
-from typing import Dict, List, Mapping, Optional, Tuple
+from typing import Dict, List, Mapping, Optional, Tuple, Union
 
 import torch
 
@@ -295,7 +295,8 @@ def _check_finite(state: Mapping[str, torch.Tensor], file_name: Mapping[str, str
         raise ModelLoadError(f'{source} has non-finite (NaN / inf) values in: {_describe(bad)}')
 
 
-def load_model(path: str, variant: Optional[str] = None, device='cpu',
+def load_model(path: str, variant: Optional[str] = None,
+               device: Union[str, torch.device, None] = 'cpu',
                group_norm_groups: Optional[int] = None) -> SiamSA:
     """Load a SiamSA model from a checkpoint, strictly, in eval mode.
 

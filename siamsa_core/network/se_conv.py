@@ -8,7 +8,7 @@ The basis and the kernel combination follow the SESN formulation used by the rel
 from __future__ import annotations
 
 import contextlib
-from typing import Sequence, Tuple
+from typing import Iterator, Sequence, Tuple
 
 import numpy as np
 import torch
@@ -58,7 +58,7 @@ _KERNEL_CACHE = {'enabled': True}
 
 
 @contextlib.contextmanager
-def kernel_cache(enabled: bool):
+def kernel_cache(enabled: bool) -> Iterator[None]:
     """Enable or disable the combined-kernel cache of all SE convolutions inside the block.
 
     For benchmarks that measure the release's behaviour (kernels recombined every frame).

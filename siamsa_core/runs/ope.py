@@ -7,16 +7,21 @@ and ``update(image_bgr)`` returning an object with ``box_xywh`` or a 4-sequence.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import time
 from dataclasses import asdict, dataclass
-from typing import Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from siamsa_core.datasets import UAMTDataset, Video, read_image_bgr
 from siamsa_core.errors import DatasetError
+
+_LOG = logging.getLogger(__name__)
+# Anything with init(image_bgr, box_xywh) and update(image_bgr) (module docstring).
+Tracker = Any
 
 SPEED_FILE = 'speed.json'
 
@@ -64,7 +69,8 @@ def _box_of(result) -> List[float]:
     return [float(v) for v in box]
 
 
-def track_frames(tracker, frames_bgr: Iterable[np.ndarray], first_gt_xywh: Sequence[float],
+def track_frames(tracker: Tracker, frames_bgr: Iterable[np.ndarray],
+                 first_gt_xywh: Sequence[float],
                  name: str = '') -> Tuple[List[List[float]], List[float], float]:
     """OPE on a frame sequence: init on frame 0 from its ground truth, then one update a frame.
 
@@ -97,7 +103,8 @@ def track_frames(tracker, frames_bgr: Iterable[np.ndarray], first_gt_xywh: Seque
     return boxes, step_s, init_s
 
 
-def track_video(tracker, video: Video, progress: bool = False) -> (List[List[float]], VideoRun):
+def track_video(tracker: Tracker, video: Video, progress: bool = False
+                ) -> Tuple[List[List[float]], VideoRun]:
     """Run OPE on one video; returns the boxes (line 1 = the init box) and the timing."""
     paths = video.frame_paths
     if progress:
@@ -114,12 +121,14 @@ def track_video(tracker, video: Video, progress: bool = False) -> (List[List[flo
 
 
 def run_ope(make_tracker: Callable[[], object], dataset: UAMTDataset, out_dir: str,
-            progress: bool = True, log: Optional[Callable[[str], None]] = print
+            progress: bool = True, log: Optional[Callable[[str], None]] = _LOG.info
             ) -> Dict[str, VideoRun]:
     """Run one-pass evaluation over ``dataset`` and write ``out_dir/<video>.txt``.
 
     A fresh tracker from ``make_tracker()`` serves each video. Also writes
     ``out_dir/speed.json`` with per-video step timings. Returns the runs by video name.
+    ``log`` gets a line per video and a summary (default: this module's logger; None: silent;
+    the CLI passes ``print``); ``progress`` shows a progress bar per video.
     """
     os.makedirs(out_dir, exist_ok=True)
     runs: Dict[str, VideoRun] = {}

@@ -18,9 +18,11 @@ from typing import Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from siamsa_core.config import TrackerConfig
+from siamsa_core.datasets import Dataset
 from siamsa_core.errors import ConfigError
 from siamsa_core.evaluation.metrics import evaluate_video
 from siamsa_core.runs.ope import track_frames
+from siamsa_core.tracking.backend import InferenceBackend
 from siamsa_core.tracking.tracker import SiamSATracker
 
 TUNED_FIELDS = ('penalty_k', 'window_influence', 'lr')
@@ -55,7 +57,7 @@ class GridResult:
         return dict(self.settings, mean_auc=self.mean_auc, auc=dict(self.auc))
 
 
-def load_clips(dataset, max_frames: int = 0) -> List[Clip]:
+def load_clips(dataset: Dataset, max_frames: int = 0) -> List[Clip]:
     """Decode every video of a :class:`~siamsa_core.datasets.UAMTDataset` into memory.
 
     Args:
@@ -79,7 +81,7 @@ def track_clip(make_tracker: Callable[[], object], clip: Clip) -> np.ndarray:
     return np.asarray(boxes, dtype=np.float64)
 
 
-def tune_tracker(backend, base: TrackerConfig, clips: Sequence[Clip],
+def tune_tracker(backend: InferenceBackend, base: TrackerConfig, clips: Sequence[Clip],
                  grid: Dict[str, Sequence[float]],
                  log: Optional[Callable[[str], None]] = None) -> List[GridResult]:
     """Score every combination of ``grid`` on ``clips``; best mean AUC first.

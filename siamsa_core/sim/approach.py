@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Iterator, List, Optional, Tuple
+from typing import Iterator, List, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -152,7 +152,8 @@ class SimFrame:
     visible_fraction: float
 
 
-def box_from_position(position_m, object_size_m, camera: CameraIntrinsics) -> np.ndarray:
+def box_from_position(position_m: Sequence[float], object_size_m: Sequence[float],
+                      camera: CameraIntrinsics) -> np.ndarray:
     """Box of a fronto-parallel object centred at ``position_m`` (no clipping), px."""
     x, y, z = (float(v) for v in position_m)
     w_px = camera.fx * object_size_m[0] / z
@@ -161,7 +162,8 @@ def box_from_position(position_m, object_size_m, camera: CameraIntrinsics) -> np
     return np.array([u - (w_px - 1) / 2, v - (h_px - 1) / 2, w_px, h_px])
 
 
-def position_from_box(box_xywh, object_width_m: float, camera: CameraIntrinsics) -> np.ndarray:
+def position_from_box(box_xywh: Sequence[float], object_width_m: float,
+                      camera: CameraIntrinsics) -> np.ndarray:
     """Pinhole estimate of the object centre from its box and known width: ``Z = fx W / w``."""
     x, y, w, h = (float(v) for v in box_xywh)
     z = camera.fx * object_width_m / w

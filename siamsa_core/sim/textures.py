@@ -145,7 +145,8 @@ def load_photo(name: str) -> np.ndarray:
     return image
 
 
-def noise_texture(rng, height: int, width: int, octaves=(4, 16, 64),
+def noise_texture(rng: np.random.Generator, height: int, width: int,
+                  octaves: Tuple[int, ...] = (4, 16, 64),
                   saturation: float = 0.6) -> np.ndarray:
     """Smooth colour noise ``(height, width, 3)`` uint8: octaves of upsampled random grids."""
     image = np.zeros((height, width, 3), np.float32)
@@ -159,7 +160,8 @@ def noise_texture(rng, height: int, width: int, octaves=(4, 16, 64),
     return np.clip((gray + saturation * (image - gray)) * 255, 0, 255).astype(np.uint8)
 
 
-def synthetic_card(rng, height: int = 240, width: int = 360, hue_shift: int = 0) -> np.ndarray:
+def synthetic_card(rng: np.random.Generator, height: int = 240, width: int = 360,
+                   hue_shift: int = 0) -> np.ndarray:
     """A procedural printed-box look: colour panels, a disc, a label, fine print, a dark rim."""
     tex = noise_texture(rng, height, width, octaves=(8, 32), saturation=0.9)
     panel = np.array([40, 60, 200], np.float32)
@@ -182,7 +184,8 @@ def shift_hue(image_bgr: np.ndarray, hue_shift: int) -> np.ndarray:
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
 
 
-def photo_print(rng, name: str, height: int, width: int, border: float = 0.035,
+def photo_print(rng: np.random.Generator, name: str, height: int, width: int,
+                border: float = 0.035,
                 hue_shift: int = 0) -> np.ndarray:
     """Photo ``name`` printed on a ``(height, width, 3)`` card with a white margin.
 
@@ -212,7 +215,7 @@ def photo_print(rng, name: str, height: int, width: int, border: float = 0.035,
     return card
 
 
-def surface_texture(rng, name: str, height: int, width: int, px_per_m: float,
+def surface_texture(rng: np.random.Generator, name: str, height: int, width: int, px_per_m: float,
                     dim: float = 1.0) -> np.ndarray:
     """Surface photo ``name`` coloured and tiled without repeats to ``(height, width, 3)`` uint8.
 

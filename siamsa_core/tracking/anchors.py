@@ -9,8 +9,13 @@ flattened row-major.
 
 from __future__ import annotations
 
+from typing import Any, Tuple
+
 import numpy as np
 import torch
+
+# numpy arrays (the tracker) or torch tensors (training): the functions work on both.
+Tensorish = Any
 
 
 def grid_offsets_px(score_size: int, stride: int, offset_px: int) -> np.ndarray:
@@ -18,7 +23,7 @@ def grid_offsets_px(score_size: int, stride: int, offset_px: int) -> np.ndarray:
     return stride * np.linspace(0, score_size - 1, score_size) + offset_px
 
 
-def grid_xy_px(score_size: int, stride: int, offset_px: int):
+def grid_xy_px(score_size: int, stride: int, offset_px: int) -> Tuple[np.ndarray, np.ndarray]:
     """Return ``(grid_x, grid_y)``, float64 ``(K,)`` each: cell centres, row-major."""
     offsets = grid_offsets_px(score_size, stride, offset_px)
     return np.tile(offsets, score_size), np.repeat(offsets, score_size)
@@ -30,7 +35,8 @@ def _stack(items, like):
     return np.stack(items, axis=-2)
 
 
-def anchors_from_shape(shape_flat, grid_x, grid_y, scale_px: float):
+def anchors_from_shape(shape_flat: Tensorish, grid_x: Tensorish, grid_y: Tensorish,
+                       scale_px: float) -> Tensorish:
     """Scale-aware anchors ``(..., 4, K)`` ``(cx, cy, w, h)`` from the SA-APN distances.
 
     Args:
@@ -46,7 +52,7 @@ def anchors_from_shape(shape_flat, grid_x, grid_y, scale_px: float):
                   shape_flat)
 
 
-def decode_boxes(loc_flat, anchors):
+def decode_boxes(loc_flat: Tensorish, anchors: Tensorish) -> Tensorish:
     """Boxes ``(..., 4, K)`` ``(cx, cy, w, h)`` from ``loc`` offsets ``(dx, dy, log dw, log dh)``.
 
     For numpy the result is stored in the dtype of ``loc`` (float32), as the release's in-place

@@ -17,7 +17,7 @@ import torch
 
 from siamsa_core.config import BACKEND_PRECISIONS
 from siamsa_core.errors import ConfigError
-from siamsa_core.network.model import OUTPUT_NAMES, SiamSA
+from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
 
 
 class InferenceBackend(Protocol):
@@ -69,17 +69,19 @@ class TorchBackend:
             return torch.autocast(self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
-    def template(self, z_crop: np.ndarray):
+    def template(self, z_crop: np.ndarray) -> TemplateFeatures:
+        """Template features of a ``(1, 3, 127, 127)`` float32 crop."""
         with torch.no_grad(), self._context():
             return self.model.template(self._tensor(z_crop))
 
-    def track(self, x_crop: np.ndarray, features) -> Dict[str, np.ndarray]:
+    def track(self, x_crop: np.ndarray, features: TemplateFeatures) -> Dict[str, np.ndarray]:
+        """Float32 outputs ``cls1..shape`` of a ``(1, 3, 287, 287)`` float32 crop."""
         with torch.no_grad(), self._context():
             outputs = self.model.track(self._tensor(x_crop), features)
         return {name: outputs[name].float().cpu().numpy() for name in OUTPUT_NAMES}
 
 
-def as_backend(model_or_backend) -> InferenceBackend:
+def as_backend(model_or_backend: Any) -> InferenceBackend:
     """Wrap a :class:`SiamSA` module in a :class:`TorchBackend`; pass a backend through."""
     if isinstance(model_or_backend, SiamSA):
         return TorchBackend(model_or_backend)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -15,7 +15,8 @@ import numpy as np
 MAX_CANVAS_PX = 1024 * 1024
 
 
-def crop_window_px(center_xy: Sequence[float], crop_size: float):
+def crop_window_px(center_xy: Sequence[float], crop_size: float
+                   ) -> Tuple[float, float, float, float]:
     """Return the inclusive pixel window ``(xmin, ymin, xmax, ymax)`` of a crop.
 
     ``c = (crop_size + 1) / 2``, ``xmin = floor(cx - c + 0.5)``, ``xmax = xmin + crop_size - 1``.

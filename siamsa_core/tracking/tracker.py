@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -102,7 +102,7 @@ class SiamSATracker:
         config: tracker hyper-parameters; defaults to the preset of the model's variant.
     """
 
-    def __init__(self, model, config: Optional[TrackerConfig] = None) -> None:
+    def __init__(self, model: Any, config: Optional[TrackerConfig] = None) -> None:
         self.backend: InferenceBackend = as_backend(model)
         self.config = config if config is not None else TrackerConfig.preset(
             self.backend.variant)
@@ -120,7 +120,7 @@ class SiamSATracker:
         self.state: Optional[TrackerState] = None
 
     # -- functional interface -------------------------------------------------------------
-    def start(self, image_bgr: np.ndarray, box_xywh) -> TrackerState:
+    def start(self, image_bgr: np.ndarray, box_xywh: Sequence[float]) -> TrackerState:
         """Encode the target in ``box_xywh`` of ``image_bgr`` and return its initial state."""
         image = check_image_bgr(image_bgr)
         x, y, w, h = check_box_xywh(box_xywh, image.shape, 'init box')
@@ -209,7 +209,7 @@ class SiamSATracker:
                                       new_state.frame_index)
 
     # -- stateful convenience -------------------------------------------------------------
-    def init(self, image_bgr: np.ndarray, box_xywh) -> None:
+    def init(self, image_bgr: np.ndarray, box_xywh: Sequence[float]) -> None:
         """Start tracking the target in ``box_xywh`` ``(x, y, w, h)`` of ``image_bgr``."""
         self.state = self.start(image_bgr, box_xywh)
 

@@ -19,6 +19,9 @@ from siamsa_core.errors import ConfigError
 SOURCE_KINDS = ('uamt', 'images', 'crop511', 'got10k', 'patches')
 # Kinds that read a UAMT-layout root: validation videos held back from the same root leave them.
 UAMT_LAYOUT_KINDS = ('uamt', 'patches')
+# Kinds that `siamsa prepare` crops to the crop511 layout (crop511 is that layout already,
+# patches are drawn at training time).
+PREPARE_KINDS = ('uamt', 'got10k', 'images')
 
 
 @dataclass(frozen=True)

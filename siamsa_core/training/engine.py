@@ -16,19 +16,20 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
+import logging
 import math
 import os
 import time
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
 
-from siamsa_core.network.checkpoint import load_model, load_state_strict, save_checkpoint
 from siamsa_core.datasets import UAMTDataset, Video
 from siamsa_core.errors import ConfigError, ModelLoadError
+from siamsa_core.network.checkpoint import load_model, load_state_strict, save_checkpoint
 from siamsa_core.network.model import SiamSA
 from siamsa_core.network.random_model import build_random_model
 from siamsa_core.training.config import UAMT_LAYOUT_KINDS, TrainConfig
@@ -36,6 +37,8 @@ from siamsa_core.training.labels import Grid, build_targets
 from siamsa_core.training.losses import compute_losses
 from siamsa_core.training.pairs import PairDataset, PairSampler
 from siamsa_core.training.sources import load_tracks
+
+_LOG = logging.getLogger(__name__)
 
 STATE_FILE = 'train_state.pt'
 # seconds: the optimiser step (forward, labels, backward, update); data_seconds: waiting for
@@ -62,12 +65,12 @@ def learning_rate(step: int, config: TrainConfig) -> float:
     return opt.base_lr * (opt.end_lr / opt.base_lr) ** progress
 
 
-def in_layers(name: str, layers) -> bool:
+def in_layers(name: str, layers: Sequence[str]) -> bool:
     """True if parameter ``name`` lies in one of the backbone submodules ``layers``."""
     return any(name.startswith(f'backbone.{layer}.') for layer in layers)
 
 
-def frozen_parameter(name: str, model: SiamSA, frozen_layers) -> bool:
+def frozen_parameter(name: str, model: SiamSA, frozen_layers: Sequence[str]) -> bool:
     """True for parameters that are not trained: the frozen backbone layers, and those that
     never receive a gradient (``*_unused`` ones; the HW attention of an iros22 model)."""
     if in_layers(name, frozen_layers):
@@ -77,7 +80,8 @@ def frozen_parameter(name: str, model: SiamSA, frozen_layers) -> bool:
     return not model.config.spatial_attention and name.startswith('psan.spatial_attention.')
 
 
-def set_train_mode(model: SiamSA, frozen_layers, freeze_backbone_bn: bool = False) -> None:
+def set_train_mode(model: SiamSA, frozen_layers: Sequence[str],
+                   freeze_backbone_bn: bool = False) -> None:
     """Train mode, but frozen backbone layers keep their batch-norm statistics (eval), and so
     does every batch norm of a pretrained backbone's ``features`` with ``freeze_backbone_bn``.
     """
@@ -139,11 +143,12 @@ class Trainer:
     Args:
         config: the training config.
         resume: continue from ``output_dir/train_state.pt`` (error if it does not exist).
-        log: where messages go (rank 0 only).
+        log: where messages go (rank 0 only; default: this module's logger, the CLI passes
+            ``print``).
     """
 
     def __init__(self, config: TrainConfig, resume: bool = False,
-                 log: Callable[[str], None] = print) -> None:
+                 log: Callable[[str], None] = _LOG.info) -> None:
         self.config = config
         self.world = int(os.environ.get('WORLD_SIZE', '1'))
         self.rank = int(os.environ.get('RANK', '0'))
@@ -198,7 +203,7 @@ class Trainer:
             self.network = nn.parallel.DistributedDataParallel(self.model, device_ids=ids)
 
     @property
-    def frozen_now(self):
+    def frozen_now(self) -> Tuple[str, ...]:
         """Backbone layers frozen in the coming epoch (the unfreeze schedule applied)."""
         opt = self.config.optim
         if opt.unfreeze_epoch and self.epoch + 1 >= opt.unfreeze_epoch:

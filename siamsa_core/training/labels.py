@@ -20,7 +20,7 @@ Choices where the spec leaves details open (chosen to train well; documented her
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Union
 
 import torch
 
@@ -41,7 +41,8 @@ class Grid:
     scale_px: float
 
     @classmethod
-    def from_config(cls, config: Optional[TrackerConfig] = None, device='cpu') -> 'Grid':
+    def from_config(cls, config: Optional[TrackerConfig] = None,
+                    device: Union[str, torch.device] = 'cpu') -> 'Grid':
         """Cell centres ``(K,)`` float32 of ``config`` (the released tracker by default)."""
         cfg = config or TrackerConfig()
         gx, gy = grid_xy_px(cfg.score_size, cfg.stride, cfg.grid_offset_px)

@@ -103,7 +103,7 @@ def context_size(w: float, h: float, context_amount: float = CONTEXT_AMOUNT) -> 
 
 
 def crop_around(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,
-                crop_side: float, shift_px: Tuple[float, float], pad_color,
+                crop_side: float, shift_px: Tuple[float, float], pad_color: Sequence[float],
                 stretch: float = 1.0) -> Tuple[np.ndarray, np.ndarray]:
     """Crop a ``crop_side`` square around the target (moved by ``shift_px``), resized.
 
@@ -154,7 +154,8 @@ def _augment_colour(crop: np.ndarray, rng: np.random.Generator, cfg_color: float
 
 def augmented_crop(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,
                    shift: float, scale: float, color: float, blur: float, gray: float,
-                   rng: np.random.Generator, stretch: float = 1.0, aspect: float = 0.0):
+                   rng: np.random.Generator, stretch: float = 1.0, aspect: float = 0.0
+                   ) -> Tuple[np.ndarray, np.ndarray]:
     """Template (``out_size`` 127) or search (287) crop with the release's jitter.
 
     The crop side is the context square scaled to ``out_size / 127`` and jittered by

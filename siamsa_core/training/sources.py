@@ -28,14 +28,14 @@ import json
 import math
 import os
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from siamsa_core import geometry
 from siamsa_core.datasets import UAMTDataset
 from siamsa_core.errors import DatasetError
-from siamsa_core.training.config import SourceConfig
+from siamsa_core.training.config import UAMT_LAYOUT_KINDS, SourceConfig
 
 CROP511_SIZE = 511
 MIN_BOX_PX = 4.0
@@ -286,18 +286,19 @@ def patch_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Trac
     return tracks
 
 
+# One reader per source kind (SOURCE_KINDS): a new kind is a function here and its name there.
+# Readers of UAMT-layout roots (UAMT_LAYOUT_KINDS) also take the held-back videos to leave out.
+SOURCE_READERS: Dict[str, Callable[..., List[Track]]] = {
+    'uamt': uamt_tracks, 'images': image_tracks, 'crop511': crop511_tracks,
+    'got10k': got10k_tracks, 'patches': patch_tracks,
+}
+
+
 def load_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
     """Read one source; ``exclude`` names held-back videos (uamt and patches)."""
-    if source.kind == 'uamt':
-        tracks = uamt_tracks(source, exclude)
-    elif source.kind == 'patches':
-        tracks = patch_tracks(source, exclude)
-    elif source.kind == 'images':
-        tracks = image_tracks(source)
-    elif source.kind == 'got10k':
-        tracks = got10k_tracks(source)
-    else:
-        tracks = crop511_tracks(source)
+    reader = SOURCE_READERS[source.kind]
+    tracks = (reader(source, exclude) if source.kind in UAMT_LAYOUT_KINDS
+              else reader(source))
     if not tracks:
         raise DatasetError(f'source {source.kind} {source.root} has no usable track')
     return tracks

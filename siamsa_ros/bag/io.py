@@ -11,11 +11,16 @@ import importlib
 import math
 import os
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, List, Optional, Sequence, Tuple
 
 from siamsa_core.errors import SiamSAError
 from siamsa_ros.conversions import box_corners_xy, polygon_bounds_xywh, stamp_to_ns
 from siamsa_ros.params import NODE_NAME
+
+if TYPE_CHECKING:
+    from geometry_msgs.msg import PolygonStamped
+    from sensor_msgs.msg import CameraInfo
+    from std_msgs.msg import Header
 
 IMAGE_TOPIC = '/image_raw'
 COMPRESSED_TOPIC = '/image_raw/compressed'
@@ -49,7 +54,7 @@ def output_topic(name: str, node_name: str = DEFAULT_NODE) -> str:
     return f'/{node_name}/{name}'
 
 
-def message_class(msgtype: str):
+def message_class(msgtype: str) -> type:
     """The rclpy class of ``pkg/msg/Name``."""
     package, _, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{package}.msg'), name)
@@ -61,13 +66,14 @@ def _typestore():
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-def set_stamp(header, stamp_ns: int, frame_id: str = FRAME_ID) -> None:
+def set_stamp(header: Header, stamp_ns: int, frame_id: str = FRAME_ID) -> None:
     """Set a ``std_msgs/Header``'s stamp (integer ns) and frame."""
     header.stamp.sec, header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
     header.frame_id = frame_id
 
 
-def box_polygon(box_xywh: Sequence[float], stamp_ns: int, frame_id: str = FRAME_ID):
+def box_polygon(box_xywh: Sequence[float], stamp_ns: int, frame_id: str = FRAME_ID
+                ) -> PolygonStamped:
     """``geometry_msgs/PolygonStamped`` of a box's 4 corners (clockwise from the top-left)."""
     from geometry_msgs.msg import Point32, PolygonStamped
 
@@ -78,7 +84,7 @@ def box_polygon(box_xywh: Sequence[float], stamp_ns: int, frame_id: str = FRAME_
     return msg
 
 
-def polygon_box(msg) -> Tuple[float, float, float, float]:
+def polygon_box(msg: PolygonStamped) -> Tuple[float, float, float, float]:
     """``(x, y, w, h)`` around a polygon's points (NaN points give a NaN box)."""
     return polygon_bounds_xywh(msg.polygon.points)
 
@@ -96,7 +102,7 @@ def parse_camera_info(text: str) -> Tuple[float, float, float, float]:
 
 
 def camera_info_msg(width: int, height: int, intrinsics: Sequence[float], stamp_ns: int,
-                    frame_id: str = FRAME_ID):
+                    frame_id: str = FRAME_ID) -> CameraInfo:
     """``sensor_msgs/CameraInfo`` of an undistorted pinhole camera (``plumb_bob``, D = 0)."""
     from sensor_msgs.msg import CameraInfo
 
@@ -135,7 +141,8 @@ class BagWriter:
             raise BagError(f'cannot create bag {path}: {exc}') from None
         self.connections = {}
 
-    def write(self, topic: str, msgtype: str, t_ns: int, msg) -> None:
+    def write(self, topic: str, msgtype: str, t_ns: int, msg: Any) -> None:
+        """Write ``msg`` (an rclpy message or its serialized bytes) at bag time ``t_ns``."""
         from rclpy.serialization import serialize_message
 
         if topic not in self.connections:
@@ -186,7 +193,7 @@ def read_bag(path: str, topics: Optional[Sequence[str]] = None) -> List[BagMessa
         raise BagError(f'cannot read bag {path}: {type(exc).__name__}: {exc}') from None
 
 
-def deserialize(message: BagMessage):
+def deserialize(message: BagMessage) -> Any:
     """The rclpy message of a :class:`BagMessage` (raises :class:`BagError` when corrupt)."""
     from rclpy.serialization import deserialize_message
 

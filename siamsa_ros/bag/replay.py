@@ -21,7 +21,6 @@ _LOG = logging.getLogger(__name__)
 
 
 @dataclass
-@dataclass
 class ReplayResult:
     """What a replay observed: per image stamp, send time, answers and node-reported timings."""
 

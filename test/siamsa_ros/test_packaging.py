@@ -1,5 +1,6 @@
 """The ament_python layout: what ``ros2 run siamsa_ros tracker`` needs after an install."""
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -87,3 +88,27 @@ def test_msg_conventions_documents_every_parameter_and_topic():
                   '~/init_box', '~/reset', '~/bbox', '~/position', '~/scale', '~/status',
                   '~/marker'):
         assert f'`{topic}`' in text and f'`{topic}`' in readme, topic
+
+
+def test_example_params_file_uses_the_table_defaults():
+    """config/tracker.yaml repeats defaults of the parameter table: they must agree."""
+    import yaml
+
+    from siamsa_ros.params import DEFAULTS, NODE_NAME, PARAMETER_NAMES, NodeSettings
+
+    with open(os.path.join(REPO_ROOT, 'config', 'tracker.yaml'), encoding='utf-8') as handle:
+        values = yaml.safe_load(handle)[NODE_NAME]['ros__parameters']
+    assert values and set(values) <= set(PARAMETER_NAMES)
+    for name, value in values.items():
+        assert value == DEFAULTS[name], name
+    assert tuple(f.name for f in dataclasses.fields(NodeSettings)) == PARAMETER_NAMES
+    assert {f.name: f.default for f in dataclasses.fields(NodeSettings)} == DEFAULTS
+
+
+def test_status_thresholds_are_the_trackers_defaults():
+    from siamsa_core import TrackerConfig
+    from siamsa_ros.params import DEFAULTS
+
+    tracker = TrackerConfig()
+    for name in ('low_confidence_score', 'lost_score', 'lost_patience'):
+        assert DEFAULTS[name] == getattr(tracker, name)
