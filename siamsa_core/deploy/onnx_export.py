@@ -122,7 +122,7 @@ def export_onnx(model: SiamSA, out_dir: str, provenance: Optional[Dict[str, str]
             entry.key, entry.value = key, value
         try:
             onnx.checker.check_model(proto, full_check=True)
-        except Exception as exc:
+        except Exception as exc:  # the checker raises ValidationError, InferenceError, ...
             raise ExportError(f'the exported {kind} graph fails the ONNX checker: {exc}') from None
         onnx.save(proto, paths[kind])
     manifest = {'files': {k: os.path.basename(v) for k, v in paths.items()}, **metadata}

@@ -62,7 +62,7 @@ class OnnxBackend:
                                   f'{hint}`')
             try:
                 sessions[kind] = ort.InferenceSession(path, options, providers=providers)
-            except Exception as exc:
+            except Exception as exc:  # onnxruntime's errors share no base class but Exception
                 raise ExportError(f'ONNX Runtime cannot load {path}: {exc}') from None
             graphs[kind] = (path, sessions[kind].get_modelmeta().custom_metadata_map)
         self._template, self._track = sessions['template'], sessions['track']

@@ -199,7 +199,7 @@ def deserialize(message: BagMessage) -> Any:
 
     try:
         return deserialize_message(message.data, message_class(message.msgtype))
-    except Exception as exc:
+    except Exception as exc:  # rclpy's deserializer raises binding errors of several types
         raise BagError(f'corrupt {message.msgtype} message on {message.topic} at '
                        f'{message.t_ns}: {exc}') from None
 
