@@ -271,8 +271,11 @@ def roi_to_box_xywh(roi: RegionOfInterest) -> Tuple[float, float, float, float]:
 
 
 def polygon_bounds_xywh(points: Sequence[Point32]) -> Tuple[float, float, float, float]:
-    """Axis-aligned ``(x, y, w, h)`` px around polygon points; NaN x 4 when there are none or
-    one is not finite (a "no target" box, as the ground truth of a bag writes it)."""
+    """Axis-aligned ``(x, y, w, h)`` px around polygon points.
+
+    NaN x 4 when there are none or one is not finite (a "no target" box, as the ground truth
+    of a bag writes it).
+    """
     xs = [float(p.x) for p in points]
     ys = [float(p.y) for p in points]
     if not xs or not all(math.isfinite(v) for v in xs + ys):

@@ -152,9 +152,11 @@ class BagWriter:
         self.writer.write(self.connections[topic], int(t_ns), bytes(data))
 
     def set_custom_data(self, key: str, value: str) -> None:
+        """Store a ``key: value`` string in the bag's metadata."""
         self.writer.set_custom_data(key, value)
 
     def close(self) -> None:
+        """Finish the bag (writes its metadata)."""
         self.writer.close()
 
 

@@ -26,9 +26,12 @@ def write_results_file(path: str, result: ReplayResult) -> None:
 
 def write_record(path: str, messages: Sequence[BagMessage], result: ReplayResult,
                  node_name: str, annotate: bool, loops: int, duration_ns: int) -> None:
-    """Write the played ``messages`` (``loops`` passes, stamps shifted by ``duration_ns`` per
+    """Write what a replay played and saw to a new bag at ``path``.
+
+    That is the played ``messages`` (``loops`` passes, stamps shifted by ``duration_ns`` per
     pass), the node's outputs seen in ``result``, a ``bbox_marker`` per box and, with
-    ``annotate``, every image with its box drawn, to a new bag at ``path``."""
+    ``annotate``, every image with its box drawn.
+    """
     import cv2
     from sensor_msgs.msg import CompressedImage
 
