@@ -10,11 +10,13 @@ import argparse
 import json
 import os
 import sys
+from typing import Optional, Sequence
 
 from siamsa_core.cli.common import parse_box
+from siamsa_ros.params import NODE_NAME
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add ``node``, ``init-box`` and ``bag`` to the ``siamsa`` command."""
     node = commands.add_parser('node', help='run the ROS 2 tracking node (same as ros2 run '
                                'siamsa_ros tracker)', add_help=False,
@@ -28,8 +30,8 @@ def register(commands) -> None:
 
     init = commands.add_parser('init-box', help='send an init box x,y,w,h to a running node')
     init.add_argument('box', type=parse_box, help='x,y,w,h in px of the image')
-    init.add_argument('--node', default='siamsa_tracker', help='node name (default '
-                      'siamsa_tracker)')
+    init.add_argument('--node', default=NODE_NAME, help='node name (default '
+                      f'{NODE_NAME})')
     init.add_argument('--stamp-ns', type=int, default=0,
                       help='stamp of the image the box belongs to (default 0: the latest '
                       'image the node received)')
@@ -40,8 +42,8 @@ def register(commands) -> None:
     init.set_defaults(func=run_init_box)
 
     echo = commands.add_parser('echo', help='print a running node\'s results, one line a frame')
-    echo.add_argument('--node', default='siamsa_tracker', help='node name (default '
-                      'siamsa_tracker)')
+    echo.add_argument('--node', default=NODE_NAME, help='node name (default '
+                      f'{NODE_NAME})')
     echo.add_argument('--count', type=int, default=0,
                       help='stop after this many frames (default 0: until Ctrl-C)')
     echo.set_defaults(func=run_echo)
@@ -72,8 +74,8 @@ def register(commands) -> None:
                       help='with --record: also write images with the box drawn in')
     play.add_argument('--results-out', help='release-format results file (one x,y,w,h line '
                       'per frame from the init frame on)')
-    play.add_argument('--node', default='siamsa_tracker', help='node name (default '
-                      'siamsa_tracker)')
+    play.add_argument('--node', default=NODE_NAME, help='node name (default '
+                      f'{NODE_NAME})')
     play.add_argument('--allow-missing', action='store_true',
                       help='accept frames without an answer (NaN lines in --results-out)')
     play.add_argument('--timeout', type=float, default=30.0,
@@ -88,8 +90,8 @@ def register(commands) -> None:
     score = tools.add_parser('eval', help='score recorded outputs against the ground truth')
     score.add_argument('recorded', help='bag written by replay --record')
     score.add_argument('--gt', help='bag holding /ground_truth/bbox (default: the recorded bag)')
-    score.add_argument('--node', default='siamsa_tracker', help='node name (default '
-                       'siamsa_tracker)')
+    score.add_argument('--node', default=NODE_NAME, help='node name (default '
+                       f'{NODE_NAME})')
     score.add_argument('--allow-missing', action='store_true',
                        help='score frames without a box as failures instead of refusing')
     score.add_argument('--json', help='write the scores to this JSON file')
@@ -203,7 +205,8 @@ def run_eval(args: argparse.Namespace) -> int:
     return 0
 
 
-def format_result_line(stamp_ns: int, box, position, status: dict) -> str:
+def format_result_line(stamp_ns: int, box: Optional[Sequence[float]],
+                       position: Optional[Sequence[float]], status: dict) -> str:
     """One ``siamsa echo`` line: stamp, status, score, box (px) and position (m) of a frame."""
     parts = [f'{stamp_ns / 1e9:.3f}', f'{status.get("status", "?"):<14}',
              f'score {float(status.get("score", "nan")):7.3f}']

@@ -13,12 +13,19 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
 
 from siamsa_core.errors import InvalidInputError
+
+if TYPE_CHECKING:  # message classes for the annotations only: no ROS import at run time
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import Point32
+    from sensor_msgs.msg import CompressedImage, Image, RegionOfInterest
+    from std_msgs.msg import Header
+    from visualization_msgs.msg import ImageMarker
 
 
 class MessageError(InvalidInputError):
@@ -76,7 +83,7 @@ def _as_bytes_view(data) -> np.ndarray:
         return np.asarray(data, dtype=np.uint8).reshape(-1)
 
 
-def image_to_bgr(msg, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> np.ndarray:
+def image_to_bgr(msg: Image, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> np.ndarray:
     """Convert a ``sensor_msgs/Image`` to an ``(H, W, 3)`` uint8 BGR array.
 
     Honours ``step`` (row padding) and ``is_bigendian`` (16-bit encodings, scaled to 8 bits by
@@ -208,7 +215,8 @@ def compressed_image_size(data: bytes) -> Optional[Tuple[int, int]]:
     return None
 
 
-def compressed_to_bgr(msg, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS) -> np.ndarray:
+def compressed_to_bgr(msg: CompressedImage, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS
+                      ) -> np.ndarray:
     """Decode a ``sensor_msgs/CompressedImage`` (JPEG, PNG, ...) to ``(H, W, 3)`` uint8 BGR.
 
     ``cv2.imdecode`` gives exactly the pixels that ``cv2.imread`` gives for the same file. The
@@ -257,20 +265,33 @@ def _check_box(box_xywh: Sequence[float], what: str) -> Tuple[float, float, floa
     return x, y, w, h
 
 
-def roi_to_box_xywh(roi) -> Tuple[float, float, float, float]:
+def roi_to_box_xywh(roi: RegionOfInterest) -> Tuple[float, float, float, float]:
     """``sensor_msgs/RegionOfInterest`` to ``(x, y, w, h)`` px (a zero-size ROI is an error)."""
     return _check_box((roi.x_offset, roi.y_offset, roi.width, roi.height), 'init ROI')
 
 
-def polygon_to_box_xywh(points) -> Tuple[float, float, float, float]:
+def polygon_bounds_xywh(points: Sequence[Point32]) -> Tuple[float, float, float, float]:
+    """Axis-aligned ``(x, y, w, h)`` px around polygon points.
+
+    NaN x 4 when there are none or one is not finite (a "no target" box, as the ground truth
+    of a bag writes it).
+    """
+    xs = [float(p.x) for p in points]
+    ys = [float(p.y) for p in points]
+    if not xs or not all(math.isfinite(v) for v in xs + ys):
+        return (math.nan,) * 4
+    return min(xs), min(ys), max(xs) - min(xs), max(ys) - min(ys)
+
+
+def polygon_to_box_xywh(points: Sequence[Point32]) -> Tuple[float, float, float, float]:
     """Axis-aligned ``(x, y, w, h)`` px around the points of a ``geometry_msgs/Polygon``."""
     if len(points) < 2:
         raise MessageError(f'init polygon needs at least 2 points, got {len(points)}')
-    xs = [float(p.x) for p in points]
-    ys = [float(p.y) for p in points]
-    if not all(math.isfinite(v) for v in xs + ys):
+    box = polygon_bounds_xywh(points)
+    if not all(math.isfinite(v) for v in box):
+        xs, ys = [float(p.x) for p in points], [float(p.y) for p in points]
         raise MessageError(f'init polygon has non-finite points: {list(zip(xs, ys))}')
-    return _check_box((min(xs), min(ys), max(xs) - min(xs), max(ys) - min(ys)), 'init polygon')
+    return _check_box(box, 'init polygon')
 
 
 def box_corners_xy(box_xywh: Sequence[float]) -> Tuple[Tuple[float, float], ...]:
@@ -279,7 +300,20 @@ def box_corners_xy(box_xywh: Sequence[float]) -> Tuple[Tuple[float, float], ...]
     return (x, y), (x + w, y), (x + w, y + h), (x, y + h)
 
 
-def stamp_to_ns(stamp) -> int:
+def box_marker(header: Header, box_xywh: Sequence[float]) -> ImageMarker:
+    """``visualization_msgs/ImageMarker``: the box as a green 2 px polygon, on ``header``."""
+    from geometry_msgs.msg import Point
+    from std_msgs.msg import ColorRGBA
+    from visualization_msgs.msg import ImageMarker
+
+    marker = ImageMarker(header=header, ns='siamsa', id=0, type=ImageMarker.POLYGON,
+                         action=ImageMarker.ADD, scale=2.0,
+                         outline_color=ColorRGBA(r=0.0, g=1.0, b=0.0, a=1.0))
+    marker.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in box_corners_xy(box_xywh)]
+    return marker
+
+
+def stamp_to_ns(stamp: Time) -> int:
     """``builtin_interfaces/Time`` to integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 

@@ -9,7 +9,7 @@ from siamsa_core.cli.common import add_model_arguments, load_cli_backend
 from siamsa_core.errors import ConfigError
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``bench`` subcommand."""
     bench = commands.add_parser('bench', help='latency of the tracker step (p50/p90/p99, FPS)')
     bench.add_argument('--dataset', default=None,
@@ -25,15 +25,15 @@ def register(commands) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the command."""
-    from siamsa_core.bench import run_bench
+    from siamsa_core.deploy.bench import run_bench
     from siamsa_core.datasets import UAMTDataset, read_image_bgr
-    from siamsa_core.harness import release_init_box
+    from siamsa_core.runs.ope import release_init_box
 
     if args.steps < 1:
         raise ConfigError('--steps must be >= 1')
     if not args.checkpoint and not args.random_weights:
         # The default model; without one, random weights (speed does not depend on the values).
-        from siamsa_core.checkpoint import default_checkpoint
+        from siamsa_core.network.checkpoint import default_checkpoint
 
         try:
             args.checkpoint = default_checkpoint()

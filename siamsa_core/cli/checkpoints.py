@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 
+from siamsa_core.config import VARIANTS
 
-def register(commands) -> None:
+
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``convert`` and ``info`` subcommands."""
     convert = commands.add_parser('convert', help='release checkpoint -> project format')
     convert.add_argument('--input', required=True, help='the authors\' model.pth')
-    convert.add_argument('--variant', required=True, choices=('iros22', 'tii22'))
+    convert.add_argument('--variant', required=True, choices=VARIANTS)
     convert.add_argument('--out', required=True, help='output checkpoint (.pt)')
     convert.add_argument('--group-norm-groups', type=int, default=None,
                          help='GroupNorm groups of a width-reduced checkpoint (default: '
@@ -26,7 +28,7 @@ def register(commands) -> None:
 
 def run_convert(args: argparse.Namespace) -> int:
     """Run ``siamsa convert``."""
-    from siamsa_core.checkpoint import convert_release_checkpoint
+    from siamsa_core.network.checkpoint import convert_release_checkpoint
 
     model = convert_release_checkpoint(args.input, args.out, args.variant,
                                        group_norm_groups=args.group_norm_groups,
@@ -44,7 +46,7 @@ def run_info(args: argparse.Namespace) -> int:
     A release-layout file is checked against the iros22 architecture inferred from its shapes
     (both variants have the same layout).
     """
-    from siamsa_core.checkpoint import load_model, read_checkpoint
+    from siamsa_core.network.checkpoint import load_model, read_checkpoint
 
     contents = read_checkpoint(args.checkpoint)
     load_model(args.checkpoint, variant=None if contents.layout == 'siamsa' else 'iros22')

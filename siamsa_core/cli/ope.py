@@ -8,7 +8,7 @@ import sys
 from siamsa_core.cli.common import add_model_arguments, load_cli_backend, video_list
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``run-ope`` subcommand."""
     ope = commands.add_parser('run-ope', help='one-pass evaluation over a UAMT-layout dataset')
     ope.add_argument('--dataset', required=True, help='dataset root (data_seq/ and anno/)')
@@ -23,7 +23,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the command."""
     import siamsa_core
     from siamsa_core.datasets import UAMTDataset
-    from siamsa_core.harness import run_ope
+    from siamsa_core.runs.ope import run_ope
 
     videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)
@@ -31,5 +31,5 @@ def run(args: argparse.Namespace) -> int:
     config = siamsa_core.TrackerConfig.preset(backend.variant)
     print(f'OPE on {dataset.root}: {len(dataset)} videos -> {args.out}', file=sys.stderr)
     run_ope(lambda: siamsa_core.SiamSATracker(backend, config), dataset, args.out,
-            progress=not args.no_progress)
+            progress=not args.no_progress, log=print)
     return 0

@@ -18,7 +18,7 @@ def _floats(text: str):
                                          ) from None
 
 
-def register(commands) -> None:
+def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``tune`` subcommand."""
     parser = commands.add_parser(
         'tune', help='grid-search the tracker hyper-parameters on held-back sequences',
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the command."""
     import siamsa_core
     from siamsa_core.datasets import UAMTDataset
-    from siamsa_core.tuning import load_clips, tune_tracker
+    from siamsa_core.runs.tuning import load_clips, tune_tracker
 
     videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)

@@ -28,13 +28,14 @@ import json
 import math
 import os
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from siamsa_core import geometry
 from siamsa_core.datasets import UAMTDataset
 from siamsa_core.errors import DatasetError
-from siamsa_core.training.config import SourceConfig
+from siamsa_core.training.config import UAMT_LAYOUT_KINDS, SourceConfig
 
 CROP511_SIZE = 511
 MIN_BOX_PX = 4.0
@@ -150,8 +151,9 @@ def image_tracks(source: SourceConfig) -> List[Track]:
     return tracks
 
 
-def crop511_box_xywh(box_xyxy: Sequence[float], context_amount: float = 0.5,
-                     exemplar_size: int = 127) -> List[float]:
+def crop511_box_xywh(box_xyxy: Sequence[float],
+                     context_amount: float = geometry.CONTEXT_AMOUNT,
+                     exemplar_size: int = geometry.EXEMPLAR_SIZE) -> List[float]:
     """The target box inside a 511 crop made by pysot's ``par_crop.py`` (pysot ``_get_bbox``).
 
     The crop is centred on the target and scaled so that the template context ``s_z`` becomes
@@ -159,8 +161,7 @@ def crop511_box_xywh(box_xyxy: Sequence[float], context_amount: float = 0.5,
     """
     x1, y1, x2, y2 = (float(v) for v in box_xyxy)
     w, h = x2 - x1, y2 - y1
-    context = context_amount * (w + h)
-    scale = exemplar_size / math.sqrt((w + context) * (h + context))
+    scale = exemplar_size / float(geometry.context_size(w, h, context_amount))
     w, h = w * scale, h * scale
     centre = (CROP511_SIZE - 1) / 2
     return [centre - (w - 1) / 2, centre - (h - 1) / 2, w, h]
@@ -285,18 +286,19 @@ def patch_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Trac
     return tracks
 
 
+# One reader per source kind (SOURCE_KINDS): a new kind is a function here and its name there.
+# Readers of UAMT-layout roots (UAMT_LAYOUT_KINDS) also take the held-back videos to leave out.
+SOURCE_READERS: Dict[str, Callable[..., List[Track]]] = {
+    'uamt': uamt_tracks, 'images': image_tracks, 'crop511': crop511_tracks,
+    'got10k': got10k_tracks, 'patches': patch_tracks,
+}
+
+
 def load_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
     """Read one source; ``exclude`` names held-back videos (uamt and patches)."""
-    if source.kind == 'uamt':
-        tracks = uamt_tracks(source, exclude)
-    elif source.kind == 'patches':
-        tracks = patch_tracks(source, exclude)
-    elif source.kind == 'images':
-        tracks = image_tracks(source)
-    elif source.kind == 'got10k':
-        tracks = got10k_tracks(source)
-    else:
-        tracks = crop511_tracks(source)
+    reader = SOURCE_READERS[source.kind]
+    tracks = (reader(source, exclude) if source.kind in UAMT_LAYOUT_KINDS
+              else reader(source))
     if not tracks:
         raise DatasetError(f'source {source.kind} {source.root} has no usable track')
     return tracks

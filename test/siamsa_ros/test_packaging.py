@@ -1,5 +1,6 @@
 """The ament_python layout: what ``ros2 run siamsa_ros tracker`` needs after an install."""
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -39,6 +40,17 @@ def test_package_xml_is_format_3_ament_python():
     assert os.path.isfile(os.path.join(REPO_ROOT, 'resource', 'siamsa_ros'))
 
 
+def test_one_version_everywhere():
+    import siamsa_core
+    from siamsa_core._version import __version__
+
+    root = ElementTree.parse(os.path.join(REPO_ROOT, 'package.xml')).getroot()
+    assert root.findtext('version') == __version__ == siamsa_core.__version__
+    setup_py = subprocess.run([sys.executable, 'setup.py', '--version'], cwd=REPO_ROOT,
+                              capture_output=True, text=True, check=True).stdout
+    assert setup_py.strip().splitlines()[-1] == __version__
+
+
 def test_resolved_tracker_runs_from_the_install_and_explains_a_missing_checkpoint(
         install_prefix):
     env = installed_env(install_prefix)
@@ -54,7 +66,8 @@ def test_resolved_tracker_runs_from_the_install_and_explains_a_missing_checkpoin
                            cwd=install_prefix).stdout
     assert where.startswith(install_prefix)
     weights = subprocess.run(
-        [sys.executable, '-c', 'import siamsa_core.checkpoint as c; print(c.BUNDLED_WEIGHTS)'],
+        [sys.executable, '-c',
+         'import siamsa_core.network.checkpoint as c; print(c.BUNDLED_WEIGHTS)'],
         env=env, capture_output=True, text=True, check=True, cwd=install_prefix).stdout.strip()
     assert weights.startswith(install_prefix) and os.path.isfile(weights)
     assert os.path.isfile(os.path.join(os.path.dirname(weights), 'MODEL_CARD.md'))
@@ -75,3 +88,27 @@ def test_msg_conventions_documents_every_parameter_and_topic():
                   '~/init_box', '~/reset', '~/bbox', '~/position', '~/scale', '~/status',
                   '~/marker'):
         assert f'`{topic}`' in text and f'`{topic}`' in readme, topic
+
+
+def test_example_params_file_uses_the_table_defaults():
+    """config/tracker.yaml repeats defaults of the parameter table: they must agree."""
+    import yaml
+
+    from siamsa_ros.params import DEFAULTS, NODE_NAME, PARAMETER_NAMES, NodeSettings
+
+    with open(os.path.join(REPO_ROOT, 'config', 'tracker.yaml'), encoding='utf-8') as handle:
+        values = yaml.safe_load(handle)[NODE_NAME]['ros__parameters']
+    assert values and set(values) <= set(PARAMETER_NAMES)
+    for name, value in values.items():
+        assert value == DEFAULTS[name], name
+    assert tuple(f.name for f in dataclasses.fields(NodeSettings)) == PARAMETER_NAMES
+    assert {f.name: f.default for f in dataclasses.fields(NodeSettings)} == DEFAULTS
+
+
+def test_status_thresholds_are_the_trackers_defaults():
+    from siamsa_core import TrackerConfig
+    from siamsa_ros.params import DEFAULTS
+
+    tracker = TrackerConfig()
+    for name in ('low_confidence_score', 'lost_score', 'lost_patience'):
+        assert DEFAULTS[name] == getattr(tracker, name)
