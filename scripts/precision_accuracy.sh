@@ -22,6 +22,7 @@ ope onnx-fp32 --backend onnx --onnx-dir "$OUT/onnx"
 ope onnx-int8 --backend onnx --precision int8 --onnx-dir "$OUT/onnx"
 ope openvino-fp32 --backend openvino --onnx-dir "$OUT/onnx"
 ope openvino-bf16 --backend openvino --precision bf16 --onnx-dir "$OUT/onnx"
-for name in torch-fp32 torch-bf16 onnx-fp32 onnx-int8 openvino-fp32 openvino-bf16; do
+ope openvino-int8 --backend openvino --precision int8 --onnx-dir "$OUT/onnx"
+for name in torch-fp32 torch-bf16 onnx-fp32 onnx-int8 openvino-fp32 openvino-bf16 openvino-int8; do
   "$SIAMSA" eval --dataset "$VAL" --results "$OUT/$name" --json "$OUT/$name.json" | tail -n 1
 done

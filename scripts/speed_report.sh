@@ -3,8 +3,8 @@
 #   scripts/speed_report.sh [OUT]          # default OUT=results/speed
 # Full-size iros22 (random weights: speed does not depend on their values) and the bundled
 # default model; torch fp32 (with the release-style baseline in the same run), torch bf16,
-# ONNX Runtime fp32 and int8 (calibrated on ../shared/datasets/train crops), OpenVINO fp32
-# and bf16.
+# ONNX Runtime fp32 and int8 (calibrated on ../shared/datasets/train crops), OpenVINO fp32,
+# bf16 and int8 (the same calibrated graph).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-results/speed}
@@ -28,6 +28,7 @@ run full_onnx_fp32 "${full[@]}" --backend onnx --onnx-dir "$OUT/onnx_full" --no-
 run full_onnx_int8 "${full[@]}" --backend onnx --precision int8 --onnx-dir "$OUT/onnx_full" --no-baseline
 run full_openvino_fp32 "${full[@]}" --backend openvino --onnx-dir "$OUT/onnx_full" --no-baseline
 run full_openvino_bf16 "${full[@]}" --backend openvino --precision bf16 --onnx-dir "$OUT/onnx_full" --no-baseline
+run full_openvino_int8 "${full[@]}" --backend openvino --precision int8 --onnx-dir "$OUT/onnx_full" --no-baseline
 
 # The bundled default model.
 "$SIAMSA" export --out "$OUT/onnx_default" --int8 --calibration-dataset "$CALIB" \
@@ -38,4 +39,5 @@ run default_onnx_fp32 --backend onnx --onnx-dir "$OUT/onnx_default" --no-baselin
 run default_onnx_int8 --backend onnx --precision int8 --onnx-dir "$OUT/onnx_default" --no-baseline
 run default_openvino_fp32 --backend openvino --onnx-dir "$OUT/onnx_default" --no-baseline
 run default_openvino_bf16 --backend openvino --precision bf16 --onnx-dir "$OUT/onnx_default" --no-baseline
+run default_openvino_int8 --backend openvino --precision int8 --onnx-dir "$OUT/onnx_default" --no-baseline
 echo "JSON in $OUT"

@@ -23,7 +23,7 @@ RANDOM_MODEL_WIDTH = 0.25
 # The numeric precisions each inference backend runs (siamsa_core.tracking.backend,
 # siamsa_core.deploy.runtimes); CLI options and node parameters take their choices from here.
 BACKEND_PRECISIONS = {'torch': ('fp32', 'bf16'), 'onnx': ('fp32', 'int8'),
-                      'openvino': ('fp32', 'bf16')}
+                      'openvino': ('fp32', 'bf16', 'int8')}
 PRECISION_CHOICES = tuple(dict.fromkeys(p for ps in BACKEND_PRECISIONS.values() for p in ps))
 
 # AlexNet channel plan of the release (conv1..conv5 outputs) at width 1.

@@ -61,7 +61,8 @@ PARAMETERS = (
               'CUDA / TensorRT providers when installed) or openvino (OpenVINO on the CPU)',
               choices=tuple(BACKEND_PRECISIONS)),
     ParamSpec('precision', 'fp32', 'fp32 (the release\'s numbers); bf16 (torch or openvino, '
-              'AMX / AVX-512); int8 (onnx, needs onnx_dir from siamsa export --int8)',
+              'AMX / AVX-512); int8 (onnx or openvino, needs onnx_dir from siamsa export '
+              '--int8)',
               choices=PRECISION_CHOICES),
     ParamSpec('onnx_dir', '', 'graphs from siamsa export for backend onnx; empty: export the '
               'loaded model at start-up (fp32)', 'path'),

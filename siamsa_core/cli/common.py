@@ -53,8 +53,8 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                        '= OpenVINO on the CPU, needs the openvino package)')
     group.add_argument('--precision', choices=PRECISION_CHOICES, default='fp32',
                        help='fp32 (default, the release\'s numbers); bf16 (torch / openvino '
-                       'backends, AMX/AVX-512); int8 (onnx backend, graphs from `siamsa export '
-                       '--int8`)')
+                       'backends, AMX/AVX-512); int8 (onnx / openvino backends, graphs from '
+                       '`siamsa export --int8`)')
     group.add_argument('--onnx-dir', help='graphs from `siamsa export` for --backend onnx / '
                        'openvino '
                        '(default: export the selected model to a temporary folder)')

@@ -122,7 +122,7 @@ def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: st
             ``onnx_dir``).
         backend: ``'torch'``, ``'onnx'`` (ONNX Runtime) or ``'openvino'``.
         precision: torch: ``'fp32'`` or ``'bf16'``; onnx: ``'fp32'`` or ``'int8'``; openvino:
-            ``'fp32'`` or ``'bf16'``.
+            ``'fp32'``, ``'bf16'`` or ``'int8'``.
         onnx_dir: graphs from ``siamsa export`` (int8 needs ``--int8``); default for fp32: the
             model exported to a new temporary folder.
         num_threads: ONNX Runtime intra-op threads (default: all cores).

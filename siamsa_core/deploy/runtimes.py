@@ -93,7 +93,11 @@ class OpenVinoBackend:
         export_dir: a folder written by :func:`siamsa_core.deploy.onnx_export.export_onnx`.
         precision: ``'fp32'`` or ``'bf16'`` (OpenVINO's inference precision hint: AMX /
             AVX-512-BF16 kernels where the CPU has them, f32 elsewhere; outputs change at the
-            1e-2 level, so measure accuracy before relying on it). Both graphs run at it.
+            1e-2 level, so measure accuracy before relying on it; both graphs run at it), or
+            ``'int8'``: the calibrated QDQ graph ``track_int8.onnx`` of
+            :func:`siamsa_core.deploy.quantize.quantize_track_graph` (the same file the ONNX
+            backend runs; OpenVINO executes its quantised convolutions with int8 / VNNI / AMX
+            kernels and the rest at f32), the template graph at f32.
         num_threads: inference threads (default: all cores); one stream, latency hint: the
             tracker runs batch 1, one frame at a time.
         cache_dir: OpenVINO's compiled-model cache (a restart then skips compilation);
@@ -114,14 +118,18 @@ class OpenVinoBackend:
         if cache_dir:
             os.makedirs(cache_dir, exist_ok=True)
             core.set_property({'CACHE_DIR': cache_dir})
+        # f32 is explicit: on AMX CPUs OpenVINO would pick bf16 by itself.
         config = {'INFERENCE_PRECISION_HINT': 'bf16' if precision == 'bf16' else 'f32',
                   'INFERENCE_NUM_THREADS': int(num_threads or (os.cpu_count() or 1)),
                   'PERFORMANCE_HINT': 'LATENCY', 'NUM_STREAMS': 1}
         compiled, graphs = {}, {}
-        for kind, name in (('template', TEMPLATE_FILE), ('track', TRACK_FILE)):
+        track_file = TRACK_INT8_FILE if precision == 'int8' else TRACK_FILE
+        for kind, name in (('template', TEMPLATE_FILE), ('track', track_file)):
             path = os.path.join(export_dir, name)
             if not os.path.isfile(path):
-                raise ExportError(f'{path} not found: export the model with `siamsa export`')
+                hint = ' --int8 --calibration-dataset DIR' if name == TRACK_INT8_FILE else ''
+                raise ExportError(f'{path} not found: export the model with `siamsa export'
+                                  f'{hint}`')
             graphs[kind] = (path, graph_metadata(path))
             try:
                 compiled[kind] = core.compile_model(path, 'CPU', config)

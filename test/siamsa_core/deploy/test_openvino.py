@@ -1,6 +1,7 @@
-"""The OpenVINO backend: parity with torch, bf16, the reference clip, errors."""
+"""The OpenVINO backend: parity with torch, bf16, int8, the reference clip, errors."""
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -10,8 +11,13 @@ import siamsa_core.tracking.backend
 from siamsa_core import ConfigError, ExportError, SiamSATracker
 from siamsa_core.deploy.builder import build_backend
 from siamsa_core.deploy.onnx_export import compare_outputs, export_onnx, real_crop_pairs
-from siamsa_core.deploy.runtimes import OpenVinoBackend
-from test.conftest import VAL_DATASET, reference_file
+from siamsa_core.deploy.quantize import calibration_pairs, quantize_track_graph
+from siamsa_core.deploy.runtimes import OnnxBackend, OpenVinoBackend
+from siamsa_core.network.checkpoint import BUNDLED_WEIGHTS
+from siamsa_core.tracking.backend import TorchBackend
+from test.conftest import SHARED, VAL_DATASET, reference_file
+
+TRAIN_DATASET = os.path.join(SHARED, 'datasets', 'train')
 
 pytest.importorskip('openvino')
 
@@ -63,10 +69,42 @@ def test_bf16_runs_close_to_fp32(exported):
     assert 0.0 < max(diffs[n] for n in ('cls1', 'cls2', 'loc')) < 0.2 * spread, diffs
 
 
+def test_int8_runs_the_calibrated_graph_close_to_fp32(tmp_path):
+    # Trained weights: an untrained net's near-zero outputs say nothing about quantisation.
+    model = siamsa_core.load_model(BUNDLED_WEIGHTS)
+    out = str(tmp_path)
+    export_onnx(model, out)
+    quantize_track_graph(out, calibration_pairs(
+        TRAIN_DATASET, ['UAV123_10fps_bike1', 'UAVDT_S1606'], 2), 'two train videos')
+    int8 = OpenVinoBackend(out, precision='int8', num_threads=2)
+    assert int8.precision == 'int8' and int8.metadata['siamsa.graph'] == 'track'
+    ort_int8 = OnnxBackend(out, precision='int8', num_threads=2)
+    pairs = real_crop_pairs(VAL_DATASET, 'VOT_ball1', 2)
+    # Quantised, so not equal to fp32, but close (measured: loc up to 0.27 of its spread, a
+    # little more than ONNX Runtime's kernels on the same graph), and the most confident cell
+    # stays put. Tracking accuracy is measured by scripts/precision_accuracy.sh.
+    fp32 = TorchBackend(model)
+    for z_crop, x_crop in pairs:
+        got = int8.track(x_crop, int8.template(z_crop))
+        want = fp32.track(x_crop, fp32.template(z_crop))
+        ort = ort_int8.track(x_crop, ort_int8.template(z_crop))
+        for name, value in want.items():
+            spread = float(np.ptp(value))
+            assert 0.0 < np.abs(got[name] - value).max() < 0.35 * spread, name
+            assert np.abs(got[name] - ort[name]).max() < 0.35 * spread, name
+        best = [np.unravel_index(np.argmax(o['cls2'][0, 1]), o['cls2'].shape[2:])
+                for o in (got, want)]
+        assert max(abs(a - b) for a, b in zip(*best)) <= 1
+
+
 def test_build_backend_and_errors(exported, tmp_path, monkeypatch):
     model, out = exported
     assert isinstance(build_backend(model, 'openvino', 'fp32', out), OpenVinoBackend)
     with pytest.raises(ConfigError, match='runs'):
+        build_backend(model, 'openvino', 'fp16', out)
+    with pytest.raises(ConfigError, match='calibrated'):
+        build_backend(model, 'openvino', 'int8')
+    with pytest.raises(ExportError, match='--int8'):
         build_backend(model, 'openvino', 'int8', out)
     with pytest.raises(ExportError, match='not found'):
         OpenVinoBackend(str(tmp_path))
