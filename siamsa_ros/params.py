@@ -66,6 +66,8 @@ PARAMETERS = (
               choices=PRECISION_CHOICES),
     ParamSpec('onnx_dir', '', 'graphs from siamsa export for backend onnx; empty: export the '
               'loaded model at start-up (fp32)', 'path'),
+    ParamSpec('cache_dir', '~/.cache/siamsa/openvino', 'backend openvino: compiled-model '
+              'cache folder, so a restart skips compilation; empty: no cache', 'path'),
     ParamSpec('threads', 1, 'torch CPU threads; 0 = all cores (1 is fastest on a CPU shared '
               'with other busy processes, see README)', 'threads', minimum=0, maximum=1024),
     ParamSpec('image_transport', 'raw', 'raw: sensor_msgs/Image on image_raw; compressed: '
@@ -120,6 +122,7 @@ class NodeSettings:
     backend: str = DEFAULTS['backend']
     precision: str = DEFAULTS['precision']
     onnx_dir: str = DEFAULTS['onnx_dir']
+    cache_dir: str = DEFAULTS['cache_dir']
     threads: int = DEFAULTS['threads']
     image_transport: str = DEFAULTS['image_transport']
     image_qos: str = DEFAULTS['image_qos']
@@ -228,7 +231,8 @@ def model_choice(settings: NodeSettings) -> ModelChoice:
         threads=settings.threads or None, random_weights=settings.random_weights,
         random_width=settings.random_width, random_seed=settings.random_seed,
         backend=settings.backend, precision=settings.precision,
-        onnx_dir=os.path.expanduser(settings.onnx_dir) if settings.onnx_dir else None)
+        onnx_dir=os.path.expanduser(settings.onnx_dir) if settings.onnx_dir else None,
+        cache_dir=os.path.expanduser(settings.cache_dir) if settings.cache_dir else None)
 
 
 def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] = None

@@ -58,6 +58,8 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--onnx-dir', help='graphs from `siamsa export` for --backend onnx / '
                        'openvino '
                        '(default: export the selected model to a temporary folder)')
+    group.add_argument('--cache-dir', help='OpenVINO compiled-model cache folder (a second '
+                       'start skips compilation; default: none)')
 
 
 def model_choice(args: argparse.Namespace) -> ModelChoice:
@@ -69,7 +71,8 @@ def model_choice(args: argparse.Namespace) -> ModelChoice:
                        random_width=args.width, random_seed=args.seed,
                        backend=getattr(args, 'backend', 'torch'),
                        precision=getattr(args, 'precision', 'fp32'),
-                       onnx_dir=getattr(args, 'onnx_dir', None))
+                       onnx_dir=getattr(args, 'onnx_dir', None),
+                       cache_dir=getattr(args, 'cache_dir', None))
 
 
 MISSING_MODEL_HINT = ('pass --checkpoint PATH (e.g. the authors\' model.pth with --variant '

@@ -38,6 +38,8 @@ class ModelChoice:
         backend: ``'torch'``, ``'onnx'`` or ``'openvino'``.
         precision: a precision of that backend (:data:`siamsa_core.config.BACKEND_PRECISIONS`).
         onnx_dir: graphs from ``siamsa export`` for the onnx / openvino backends.
+        cache_dir: OpenVINO's compiled-model cache folder (a restart then skips compilation);
+            None: no cache. Other backends ignore it.
     """
 
     checkpoint: Optional[str] = None
@@ -50,6 +52,7 @@ class ModelChoice:
     backend: str = 'torch'
     precision: str = 'fp32'
     onnx_dir: Optional[str] = None
+    cache_dir: Optional[str] = None
 
 
 @dataclass
@@ -108,13 +111,13 @@ def load_inference(choice: ModelChoice, missing_hint: str,
     else:
         loaded = load_choice_model(choice, missing_hint)
     loaded.backend = build_backend(loaded.model, choice.backend, choice.precision,
-                                   choice.onnx_dir, choice.threads)
+                                   choice.onnx_dir, choice.threads, choice.cache_dir)
     return loaded
 
 
 def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: str = 'fp32',
-                  onnx_dir: Optional[str] = None, num_threads: Optional[int] = None
-                  ) -> InferenceBackend:
+                  onnx_dir: Optional[str] = None, num_threads: Optional[int] = None,
+                  cache_dir: Optional[str] = None) -> InferenceBackend:
     """The inference backend that the CLI options and node parameters select.
 
     Args:
@@ -126,6 +129,7 @@ def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: st
         onnx_dir: graphs from ``siamsa export`` (int8 needs ``--int8``); default for fp32: the
             model exported to a new temporary folder.
         num_threads: ONNX Runtime intra-op threads (default: all cores).
+        cache_dir: OpenVINO's compiled-model cache folder (None: none); ignored elsewhere.
 
     Raises:
         ConfigError: an unknown backend or a precision the backend does not have.
@@ -147,8 +151,8 @@ def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: st
             raise ConfigError('the onnx backend needs a model or an export folder')
         onnx_dir = tempfile.mkdtemp(prefix='siamsa_onnx_')
         export_onnx(model.cpu(), onnx_dir)
-        return _runtime_backend(backend, onnx_dir, precision, num_threads)
-    runner = _runtime_backend(backend, onnx_dir, precision, num_threads)
+        return _runtime_backend(backend, onnx_dir, precision, num_threads, cache_dir)
+    runner = _runtime_backend(backend, onnx_dir, precision, num_threads, cache_dir)
     if model is not None:
         if runner.metadata.get('siamsa.weights_sha256') != weights_sha256(model):
             raise ConfigError(f'the graphs in {onnx_dir} were exported from other weights than '
@@ -157,8 +161,9 @@ def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: st
     return runner
 
 
-def _runtime_backend(backend: str, onnx_dir: str, precision: str, num_threads: Optional[int]
-                     ) -> InferenceBackend:
+def _runtime_backend(backend: str, onnx_dir: str, precision: str, num_threads: Optional[int],
+                     cache_dir: Optional[str] = None) -> InferenceBackend:
     if backend == 'openvino':
-        return OpenVinoBackend(onnx_dir, precision=precision, num_threads=num_threads)
+        return OpenVinoBackend(onnx_dir, precision=precision, num_threads=num_threads,
+                               cache_dir=cache_dir)
     return OnnxBackend(onnx_dir, num_threads=num_threads, precision=precision)

@@ -100,6 +100,9 @@ def test_int8_runs_the_calibrated_graph_close_to_fp32(tmp_path):
 def test_build_backend_and_errors(exported, tmp_path, monkeypatch):
     model, out = exported
     assert isinstance(build_backend(model, 'openvino', 'fp32', out), OpenVinoBackend)
+    cache = tmp_path / 'ov_cache'
+    build_backend(model, 'openvino', 'fp32', out, num_threads=1, cache_dir=str(cache))
+    assert any(cache.iterdir())
     with pytest.raises(ConfigError, match='runs'):
         build_backend(model, 'openvino', 'fp16', out)
     with pytest.raises(ConfigError, match='calibrated'):
