@@ -212,6 +212,14 @@ class TrackerConfig:
         lost_score: a score below this for ``lost_patience`` consecutive frames makes the status
             ``lost``.
         lost_patience: consecutive frames below ``lost_score`` before the status is ``lost``.
+        size_rate_gain: approach-aware size update (not in the release; 0 = off, the release's
+            update bit for bit). The size is predicted one frame ahead by its growth rate
+            (log size per frame, a running mean with this gain of the growth the tracker
+            measured) before the search crop, the penalty and the size update use it. The
+            release's size update alone follows a steadily growing target with a lag (its
+            regression moves only part of the way from the current size, and ``lr`` smooths
+            that again); with the predicted size the lag of a steady approach goes to zero.
+        max_size_rate: bound of that growth rate, log size per frame (0.2: 22 % per frame).
     """
 
     exemplar_size: int = geometry.EXEMPLAR_SIZE
@@ -227,6 +235,8 @@ class TrackerConfig:
     low_confidence_score: float = 0.3
     lost_score: float = 0.15
     lost_patience: int = 3
+    size_rate_gain: float = 0.0
+    max_size_rate: float = 0.2
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))
@@ -236,7 +246,9 @@ class TrackerConfig:
             raise ConfigError('instance_size must exceed exemplar_size, both positive')
         if self.stride < 1 or (self.instance_size - self.exemplar_size) % self.stride:
             raise ConfigError('instance_size - exemplar_size must be a multiple of stride')
-        for name in ('context_amount', 'penalty_k', 'lr', 'min_size_px'):
+        if not 0.0 <= self.size_rate_gain <= 1.0:
+            raise ConfigError(f'size_rate_gain must be in [0, 1], got {self.size_rate_gain}')
+        for name in ('context_amount', 'penalty_k', 'lr', 'min_size_px', 'max_size_rate'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ConfigError(f'{name} must be a finite non-negative number, got {value}')

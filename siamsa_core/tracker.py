@@ -36,6 +36,8 @@ class TrackerState:
         score: score of the last step (1.0 right after init).
         frames_below_lost: consecutive frames whose score was below ``lost_score``.
         frame_index: frames processed since init (0 at init).
+        size_rate: growth rate of ``(w, h)``, log size per frame, float64 ``(2,)``; only
+            ``TrackerConfig.size_rate_gain > 0`` updates and uses it (zero otherwise).
     """
 
     center_xy: np.ndarray
@@ -45,12 +47,14 @@ class TrackerState:
     score: float = 1.0
     frames_below_lost: int = 0
     frame_index: int = 0
+    size_rate: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
 
     def copy(self) -> 'TrackerState':
         """Return an independent copy (the template features are shared: they never change)."""
         return dataclasses.replace(self, center_xy=self.center_xy.copy(),
                                    size_wh=self.size_wh.copy(),
-                                   pad_color_bgr=self.pad_color_bgr.copy())
+                                   pad_color_bgr=self.pad_color_bgr.copy(),
+                                   size_rate=self.size_rate.copy())
 
     @property
     def box_xywh(self) -> Tuple[float, float, float, float]:
@@ -145,7 +149,11 @@ class SiamSATracker:
         """
         cfg = self.config
         image = check_image_bgr(image_bgr)
-        s_z = self._context_size(state.size_wh)
+        size_wh = state.size_wh
+        if cfg.size_rate_gain > 0:
+            # Approach-aware: search at the size the growth rate predicts for this frame.
+            size_wh = size_wh * np.exp(state.size_rate)
+        s_z = self._context_size(size_wh)
         scale_z = cfg.exemplar_size / s_z
         s_x = s_z * (cfg.instance_size / cfg.exemplar_size)
         x_crop = crop_subwindow(image, state.center_xy, cfg.instance_size, max(1, round(s_x)),
@@ -165,7 +173,7 @@ class SiamSATracker:
                      + _softmax_foreground(outputs['cls2'][0]) * np.float32(w2)
                      + outputs['cls3'][0].reshape(-1) * np.float32(w3)) / 3
 
-            width, height = state.size_wh
+            width, height = size_wh
             scale_change = _change(_padded_size(boxes[2], boxes[3])
                                    / _padded_size(width * scale_z, height * scale_z))
             ratio_change = _change((width / (height + 1e-5)) / (boxes[2] / (boxes[3] + 1e-5)))
@@ -187,13 +195,31 @@ class SiamSATracker:
 
         best_score = float(score[best])
         below = state.frames_below_lost + 1 if best_score < cfg.lost_score else 0
+        new_size = np.array([new_w, new_h])
+        size_rate = state.size_rate
+        if cfg.size_rate_gain > 0:
+            size_rate = self._updated_size_rate(state, new_size, best_score)
         new_state = dataclasses.replace(state, center_xy=np.array([cx, cy]),
-                                        size_wh=np.array([new_w, new_h]), score=best_score,
+                                        size_wh=new_size, score=best_score,
                                         frames_below_lost=below,
-                                        frame_index=state.frame_index + 1)
+                                        frame_index=state.frame_index + 1, size_rate=size_rate)
         result = TrackResult(new_state.box_xywh, best_score,
                              self.status_for(best_score, below), new_state.frame_index)
         return new_state, result
+
+    def _updated_size_rate(self, state: TrackerState, new_size: np.ndarray,
+                           score: float) -> np.ndarray:
+        """Running mean of the measured growth ``log(new / previous size)``, bounded.
+
+        Below ``low_confidence_score`` the measured growth is not trusted: the rate decays
+        towards zero instead, so a target the tracker is unsure of never keeps growing.
+        """
+        cfg = self.config
+        if not score >= cfg.low_confidence_score:
+            return state.size_rate * (1 - cfg.size_rate_gain)
+        growth = np.log(new_size / state.size_wh)
+        rate = state.size_rate + cfg.size_rate_gain * (growth - state.size_rate)
+        return np.clip(rate, -cfg.max_size_rate, cfg.max_size_rate)
 
     def _lost_on_non_finite(self, state: TrackerState,
                             score: float) -> Tuple[TrackerState, TrackResult]:

@@ -1,10 +1,12 @@
 """Pinhole estimates of the target's position and scale from its box (the paper's X, Y, S).
 
-Pixel-centre convention: the box centre is ``u = x + w / 2``, ``v = y + h / 2`` for a box
-``(x, y, w, h)`` in continuous image coordinates. For the tracker's output boxes this is exactly
-the tracker's own centre, which puts pixel centres at integer coordinates, the convention of
-``CameraInfo``'s ``K`` (OpenCV, ``cx = (W - 1) / 2`` for a centred principal point). Outputs are
-in the camera optical frame (REP 103: x right, y down, z forward), metres.
+Pixel conventions (``msg_conventions.md``, *Pixel conventions*): a box ``(x, y, w, h)`` is in
+continuous image coordinates with pixel edges at integers (pixel ``i`` covers ``[i, i + 1)``),
+so it covers ``x .. x + w`` and its centre is ``(x + w / 2, y + h / 2)``; ``CameraInfo``'s
+``K`` puts pixel centres at integers (OpenCV, ``cx = (W - 1) / 2`` for a centred principal
+point). The pinhole maths therefore use ``u = x + w / 2 - 0.5``, ``v = y + h / 2 - 0.5``
+(:func:`box_center_px`). Outputs are in the camera optical frame (REP 103: x right, y down,
+z forward), metres.
 """
 
 from __future__ import annotations
@@ -97,10 +99,16 @@ class PinholeCamera:
         return float(point[0, 0, 0]), float(point[0, 0, 1])
 
 
+# Continuous (pixel edges at integers) to K coordinates (pixel centres at integers).
+EDGE_TO_CENTER_PX = -0.5
+
+
 def box_center_px(box_xywh: Sequence[float]) -> Tuple[float, float]:
-    """Centre ``(u, v) = (x + w / 2, y + h / 2)`` of a box, px."""
+    """Centre of a box in ``K``'s pixel-centre coordinates: ``(x + w / 2 - 0.5, y + h / 2 - 0.5)``.
+    """
     x, y, w, h = box_xywh
-    return float(x) + float(w) / 2, float(y) + float(h) / 2
+    return (float(x) + float(w) / 2 + EDGE_TO_CENTER_PX,
+            float(y) + float(h) / 2 + EDGE_TO_CENTER_PX)
 
 
 def relative_scale(box_xywh: Sequence[float], init_box_xywh: Sequence[float]) -> float:
@@ -110,14 +118,21 @@ def relative_scale(box_xywh: Sequence[float], init_box_xywh: Sequence[float]) ->
 
 def depth_m(box_xywh: Sequence[float], init_box_xywh: Sequence[float], camera: PinholeCamera,
             object_width_m: Optional[float] = None,
-            initial_range_m: Optional[float] = None) -> float:
+            initial_range_m: Optional[float] = None,
+            object_height_m: Optional[float] = None) -> float:
     """Range ``Z`` along the optical axis, m.
 
-    With a known object width ``W``: ``Z = fx W / w``. With the range at init ``Z0``:
-    ``Z = Z0 / s`` (:func:`relative_scale`). Exactly one of the two must be given.
+    With a known object width ``W``: ``Z = fx W / w``; with its height ``H`` too, from the
+    area: ``Z = sqrt(fx fy W H / (w h))`` (a target turned about its vertical axis by ``a``
+    looks ``cos a`` narrower, which the width alone reads as range, while its box grows in
+    height). With the range at init ``Z0``: ``Z = Z0 / s`` (:func:`relative_scale`). Exactly
+    one of ``object_width_m`` and ``initial_range_m`` must be given.
     """
     if (object_width_m is None) == (initial_range_m is None):
         raise ValueError('give exactly one of object_width_m and initial_range_m')
+    if object_width_m is not None and object_height_m:
+        return math.sqrt(camera.fx * camera.fy * object_width_m * object_height_m
+                         / (float(box_xywh[2]) * float(box_xywh[3])))
     if object_width_m is not None:
         return camera.fx * object_width_m / float(box_xywh[2])
     return initial_range_m / relative_scale(box_xywh, init_box_xywh)
@@ -125,7 +140,8 @@ def depth_m(box_xywh: Sequence[float], init_box_xywh: Sequence[float], camera: P
 
 def position_m(box_xywh: Sequence[float], init_box_xywh: Sequence[float],
                camera: PinholeCamera, object_width_m: Optional[float] = None,
-               initial_range_m: Optional[float] = None) -> Tuple[float, float, float]:
+               initial_range_m: Optional[float] = None,
+               object_height_m: Optional[float] = None) -> Tuple[float, float, float]:
     """Target position ``(X, Y, Z)`` in the camera optical frame, m.
 
     ``X = (u - cx) Z / fx``, ``Y = (v - cy) Z / fy`` with ``(u, v)`` the box centre
@@ -135,7 +151,8 @@ def position_m(box_xywh: Sequence[float], init_box_xywh: Sequence[float],
     Raises:
         MessageError: the position is not finite (it is then not published).
     """
-    z = depth_m(box_xywh, init_box_xywh, camera, object_width_m, initial_range_m)
+    z = depth_m(box_xywh, init_box_xywh, camera, object_width_m, initial_range_m,
+                object_height_m)
     u, v = camera.undistort_px(*box_center_px(box_xywh))
     position = (u - camera.cx) * z / camera.fx, (v - camera.cy) * z / camera.fy, z
     if not all(math.isfinite(value) for value in position):

@@ -1,5 +1,6 @@
 """Pinhole X / Y / Z and scale against hand-computed values."""
 
+import dataclasses
 import math
 
 import cv2
@@ -15,7 +16,7 @@ from test.siamsa_ros.rostest_utils import make_camera_info
 
 def test_exact_values_from_object_width():
     camera = PinholeCamera.from_camera_info(make_camera_info(800.0, 600.0, 400.0, 300.0))
-    box = (440.0, 250.0, 80.0, 40.0)  # centre (480, 270)
+    box = (440.5, 250.5, 80.0, 40.0)  # covers 440.5 .. 520.5: centre (480, 270) in K's pixels
     assert box_center_px(box) == (480.0, 270.0)
     # Z = 800 * 0.4 / 80 = 4; X = 80 * 4 / 800 = 0.4; Y = -30 * 4 / 600 = -0.2
     assert position_m(box, box, camera, object_width_m=0.4) == (0.4, -0.2, 4.0)
@@ -24,7 +25,7 @@ def test_exact_values_from_object_width():
 def test_exact_values_from_initial_range_and_scale():
     camera = PinholeCamera(500.0, 500.0, 320.0, 240.0)
     init = (300.0, 220.0, 40.0, 40.0)
-    box = (330.0, 230.0, 80.0, 80.0)  # twice as large: s = 2, Z = 6 / 2 = 3
+    box = (330.5, 230.5, 80.0, 80.0)  # twice as large: s = 2, Z = 6 / 2 = 3
     assert relative_scale(box, init) == 2.0
     assert depth_m(box, init, camera, initial_range_m=6.0) == 3.0
     # centre (370, 270): X = 50 * 3 / 500 = 0.3, Y = 30 * 3 / 500 = 0.18
@@ -38,7 +39,7 @@ def test_distortion_undistorts_the_centre_first():
     info = make_camera_info(500.0, 500.0, 320.0, 240.0)
     info.d = [-0.2, 0.05, 0.001, 0.0, 0.0]
     camera = PinholeCamera.from_camera_info(info)
-    box = (500.0, 400.0, 40.0, 40.0)
+    box = (500.5, 400.5, 40.0, 40.0)
     k = np.array([[500, 0, 320], [0, 500, 240], [0, 0, 1]], np.float64)
     u, v = cv2.undistortPoints(np.array([[[520.0, 420.0]]]), k, np.array(info.d), P=k)[0, 0]
     x, y, z = position_m(box, box, camera, object_width_m=0.2)
@@ -103,3 +104,44 @@ def test_a_non_finite_position_is_an_error_not_a_message():
     with pytest.raises(MessageError, match='not finite'):
         position_m((0.0, 0.0, 1e-320, 10.0), (0.0, 0.0, 10.0, 10.0), camera,
                    object_width_m=1.0)
+
+
+def test_area_range_reads_a_turned_target_better_than_its_width():
+    camera = PinholeCamera(620.0, 620.0, 399.5, 299.5)
+    # 0.30 x 0.20 m at 2 m, turned by 30 deg about its vertical axis: narrower, a bit taller.
+    from siamsa_core.sim.approach import CameraIntrinsics, _clipped_box, _project, _rot_y
+
+    half = np.array([[-0.15, -0.1, 0], [0.15, -0.1, 0], [0.15, 0.1, 0], [-0.15, 0.1, 0]])
+    corners = half @ _rot_y(np.deg2rad(30)).T + (0.0, 0.0, 2.0)
+    box, _ = _clipped_box(_project(corners, CameraIntrinsics()), CameraIntrinsics())
+    width_only = depth_m(box, box, camera, object_width_m=0.3)
+    area = depth_m(box, box, camera, object_width_m=0.3, object_height_m=0.2)
+    assert abs(width_only - 2.0) > 0.25 and abs(area - 2.0) < 0.4 * abs(width_only - 2.0)
+    assert area == pytest.approx(math.sqrt(620 * 620 * 0.06 / (box[2] * box[3])))
+
+
+def test_simulator_truth_boxes_project_to_the_truth_within_005_px():
+    """One convention end to end: truth box, pinhole projection with K, the node's maths."""
+    from siamsa_core.sim.approach import (ApproachConfig, CameraIntrinsics, Disturbances,
+                                          box_from_position, render_approach)
+
+    intrinsics = CameraIntrinsics()
+    camera = PinholeCamera(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy)
+    config = ApproachConfig(frames=6, start_range_m=3.0, end_range_m=1.0, seed=4,
+                            disturbances=dataclasses.replace(Disturbances.none(), wobble=True,
+                                                             wind=True),
+                            textures='procedural')
+    for frame in render_approach(config):
+        x, y, z = frame.position_m
+        u, v = box_center_px(frame.box_xywh)
+        assert abs(u - (intrinsics.fx * x / z + intrinsics.cx)) < 0.05
+        assert abs(v - (intrinsics.fy * y / z + intrinsics.cy)) < 0.05
+        assert np.allclose(frame.box_xywh, box_from_position(frame.position_m, (0.3, 0.2),
+                                                             intrinsics),
+                           atol=0.05)
+        estimate = position_m(frame.box_xywh, frame.box_xywh, camera, object_width_m=0.3,
+                              object_height_m=0.2)
+        # 0.05 px at range z is 0.05 z / fx metres.
+        assert abs(estimate[0] - x) < 0.05 * z / intrinsics.fx + 1e-9
+        assert abs(estimate[1] - y) < 0.05 * z / intrinsics.fy + 1e-9
+        assert estimate[2] == pytest.approx(z, rel=1e-3)
