@@ -44,9 +44,10 @@ DEFAULT_NODE = 'siamsa_tracker'
 FRAME_ID = 'camera_optical_frame'
 # Stamp of frame 0 in bags made from sequences: a fixed, non-zero time so bags are reproducible.
 START_STAMP_NS = 1_000_000_000 * 1_000_000_000
-OUTPUTS = ('bbox', 'position', 'scale', 'status')
+OUTPUTS = ('bbox', 'position', 'target', 'scale', 'status')
 OUTPUT_TYPES = {'bbox': 'geometry_msgs/msg/PolygonStamped',
                 'position': 'geometry_msgs/msg/PointStamped',
+                'target': 'nav_msgs/msg/Odometry',
                 'scale': 'geometry_msgs/msg/Vector3Stamped',
                 'status': 'diagnostic_msgs/msg/DiagnosticArray'}
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
@@ -677,6 +678,11 @@ def evaluate(recorded: str, gt_bag: Optional[str] = None, node_name: str = DEFAU
     positions = position_errors(gt_bag or recorded, recorded, node_name)
     if positions is not None:
         scores['position'] = positions['summary']
+        from siamsa_ros.target_eval import target_errors
+
+        target = target_errors(gt_bag or recorded, recorded, node_name)
+        if target is not None:
+            scores['target'] = target['summary']
     return scores
 
 

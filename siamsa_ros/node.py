@@ -23,6 +23,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Point32, PointStamped, PolygonStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -32,14 +33,17 @@ from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import ImageMarker
 
+from siamsa_core.control import estimator
 from siamsa_core.errors import SiamSAError
 from siamsa_ros.conversions import (ImageTooLargeError, MessageError, box_corners_xy,
                                     check_image_size, compressed_to_bgr, image_to_bgr,
                                     polygon_to_box_xywh, roi_to_box_xywh, stamp_to_ns)
 from siamsa_ros.geometry import PinholeCamera, position_m, relative_scale
-from siamsa_ros.params import NodeSettings, build_tracker, declare_and_read
+from siamsa_ros.params import NodeSettings, build_tracker, declare_and_read, estimator_config
 
 NODE_NAME = 'siamsa_tracker'
+# Variance given to what ~/target does not estimate (orientation, angular velocity).
+UNKNOWN_VARIANCE = 1e9
 # Where a message about a message goes when the node's own logger fails (never on purpose).
 _FALLBACK_LOG = logging.getLogger(__name__)
 STATUS_IDLE = 'idle'
@@ -120,6 +124,8 @@ class TrackerNode(Node):
         self._init_box: Optional[Tuple[float, float, float, float]] = None
         self._pending: Optional[Tuple[Tuple[float, ...], Optional[int], str]] = None
         self._camera: Optional[PinholeCamera] = None
+        self._estimator = estimator_config(self.settings)
+        self._filter: Optional[estimator.FilterState] = None
         self._last_warning_s = {}
         self.rejected = collections.Counter()
         self.last_warning = {}
@@ -144,6 +150,7 @@ class TrackerNode(Node):
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self._bbox_pub = self.create_publisher(PolygonStamped, '~/bbox', OUTPUT_QOS)
         self._position_pub = self.create_publisher(PointStamped, '~/position', OUTPUT_QOS)
+        self._target_pub = self.create_publisher(Odometry, '~/target', OUTPUT_QOS)
         self._scale_pub = self.create_publisher(Vector3Stamped, '~/scale', OUTPUT_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, '~/status', OUTPUT_QOS)
         self._marker_pub = (self.create_publisher(ImageMarker, '~/marker', OUTPUT_QOS)
@@ -242,6 +249,7 @@ class TrackerNode(Node):
     def _on_reset(self, request, response):
         was_tracking = self._state is not None
         self._state, self._init_box, self._pending = None, None, None
+        self._filter = None
         response.success = True
         response.message = 'tracking stopped' if was_tracking else 'was not tracking'
         self.get_logger().info(f'reset: {response.message}')
@@ -264,6 +272,7 @@ class TrackerNode(Node):
             self._reject('init', f'{source} {tuple(box)} rejected: {exc}')
             return False
         self._state, self._init_box = state, tuple(float(v) for v in box)
+        self._filter = None  # a new target: the filter restarts on its first box
         self.get_logger().info(f'tracking from {source} {self._init_box} on image '
                                f'{frame.stamp_ns}')
         self._publish(frame, self._init_box, state.score, 'tracking', 0, 0.0, received_s)
@@ -306,12 +315,14 @@ class TrackerNode(Node):
                         object_width_m=self.settings.object_width_m if source == 'object_width'
                         else None,
                         initial_range_m=self.settings.initial_range_m
-                        if source == 'initial_range' else None)
+                        if source == 'initial_range' else None,
+                        object_height_m=self.settings.object_height_m or None)
                 except MessageError as exc:
                     self._reject('position', f'~/position not published: {exc}')
                 else:
                     self._position_pub.publish(PointStamped(header=header,
                                                             point=Point(x=x, y=y, z=z)))
+                    self._publish_target(frame, (x, y, z), box, score, status)
         if self._marker_pub is not None:
             marker = ImageMarker(header=header, ns='siamsa', id=0, type=ImageMarker.POLYGON,
                                  action=ImageMarker.ADD, scale=2.0,
@@ -320,6 +331,18 @@ class TrackerNode(Node):
                              box_corners_xy(box)]
             self._marker_pub.publish(marker)
         self._publish_status(header, status, score, frame_index, received_s, step_ms)
+
+    def _publish_target(self, frame: Frame, position_m, box, score: float, status: str) -> None:
+        """Filter the frame's position and publish ``~/target``; ``lost`` resets the filter."""
+        if status == 'lost':
+            self._filter = None
+            return
+        meas = estimator.measurement(position_m, box[2:], (self._camera.fx, self._camera.fy),
+                                     score, frame.stamp_ns, self._estimator)
+        self._filter, _ = estimator.step(self._filter, meas, self._estimator)
+        self._target_pub.publish(target_odometry(
+            estimator.estimate(self._filter, self._estimator), frame.header,
+            self.settings.target_child_frame_id))
 
     def _publish_status(self, header, status: str, score: float, frame_index: int,
                         received_s: float, step_ms: float = 0.0) -> None:
@@ -371,6 +394,27 @@ class TrackerNode(Node):
         """``skipped inputs: kind=count, ...``: how many inputs of each kind were skipped."""
         counts = ', '.join(f'{kind}={count}' for kind, count in sorted(self.rejected.items()))
         return f'skipped inputs: {counts or "none"}'
+
+
+def target_odometry(target: estimator.TargetEstimate, header, child_frame_id: str) -> Odometry:
+    """``nav_msgs/Odometry`` of a filtered target (``msg_conventions.md``, ``~/target``).
+
+    Pose: the target's position in the image's frame, identity orientation (not estimated:
+    variance :data:`UNKNOWN_VARIANCE`); twist: its velocity relative to the camera, no angular
+    velocity (same). Covariances are row-major 6x6 over ``(x, y, z, rot x, rot y, rot z)``.
+    """
+    msg = Odometry(header=header, child_frame_id=child_frame_id)
+    x, y, z = (float(v) for v in target.position_m)
+    msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = x, y, z
+    msg.pose.pose.orientation.w = 1.0
+    vx, vy, vz = (float(v) for v in target.velocity_mps)
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.linear.z = vx, vy, vz
+    for block, field in ((target.position_covariance, msg.pose),
+                         (target.velocity_covariance, msg.twist)):
+        covariance = np.diag([0.0, 0.0, 0.0] + [UNKNOWN_VARIANCE] * 3)
+        covariance[:3, :3] = block
+        field.covariance = covariance.reshape(-1).tolist()
+    return msg
 
 
 def main(args=None) -> int:

@@ -64,6 +64,24 @@ PARAMETERS = (
               maximum=1e4),
     ParamSpec('initial_range_m', 0.0, 'range Z of the target at init; gives Z = Z0 / s; 0 = '
               'unknown', 'm', minimum=0.0, maximum=1e5),
+    ParamSpec('object_height_m', 0.0, 'known height of the target; with object_width_m gives '
+              'Z from the box area, Z = sqrt(fx fy W H / (w h)), which a target turned about '
+              'its vertical axis misleads less than its width; 0 = width only', 'm',
+              minimum=0.0, maximum=1e4),
+    ParamSpec('size_rate_gain', 0.0, 'approach-aware size update (not in the release): gain of '
+              'the size growth rate that predicts the box size one frame ahead, so that the '
+              'size (and Z) keeps up with an approach; 0 = the release\'s size update',
+              minimum=0.0, maximum=1.0),
+    ParamSpec('target_child_frame_id', 'target', 'child_frame_id of ~/target (the target\'s '
+              'frame; header.frame_id is the image\'s)'),
+    ParamSpec('target_accel_noise_mps2', 0.5, '~/target filter: standard deviation of the '
+              'target\'s relative acceleration in X and Y', 'm/s^2', minimum=1e-4,
+              maximum=100.0),
+    ParamSpec('target_range_noise', 0.05, '~/target filter: relative range noise of one box at '
+              'a full score (standard deviation of ln Z)', 'ln m', minimum=1e-4, maximum=2.0),
+    ParamSpec('target_scale_bias', 0.05, '~/target covariance: systematic relative range error '
+              'of the boxes (the model\'s size bias), reported as a common scale error of '
+              'position and velocity', 'ln m', minimum=0.0, maximum=2.0),
     ParamSpec('low_confidence_score', 0.3, 'status is low_confidence below this score',
               'score', minimum=-1e3, maximum=1e3),
     ParamSpec('lost_score', 0.15, 'status is lost after lost_patience frames below this score',
@@ -104,6 +122,12 @@ class NodeSettings:
     image_qos: str = 'sensor_data'
     object_width_m: float = 0.0
     initial_range_m: float = 0.0
+    object_height_m: float = 0.0
+    size_rate_gain: float = 0.0
+    target_child_frame_id: str = 'target'
+    target_accel_noise_mps2: float = 0.5
+    target_range_noise: float = 0.05
+    target_scale_bias: float = 0.05
     low_confidence_score: float = 0.3
     lost_score: float = 0.15
     lost_patience: int = 3
@@ -127,6 +151,10 @@ class NodeSettings:
                               'the range Z)')
         if self.lost_score > self.low_confidence_score:
             raise ConfigError('lost_score must not exceed low_confidence_score')
+        if self.object_height_m > 0 and not self.object_width_m > 0:
+            raise ConfigError('object_height_m needs object_width_m (Z from the box area)')
+        if not self.target_child_frame_id:
+            raise ConfigError('target_child_frame_id must not be empty')
         if self.checkpoint and self.random_weights:
             raise ConfigError('checkpoint and random_weights exclude each other')
         allowed = BACKEND_PRECISIONS[self.backend]
@@ -189,7 +217,17 @@ def tracker_config(settings: NodeSettings, variant: str):
 
     return TrackerConfig.preset(variant, low_confidence_score=settings.low_confidence_score,
                                 lost_score=settings.lost_score,
-                                lost_patience=settings.lost_patience)
+                                lost_patience=settings.lost_patience,
+                                size_rate_gain=settings.size_rate_gain)
+
+
+def estimator_config(settings: NodeSettings):
+    """The :class:`~siamsa_core.control.estimator.EstimatorConfig` of ``~/target``."""
+    from siamsa_core.control.estimator import EstimatorConfig
+
+    return EstimatorConfig(accel_noise_mps2=settings.target_accel_noise_mps2,
+                           range_noise=settings.target_range_noise,
+                           scale_bias=settings.target_scale_bias)
 
 
 def build_tracker(settings: NodeSettings, log=None):

@@ -6,6 +6,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PolygonStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
@@ -14,7 +15,7 @@ from siamsa_ros.conversions import stamp_to_ns
 from siamsa_ros.node import OUTPUT_QOS, TrackerNode
 
 TARGET_TOPICS = {'bbox': PolygonStamped, 'position': PointStamped, 'scale': Vector3Stamped,
-                 'status': DiagnosticArray}
+                 'status': DiagnosticArray, 'target': Odometry}
 
 
 def make_image(image_bgr, stamp_ns, encoding='bgr8', frame_id='camera_optical_frame'):

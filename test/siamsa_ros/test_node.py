@@ -99,18 +99,19 @@ def test_position_is_exact_from_object_width(env):
     feed(harness, frames(3)[1:], start=1)
     positions = wait_outputs(harness, 3, 'position')
     bboxes = wait_outputs(harness, 3)
-    # init frame: u = 120 + 40/2 = 140, v = 110; Z = fx W / w = 500 * 0.5 / 40 = 6.25 m
+    # init frame: u = 120 + 40/2 - 0.5 = 139.5, v = 109.5 (K's pixel centres);
+    # Z = fx W / w = 500 * 0.5 / 40 = 6.25 m
     z = 6.25
     assert (positions[0].point.x, positions[0].point.y, positions[0].point.z) == (
-        (140 - CX) * z / FX, (110 - CY) * z / FY, z)
-    assert positions[0].point.x == -0.25 and positions[0].point.y == -0.15625
+        (139.5 - CX) * z / FX, (109.5 - CY) * z / FY, z)
+    assert positions[0].point.x == -0.25625 and positions[0].point.y == -0.1640625
     for position, bbox in zip(positions[1:], bboxes[1:]):
         x, y, w, h = box_of(bbox)
         z = FX * 0.5 / w
         assert position.point.z == pytest.approx(z, rel=1e-6)
         # the published corners are float32 (about 1e-5 px here): 1e-6 m is far below that
-        assert position.point.x == pytest.approx((x + w / 2 - CX) * z / FX, abs=1e-6)
-        assert position.point.y == pytest.approx((y + h / 2 - CY) * z / FY, abs=1e-6)
+        assert position.point.x == pytest.approx((x + w / 2 - 0.5 - CX) * z / FX, abs=1e-6)
+        assert position.point.y == pytest.approx((y + h / 2 - 0.5 - CY) * z / FY, abs=1e-6)
 
 
 def test_position_is_exact_from_initial_range_and_scale(env):
@@ -123,13 +124,14 @@ def test_position_is_exact_from_initial_range_and_scale(env):
     scales = wait_outputs(harness, 2, 'scale')
     bboxes = wait_outputs(harness, 2)
     assert (positions[0].point.x, positions[0].point.y, positions[0].point.z) == (
-        (140 - CX) * 3.0 / FX, (110 - CY) * 3.0 / FY, 3.0)
+        (139.5 - CX) * 3.0 / FX, (109.5 - CY) * 3.0 / FY, 3.0)
     x, y, w, h = box_of(bboxes[1])
     s = math.sqrt(w * h / (40 * 40))
     assert scales[1].vector.x == pytest.approx(s, rel=1e-6)
     assert (scales[1].vector.y, scales[1].vector.z) == pytest.approx((w / 40, h / 40), rel=1e-6)
     assert positions[1].point.z == pytest.approx(3.0 / s, rel=1e-6)
-    assert positions[1].point.x == pytest.approx((x + w / 2 - CX) * (3.0 / s) / FX, abs=1e-6)
+    assert positions[1].point.x == pytest.approx((x + w / 2 - 0.5 - CX) * (3.0 / s) / FX,
+                                                 abs=1e-6)
 
 
 def _polygon(box, stamp_ns):
