@@ -36,6 +36,7 @@ setup(
         'console_scripts': [
             'siamsa = siamsa_core.cli:main',
             'tracker = siamsa_ros.node:console_main',
+            'approach_controller = siamsa_ros.approach_controller:console_main',
         ],
         'siamsa.commands': [
             'ros = siamsa_ros.cli:register',

@@ -26,6 +26,16 @@ def register(commands) -> None:
                       '-r from:=to ...')
     node.set_defaults(func=run_node)
 
+    controller = commands.add_parser(
+        'controller', help='run the reference approach controller node (same as ros2 run '
+        'siamsa_ros approach_controller)', add_help=False,
+        description='Run the siamsa_approach_controller node; topics and parameters: '
+        'msg_conventions.md.')
+    controller.add_argument('-h', '--help', action='help', help='show this help and exit')
+    controller.add_argument('--ros-args', dest='ros_args', nargs=argparse.REMAINDER,
+                            default=None, help='ROS arguments: --ros-args -p name:=value ...')
+    controller.set_defaults(func=run_controller)
+
     init = commands.add_parser('init-box', help='send an init box x,y,w,h to a running node')
     init.add_argument('box', type=parse_box, help='x,y,w,h in px of the image')
     init.add_argument('--node', default='siamsa_tracker', help='node name (default '
@@ -104,6 +114,14 @@ def run_node(args: argparse.Namespace) -> int:
 
     ros_args = [] if args.ros_args is None else ['--ros-args'] + list(args.ros_args)
     return main(['siamsa_node'] + ros_args)
+
+
+def run_controller(args: argparse.Namespace) -> int:
+    """``siamsa controller [--ros-args ...]``: the approach controller's ``main()``."""
+    from siamsa_ros.approach_controller import main
+
+    ros_args = [] if args.ros_args is None else ['--ros-args'] + list(args.ros_args)
+    return main(['siamsa_controller'] + ros_args)
 
 
 def run_init_box(args: argparse.Namespace) -> int:
