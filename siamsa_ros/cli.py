@@ -56,6 +56,8 @@ def register(commands) -> None:
                       help='stop after this many frames (default 0: until Ctrl-C)')
     echo.set_defaults(func=run_echo)
 
+    _register_closed_loop(commands)
+
     bag = commands.add_parser('bag', help='rosbag2 (MCAP) tools: from-sequence, replay, eval')
     tools = bag.add_subparsers(dest='bag_command', metavar='TOOL', required=True)
     convert = tools.add_parser('from-sequence', help='convert a UAMT-layout sequence to a bag')
@@ -106,6 +108,37 @@ def register(commands) -> None:
     score.add_argument('--plot', help='PNG of estimated vs true X, Y, Z and scale over time '
                        '(bags with 3-D truth, e.g. simulated approaches)')
     score.set_defaults(func=run_eval)
+
+
+def _register_closed_loop(commands) -> None:
+    """Add ``closed-loop`` to siamsa_core's ``sim`` group (it needs DDS, so it lives here)."""
+    sim = commands.choices.get('sim')
+    kinds = [a for a in getattr(sim, '_actions', ()) if isinstance(a, argparse._SubParsersAction)]
+    if not kinds:
+        return
+    loop = kinds[0].add_parser('closed-loop', help='fly the simulator with the tracker and the '
+                               'approach controller nodes in the loop (over DDS)')
+    loop.add_argument('--seeds', default='0-19', help='episodes: 0-19, 3 or 1,4,9 (default '
+                      '0-19)')
+    loop.add_argument('--profile', choices=('calm', 'default', 'stress'), default='default')
+    loop.add_argument('--out', required=True, help='output folder (bag, plot, JSON, node logs)')
+    loop.add_argument('--json', help='also write the figures here (success_rate in 0..1)')
+    loop.add_argument('--duration', type=float, default=15.0, help='episode length, s '
+                      '(default 15)')
+    loop.add_argument('--tracker-param', action='append', default=[], metavar='NAME:=VALUE',
+                      help='extra tracker node parameter (repeatable)')
+    loop.add_argument('--controller-param', action='append', default=[], metavar='NAME:=VALUE',
+                      help='extra controller node parameter (repeatable)')
+    loop.set_defaults(func=run_closed_loop)
+
+
+def run_closed_loop(args: argparse.Namespace) -> int:
+    """``siamsa sim closed-loop``."""
+    from siamsa_ros.closed_loop import parse_seeds, run
+
+    run(parse_seeds(args.seeds), args.profile, args.out, args.json, args.duration,
+        args.tracker_param, args.controller_param, log=lambda text: print(text, flush=True))
+    return 0
 
 
 def run_node(args: argparse.Namespace) -> int:

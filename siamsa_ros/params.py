@@ -74,12 +74,12 @@ PARAMETERS = (
               minimum=0.0, maximum=1.0),
     ParamSpec('target_child_frame_id', 'target', 'child_frame_id of ~/target (the target\'s '
               'frame; header.frame_id is the image\'s)'),
-    ParamSpec('target_accel_noise_mps2', 0.5, '~/target filter: standard deviation of the '
+    ParamSpec('target_accel_noise_mps2', 1.0, '~/target filter: standard deviation of the '
               'target\'s relative acceleration in X and Y', 'm/s^2', minimum=1e-4,
               maximum=100.0),
-    ParamSpec('target_range_noise', 0.05, '~/target filter: relative range noise of one box at '
+    ParamSpec('target_range_noise', 0.08, '~/target filter: relative range noise of one box at '
               'a full score (standard deviation of ln Z)', 'ln m', minimum=1e-4, maximum=2.0),
-    ParamSpec('target_scale_bias', 0.05, '~/target covariance: systematic relative range error '
+    ParamSpec('target_scale_bias', 0.1, '~/target covariance: systematic relative range error '
               'of the boxes (the model\'s size bias), reported as a common scale error of '
               'position and velocity', 'ln m', minimum=0.0, maximum=2.0),
     ParamSpec('low_confidence_score', 0.3, 'status is low_confidence below this score',
@@ -125,9 +125,9 @@ class NodeSettings:
     object_height_m: float = 0.0
     size_rate_gain: float = 0.0
     target_child_frame_id: str = 'target'
-    target_accel_noise_mps2: float = 0.5
-    target_range_noise: float = 0.05
-    target_scale_bias: float = 0.05
+    target_accel_noise_mps2: float = 1.0
+    target_range_noise: float = 0.08
+    target_scale_bias: float = 0.1
     low_confidence_score: float = 0.3
     lost_score: float = 0.15
     lost_patience: int = 3

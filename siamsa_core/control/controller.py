@@ -66,9 +66,9 @@ class ControllerConfig:
 
     standoff_m: float = 0.5
     lateral_gain: float = 1.2
-    range_gain: float = 0.8
+    range_gain: float = 0.6
     max_lateral_speed_mps: float = 0.3
-    max_approach_speed_mps: float = 0.4
+    max_approach_speed_mps: float = 0.3
     max_accel_mps2: float = 1.0
     low_confidence_scale: float = 0.3
     stale_after_s: float = 0.5

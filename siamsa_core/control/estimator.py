@@ -47,7 +47,7 @@ class EstimatorConfig:
             half the range per second each second).
         center_noise_px: standard deviation of the box centre at a full score, px.
         center_noise_fraction: added to it, as a fraction of the box side ``sqrt(w h)``.
-        range_noise: standard deviation of ``ln Z`` of one box at a full score (0.05: 5 %).
+        range_noise: standard deviation of ``ln Z`` of one box at a full score (0.08: 8 %).
         score_ref: scores at or above give the nominal noise; below, the noise grows by
             ``score_ref / score`` (the release's score is not a probability: 1.0 is a good box).
         min_score: scores below are taken as this (bounds the noise growth).
@@ -63,11 +63,11 @@ class EstimatorConfig:
             it, so the filter's own covariance leaves it out.
     """
 
-    accel_noise_mps2: float = 0.5
+    accel_noise_mps2: float = 1.0
     range_accel_noise: float = 0.5
     center_noise_px: float = 1.0
-    center_noise_fraction: float = 0.02
-    range_noise: float = 0.05
+    center_noise_fraction: float = 0.04
+    range_noise: float = 0.08
     score_ref: float = 1.0
     min_score: float = 0.05
     gate_chi2: float = CHI2_3DOF_999
@@ -75,7 +75,7 @@ class EstimatorConfig:
     init_speed_mps: float = 0.5
     init_range_rate: float = 0.5
     max_gap_s: float = 1.0
-    scale_bias: float = 0.05
+    scale_bias: float = 0.1
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):

@@ -8,7 +8,7 @@ from siamsa_core.control import estimator
 from siamsa_ros.params import estimator_config, settings_with
 from test.siamsa_ros.rostest_utils import make_camera_info, make_roi
 from test.siamsa_ros.test_node import (CX, CY, FX, FY, INIT, T0, box_of, env, feed, frames,
-                                      wait_outputs)
+                                       wait_outputs)
 
 __all__ = ['env']
 

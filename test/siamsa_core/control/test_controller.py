@@ -15,11 +15,11 @@ def test_proportional_law_centres_and_closes():
     config = ControllerConfig(max_accel_mps2=100.0)
     state, cmd = command(ControllerState(), config, (0.05, -0.02, 0.8), 'tracking', 0, 10 * MS)
     assert cmd.mode == Mode.APPROACHING
-    assert cmd.velocity_mps == pytest.approx((1.2 * 0.05, -1.2 * 0.02, 0.8 * 0.3))
+    assert cmd.velocity_mps == pytest.approx((1.2 * 0.05, -1.2 * 0.02, 0.6 * 0.3))
     assert np.allclose(cmd.error_m, (0.05, -0.02, 0.3))
     # beyond the standoff goes forward, inside it backs off
     _, back = command(ControllerState(), config, (0.0, 0.0, 0.4), 'tracking', 0, 0)
-    assert back.velocity_mps[2] == pytest.approx(-0.08)
+    assert back.velocity_mps[2] == pytest.approx(-0.06)
     _, hold = command(ControllerState(), config, (0.01, 0.0, 0.51), 'tracking', 0, 0)
     assert hold.mode == Mode.HOLDING
 
@@ -28,9 +28,9 @@ def test_speed_and_acceleration_limits():
     config = ControllerConfig(max_accel_mps2=100.0)
     _, fast = command(ControllerState(), config, (1.0, 1.0, 5.0), 'tracking', 0, 0)
     assert math.hypot(*fast.velocity_mps[:2]) == pytest.approx(0.3)
-    assert fast.velocity_mps[2] == pytest.approx(0.4)
+    assert fast.velocity_mps[2] == pytest.approx(0.3)
     _, slow = command(ControllerState(), config, (1.0, 1.0, 5.0), 'low_confidence', 0, 0)
-    assert slow.mode == Mode.SLOWED and slow.velocity_mps[2] == pytest.approx(0.12)
+    assert slow.mode == Mode.SLOWED and slow.velocity_mps[2] == pytest.approx(0.09)
     assert math.hypot(*slow.velocity_mps[:2]) == pytest.approx(0.09)
     limited = ControllerConfig(max_accel_mps2=1.0)
     state, first = command(ControllerState(), limited, (0.0, 0.0, 5.0), 'tracking', 0, 0)
