@@ -95,7 +95,8 @@ def test_cartesian_covariance_and_scale_bias():
     unbiased = est.estimate(est.start(meas, config), est.EstimatorConfig(scale_bias=0.0))
     # var Z = Z^2 var(ln Z) (+ the bias term)
     assert unbiased.position_covariance[2, 2] == pytest.approx(4 * config.range_noise ** 2)
-    assert target.position_covariance[2, 2] == pytest.approx(4 * (0.05 ** 2 + 0.1 ** 2))
+    expected = 4 * (config.range_noise ** 2 + 0.1 ** 2)
+    assert target.position_covariance[2, 2] == pytest.approx(expected)
     assert np.all(np.linalg.eigvalsh(target.covariance) > 0)
 
 
