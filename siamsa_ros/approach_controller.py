@@ -79,10 +79,15 @@ class ApproachControllerNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs) -> None:
         super().__init__(node_name, **kwargs)
+        from rclpy.exceptions import ParameterException
+
         values = {}
         for spec in PARAMETERS:
-            values[spec.name] = self.declare_parameter(spec.name, spec.default,
-                                                       _descriptor(spec)).value
+            try:
+                values[spec.name] = self.declare_parameter(spec.name, spec.default,
+                                                           _descriptor(spec)).value
+            except ParameterException as exc:
+                raise ConfigError(f'parameter {spec.name}: {exc}') from None
         watchdog_hz = values.pop('watchdog_hz')
         self.config = law.ControllerConfig(**values)
         self._state = law.ControllerState()
@@ -188,15 +193,9 @@ def main(args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (SiamSAError, ConfigError) as exc:
+    except SiamSAError as exc:
         print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
         code = 2
-    except Exception as exc:  # rclpy's parameter errors: a bad -p value
-        if rclpy.ok() and 'Parameter' in type(exc).__name__:
-            print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
-            code = 2
-        elif rclpy.ok():
-            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -1,0 +1,169 @@
+"""The approach controller node in-process: one command per tracker frame, and every stop."""
+
+import math
+import os
+import time
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from siamsa_ros.approach_controller import PARAMETERS, ApproachControllerNode
+from siamsa_ros.node import OUTPUT_QOS
+from test.conftest import REPO_ROOT
+
+
+class Harness:
+    """The controller node and a peer publishing the tracker's outputs, in one context."""
+
+    def __init__(self, **overrides):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = ApproachControllerNode(
+            context=self.context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.peer = rclpy.create_node('peer', context=self.context)
+        self.commands, self.modes = [], []
+        self.peer.create_subscription(TwistStamped, '/siamsa_approach_controller/cmd_vel',
+                                      self.commands.append, OUTPUT_QOS)
+        self.peer.create_subscription(
+            DiagnosticArray, '/siamsa_approach_controller/status',
+            lambda msg: self.modes.append(msg.status[0].message), OUTPUT_QOS)
+        self.target = self.peer.create_publisher(Odometry, '/siamsa_tracker/target', OUTPUT_QOS)
+        self.status = self.peer.create_publisher(DiagnosticArray, '/siamsa_tracker/status',
+                                                 OUTPUT_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.peer)
+        self.spin_until(lambda: self.target.get_subscription_count() > 0
+                        and self.status.get_subscription_count() > 0)
+
+    def spin_until(self, condition, timeout_s=10.0):
+        deadline = time.monotonic() + timeout_s
+        while not condition() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+        return condition()
+
+    def frame(self, stamp_ns, status, position=None):
+        """Publish one tracker frame: its ~/target (when given), then its ~/status."""
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        if position is not None:
+            msg = Odometry()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            msg.header.frame_id = 'camera_optical_frame'
+            p = msg.pose.pose.position
+            p.x, p.y, p.z = position
+            self.target.publish(msg)
+        diag = DiagnosticArray(status=[DiagnosticStatus(
+            message=status, values=[KeyValue(key='status', value=status)])])
+        diag.header.stamp.sec, diag.header.stamp.nanosec = sec, nanosec
+        diag.header.frame_id = 'camera_optical_frame'
+        self.status.publish(diag)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.peer.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def harness():
+    created = []
+
+    def make(**overrides):
+        created.append(Harness(**overrides))
+        return created[-1]
+
+    yield make
+    for h in created:
+        h.close()
+
+
+def _now_ns(h):
+    return h.node.get_clock().now().nanoseconds
+
+
+def test_one_command_per_frame_with_the_frame_header(harness):
+    h = harness(max_accel_mps2=100.0)
+    stamp = _now_ns(h)
+    h.frame(stamp, 'tracking', (0.1, -0.05, 1.5))
+    assert h.spin_until(lambda: len(h.commands) == 1)
+    cmd = h.commands[0]
+    assert (cmd.header.stamp.sec * 10**9 + cmd.header.stamp.nanosec) == stamp
+    assert cmd.header.frame_id == 'camera_optical_frame'
+    v = cmd.twist.linear
+    assert (v.x, v.y, v.z) == pytest.approx((0.12, -0.06, 0.3))  # z limited to 0.3 m/s
+    assert h.spin_until(lambda: h.modes == ['approaching'])
+    h.frame(stamp + 100_000_000, 'low_confidence', (0.0, 0.0, 1.5))
+    assert h.spin_until(lambda: len(h.commands) == 2)
+    assert h.commands[1].twist.linear.z == pytest.approx(0.09)
+    h.frame(stamp + 200_000_000, 'lost')
+    assert h.spin_until(lambda: len(h.commands) == 3)
+    v = h.commands[2].twist.linear
+    assert (v.x, v.y, v.z) == (0.0, 0.0, 0.0)
+    assert h.spin_until(lambda: h.modes[-1] == 'lost')
+
+
+def test_stale_estimates_stop_the_vehicle(harness):
+    h = harness(stale_after_s=0.2, watchdog_hz=20.0)
+    h.frame(_now_ns(h), 'tracking', (0.0, 0.0, 2.0))
+    assert h.spin_until(lambda: len(h.commands) == 1)
+    assert h.commands[0].twist.linear.z > 0
+    # no new frame: the watchdog publishes a zero command once, mode stale
+    assert h.spin_until(lambda: len(h.commands) == 2, 3.0)
+    assert h.commands[1].twist.linear.z == 0.0
+    assert h.spin_until(lambda: h.modes[-1] == 'stale')
+    h.spin_until(lambda: False, 0.3)
+    assert len(h.commands) == 2
+    # an estimate that is already old when it arrives is stale too
+    h.frame(_now_ns(h) - 1_000_000_000, 'tracking', (0.0, 0.0, 2.0))
+    assert h.spin_until(lambda: len(h.commands) == 3)
+    assert h.commands[2].twist.linear.z == 0.0
+    assert h.spin_until(lambda: len(h.modes) == 3 and h.modes[-1] == 'stale')
+
+
+def test_reset_stops_and_the_next_frame_starts_again(harness):
+    h = harness()
+    h.frame(_now_ns(h), 'tracking', (0.0, 0.0, 2.0))
+    assert h.spin_until(lambda: len(h.commands) == 1)
+    response = h.node._on_reset(Trigger.Request(), Trigger.Response())
+    assert response.success
+    assert h.spin_until(lambda: len(h.commands) == 2)
+    assert h.commands[1].twist.linear.z == 0.0
+    assert h.spin_until(lambda: h.modes[-1] == 'idle')
+    h.frame(_now_ns(h), 'tracking', (0.0, 0.0, 2.0))
+    assert h.spin_until(lambda: len(h.commands) == 3)
+    assert h.commands[2].twist.linear.z == pytest.approx(0.1)  # ramped from zero again
+
+
+def test_a_status_waits_for_its_target_and_bad_parameters_fail():
+    h = Harness()
+    try:
+        stamp = _now_ns(h)
+        h.frame(stamp, 'tracking')  # status first, no target yet
+        h.spin_until(lambda: False, 0.3)
+        assert h.commands == []
+        h.frame(stamp, 'tracking', (0.0, 0.0, 2.0))
+        assert h.spin_until(lambda: len(h.commands) == 1)
+    finally:
+        h.close()
+    from siamsa_core.errors import ConfigError
+
+    with pytest.raises(ConfigError):
+        Harness(low_confidence_scale=0.0, standoff_m=0.01, stale_after_s=0.01,
+                hold_tolerance_m=math.inf)
+
+
+def test_msg_conventions_documents_the_controller():
+    with open(os.path.join(REPO_ROOT, 'msg_conventions.md'), encoding='utf-8') as handle:
+        text = handle.read()
+    for spec in PARAMETERS:
+        assert f'| `{spec.name}` | `{spec.default!r}` |' in text, spec.name
+    for topic in ('~/cmd_vel', 'siamsa_tracker/target', 'siamsa_tracker/status'):
+        assert f'`{topic}`' in text, topic
