@@ -368,7 +368,7 @@ def run(seeds: Sequence[int], profile: str, out_dir: str, json_path: Optional[st
         json.dump(result, handle, indent=2)
     if json_path:
         with open(json_path, 'w', encoding='utf-8') as handle:
-            json.dump(dict(summary, episodes=figures), handle, indent=2)
+            json.dump(dict(summary, per_episode=figures), handle, indent=2)
     coverage = summary['target_coverage_95']
     log(f'{profile}: success {100 * summary["success_rate"]:.0f} % of {len(figures)} episodes '
         f'({summary["contacts"]} contacts); final range error median '

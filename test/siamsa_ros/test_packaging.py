@@ -75,3 +75,13 @@ def test_msg_conventions_documents_every_parameter_and_topic():
                   '~/init_box', '~/reset', '~/bbox', '~/position', '~/scale', '~/status',
                   '~/marker'):
         assert f'`{topic}`' in text and f'`{topic}`' in readme, topic
+
+
+def test_install_tree_has_the_approach_controller(install_prefix):
+    controller = executable_path('siamsa_ros', 'approach_controller', install_prefix)
+    assert controller == os.path.join(install_prefix, 'lib', 'siamsa_ros', 'approach_controller')
+    env = installed_env(install_prefix)
+    proc = subprocess.run([controller, '--ros-args', '-p', 'standoff_m:=-1.0'], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and 'standoff_m' in proc.stderr, proc.stderr
+    assert 'Traceback' not in proc.stderr

@@ -1,0 +1,38 @@
+"""``siamsa sim closed-loop``: a short episode with both nodes as processes over DDS."""
+
+import json
+import os
+import subprocess
+import sys
+
+from siamsa_ros.bag import read_bag
+
+
+def test_a_short_closed_loop_episode_records_everything_and_reports(tmp_path):
+    out = tmp_path / 'loop'
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(p for p in sys.path if p)
+    proc = subprocess.run(
+        [sys.executable, '-m', 'siamsa_core.cli', 'sim', 'closed-loop', '--seeds', '4',
+         '--duration', '1.0', '--out', str(out), '--json', str(tmp_path / 'figures.json')],
+        capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr + (out / 'tracker.log').read_text()
+    assert 'seed   4:' in proc.stdout and 'success' in proc.stdout
+    figures = json.loads((tmp_path / 'figures.json').read_text())
+    assert 0.0 <= figures['success_rate'] <= 1.0 and figures['episodes'] == 1
+    (episode,) = figures['per_episode']
+    assert json.loads((out / 'closed_loop.json').read_text())['episodes'] == [episode]
+    assert episode['frames'] == 11 and episode['seed'] == 4
+    # a 1 s episode from 2.5 m ends far from the standoff: not a success, no contact
+    assert not episode['success'] and episode['final_range_m'] > 1.5
+    assert episode['min_range_m'] > 0.2 and episode['target_frames'] >= 9
+    assert 0.0 <= figures['target_coverage_95'] <= 1.0
+    assert (out / 'closed_loop.png').stat().st_size > 10_000
+    topics = {m.topic for m in read_bag(str(out / 'closed_loop'))}
+    for topic in ('/clock', '/camera_info', '/image_raw/compressed', '/ground_truth/position',
+                  '/siamsa_tracker/init_box', '/siamsa_tracker/bbox', '/siamsa_tracker/target',
+                  '/siamsa_tracker/status', '/siamsa_approach_controller/cmd_vel',
+                  '/siamsa_approach_controller/status'):
+        assert topic in topics, topic
+    commands = read_bag(str(out / 'closed_loop'), ['/siamsa_approach_controller/cmd_vel'])
+    assert len(commands) >= 11
