@@ -4,7 +4,8 @@ For each seed: render a simulated approach (``siamsa sim approach`` at 800x600, 
 0.5 m, 80 frames, like the demo clip), track it with the bundled model from the released init
 box, compute the node's pinhole position of every box (``siamsa_ros.geometry.position_m``, so
 the exact maths of ``~/position``) and run the ``~/target`` filter over them
-(``siamsa_core.control.estimator``, the node's defaults). Printed per tracker setting: the
+(``siamsa_core.control.estimator``, the node's defaults; as the node, not on ``lost`` frames,
+which restart it). Printed per tracker setting: the
 |Z| error as a fraction of the true range (median and p90) from the width alone and from the
 area, the X / Y errors, the filtered Z error and the share of frames whose true position lies
 in ``~/target``'s 95 % ellipsoid. ``--json`` keeps every figure.
@@ -36,32 +37,35 @@ def track_sequence(frames, camera, gain, model, rows, object_size_m=(0.30, 0.20)
     tracker = SiamSATracker(model, TrackerConfig.preset(model.config.variant,
                                                         size_rate_gain=gain))
     config = estimator.EstimatorConfig()
-    for _ in (0,):
-        cam = PinholeCamera(camera.fx, camera.fy, camera.cx, camera.cy)
-        init = release_init_box(frames[0].box_xywh)
-        state = tracker.start(frames[0].image_bgr, init)
-        boxes, scores = [init], [1.0]
-        for frame in frames[1:]:
-            state, result = tracker.step(state, frame.image_bgr)
-            boxes.append(result.box_xywh)
-            scores.append(result.score)
-        filt = None
-        for index, (frame, box, score) in enumerate(zip(frames, boxes, scores)):
-            true = frame.position_m
-            width_only = position_m(box, init, cam, object_width_m=object_size_m[0])
-            area = position_m(box, init, cam, object_width_m=object_size_m[0],
-                              object_height_m=object_size_m[1])
-            rows['z_width'].append(abs(width_only[2] - true[2]) / true[2])
-            rows['z_area'].append(abs(area[2] - true[2]) / true[2])
-            rows['x'].append(abs(area[0] - true[0]) / true[2])
-            rows['y'].append(abs(area[1] - true[1]) / true[2])
-            meas = estimator.measurement(area, box[2:], (cam.fx, cam.fy), score,
-                                         round(index * 1e8), config)
-            filt, _ = estimator.step(filt, meas, config)
-            target = estimator.estimate(filt, config)
-            rows['z_target'].append(abs(target.position_m[2] - true[2]) / true[2])
-            rows['inside'].append(estimator.mahalanobis_sq(target, true)
-                                  <= estimator.CHI2_3DOF_95)
+    cam = PinholeCamera(camera.fx, camera.fy, camera.cx, camera.cy)
+    init = release_init_box(frames[0].box_xywh)
+    state = tracker.start(frames[0].image_bgr, init)
+    boxes, scores, statuses = [init], [1.0], ['tracking']
+    for frame in frames[1:]:
+        state, result = tracker.step(state, frame.image_bgr)
+        boxes.append(result.box_xywh)
+        scores.append(result.score)
+        statuses.append(result.status.value)
+    filt = None
+    for index, (frame, box, score) in enumerate(zip(frames, boxes, scores)):
+        true = frame.position_m
+        width_only = position_m(box, init, cam, object_width_m=object_size_m[0])
+        area = position_m(box, init, cam, object_width_m=object_size_m[0],
+                          object_height_m=object_size_m[1])
+        rows['z_width'].append(abs(width_only[2] - true[2]) / true[2])
+        rows['z_area'].append(abs(area[2] - true[2]) / true[2])
+        rows['x'].append(abs(area[0] - true[0]) / true[2])
+        rows['y'].append(abs(area[1] - true[1]) / true[2])
+        if statuses[index] == 'lost':  # as the node: no ~/target, the filter restarts
+            filt = None
+            continue
+        meas = estimator.measurement(area, box[2:], (cam.fx, cam.fy), score,
+                                     round(index * 1e8), config)
+        filt, _ = estimator.step(filt, meas, config)
+        target = estimator.estimate(filt, config)
+        rows['z_target'].append(abs(target.position_m[2] - true[2]) / true[2])
+        rows['inside'].append(estimator.mahalanobis_sq(target, true)
+                              <= estimator.CHI2_3DOF_95)
 
 
 def summarise(rows):

@@ -22,8 +22,10 @@ if [ -z "${SIAMSA_DEFAULT_WEIGHTS:-}" ] && [ ! -f siamsa_core/weights/default.pt
   echo "[demo] no bundled default weights yet: the node runs an UNTRAINED model (pipeline check)"
   MODEL_PARAMS=(-p random_weights:=true)
 fi
-# The simulated object is 0.30 m wide: the node's Z comes from the known width.
-.venv/bin/siamsa node --ros-args -p image_transport:=compressed -p object_width_m:=0.30 "${MODEL_PARAMS[@]}" \
+# The simulated object is a 0.30 x 0.20 m card: the node's Z comes from its box area, with the
+# approach-aware size update (size_rate_gain) so that the box keeps up with the approach.
+.venv/bin/siamsa node --ros-args -p image_transport:=compressed -p object_width_m:=0.30 \
+  -p object_height_m:=0.20 -p size_rate_gain:=0.5 "${MODEL_PARAMS[@]}" \
   > "$OUT/node.log" 2>&1 &
 NODE_PID=$!
 trap 'kill -INT $NODE_PID 2>/dev/null || true; wait $NODE_PID 2>/dev/null || true' EXIT
@@ -42,5 +44,10 @@ for axis in 'xyz':
           f"({100 * p[axis + '_median_fraction_of_range']:.1f} % of range), "
           f"p90 {p[axis + '_p90_m']:.3f} m ({100 * p[axis + '_p90_fraction_of_range']:.1f} %)")
 print(f"[demo] scale error: median {p['scale_median_error']:.3f}, p90 {p['scale_p90_error']:.3f}")
+t = m.get('target')
+if t:
+    print(f"[demo] ~/target (filtered) Z error: median {100 * t['z_median_fraction_of_range']:.1f} % "
+          f"of range, p90 {100 * t['z_p90_fraction_of_range']:.1f} %; true position inside the "
+          f"95 % ellipsoid in {100 * t['coverage_95']:.1f} % of {t['frames_with_target']} frames")
 PY
 echo "[demo] results in $OUT: metrics.json, position_vs_truth.png, demo_approach.txt"
