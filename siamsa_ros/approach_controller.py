@@ -74,8 +74,7 @@ class _Frame:
 
 
 class ApproachControllerNode(Node):
-    """``siamsa_approach_controller``: PBVS to a standoff range from the tracker's ``~/target``.
-    """
+    """``siamsa_approach_controller``: servo to a standoff range on the tracker's ``~/target``."""
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs) -> None:
         super().__init__(node_name, **kwargs)

@@ -262,8 +262,7 @@ def run_episode(link: _Link, writer, config, episode_index: int, answer_timeout_
 
 
 def plot_run(episodes: Sequence[dict], config, out_png: str, title: str = '') -> None:
-    """Range and lateral error of every episode over time, and estimated vs true X, Y, Z of
-    the first."""
+    """Plot every episode's range and lateral error, and the first one's estimated X, Y, Z."""
     import matplotlib
 
     matplotlib.use('Agg')

@@ -104,8 +104,7 @@ EDGE_TO_CENTER_PX = -0.5
 
 
 def box_center_px(box_xywh: Sequence[float]) -> Tuple[float, float]:
-    """Centre of a box in ``K``'s pixel-centre coordinates: ``(x + w / 2 - 0.5, y + h / 2 - 0.5)``.
-    """
+    """Centre of a box in ``K``'s pixel coordinates: ``(x + w / 2 - 0.5, y + h / 2 - 0.5)``."""
     x, y, w, h = box_xywh
     return (float(x) + float(w) / 2 + EDGE_TO_CENTER_PX,
             float(y) + float(h) / 2 + EDGE_TO_CENTER_PX)
