@@ -10,6 +10,8 @@ siamsa_tracker:
     image_qos: sensor_data      # sensor_data (best effort) | reliable
     object_width_m: 0.0         # known target width [m]; or set initial_range_m [m]
     initial_range_m: 0.0
+    object_height_m: 0.0        # with object_width_m: Z from the box area [m]
+    size_rate_gain: 0.0         # approach-aware size update (0 = the release; 0.5 for approaches)
     low_confidence_score: 0.3
     lost_score: 0.15
     lost_patience: 3            # [frames]
