@@ -11,6 +11,7 @@ area, the X / Y errors, the filtered Z error and the share of frames whose true 
 in ``~/target``'s 95 % ellipsoid. ``--json`` keeps every figure.
 
     python scripts/approach_range_report.py --seeds 0-19 --profile default --json out.json
+    python scripts/approach_range_report.py --demo     # the demo clip, as JPEG, as in its bag
 """
 
 from __future__ import annotations
@@ -20,6 +21,26 @@ import json
 import sys
 
 import numpy as np
+
+
+def _demo_frames():
+    """The demo clip's frames as the bag carries them (JPEG-decoded), with their truth."""
+    import glob
+    import os
+    import tempfile
+    from types import SimpleNamespace
+
+    import cv2
+
+    from siamsa_core.sim.demo import DEMO_NAME, render_demo_sequence
+
+    root = render_demo_sequence(os.path.join(tempfile.gettempdir(), 'siamsa_demo_clip'))
+    boxes = np.loadtxt(os.path.join(root, 'anno', DEMO_NAME + '.txt'), delimiter=',')
+    truth = np.loadtxt(os.path.join(root, 'truth', DEMO_NAME + '.csv'), delimiter=',',
+                       skiprows=1)
+    paths = sorted(glob.glob(os.path.join(root, 'data_seq', DEMO_NAME, '*.jpg')))
+    return [SimpleNamespace(image_bgr=cv2.imread(path), box_xywh=box, position_m=row[2:5])
+            for path, box, row in zip(paths, boxes, truth)]
 
 
 def _seeds(text):
@@ -87,6 +108,8 @@ def main(argv=None) -> int:
     parser.add_argument('--profile', default='default', choices=('calm', 'default', 'stress'))
     parser.add_argument('--gains', default='0,0.5', help='size_rate_gain values to compare')
     parser.add_argument('--frames', type=int, default=80)
+    parser.add_argument('--demo', action='store_true',
+                        help='the demo clip (bags/demo_approach) instead of --seeds')
     parser.add_argument('--json')
     args = parser.parse_args(argv)
 
@@ -100,7 +123,14 @@ def main(argv=None) -> int:
     gains = [float(g) for g in args.gains.split(',')]
     rows = {gain: {k: [] for k in ('z_width', 'z_area', 'x', 'y', 'z_target', 'inside')}
             for gain in gains}
-    for seed in _seeds(args.seeds):
+    if args.demo:
+        from siamsa_core.sim.demo import DEMO_CONFIG
+
+        frames = _demo_frames()
+        for gain in gains:
+            track_sequence(frames, DEMO_CONFIG.camera, gain, model, rows[gain])
+        args.profile, args.seeds = 'demo clip', '2022'
+    for seed in [] if args.demo else _seeds(args.seeds):
         config = ApproachConfig(frames=args.frames, start_range_m=3.0, end_range_m=0.5,
                                 disturbances=PROFILES[args.profile], seed=seed)
         frames = list(render_approach(config))
