@@ -100,6 +100,7 @@ def test_one_command_per_frame_with_the_frame_header(harness):
     v = cmd.twist.linear
     assert (v.x, v.y, v.z) == pytest.approx((0.12, -0.06, 0.3))  # z limited to 0.3 m/s
     assert h.spin_until(lambda: h.modes == ['approaching'])
+    h.spin_until(lambda: False, 0.2)  # 100 m/s^2 over 0.2 s: the change is not limited
     h.frame(stamp + 100_000_000, 'low_confidence', (0.0, 0.0, 1.5))
     assert h.spin_until(lambda: len(h.commands) == 2)
     assert h.commands[1].twist.linear.z == pytest.approx(0.09)

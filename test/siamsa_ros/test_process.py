@@ -69,8 +69,9 @@ def test_node_process_tracks_large_raw_images_and_exits_0_on_ctrl_c(
             assert recorder.stamps('position') == expected, node.log()
             first = recorder.received['position'][0].point
             z = 700.0 * 0.3 / 60
-            assert (first.x, first.y, first.z) == ((330 - 399.5) * z / 700.0,
-                                                   (230 - 299.5) * z / 700.0, z)
+            # the ROI covers pixels 300 .. 359: its centre is pixel 329.5 in K's coordinates
+            assert (first.x, first.y, first.z) == ((329.5 - 399.5) * z / 700.0,
+                                                   (229.5 - 299.5) * z / 700.0, z)
             assert all(np.isfinite([p.point.z for p in recorder.received['position']]))
             code = node.interrupt()
             log = node.log()
