@@ -28,6 +28,16 @@ def register(commands: argparse._SubParsersAction) -> None:
                       '-r from:=to ...')
     node.set_defaults(func=run_node)
 
+    controller = commands.add_parser(
+        'controller', help='run the reference approach controller node (same as ros2 run '
+        'siamsa_ros approach_controller)', add_help=False,
+        description='Run the siamsa_approach_controller node; topics and parameters: '
+        'msg_conventions.md.')
+    controller.add_argument('-h', '--help', action='help', help='show this help and exit')
+    controller.add_argument('--ros-args', dest='ros_args', nargs=argparse.REMAINDER,
+                            default=None, help='ROS arguments: --ros-args -p name:=value ...')
+    controller.set_defaults(func=run_controller)
+
     init = commands.add_parser('init-box', help='send an init box x,y,w,h to a running node')
     init.add_argument('box', type=parse_box, help='x,y,w,h in px of the image')
     init.add_argument('--node', default=NODE_NAME, help='node name (default '
@@ -47,6 +57,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     echo.add_argument('--count', type=int, default=0,
                       help='stop after this many frames (default 0: until Ctrl-C)')
     echo.set_defaults(func=run_echo)
+
+    _register_closed_loop(commands)
 
     bag = commands.add_parser('bag', help='rosbag2 (MCAP) tools: from-sequence, replay, eval')
     tools = bag.add_subparsers(dest='bag_command', metavar='TOOL', required=True)
@@ -100,12 +112,51 @@ def register(commands: argparse._SubParsersAction) -> None:
     score.set_defaults(func=run_eval)
 
 
+def _register_closed_loop(commands) -> None:
+    """Add ``closed-loop`` to siamsa_core's ``sim`` group (it needs DDS, so it lives here)."""
+    sim = commands.choices.get('sim')
+    kinds = [a for a in getattr(sim, '_actions', ()) if isinstance(a, argparse._SubParsersAction)]
+    if not kinds:
+        return
+    loop = kinds[0].add_parser('closed-loop', help='fly the simulator with the tracker and the '
+                               'approach controller nodes in the loop (over DDS)')
+    loop.add_argument('--seeds', default='0-19', help='episodes: 0-19, 3 or 1,4,9 (default '
+                      '0-19)')
+    loop.add_argument('--profile', choices=('calm', 'default', 'stress'), default='default')
+    loop.add_argument('--out', required=True, help='output folder (bag, plot, JSON, node logs)')
+    loop.add_argument('--json', help='also write the figures here (success_rate in 0..1)')
+    loop.add_argument('--duration', type=float, default=15.0, help='episode length, s '
+                      '(default 15)')
+    loop.add_argument('--tracker-param', action='append', default=[], metavar='NAME:=VALUE',
+                      help='extra tracker node parameter (repeatable)')
+    loop.add_argument('--controller-param', action='append', default=[], metavar='NAME:=VALUE',
+                      help='extra controller node parameter (repeatable)')
+    loop.set_defaults(func=run_closed_loop)
+
+
+def run_closed_loop(args: argparse.Namespace) -> int:
+    """``siamsa sim closed-loop``."""
+    from siamsa_ros.closed_loop import parse_seeds, run
+
+    run(parse_seeds(args.seeds), args.profile, args.out, args.json, args.duration,
+        args.tracker_param, args.controller_param, log=lambda text: print(text, flush=True))
+    return 0
+
+
 def run_node(args: argparse.Namespace) -> int:
     """``siamsa node [--ros-args ...]``: the node's ``main()``."""
     from siamsa_ros.node import main
 
     ros_args = [] if args.ros_args is None else ['--ros-args'] + list(args.ros_args)
     return main(['siamsa_node'] + ros_args)
+
+
+def run_controller(args: argparse.Namespace) -> int:
+    """``siamsa controller [--ros-args ...]``: the approach controller's ``main()``."""
+    from siamsa_ros.approach_controller import main
+
+    ros_args = [] if args.ros_args is None else ['--ros-args'] + list(args.ros_args)
+    return main(['siamsa_controller'] + ros_args)
 
 
 def run_init_box(args: argparse.Namespace) -> int:

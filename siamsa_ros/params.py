@@ -21,6 +21,7 @@ from siamsa_core.errors import ConfigError
 if TYPE_CHECKING:  # annotations only: the table imports neither rclpy nor torch
     from rclpy.node import Node
 
+    from siamsa_core.control.estimator import EstimatorConfig
     from siamsa_core.deploy.builder import ModelChoice
     from siamsa_core.tracking.tracker import SiamSATracker
 
@@ -81,6 +82,24 @@ PARAMETERS = (
               maximum=1e4),
     ParamSpec('initial_range_m', 0.0, 'range Z of the target at init; gives Z = Z0 / s; 0 = '
               'unknown', 'm', minimum=0.0, maximum=1e5),
+    ParamSpec('object_height_m', 0.0, 'known height of the target; with object_width_m gives '
+              'Z from the box area, Z = sqrt(fx fy W H / (w h)), which a target turned about '
+              'its vertical axis misleads less than its width; 0 = width only', 'm',
+              minimum=0.0, maximum=1e4),
+    ParamSpec('size_rate_gain', 0.0, 'approach-aware size update (not in the release): gain of '
+              'the size growth rate that predicts the box size one frame ahead, so that the '
+              'size (and Z) keeps up with an approach; 0 = the release\'s size update',
+              minimum=0.0, maximum=1.0),
+    ParamSpec('target_child_frame_id', 'target', 'child_frame_id of ~/target (the target\'s '
+              'frame; header.frame_id is the image\'s)'),
+    ParamSpec('target_accel_noise_mps2', 1.0, '~/target filter: standard deviation of the '
+              'target\'s relative acceleration in X and Y', 'm/s^2', minimum=1e-4,
+              maximum=100.0),
+    ParamSpec('target_range_noise', 0.08, '~/target filter: relative range noise of one box at '
+              'a full score (standard deviation of ln Z)', 'ln m', minimum=1e-4, maximum=2.0),
+    ParamSpec('target_scale_bias', 0.1, '~/target covariance: systematic relative range error '
+              'of the boxes (the model\'s size bias), reported as a common scale error of '
+              'position and velocity', 'ln m', minimum=0.0, maximum=2.0),
     ParamSpec('low_confidence_score', _TRACKER_DEFAULTS.low_confidence_score,
               'status is low_confidence below this score', 'score', minimum=-1e3, maximum=1e3),
     ParamSpec('lost_score', _TRACKER_DEFAULTS.lost_score,
@@ -128,6 +147,12 @@ class NodeSettings:
     image_qos: str = DEFAULTS['image_qos']
     object_width_m: float = DEFAULTS['object_width_m']
     initial_range_m: float = DEFAULTS['initial_range_m']
+    object_height_m: float = DEFAULTS['object_height_m']
+    size_rate_gain: float = DEFAULTS['size_rate_gain']
+    target_child_frame_id: str = DEFAULTS['target_child_frame_id']
+    target_accel_noise_mps2: float = DEFAULTS['target_accel_noise_mps2']
+    target_range_noise: float = DEFAULTS['target_range_noise']
+    target_scale_bias: float = DEFAULTS['target_scale_bias']
     low_confidence_score: float = DEFAULTS['low_confidence_score']
     lost_score: float = DEFAULTS['lost_score']
     lost_patience: int = DEFAULTS['lost_patience']
@@ -151,6 +176,10 @@ class NodeSettings:
                               'the range Z)')
         if self.lost_score > self.low_confidence_score:
             raise ConfigError('lost_score must not exceed low_confidence_score')
+        if self.object_height_m > 0 and not self.object_width_m > 0:
+            raise ConfigError('object_height_m needs object_width_m (Z from the box area)')
+        if not self.target_child_frame_id:
+            raise ConfigError('target_child_frame_id must not be empty')
         if self.checkpoint and self.random_weights:
             raise ConfigError('checkpoint and random_weights exclude each other')
         allowed = BACKEND_PRECISIONS[self.backend]
@@ -213,7 +242,17 @@ def tracker_config(settings: NodeSettings, variant: str) -> TrackerConfig:
 
     return TrackerConfig.preset(variant, low_confidence_score=settings.low_confidence_score,
                                 lost_score=settings.lost_score,
-                                lost_patience=settings.lost_patience)
+                                lost_patience=settings.lost_patience,
+                                size_rate_gain=settings.size_rate_gain)
+
+
+def estimator_config(settings: NodeSettings) -> 'EstimatorConfig':
+    """The :class:`~siamsa_core.control.estimator.EstimatorConfig` of ``~/target``."""
+    from siamsa_core.control.estimator import EstimatorConfig
+
+    return EstimatorConfig(accel_noise_mps2=settings.target_accel_noise_mps2,
+                           range_noise=settings.target_range_noise,
+                           scale_bias=settings.target_scale_bias)
 
 
 MISSING_MODEL_HINT = ('set the parameter checkpoint (e.g. -p checkpoint:=/path/model.pt, or the '

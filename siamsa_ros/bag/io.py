@@ -32,9 +32,10 @@ DEFAULT_NODE = NODE_NAME
 FRAME_ID = 'camera_optical_frame'
 # Stamp of frame 0 in bags made from sequences: a fixed, non-zero time so bags are reproducible.
 START_STAMP_NS = 1_000_000_000 * 1_000_000_000
-OUTPUTS = ('bbox', 'position', 'scale', 'status')
+OUTPUTS = ('bbox', 'position', 'target', 'scale', 'status')
 OUTPUT_TYPES = {'bbox': 'geometry_msgs/msg/PolygonStamped',
                 'position': 'geometry_msgs/msg/PointStamped',
+                'target': 'nav_msgs/msg/Odometry',
                 'scale': 'geometry_msgs/msg/Vector3Stamped',
                 'status': 'diagnostic_msgs/msg/DiagnosticArray'}
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')

@@ -54,6 +54,11 @@ def evaluate(recorded: str, gt_bag: Optional[str] = None, node_name: str = DEFAU
     positions = position_errors(gt_bag or recorded, recorded, node_name)
     if positions is not None:
         scores['position'] = positions['summary']
+        from siamsa_ros.target_eval import target_errors
+
+        target = target_errors(gt_bag or recorded, recorded, node_name)
+        if target is not None:
+            scores['target'] = target['summary']
     return scores
 
 

@@ -112,3 +112,13 @@ def test_status_thresholds_are_the_trackers_defaults():
     tracker = TrackerConfig()
     for name in ('low_confidence_score', 'lost_score', 'lost_patience'):
         assert DEFAULTS[name] == getattr(tracker, name)
+
+
+def test_install_tree_has_the_approach_controller(install_prefix):
+    controller = executable_path('siamsa_ros', 'approach_controller', install_prefix)
+    assert controller == os.path.join(install_prefix, 'lib', 'siamsa_ros', 'approach_controller')
+    env = installed_env(install_prefix)
+    proc = subprocess.run([controller, '--ros-args', '-p', 'standoff_m:=-1.0'], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and 'standoff_m' in proc.stderr, proc.stderr
+    assert 'Traceback' not in proc.stderr
