@@ -29,6 +29,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from siamsa_core.control.fields import require_finite_non_negative
 from siamsa_core.errors import ConfigError
 
 
@@ -76,11 +77,7 @@ class ControllerConfig:
     first_step_s: float = 0.1
 
     def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ConfigError(f'{field.name} must be a finite non-negative number, got '
-                                  f'{value!r}')
+        require_finite_non_negative(self)
         if self.standoff_m <= 0 or self.stale_after_s <= 0:
             raise ConfigError('standoff_m and stale_after_s must be positive')
         if self.low_confidence_scale > 1:

@@ -29,6 +29,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from siamsa_core.control.fields import require_finite_non_negative
 from siamsa_core.errors import ConfigError, InvalidInputError
 
 # chi-square quantiles for 3 degrees of freedom: the 95 % ellipsoid and the default gate.
@@ -78,11 +79,7 @@ class EstimatorConfig:
     scale_bias: float = 0.1
 
     def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ConfigError(f'{field.name} must be a finite non-negative number, got '
-                                  f'{value!r}')
+        require_finite_non_negative(self)
         if min(self.range_noise, self.score_ref, self.min_score, self.gate_chi2,
                self.max_gap_s) <= 0:
             raise ConfigError('range_noise, score_ref, min_score, gate_chi2 and max_gap_s '

@@ -7,6 +7,7 @@ here, so none of them imports another (the export folder is the only thing they 
 from __future__ import annotations
 
 import hashlib
+import os
 import json
 from typing import Any, Dict, Tuple
 
@@ -66,6 +67,25 @@ def graph_pair_contract(export_dir: str, graphs: Dict[str, Tuple[str, Dict[str, 
     contract = json.loads(meta_k['siamsa.input_contract'])
     return (dict(meta_k), meta_k['siamsa.variant'], contract['template']['template'][-1],
             contract['track']['search'][-1])
+
+
+def graph_pair_paths(export_dir: str, precision: str = 'fp32') -> Dict[str, str]:
+    """``{'template': path, 'track': path}`` of a runtime backend's graphs in ``export_dir``.
+
+    ``precision='int8'`` selects ``track_int8.onnx`` (the template graph stays fp32).
+
+    Raises:
+        ExportError: a graph is missing (the message says which ``siamsa export`` writes it).
+    """
+    track_file = TRACK_INT8_FILE if precision == 'int8' else TRACK_FILE
+    paths = {}
+    for kind, name in (('template', TEMPLATE_FILE), ('track', track_file)):
+        path = os.path.join(export_dir, name)
+        if not os.path.isfile(path):
+            hint = ' --int8 --calibration-dataset DIR' if name == TRACK_INT8_FILE else ''
+            raise ExportError(f'{path} not found: export the model with `siamsa export{hint}`')
+        paths[kind] = path
+    return paths
 
 
 def graph_metadata(path: str) -> Dict[str, str]:

@@ -13,8 +13,8 @@ from typing import Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from siamsa_core.config import BACKEND_PRECISIONS
-from siamsa_core.deploy.graphs import (TEMPLATE_FILE, TRACK_FILE, TRACK_INT8_FILE,
-                                       graph_metadata, graph_pair_contract, require_onnx)
+from siamsa_core.deploy.graphs import (graph_metadata, graph_pair_contract, graph_pair_paths,
+                                       require_onnx)
 from siamsa_core.errors import ExportError
 from siamsa_core.network.model import OUTPUT_NAMES
 
@@ -53,13 +53,7 @@ class OnnxBackend:
         options.intra_op_num_threads = num_threads or (os.cpu_count() or 1)
         options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         sessions, graphs = {}, {}
-        track_file = TRACK_INT8_FILE if precision == 'int8' else TRACK_FILE
-        for kind, name in (('template', TEMPLATE_FILE), ('track', track_file)):
-            path = os.path.join(export_dir, name)
-            if not os.path.isfile(path):
-                hint = ' --int8 --calibration-dataset DIR' if name == TRACK_INT8_FILE else ''
-                raise ExportError(f'{path} not found: export the model with `siamsa export'
-                                  f'{hint}`')
+        for kind, path in graph_pair_paths(export_dir, precision).items():
             try:
                 sessions[kind] = ort.InferenceSession(path, options, providers=providers)
             except Exception as exc:  # onnxruntime's errors share no base class but Exception
@@ -123,13 +117,7 @@ class OpenVinoBackend:
                   'INFERENCE_NUM_THREADS': int(num_threads or (os.cpu_count() or 1)),
                   'PERFORMANCE_HINT': 'LATENCY', 'NUM_STREAMS': 1}
         compiled, graphs = {}, {}
-        track_file = TRACK_INT8_FILE if precision == 'int8' else TRACK_FILE
-        for kind, name in (('template', TEMPLATE_FILE), ('track', track_file)):
-            path = os.path.join(export_dir, name)
-            if not os.path.isfile(path):
-                hint = ' --int8 --calibration-dataset DIR' if name == TRACK_INT8_FILE else ''
-                raise ExportError(f'{path} not found: export the model with `siamsa export'
-                                  f'{hint}`')
+        for kind, path in graph_pair_paths(export_dir, precision).items():
             graphs[kind] = (path, graph_metadata(path))
             try:
                 compiled[kind] = core.compile_model(path, 'CPU', config)
