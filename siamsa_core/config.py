@@ -78,6 +78,9 @@ class ModelConfig:
         scales: scales of the scale-equivariant convolutions (``S = len(scales)``).
         kernel_size: spatial size of the SE convolution kernels.
         effective_size: effective size of the Hermite-Gaussian basis (``F = effective_size**2``).
+        correlation_prior: add the two-parameter normalised-correlation prior of ``f4`` to the
+            foreground logits (:class:`siamsa_core.network.model.CorrelationPrior`); False for
+            the release. Written to checkpoints only when True, so older files stay as they were.
     """
 
     variant: str = 'iros22'
@@ -88,6 +91,7 @@ class ModelConfig:
     kernel_size: int = 3
     effective_size: int = 3
     backbone: str = 'alexnet'
+    correlation_prior: bool = False
 
     def __post_init__(self) -> None:
         _check_variant(self.variant)
@@ -106,6 +110,9 @@ class ModelConfig:
         if groups < 1 or self.head_channels % groups:
             raise ConfigError(
                 f'group_norm_groups={groups} does not divide head_channels={self.head_channels}')
+        if not isinstance(self.correlation_prior, bool):
+            raise ConfigError(
+                f'correlation_prior must be true or false, got {self.correlation_prior!r}')
         if not self.scales or any(not math.isfinite(s) or s <= 0 for s in self.scales):
             raise ConfigError(f'scales must be positive finite numbers, got {self.scales}')
         if self.kernel_size < 1 or self.kernel_size % 2 == 0:
@@ -170,6 +177,8 @@ class ModelConfig:
         data = dataclasses.asdict(self)
         data['backbone_channels'] = list(self.backbone_channels)
         data['scales'] = list(self.scales)
+        if not self.correlation_prior:
+            del data['correlation_prior']
         return data
 
     @classmethod

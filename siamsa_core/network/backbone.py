@@ -81,12 +81,19 @@ class EfficientNetBackbone(nn.Module):
 
         c4, c5 = channels
         self.features = EfficientNetLiteFeatures(spec.last_stage, spec.dilate_from)
+        self.upsample = spec.upsample
         self.neck4 = nn.Sequential(nn.Conv2d(self.features.out_channels, c4, 1, bias=False),
                                    nn.BatchNorm2d(c4), nn.ReLU())
         self.neck5 = nn.Sequential(nn.Conv2d(c4, c5, 3, bias=False), nn.BatchNorm2d(c5))
 
     def forward(self, x: torch.Tensor, cells: int) -> Tuple[torch.Tensor, torch.Tensor]:
         feat = self.features(x)
+        if self.upsample > 1:
+            # Bilinear, half-pixel centres: cell k of the result sits at input cell
+            # (k + 0.5) / u - 0.5, the same shift for template and search, so the two stay
+            # centred alike (see the alignment note above).
+            feat = F.interpolate(feat, scale_factor=float(self.upsample), mode='bilinear',
+                                 align_corners=False)
         size = int(feat.shape[-1])
         if size < cells:
             raise ValueError(f'backbone map of {size} cells is smaller than the {cells} needed')
@@ -105,6 +112,8 @@ class BackboneSpec:
         channel_names: what ``ModelConfig.backbone_channels`` lists, in order.
         pretrained: name of the ImageNet weights it starts training from ('' for none).
         last_stage / dilate_from: (EfficientNet) cut point and first dilated stage.
+        upsample: (EfficientNet) bilinear factor applied to the features to reach stride 8
+            (2 for a plain stride-16 cut: stages 3-4 run on a quarter of the cells).
         description: one line for ``siamsa info`` and model cards.
     """
 
@@ -113,6 +122,7 @@ class BackboneSpec:
     pretrained: str = ''
     last_stage: int = 0
     dilate_from: Optional[int] = None
+    upsample: int = 1
     description: str = ''
 
     def build(self, channels: Sequence[int]) -> nn.Module:
@@ -132,4 +142,8 @@ BACKBONES: Dict[str, BackboneSpec] = {spec.name: spec for spec in (
                  pretrained='efficientnet_lite0', last_stage=4, dilate_from=3,
                  description='EfficientNet-Lite0 stages 0-4 (112 ch, stages 3-4 dilated to '
                              'stride 8, ImageNet) + neck'),
+    BackboneSpec('efficientnet_lite0_s4s16', ('neck_f4', 'neck_f5'),
+                 pretrained='efficientnet_lite0', last_stage=4, dilate_from=None, upsample=2,
+                 description='EfficientNet-Lite0 stages 0-4 (112 ch, plain stride 16, '
+                             'ImageNet) upsampled 2x to stride 8 + neck'),
 )}

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Dict, NamedTuple
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from siamsa_core import geometry
@@ -13,6 +14,8 @@ from siamsa_core.errors import InvalidInputError
 from siamsa_core.network.heads import PairwiseScaleChannelAttention, ScaleAwareAnchorProposal
 
 OUTPUT_NAMES = ('cls1', 'cls2', 'cls3', 'loc', 'shape')
+# Extra output of a model with a correlation prior (training only; the graphs keep OUTPUT_NAMES).
+PRIOR_OUTPUT = 'prior'
 
 
 class TemplateFeatures(NamedTuple):
@@ -39,6 +42,43 @@ def _check_crop(name: str, crop: torch.Tensor, size: int) -> None:
         raise InvalidInputError(f'{name} must be a floating-point tensor, got {crop.dtype}')
 
 
+def normalised_xcorr(x4: torch.Tensor, z4: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
+    """Cosine similarity of the template ``z4 (N, C, k, k)`` with every ``k x k`` window of
+    ``x4 (N, C, H, W)``: ``(N, 1, H - k + 1, W - k + 1)`` in ``[-1, 1]`` (SiamFC's normalised
+    cross-correlation without the mean removal; ``f4`` is non-negative after its ReLU).
+    """
+    n, c, h, w = x4.shape
+    kh, kw = int(z4.shape[-2]), int(z4.shape[-1])
+    dot = F.conv2d(x4.reshape(1, n * c, h, w), z4, groups=n).reshape(n, 1, h - kh + 1, w - kw + 1)
+    window = F.conv2d((x4 * x4).sum(1, keepdim=True), x4.new_ones(1, 1, kh, kw))
+    z_norm = z4.flatten(1).norm(dim=1).reshape(n, 1, 1, 1)
+    return dot / (window.clamp_min(0).sqrt() * z_norm + eps)
+
+
+class CorrelationPrior(nn.Module):
+    """A generic localisation prior: ``scale * normalised_xcorr(x4, z4) + bias``, a foreground
+    logit map ``(N, 1, 21, 21)`` added to the foreground channel of ``cls1`` and ``cls2``.
+
+    It has two parameters, so it cannot learn what a target looks like; the heads learn the
+    rest on top of it. The template-matching part stays as generic as the backbone's features
+    (the accuracy issue's finding: frozen ImageNet features localise well, trained heads learn
+    the training set's categories and shapes).
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.scale = nn.Parameter(torch.tensor(10.0))
+        self.bias = nn.Parameter(torch.tensor(-6.0))
+
+    def forward(self, x4: torch.Tensor, z4: torch.Tensor) -> torch.Tensor:
+        return self.scale * normalised_xcorr(x4, z4) + self.bias
+
+
+def _add_foreground(logits: torch.Tensor, prior: torch.Tensor) -> torch.Tensor:
+    """``(N, 2, H, W)`` two-class logits with ``prior (N, 1, H, W)`` added to channel 1."""
+    return torch.cat((logits[:, :1], logits[:, 1:] + prior), dim=1)
+
+
 class SiamSA(nn.Module):
     """SiamSA: a backbone (AlexNet-BN as released, or a registered pretrained one), SA-APN and
     PSAN heads.
@@ -61,6 +101,7 @@ class SiamSA(nn.Module):
         self.backbone = backbone_spec(config.backbone).build(config.backbone_channels)
         self.apn = ScaleAwareAnchorProposal(config)
         self.psan = PairwiseScaleChannelAttention(config)
+        self.prior = CorrelationPrior() if config.correlation_prior else None
 
     def template(self, z: torch.Tensor) -> TemplateFeatures:
         """Encode a template crop ``(N, 3, 127, 127)`` into :class:`TemplateFeatures`."""
@@ -76,13 +117,20 @@ class SiamSA(nn.Module):
             foreground), ``cls3 (N, 1, 21, 21)`` a centre-ness logit, ``loc (N, 4, 21, 21)`` box
             offsets ``(dx, dy, log dw, log dh)`` relative to the anchors, and
             ``shape (N, 4, 21, 21)`` the SA-APN anchor distances (left, right, top, bottom) in
-            units of ``287 // 4`` px.
+            units of ``287 // 4`` px. A model with ``config.correlation_prior`` adds
+            :class:`CorrelationPrior` to the foreground logits of ``cls1`` and ``cls2`` and also
+            returns the prior itself as ``prior (N, 1, 21, 21)`` (for its training loss).
         """
         _check_crop('search crop', x, self.search_size)
         x4, x5 = self.backbone(x, self.search_cells)
         shape, apn = self.apn(x4, x5, features.z4, features.apn_kernel)
         outputs = self.psan(x5, features.psan_kernel, apn)
         outputs['shape'] = shape
+        if self.prior is not None:
+            prior = self.prior(x4, features.z4)
+            outputs['cls1'] = _add_foreground(outputs['cls1'], prior)
+            outputs['cls2'] = _add_foreground(outputs['cls2'], prior)
+            outputs[PRIOR_OUTPUT] = prior
         return outputs
 
     def forward(self, z: torch.Tensor, x: torch.Tensor) -> Dict[str, torch.Tensor]:

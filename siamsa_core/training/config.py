@@ -108,7 +108,9 @@ class LossConfig:
     """Label thresholds and loss weights (iros22 release values).
 
     ``total = loc_weight * (l1_weight * L1 + iou_weight * IoU) + cls_weight * (cls1_weight *
-    cls1 + cls2_weight * cls2 + cls3_weight * cls3) + shape_weight * shape``.
+    cls1 + cls2_weight * cls2 + cls3_weight * cls3) + shape_weight * shape``, plus
+    ``prior_weight * prior`` for a model with a correlation prior (the balanced CE of the prior
+    map alone against the ``cls1`` labels, so it stays a localiser by itself).
     """
 
     positive_iou: float = 0.86
@@ -125,6 +127,7 @@ class LossConfig:
     cls3_weight: float = 1.1
     l1_weight: float = 1.5
     iou_weight: float = 1.0
+    prior_weight: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -180,6 +183,7 @@ class TrainConfig:
     variant: str = 'iros22'
     width: float = 1.0
     backbone: str = 'alexnet'
+    correlation_prior: bool = False
     pretrained_backbone: bool = False
     init_checkpoint: str = ''
     sources: Tuple[SourceConfig, ...] = ()
@@ -206,8 +210,12 @@ class TrainConfig:
         self.model_config()
 
     def model_config(self) -> ModelConfig:
-        """The network architecture: the variant's preset at ``width`` on ``backbone``."""
-        return ModelConfig.preset(self.variant, self.width, self.backbone)
+        """The network architecture: the variant's preset at ``width`` on ``backbone``, with
+        the correlation prior when ``correlation_prior``."""
+        config = ModelConfig.preset(self.variant, self.width, self.backbone)
+        if self.correlation_prior:
+            config = dataclasses.replace(config, correlation_prior=True)
+        return config
 
     @property
     def steps_per_epoch(self) -> int:

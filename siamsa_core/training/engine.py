@@ -42,9 +42,10 @@ _LOG = logging.getLogger(__name__)
 
 STATE_FILE = 'train_state.pt'
 # seconds: the optimiser step (forward, labels, backward, update); data_seconds: waiting for
-# the batch (decoding, cropping, augmentation).
+# the batch (decoding, cropping, augmentation); prior: the correlation prior's loss (empty for
+# a model without one).
 STEP_FIELDS = ('step', 'epoch', 'lr', 'total', 'cls1', 'cls2', 'cls3', 'l1', 'iou', 'shape',
-               'grad_norm', 'seconds', 'data_seconds')
+               'grad_norm', 'seconds', 'data_seconds', 'prior')
 
 
 def learning_rate(step: int, config: TrainConfig) -> float:
@@ -351,7 +352,8 @@ class Trainer:
         grad_norm = nn.utils.clip_grad_norm_(self.trainable + self.unfreezable,
                                              cfg.optim.grad_clip)
         self.optimizer.step()
-        names = ('total', 'cls1', 'cls2', 'cls3', 'l1', 'iou', 'shape')
+        names = ('total', 'cls1', 'cls2', 'cls3', 'l1', 'iou', 'shape') + (
+            ('prior',) if 'prior' in losses else ())
         values = torch.stack([losses[n].detach().float() for n in names])
         if self.world > 1:
             dist.all_reduce(values)
@@ -415,7 +417,7 @@ class Trainer:
                 waited_from = done
                 rows.append(row)
                 if log_file is not None:
-                    writer.writerow({k: row[k] for k in STEP_FIELDS})
+                    writer.writerow({k: row.get(k, '') for k in STEP_FIELDS})
                     log_file.flush()
                 if not math.isfinite(row['total']):
                     raise FloatingPointError(f'loss is {row["total"]} at step {self.step}')

@@ -12,6 +12,7 @@ from typing import Dict
 import torch
 import torch.nn.functional as F
 
+from siamsa_core.network.model import PRIOR_OUTPUT
 from siamsa_core.tracking.anchors import decode_boxes
 from siamsa_core.training.config import LossConfig
 from siamsa_core.training.labels import IGNORE, Targets, box_iou
@@ -92,6 +93,12 @@ def compute_losses(outputs: Dict[str, torch.Tensor], targets: Targets, target_bo
     losses['loc'] = cfg.l1_weight * losses['l1'] + cfg.iou_weight * losses['iou']
     losses['total'] = (cfg.loc_weight * losses['loc'] + cfg.cls_weight * losses['cls']
                        + cfg.shape_weight * losses['shape'])
+    prior = outputs.get(PRIOR_OUTPUT)
+    if prior is not None:
+        # The prior as the foreground logit of a two-class map (background logit 0).
+        two_class = torch.cat((torch.zeros_like(prior), prior), dim=1)
+        losses['prior'] = balanced_cross_entropy(two_class, targets.cls1)
+        losses['total'] = losses['total'] + cfg.prior_weight * losses['prior']
     return losses
 
 

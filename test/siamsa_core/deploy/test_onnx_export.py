@@ -105,3 +105,19 @@ def test_backend_rejects_bad_folders(exported, tmp_path):
         OnnxBackend(mixed)
     with pytest.raises(ExportError, match='not available'):
         OnnxBackend(out, providers=['NoSuchExecutionProvider'])
+
+
+def test_correlation_prior_model_exports_with_parity(tmp_path):
+    # The stride-16 EfficientNet cut with the correlation prior: the graphs keep the five
+    # outputs (the prior is folded into cls1 / cls2) and match torch on real crops.
+    from siamsa_core.config import ModelConfig
+    from siamsa_core.network.random_model import build_random_model
+
+    config = dataclasses.replace(
+        ModelConfig.preset('iros22', 0.125, backbone='efficientnet_lite0_s4s16'),
+        correlation_prior=True)
+    model = build_random_model(config)
+    out = str(tmp_path / 'prior')
+    export_onnx(model, out)
+    diffs = compare_outputs(model, OnnxBackend(out), real_crop_pairs(VAL_DATASET, 'VOT_ball1', 2))
+    assert max(diffs.values()) <= 1e-4, diffs

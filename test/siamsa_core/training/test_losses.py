@@ -85,3 +85,28 @@ def test_total_uses_the_release_weights():
     loc = 1.5 * losses['l1'] + 1.0 * losses['iou']
     expected = 2.2 * loc + 1.0 * cls + 1.8 * losses['shape']
     assert math.isclose(losses['total'].item(), expected.item(), rel_tol=1e-6)
+
+
+def test_prior_loss_is_the_balanced_ce_of_the_prior_alone():
+    n, k = 1, 441
+    outputs = {'cls1': torch.zeros(n, 2, 21, 21), 'cls2': torch.zeros(n, 2, 21, 21),
+               'cls3': torch.zeros(n, 1, 21, 21), 'loc': torch.zeros(n, 4, 21, 21),
+               'shape': torch.zeros(n, 4, 21, 21)}
+    labels = torch.zeros(n, k, dtype=torch.long)
+    labels[0, 0] = 1
+    anchors = torch.zeros(n, 4, k)
+    anchors[:, 2:] = 40.0
+    targets = Targets(labels, labels, torch.zeros(n, k), torch.full((n, 4, k), 0.1),
+                      torch.full((n, 4, k), 0.5), torch.ones(n, k), anchors)
+    box = torch.tensor([[0.0, 0.0, 40.0, 40.0]])
+    cfg = LossConfig(prior_weight=2.0)
+    without = compute_losses(outputs, targets, box, cfg)
+    assert 'prior' not in without
+    prior = torch.full((n, 1, 21, 21), -1.0)
+    prior.view(-1)[0] = 3.0
+    losses = compute_losses(dict(outputs, prior=prior), targets, box, cfg)
+    # Positive cell: -log sigmoid(3); negatives: -log(1 - sigmoid(-1)); balanced halves.
+    expected = 0.5 * math.log1p(math.exp(-3.0)) + 0.5 * math.log1p(math.exp(-1.0))
+    assert math.isclose(losses['prior'].item(), expected, rel_tol=1e-5)
+    assert math.isclose(losses['total'].item(), without['total'].item() + 2.0 * expected,
+                        rel_tol=1e-6)
