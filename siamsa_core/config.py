@@ -81,6 +81,10 @@ class ModelConfig:
         correlation_prior: add the two-parameter normalised-correlation prior of ``f4`` to the
             foreground logits (:class:`siamsa_core.network.model.CorrelationPrior`); False for
             the release. Written to checkpoints only when True, so older files stay as they were.
+        head_logit_weight: (with ``correlation_prior``) weight of the trained classification
+            heads' evidence next to the prior: ``cls1`` / ``cls2`` foreground probability
+            ``sigmoid(w (fg - bg) + prior)`` and ``cls3`` times ``w``. Training uses 1; a
+            smaller value, chosen on held-back training videos, leans on the generic prior.
     """
 
     variant: str = 'iros22'
@@ -92,6 +96,7 @@ class ModelConfig:
     effective_size: int = 3
     backbone: str = 'alexnet'
     correlation_prior: bool = False
+    head_logit_weight: float = 1.0
 
     def __post_init__(self) -> None:
         _check_variant(self.variant)
@@ -113,6 +118,12 @@ class ModelConfig:
         if not isinstance(self.correlation_prior, bool):
             raise ConfigError(
                 f'correlation_prior must be true or false, got {self.correlation_prior!r}')
+        weight = self.head_logit_weight
+        if not (isinstance(weight, (int, float)) and math.isfinite(weight) and 0 <= weight <= 1):
+            raise ConfigError(f'head_logit_weight must be in [0, 1], got {weight!r}')
+        if weight != 1.0 and not self.correlation_prior:
+            raise ConfigError('head_logit_weight other than 1 needs correlation_prior')
+        object.__setattr__(self, 'head_logit_weight', float(weight))
         if not self.scales or any(not math.isfinite(s) or s <= 0 for s in self.scales):
             raise ConfigError(f'scales must be positive finite numbers, got {self.scales}')
         if self.kernel_size < 1 or self.kernel_size % 2 == 0:
@@ -179,6 +190,7 @@ class ModelConfig:
         data['scales'] = list(self.scales)
         if not self.correlation_prior:
             del data['correlation_prior']
+            del data['head_logit_weight']
         return data
 
     @classmethod

@@ -74,8 +74,12 @@ class CorrelationPrior(nn.Module):
         return self.scale * normalised_xcorr(x4, z4) + self.bias
 
 
-def _add_foreground(logits: torch.Tensor, prior: torch.Tensor) -> torch.Tensor:
-    """``(N, 2, H, W)`` two-class logits with ``prior (N, 1, H, W)`` added to channel 1."""
+def _add_foreground(logits: torch.Tensor, prior: torch.Tensor, head_weight: float
+                    ) -> torch.Tensor:
+    """``(N, 2, H, W)`` two-class logits scaled by ``head_weight``, with ``prior (N, 1, H, W)``
+    added to channel 1: the foreground probability is ``sigmoid(w (fg - bg) + prior)``."""
+    if head_weight != 1.0:
+        logits = logits * head_weight
     return torch.cat((logits[:, :1], logits[:, 1:] + prior), dim=1)
 
 
@@ -118,8 +122,10 @@ class SiamSA(nn.Module):
             offsets ``(dx, dy, log dw, log dh)`` relative to the anchors, and
             ``shape (N, 4, 21, 21)`` the SA-APN anchor distances (left, right, top, bottom) in
             units of ``287 // 4`` px. A model with ``config.correlation_prior`` adds
-            :class:`CorrelationPrior` to the foreground logits of ``cls1`` and ``cls2`` and also
-            returns the prior itself as ``prior (N, 1, 21, 21)`` (for its training loss).
+            :class:`CorrelationPrior` to the foreground logits of ``cls1`` and ``cls2`` (after
+            scaling the heads' classification logits, ``cls3`` included, by
+            ``config.head_logit_weight``) and also returns the prior itself as
+            ``prior (N, 1, 21, 21)`` (for its training loss).
         """
         _check_crop('search crop', x, self.search_size)
         x4, x5 = self.backbone(x, self.search_cells)
@@ -128,8 +134,11 @@ class SiamSA(nn.Module):
         outputs['shape'] = shape
         if self.prior is not None:
             prior = self.prior(x4, features.z4)
-            outputs['cls1'] = _add_foreground(outputs['cls1'], prior)
-            outputs['cls2'] = _add_foreground(outputs['cls2'], prior)
+            weight = self.config.head_logit_weight
+            outputs['cls1'] = _add_foreground(outputs['cls1'], prior, weight)
+            outputs['cls2'] = _add_foreground(outputs['cls2'], prior, weight)
+            if weight != 1.0:
+                outputs['cls3'] = outputs['cls3'] * weight
             outputs[PRIOR_OUTPUT] = prior
         return outputs
 

@@ -49,6 +49,35 @@ def test_config_records_the_prior_only_when_on():
     assert ModelConfig.from_dict(config.to_dict()) == config
     with pytest.raises(siamsa_core.ConfigError, match='correlation_prior'):
         ModelConfig(correlation_prior='yes')
+    with pytest.raises(siamsa_core.ConfigError, match='needs correlation_prior'):
+        ModelConfig(head_logit_weight=0.5)
+    with pytest.raises(siamsa_core.ConfigError, match=r'\[0, 1\]'):
+        dataclasses.replace(config, head_logit_weight=1.5)
+
+
+def test_head_logit_weight_scales_the_heads_evidence_not_the_prior():
+    config = _prior_config()
+    model = build_random_model(config)
+    g = torch.Generator().manual_seed(2)
+    z, x = torch.rand(1, 3, 127, 127, generator=g) * 255, torch.rand(1, 3, 287, 287, generator=g) * 255
+    with torch.no_grad():
+        features = model.template(z)
+        full = model.track(x, features)
+        model.config = dataclasses.replace(config, head_logit_weight=0.25)
+        part = model.track(x, features)
+        model.config = dataclasses.replace(config, head_logit_weight=0.0)
+        none = model.track(x, features)
+    prior = full[PRIOR_OUTPUT]
+    assert torch.equal(prior, part[PRIOR_OUTPUT])
+    for name in ('cls1', 'cls2'):
+        evidence = full[name][:, 1:] - prior - full[name][:, :1]
+        fg = torch.softmax(part[name], dim=1)[:, 1:]
+        assert torch.allclose(fg, torch.sigmoid(0.25 * evidence + prior), atol=1e-5)
+        assert torch.allclose(torch.softmax(none[name], dim=1)[:, 1:], torch.sigmoid(prior),
+                              atol=1e-6)
+    assert torch.allclose(part['cls3'], 0.25 * full['cls3']) and not none['cls3'].any()
+    for name in ('loc', 'shape'):
+        assert torch.equal(part[name], full[name])
 
 
 def test_prior_adds_to_the_foreground_logits_only(tmp_path):

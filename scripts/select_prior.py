@@ -1,0 +1,88 @@
+#!/usr/bin/env python3
+"""Pick the epoch and ``head_logit_weight`` of a correlation-prior run on held-back data only.
+
+Each candidate (epoch checkpoint x head weight) tracks the run's held-back training videos (the
+``validation`` videos of its config, never trained on) and held-back simulated approaches
+(``scripts/render_approaches.sh runs/data/sim_select 3000 6 photo``); one line per candidate
+with both AUCs and their mean, best last. ``datasets/val`` is never read.
+
+    .venv/bin/python scripts/select_prior.py runs/effnet_prior --epochs 3-8 \
+        --weights 0,0.3,1 --sims runs/data/sim_select --json results/select_prior.json
+"""
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def _epochs(text):
+    first, _, last = text.partition('-')
+    return list(range(int(first), int(last or first) + 1))
+
+
+def _ope_auc(model, dataset, names):
+    import siamsa_core
+    from siamsa_core.datasets import read_image_bgr
+    from siamsa_core.evaluation import evaluate_video
+    from siamsa_core.runs.ope import release_init_box
+
+    aucs = {}
+    for name in names:
+        clip = dataset.video(name)
+        tracker = siamsa_core.SiamSATracker(model)
+        boxes = [release_init_box(clip.gt_xywh[0])]
+        tracker.init(read_image_bgr(clip.frame_paths[0]), boxes[0])
+        boxes += [tracker.update(read_image_bgr(p)).box_xywh for p in clip.frame_paths[1:]]
+        aucs[name] = float(evaluate_video(clip.gt_xywh, np.asarray(boxes), mode='release')['auc'])
+    return float(np.mean(list(aucs.values()))), aucs
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('run', help='training run folder (config.json, epoch_NNN.pt)')
+    parser.add_argument('--epochs', type=_epochs, required=True, help='e.g. 3-8')
+    parser.add_argument('--weights', default='0,0.3,1', help='head_logit_weight values')
+    parser.add_argument('--sims', required=True, help='held-back simulated approaches (UAMT)')
+    parser.add_argument('--threads', type=int, default=1)
+    parser.add_argument('--json', help='write every candidate here')
+    args = parser.parse_args()
+    import torch
+    from siamsa_core.datasets import UAMTDataset
+    from siamsa_core.network.checkpoint import load_model
+
+    torch.set_num_threads(args.threads)
+    with open(os.path.join(args.run, 'config.json'), encoding='utf-8') as handle:
+        validation = json.load(handle)['validation']
+    videos = UAMTDataset(validation['root'], list(validation['videos']))
+    sims = UAMTDataset(args.sims)
+    rows = []
+    for epoch in args.epochs:
+        path = os.path.join(args.run, f'epoch_{epoch:03d}.pt')
+        for weight in (float(w) for w in args.weights.split(',')):
+            model = load_model(path)
+            model.config = dataclasses.replace(model.config, head_logit_weight=weight)
+            real, per_video = _ope_auc(model, videos, videos.video_names)
+            sim, per_sim = _ope_auc(model, sims, sims.video_names)
+            rows.append({'checkpoint': path, 'epoch': epoch, 'head_logit_weight': weight,
+                         'videos_auc': real, 'sims_auc': sim, 'mean': (real + sim) / 2,
+                         'per_video': per_video, 'per_sim': per_sim})
+            print(f'epoch {epoch:2d}  weight {weight:4.2f}  held-back videos {real:.3f}  '
+                  f'sim approaches {sim:.3f}  mean {(real + sim) / 2:.3f}', flush=True)
+    best = max(rows, key=lambda r: r['mean'])
+    print(f'best: epoch {best["epoch"]} weight {best["head_logit_weight"]:g} '
+          f'(mean {best["mean"]:.3f})')
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, 'w', encoding='utf-8') as handle:
+            json.dump({'candidates': rows, 'best': best}, handle, indent=2)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
