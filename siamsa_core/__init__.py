@@ -6,6 +6,9 @@ Never imports ROS. The public API::
     tracker = siamsa_core.SiamSATracker(model, siamsa_core.TrackerConfig.preset('iros22'))
     tracker.init(frame_bgr, (x, y, w, h))
     result = tracker.update(frame_bgr)
+
+The torch parts (``load_model``, ``SiamSA``, the checkpoint functions) load torch when first
+used; the tracker, the configs and the ONNX Runtime / OpenVINO backends need no torch.
 """
 
 import os as _os
@@ -20,14 +23,35 @@ _os.environ.setdefault('GOMP_SPINCOUNT', '20000')
 
 from siamsa_core._version import __version__  # noqa: E402,F401
 
-from siamsa_core.network.checkpoint import (convert_release_checkpoint,  # noqa: E402
-                                            load_model, read_checkpoint, save_checkpoint,
-                                            to_release_state_dict)
+import importlib as _importlib  # noqa: E402
+
 from siamsa_core.config import ModelConfig, TrackerConfig, TrackStatus  # noqa: E402
 from siamsa_core.errors import (ConfigError, DatasetError, ExportError,  # noqa: E402
                                 InvalidInputError, ModelLoadError, NotInitializedError,
                                 SiamSAError)
-from siamsa_core.network import SiamSA, TemplateFeatures, build_model  # noqa: E402
+from siamsa_core.network_io import TemplateFeatures  # noqa: E402
+
+# Names whose modules import torch: loaded on first use (PEP 562), so that importing the package
+# (the node, the exported-graph path) works where torch is not installed.
+_TORCH_NAMES = {
+    'convert_release_checkpoint': 'siamsa_core.network.checkpoint',
+    'load_model': 'siamsa_core.network.checkpoint',
+    'read_checkpoint': 'siamsa_core.network.checkpoint',
+    'save_checkpoint': 'siamsa_core.network.checkpoint',
+    'to_release_state_dict': 'siamsa_core.network.checkpoint',
+    'SiamSA': 'siamsa_core.network.model',
+    'build_model': 'siamsa_core.network.model',
+}
+
+
+def __getattr__(name):
+    module = _TORCH_NAMES.get(name)
+    if module is None:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(_importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     'ConfigError', 'DatasetError', 'ExportError', 'InvalidInputError', 'ModelConfig',

@@ -25,6 +25,9 @@ RANDOM_MODEL_WIDTH = 0.25
 BACKEND_PRECISIONS = {'torch': ('fp32', 'bf16'), 'onnx': ('fp32', 'int8'),
                       'openvino': ('fp32', 'bf16', 'int8')}
 PRECISION_CHOICES = tuple(dict.fromkeys(p for ps in BACKEND_PRECISIONS.values() for p in ps))
+# 'auto': torch where it is installed, else ONNX Runtime (siamsa_core.deploy.builder).
+AUTO_BACKEND = 'auto'
+BACKEND_CHOICES = (AUTO_BACKEND,) + tuple(BACKEND_PRECISIONS)
 
 # AlexNet channel plan of the release (conv1..conv5 outputs) at width 1.
 _FULL_BACKBONE_CHANNELS = (96, 256, 384, 384, 256)

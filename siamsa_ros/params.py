@@ -14,8 +14,8 @@ import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Optional, Tuple
 
-from siamsa_core.config import (BACKEND_PRECISIONS, PRECISION_CHOICES, RANDOM_MODEL_WIDTH,
-                                VARIANTS, TrackerConfig)
+from siamsa_core.config import (AUTO_BACKEND, BACKEND_CHOICES, BACKEND_PRECISIONS,
+                                PRECISION_CHOICES, RANDOM_MODEL_WIDTH, VARIANTS, TrackerConfig)
 from siamsa_core.errors import ConfigError
 
 if TYPE_CHECKING:  # annotations only: the table imports neither rclpy nor torch
@@ -58,15 +58,16 @@ PARAMETERS = (
               'random_weights model', minimum=0.05, maximum=1.0),
     ParamSpec('random_seed', 0, 'seed of the random_weights model', minimum=0, maximum=2**31 - 1),
     ParamSpec('device', 'cpu', 'inference device: cpu, cuda, cuda:N or auto'),
-    ParamSpec('backend', 'torch', 'inference backend: torch, onnx (ONNX Runtime; CPU, or '
-              'CUDA / TensorRT providers when installed) or openvino (OpenVINO on the CPU)',
-              choices=tuple(BACKEND_PRECISIONS)),
+    ParamSpec('backend', AUTO_BACKEND, 'inference backend: auto (torch where it is installed, '
+              'else onnx), torch, onnx (ONNX Runtime; CPU, or CUDA / TensorRT providers when '
+              'installed) or openvino (OpenVINO on the CPU)', choices=BACKEND_CHOICES),
     ParamSpec('precision', 'fp32', 'fp32 (the release\'s numbers); bf16 (torch or openvino, '
               'AMX / AVX-512); int8 (onnx or openvino, needs onnx_dir from siamsa export '
               '--int8)',
               choices=PRECISION_CHOICES),
-    ParamSpec('onnx_dir', '', 'graphs from siamsa export for backend onnx; empty: export the '
-              'loaded model at start-up (fp32)', 'path'),
+    ParamSpec('onnx_dir', '', 'graphs from siamsa export for backend onnx / openvino (run '
+              'alone when checkpoint is empty); empty: the bundled default model\'s graphs, or '
+              'with a checkpoint the loaded model exported at start-up (fp32)', 'path'),
     ParamSpec('cache_dir', '~/.cache/siamsa/openvino', 'backend openvino: compiled-model '
               'cache folder, so a restart skips compilation; empty: no cache', 'path'),
     ParamSpec('threads', 1, 'torch CPU threads; 0 = all cores (1 is fastest on a CPU shared '
@@ -182,7 +183,9 @@ class NodeSettings:
             raise ConfigError('target_child_frame_id must not be empty')
         if self.checkpoint and self.random_weights:
             raise ConfigError('checkpoint and random_weights exclude each other')
-        allowed = BACKEND_PRECISIONS[self.backend]
+        # auto: the resolved backend's precisions are checked when the model loads (builder).
+        allowed = (PRECISION_CHOICES if self.backend == AUTO_BACKEND
+                   else BACKEND_PRECISIONS[self.backend])
         if self.precision not in allowed:
             raise ConfigError(f'precision {self.precision!r} is not available with backend '
                               f'{self.backend!r} (choose one of {allowed})')
@@ -286,18 +289,25 @@ def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] =
     from siamsa_core.deploy.builder import load_inference
 
     loaded = load_inference(model_choice(settings), MISSING_MODEL_HINT)
-    variant = loaded.model.config.variant
+    backend = loaded.backend
+    variant = backend.variant
     if loaded.untrained:
         description = (f'UNTRAINED {variant} model (width {settings.random_width}, seed '
                        f'{settings.random_seed}): boxes are meaningless, demo / pipeline only')
+    elif loaded.graphs:
+        description = f'{variant} model from the graphs in {loaded.graphs}'
     else:
         description = f'{variant} model from {settings.checkpoint or loaded.checkpoint}'
-    backend = loaded.backend
-    if settings.backend == 'onnx':
+    resolved = loaded.choice.backend
+    if resolved == 'onnx':
         description += (f', ONNX Runtime {settings.precision} '
                         f'({", ".join(backend.providers)})')
+    elif resolved == 'openvino':
+        description += f', OpenVINO {settings.precision}'
     elif settings.precision != 'fp32':
         description += f', torch {settings.precision}'
+    if loaded.note:
+        description += f' [{loaded.note}]'
     tracker = siamsa_core.SiamSATracker(backend, tracker_config(settings, backend.variant))
     return tracker, description
 

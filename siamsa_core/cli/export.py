@@ -41,8 +41,7 @@ def run(args: argparse.Namespace) -> int:
     if args.int8 and not args.calibration_dataset:
         raise ExportError('--int8 needs --calibration-dataset (real crops set the ranges)')
     model = load_cli_model(args)
-    exported = export_onnx(model.cpu(), args.out,
-                           provenance=model.checkpoint_metadata.get('provenance'))
+    exported = export_onnx(model.cpu(), args.out, provenance=_provenance(args, model))
     print(f'wrote {exported.template_path} and {exported.track_path}')
     rng = np.random.default_rng(0)
     z_side, x_side = model.template_size, model.search_size
@@ -65,6 +64,21 @@ def run(args: argparse.Namespace) -> int:
     if args.int8:
         _quantize(args, model, pairs)
     return 0
+
+
+def _provenance(args: argparse.Namespace, model) -> dict:
+    """The checkpoint's provenance plus its file name and SHA-256 (the graphs' link to it)."""
+    import os
+
+    from siamsa_core.bundled import default_checkpoint
+    from siamsa_core.network.checkpoint import file_sha256
+
+    provenance = dict(model.checkpoint_metadata.get('provenance') or {})
+    if not args.random_weights:
+        path = args.checkpoint or default_checkpoint()
+        provenance['checkpoint_file'] = os.path.basename(path)
+        provenance['checkpoint_sha256'] = file_sha256(path)
+    return provenance
 
 
 def _quantize(args: argparse.Namespace, model, parity_pairs) -> None:

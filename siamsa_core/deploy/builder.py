@@ -1,26 +1,34 @@
 """The one builder of model + inference backend, used by the CLI and the ROS node alike.
 
 :class:`ModelChoice` is what the CLI's model options and the node's parameters select;
-:func:`load_inference` turns it into a loaded model and a backend; :func:`build_backend` is the
-backend half alone.
+:func:`resolve_choice` settles what runs (the ``auto`` backend, the bundled graphs, graphs run
+alone); :func:`load_inference` turns it into a loaded model and a backend; :func:`build_backend`
+is the backend half alone.
+
+torch is imported only on the paths that need it (the torch backend, loading a checkpoint,
+exporting one): the ONNX Runtime / OpenVINO backends over exported graphs, the bundled default
+graphs included, run where torch is not installed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import tempfile
 from dataclasses import dataclass
-from typing import Optional
+from typing import TYPE_CHECKING, Optional, Tuple
 
-from siamsa_core.config import BACKEND_PRECISIONS, RANDOM_MODEL_WIDTH, ModelConfig
+from siamsa_core.bundled import bundled_graphs, default_overridden
+from siamsa_core.config import AUTO_BACKEND, BACKEND_PRECISIONS, RANDOM_MODEL_WIDTH, ModelConfig
 from siamsa_core.deploy.graphs import weights_sha256
-from siamsa_core.deploy.onnx_export import export_onnx
 from siamsa_core.deploy.runtimes import OnnxBackend, OpenVinoBackend
 from siamsa_core.errors import ConfigError
-from siamsa_core.network.checkpoint import default_checkpoint, load_model
-from siamsa_core.network.model import SiamSA
-from siamsa_core.network.random_model import build_random_model
-from siamsa_core.runtime import configure_threads, resolve_device
-from siamsa_core.tracking.backend import InferenceBackend, TorchBackend
+from siamsa_core.runtime import configure_threads, require_torch, torch_available
+
+if TYPE_CHECKING:  # annotations only: the graphs path loads no torch
+    from siamsa_core.network.model import SiamSA
+    from siamsa_core.tracking.backend import InferenceBackend
+
+RUNTIME_BACKENDS = ('onnx', 'openvino')
 
 
 @dataclass(frozen=True)
@@ -35,9 +43,11 @@ class ModelChoice:
         random_weights: run a seeded UNTRAINED model instead (pipeline checks only).
         random_width: width multiplier of that model.
         random_seed: its seed.
-        backend: ``'torch'``, ``'onnx'`` or ``'openvino'``.
+        backend: ``'torch'``, ``'onnx'``, ``'openvino'`` or ``'auto'`` (torch where it is
+            installed, else ``'onnx'``).
         precision: a precision of that backend (:data:`siamsa_core.config.BACKEND_PRECISIONS`).
-        onnx_dir: graphs from ``siamsa export`` for the onnx / openvino backends.
+        onnx_dir: graphs from ``siamsa export`` for the onnx / openvino backends; None with
+            no checkpoint (the default model): the bundled graphs of the default model.
         cache_dir: OpenVINO's compiled-model cache folder (a restart then skips compilation);
             None: no cache. Other backends ignore it.
     """
@@ -64,12 +74,62 @@ class LoadedInference:
         backend: the inference backend the tracker runs.
         checkpoint: the file the model came from (None: untrained model or graphs alone).
         untrained: the model is the seeded untrained one.
+        choice: the resolved choice (:func:`resolve_choice`: no ``'auto'`` backend left).
+        graphs: the folder of graphs that run alone (no model loaded), else None.
+        note: why the resolution chose what it did (empty when nothing was filled in), for logs.
     """
 
     model: Optional[SiamSA]
     backend: Optional[InferenceBackend]
     checkpoint: Optional[str]
     untrained: bool
+    choice: Optional[ModelChoice] = None
+    graphs: Optional[str] = None
+    note: str = ''
+
+
+def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelChoice, bool, str]:
+    """Settle what ``choice`` runs: ``(resolved choice, graphs alone, note)``.
+
+    Rules, in order:
+
+    - backend ``'auto'``: ``'torch'`` where torch is importable, else ``'onnx'``;
+    - backend ``'torch'`` without torch: :class:`ConfigError` saying how to install it;
+    - onnx / openvino without ``onnx_dir``, checkpoint or random weights, with the bundled
+      default model (``$SIAMSA_DEFAULT_WEIGHTS`` unset): the bundled graphs, run alone;
+    - onnx / openvino with ``onnx_dir`` and no checkpoint or random weights: those graphs alone;
+    - onnx / openvino that must export a model first: needs torch (:class:`ConfigError` else).
+
+    Raises:
+        ConfigError: an unknown backend, a precision the resolved backend does not have, torch
+            needed but missing, the bundled graphs missing.
+    """
+    note = ''
+    backend = choice.backend
+    if backend == AUTO_BACKEND:
+        backend = 'torch' if torch_available() else 'onnx'
+        if backend == 'onnx':
+            note = 'torch is not installed: backend auto runs ONNX Runtime'
+    if backend not in BACKEND_PRECISIONS:
+        raise ConfigError(f'backend must be one of {(AUTO_BACKEND,) + tuple(BACKEND_PRECISIONS)}'
+                          f', got {choice.backend!r}')
+    if choice.precision not in BACKEND_PRECISIONS[backend]:
+        raise ConfigError(f'the {backend} backend runs {BACKEND_PRECISIONS[backend]}, not '
+                          f'{choice.precision!r}' + (f' ({note})' if note else ''))
+    resolved = dataclasses.replace(choice, backend=backend)
+    if backend == 'torch':
+        require_torch('the torch backend')
+        return resolved, False, note
+    own_model = bool(choice.checkpoint or choice.random_weights)
+    if choice.onnx_dir:
+        return resolved, not own_model, note
+    if not own_model and not default_overridden() and choice.precision != 'int8':
+        graphs = bundled_graphs(missing_hint)
+        note = ((note + '; ') if note else '') + 'the bundled default model as exported graphs'
+        return dataclasses.replace(resolved, onnx_dir=graphs), True, note
+    if choice.precision != 'int8':  # int8 without graphs: build_backend says what to export
+        require_torch(f'backend {backend} without onnx_dir (exporting the model at start-up)')
+    return resolved, False, note
 
 
 def load_choice_model(choice: ModelChoice, missing_hint: str) -> LoadedInference:
@@ -86,6 +146,10 @@ def load_choice_model(choice: ModelChoice, missing_hint: str) -> LoadedInference
     configure_threads(choice.threads)
     if choice.checkpoint and choice.random_weights:
         raise ConfigError('--checkpoint and --random-weights exclude each other')
+    from siamsa_core.network.checkpoint import default_checkpoint, load_model
+    from siamsa_core.network.random_model import build_random_model
+    from siamsa_core.runtime import resolve_device
+
     if choice.random_weights:
         variant = choice.variant or 'iros22'
         config = ModelConfig.preset(variant, choice.random_width)
@@ -98,20 +162,26 @@ def load_choice_model(choice: ModelChoice, missing_hint: str) -> LoadedInference
 
 def load_inference(choice: ModelChoice, missing_hint: str,
                    graphs_alone: bool = False) -> LoadedInference:
-    """Load the model and build the backend that ``choice`` selects.
+    """Load the model and build the backend that ``choice`` selects (:func:`resolve_choice`).
 
     Args:
         missing_hint: what to tell the user when there is no checkpoint and no default model.
-        graphs_alone: run ``choice.onnx_dir``'s graphs without loading any model (their
-            weights are then not checked against a checkpoint).
+        graphs_alone: run ``choice.onnx_dir``'s graphs without loading any model even when a
+            checkpoint is set (their weights are then not checked against it); graphs without
+            a checkpoint always run alone.
     """
-    if graphs_alone:
-        configure_threads(choice.threads)
-        loaded = LoadedInference(None, None, None, False)
+    if choice.checkpoint and choice.random_weights:
+        raise ConfigError('--checkpoint and --random-weights exclude each other')
+    resolved, alone, note = resolve_choice(choice, missing_hint)
+    alone = alone or bool(graphs_alone and resolved.onnx_dir and resolved.backend != 'torch')
+    if alone:
+        configure_threads(resolved.threads, torch_threads=False)
+        loaded = LoadedInference(None, None, None, False, graphs=resolved.onnx_dir)
     else:
-        loaded = load_choice_model(choice, missing_hint)
-    loaded.backend = build_backend(loaded.model, choice.backend, choice.precision,
-                                   choice.onnx_dir, choice.threads, choice.cache_dir)
+        loaded = load_choice_model(resolved, missing_hint)
+    loaded.choice, loaded.note = resolved, note
+    loaded.backend = build_backend(loaded.model, resolved.backend, resolved.precision,
+                                   resolved.onnx_dir, resolved.threads, resolved.cache_dir)
     return loaded
 
 
@@ -142,6 +212,8 @@ def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: st
     if backend == 'torch':
         if model is None:
             raise ConfigError('the torch backend needs a model (checkpoint)')
+        from siamsa_core.tracking.backend import TorchBackend
+
         return TorchBackend(model, precision)
     if onnx_dir is None:
         if precision == 'int8':
@@ -149,6 +221,8 @@ def build_backend(model: Optional[SiamSA], backend: str = 'torch', precision: st
                               '--calibration-dataset DIR --out DIR` and pass that folder')
         if model is None:
             raise ConfigError('the onnx backend needs a model or an export folder')
+        from siamsa_core.deploy.onnx_export import export_onnx
+
         onnx_dir = tempfile.mkdtemp(prefix='siamsa_onnx_')
         export_onnx(model.cpu(), onnx_dir)
         return _runtime_backend(backend, onnx_dir, precision, num_threads, cache_dir)

@@ -2,6 +2,7 @@
 
 Everything the exporter, the quantiser and the ONNX Runtime / OpenVINO backends agree on lives
 here, so none of them imports another (the export folder is the only thing they share).
+Nothing here imports torch: the runtime backends read graphs where torch is not installed.
 """
 
 from __future__ import annotations
@@ -9,12 +10,15 @@ from __future__ import annotations
 import hashlib
 import os
 import json
-from typing import Any, Dict, Tuple
+from typing import TYPE_CHECKING, Any, Dict, Tuple
 
 import numpy as np
 
 from siamsa_core.errors import ExportError
-from siamsa_core.network.model import SiamSA, TemplateFeatures
+from siamsa_core.network_io import TemplateFeatures
+
+if TYPE_CHECKING:  # annotations only
+    from siamsa_core.network.model import SiamSA
 
 OPSET = 17
 TEMPLATE_FILE = 'template.onnx'
@@ -36,6 +40,18 @@ def require_onnx() -> Tuple[Any, Any]:
         raise ExportError(f'ONNX support needs the onnx and onnxruntime packages ({exc}); '
                           'install the pinned versions from requirements.txt') from None
     return onnx, onnxruntime
+
+
+def require_onnxruntime() -> Any:
+    """Import and return ``onnxruntime`` (all that running graphs needs; no ``onnx``), or
+    raise :class:`ExportError` naming it."""
+    try:
+        import onnxruntime
+    except ImportError as exc:
+        raise ExportError(f'the onnx backend needs the onnxruntime package ({exc}): pip '
+                          'install onnxruntime (the pinned version is in requirements.txt)'
+                          ) from None
+    return onnxruntime
 
 
 def weights_sha256(model: SiamSA) -> str:

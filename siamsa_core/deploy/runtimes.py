@@ -2,7 +2,8 @@
 
 Both implement :class:`siamsa_core.tracking.backend.InferenceBackend` on a folder written by
 :func:`siamsa_core.deploy.onnx_export.export_onnx`; they check its metadata
-(:mod:`siamsa_core.deploy.graphs`) and never import the exporter.
+(:mod:`siamsa_core.deploy.graphs`) and never import the exporter, torch or the ``onnx`` package:
+numpy and the runtime are all they need.
 """
 
 from __future__ import annotations
@@ -13,10 +14,9 @@ from typing import Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from siamsa_core.config import BACKEND_PRECISIONS
-from siamsa_core.deploy.graphs import (graph_metadata, graph_pair_contract, graph_pair_paths,
-                                       require_onnx)
+from siamsa_core.deploy.graphs import graph_pair_contract, graph_pair_paths, require_onnxruntime
 from siamsa_core.errors import ExportError
-from siamsa_core.network.model import OUTPUT_NAMES
+from siamsa_core.network_io import OUTPUT_NAMES
 
 ONNX_PRECISIONS = BACKEND_PRECISIONS['onnx']
 
@@ -40,7 +40,7 @@ class OnnxBackend:
         if precision not in ONNX_PRECISIONS:
             raise ExportError(f'ONNX precision must be one of {ONNX_PRECISIONS}, got '
                               f'{precision!r}')
-        _, ort = require_onnx()
+        ort = require_onnxruntime()
         available = ort.get_available_providers()
         if providers is None:
             providers = [p for p in ('TensorrtExecutionProvider', 'CUDAExecutionProvider')
@@ -118,7 +118,7 @@ class OpenVinoBackend:
                   'PERFORMANCE_HINT': 'LATENCY', 'NUM_STREAMS': 1}
         compiled, graphs = {}, {}
         for kind, path in graph_pair_paths(export_dir, precision).items():
-            graphs[kind] = (path, graph_metadata(path))
+            graphs[kind] = (path, _openvino_metadata(core, path))
             try:
                 compiled[kind] = core.compile_model(path, 'CPU', config)
             except RuntimeError as exc:
@@ -142,3 +142,18 @@ class OpenVinoBackend:
         feeds = {'search': x_crop, **dict(zip(self._feature_names, features))}
         results = self._track.infer(feeds)
         return {name: np.array(results[o]) for name, o in zip(OUTPUT_NAMES, self._track_outputs)}
+
+
+def _openvino_metadata(core, path: str) -> Dict[str, str]:
+    """The ONNX ``metadata_props`` of ``path`` as OpenVINO reads them (``rt_info['framework']``).
+
+    Raises:
+        ExportError: the file cannot be read.
+    """
+    try:
+        rt_info = core.read_model(path).get_rt_info()
+    except RuntimeError as exc:
+        raise ExportError(f'cannot read {path}: {exc}') from None
+    if 'framework' not in rt_info:
+        return {}
+    return {key: value.astype(str) for key, value in rt_info['framework'].items()}

@@ -19,6 +19,9 @@ from typing import Dict, List, Mapping, Optional, Tuple, Union
 
 import torch
 
+# The bundled default model (weights/MODEL_CARD.md) and the variable that replaces it live in a
+# torch-free module (the exported-graph path needs them too); re-exported here.
+from siamsa_core.bundled import BUNDLED_WEIGHTS, DEFAULT_WEIGHTS_ENV, default_checkpoint  # noqa
 from siamsa_core.config import ModelConfig, default_group_norm_groups
 from siamsa_core.errors import ConfigError, ModelLoadError
 from siamsa_core.network.model import SiamSA
@@ -27,28 +30,6 @@ from siamsa_core.runtime import resolve_device
 # Written into every checkpoint: the format's name, which is the module's path before 0.2.0.
 FORMAT_NAME = 'siamsa_core.checkpoint'
 FORMAT_VERSION = 1
-# The bundled default model (see weights/MODEL_CARD.md) and the variable that replaces it.
-BUNDLED_WEIGHTS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                               'weights', 'default.pt')
-DEFAULT_WEIGHTS_ENV = 'SIAMSA_DEFAULT_WEIGHTS'
-
-
-def default_checkpoint(hint: str = '') -> str:
-    """Path of the default model: ``$SIAMSA_DEFAULT_WEIGHTS`` if set, else the bundled one.
-
-    Args:
-        hint: what the caller's user can do instead (appended to the error).
-
-    Raises:
-        ConfigError: the file does not exist.
-    """
-    path = os.environ.get(DEFAULT_WEIGHTS_ENV) or BUNDLED_WEIGHTS
-    if not os.path.isfile(path):
-        where = (f'{DEFAULT_WEIGHTS_ENV}={path} does not exist' if os.environ.get(
-            DEFAULT_WEIGHTS_ENV) else f'no default weights are bundled with this installation '
-                 f'({path} is missing)')
-        raise ConfigError(where + (f': {hint}' if hint else ''))
-    return path
 
 
 def _release_name_table() -> List[Tuple[str, str]]:

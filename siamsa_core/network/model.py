@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Dict, NamedTuple
+from typing import Dict
 
 import torch
 from torch import nn
@@ -11,22 +11,8 @@ from siamsa_core import geometry
 from siamsa_core.config import ModelConfig, backbone_spec
 from siamsa_core.errors import InvalidInputError
 from siamsa_core.network.heads import PairwiseScaleChannelAttention, ScaleAwareAnchorProposal
-
-OUTPUT_NAMES = ('cls1', 'cls2', 'cls3', 'loc', 'shape')
-
-
-class TemplateFeatures(NamedTuple):
-    """Everything the per-frame step needs from the template, computed once per target.
-
-    Attributes:
-        z4: backbone layer4 features of the template, ``(N, c4, 8, 8)``.
-        apn_kernel: SA-APN template branch ``maxproj(conv(z5))``, ``(N, Cr, 6, 6)``.
-        psan_kernel: PSAN template branch ``maxproj(conv(z5))``, ``(N, Cr, 6, 6)``.
-    """
-
-    z4: torch.Tensor
-    apn_kernel: torch.Tensor
-    psan_kernel: torch.Tensor
+# The interface names live in a torch-free module (the runtime backends share them).
+from siamsa_core.network_io import OUTPUT_NAMES, TemplateFeatures  # noqa: F401
 
 
 def _check_crop(name: str, crop: torch.Tensor, size: int) -> None:

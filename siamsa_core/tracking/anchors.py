@@ -9,13 +9,25 @@ flattened row-major.
 
 from __future__ import annotations
 
+import sys
 from typing import Any, Tuple
 
 import numpy as np
-import torch
 
 # numpy arrays (the tracker) or torch tensors (training): the functions work on both.
 Tensorish = Any
+
+
+def _torch_of(value: Any) -> Any:
+    """The torch module when ``value`` is a torch tensor, else None.
+
+    torch is never imported here: a tensor can only exist once torch is loaded, so the tracker's
+    numpy path runs where torch is not installed.
+    """
+    torch = sys.modules.get('torch')
+    if torch is not None and isinstance(value, torch.Tensor):
+        return torch
+    return None
 
 
 def grid_offsets_px(score_size: int, stride: int, offset_px: int) -> np.ndarray:
@@ -30,7 +42,8 @@ def grid_xy_px(score_size: int, stride: int, offset_px: int) -> Tuple[np.ndarray
 
 
 def _stack(items, like):
-    if isinstance(like, torch.Tensor):
+    torch = _torch_of(like)
+    if torch is not None:
         return torch.stack(items, dim=-2)
     return np.stack(items, axis=-2)
 
@@ -58,7 +71,8 @@ def decode_boxes(loc_flat: Tensorish, anchors: Tensorish) -> Tensorish:
     For numpy the result is stored in the dtype of ``loc`` (float32), as the release's in-place
     decoding into its float32 output does.
     """
-    if isinstance(loc_flat, torch.Tensor):
+    torch = _torch_of(loc_flat)
+    if torch is not None:
         return torch.stack([loc_flat[..., 0, :] * anchors[..., 2, :] + anchors[..., 0, :],
                             loc_flat[..., 1, :] * anchors[..., 3, :] + anchors[..., 1, :],
                             torch.exp(loc_flat[..., 2, :]) * anchors[..., 2, :],

@@ -4,20 +4,27 @@ A backend turns crops (numpy) into network outputs (numpy). The tracker only see
 interface, so torch and other runtimes are interchangeable behind it: this module holds the
 Protocol and the torch implementation; the ONNX Runtime and OpenVINO ones are in
 :mod:`siamsa_core.deploy.runtimes`, the factory that picks one in
-:mod:`siamsa_core.deploy.builder`.
+:mod:`siamsa_core.deploy.builder`. torch is imported by :class:`TorchBackend` only, so the
+tracker runs on the other backends where torch is not installed.
 """
 
 from __future__ import annotations
 
 import contextlib
-from typing import Any, Dict, Protocol
+import sys
+from typing import TYPE_CHECKING, Any, Dict, Protocol
 
 import numpy as np
-import torch
 
 from siamsa_core.config import BACKEND_PRECISIONS
 from siamsa_core.errors import ConfigError
-from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
+from siamsa_core.network_io import OUTPUT_NAMES, TemplateFeatures
+from siamsa_core.runtime import require_torch
+
+if TYPE_CHECKING:  # annotations only: this module loads no torch
+    import torch
+
+    from siamsa_core.network.model import SiamSA
 
 
 class InferenceBackend(Protocol):
@@ -50,6 +57,7 @@ class TorchBackend:
     def __init__(self, model: SiamSA, precision: str = 'fp32') -> None:
         if precision not in PRECISIONS:
             raise ConfigError(f'precision must be one of {PRECISIONS}, got {precision!r}')
+        self._torch = require_torch('the torch backend')
         self.model = model.eval()
         self.precision = precision
         self.variant = model.config.variant
@@ -57,33 +65,35 @@ class TorchBackend:
         self.search_size = model.search_size
 
     @property
-    def device(self) -> torch.device:
+    def device(self) -> 'torch.device':
         """Device of the model's parameters."""
         return next(self.model.parameters()).device
 
-    def _tensor(self, crop: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(crop).to(self.device)
+    def _tensor(self, crop: np.ndarray) -> 'torch.Tensor':
+        return self._torch.from_numpy(crop).to(self.device)
 
     def _context(self):
         if self.precision == 'bf16':
-            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+            return self._torch.autocast(self.device.type, dtype=self._torch.bfloat16)
         return contextlib.nullcontext()
 
     def template(self, z_crop: np.ndarray) -> TemplateFeatures:
         """Template features of a ``(1, 3, 127, 127)`` float32 crop."""
-        with torch.no_grad(), self._context():
+        with self._torch.no_grad(), self._context():
             return self.model.template(self._tensor(z_crop))
 
     def track(self, x_crop: np.ndarray, features: TemplateFeatures) -> Dict[str, np.ndarray]:
         """Float32 outputs ``cls1..shape`` of a ``(1, 3, 287, 287)`` float32 crop."""
-        with torch.no_grad(), self._context():
+        with self._torch.no_grad(), self._context():
             outputs = self.model.track(self._tensor(x_crop), features)
         return {name: outputs[name].float().cpu().numpy() for name in OUTPUT_NAMES}
 
 
 def as_backend(model_or_backend: Any) -> InferenceBackend:
     """Wrap a :class:`SiamSA` module in a :class:`TorchBackend`; pass a backend through."""
-    if isinstance(model_or_backend, SiamSA):
+    # A SiamSA instance can only exist once its module is loaded: no import (and no torch) here.
+    network = sys.modules.get('siamsa_core.network.model')
+    if network is not None and isinstance(model_or_backend, network.SiamSA):
         return TorchBackend(model_or_backend)
     for attribute in ('template', 'track', 'variant', 'template_size', 'search_size'):
         if not hasattr(model_or_backend, attribute):
