@@ -22,7 +22,8 @@ def test_install_tree_has_what_ros2_run_needs(install_prefix):
     tracker = executable_path('siamsa_ros', 'tracker', install_prefix)
     assert tracker == os.path.join(install_prefix, 'lib', 'siamsa_ros', 'tracker')
     with open(tracker, encoding='utf-8') as handle:
-        assert handle.readline().strip() == '#!/usr/bin/env python3'
+        # The building interpreter, so that the installed node needs no activated venv.
+        assert handle.readline().strip() == f'#!{sys.executable}'
     with pytest.raises(LookupFailure, match='not found'):
         package_prefix('no_such_package', install_prefix)
     with pytest.raises(LookupFailure, match='No executable'):
