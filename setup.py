@@ -16,7 +16,9 @@ setup(
     version=VERSION,
     packages=find_packages(include=['siamsa_core', 'siamsa_core.*',
                                     'siamsa_ros', 'siamsa_ros.*']),
-    package_data={'siamsa_core': ['weights/*.pt', 'weights/*.md']},
+    # weights/default_onnx: the default model as graphs, for the torch-free path (no torch).
+    package_data={'siamsa_core': ['weights/*.pt', 'weights/*.md', 'weights/default_onnx/*.onnx',
+                                  'weights/default_onnx/*.json']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml', 'msg_conventions.md']),

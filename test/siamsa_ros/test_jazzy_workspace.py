@@ -23,6 +23,7 @@ import sys
 import time
 
 import pytest
+import torch
 
 from test.conftest import REPO_ROOT
 from test.siamsa_ros.conftest import installed_env
@@ -40,8 +41,14 @@ def _python312():
     candidates = [os.environ.get('SIAMSA_PYTHON312'), shutil.which('python3.12')]
     candidates += sorted(glob.glob(os.path.expanduser('~/.pyenv/versions/3.12*/bin/python3.12')))
     for path in candidates:
-        if path and os.access(path, os.X_OK):
-            return path
+        if not (path and os.access(path, os.X_OK)):
+            continue
+        # A pyenv shim on PATH exists but may not run (no 3.12 selected): ask the interpreter.
+        proc = subprocess.run([path, '-c', 'import sys; print(sys.version_info[:2] == (3, 12), '
+                               'sys.executable)'], capture_output=True, text=True, timeout=60)
+        fields = proc.stdout.split()
+        if proc.returncode == 0 and fields and fields[0] == 'True':
+            return fields[1]
     return None
 
 
@@ -92,10 +99,14 @@ def _start_and_probe(command, env, probe_python, log_path, timeout_s=180.0):
         started = time.time()
         node = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env,
                                 stdin=subprocess.DEVNULL)
+        probe = subprocess.Popen([probe_python, PROBE, '--timeout', str(timeout_s)], env=env,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
-            probe = subprocess.run([probe_python, PROBE, '--timeout', str(timeout_s)],
-                                   env=env, capture_output=True, text=True,
-                                   timeout=timeout_s + 60)
+            while probe.poll() is None and node.poll() is None:
+                time.sleep(0.1)
+            if probe.poll() is None:  # the node ended first: no answer will come
+                probe.kill()
+            probe_out, probe_err = probe.communicate(timeout=60)
         finally:
             node.send_signal(2)  # SIGINT: the node exits 0
             try:
@@ -105,8 +116,8 @@ def _start_and_probe(command, env, probe_python, log_path, timeout_s=180.0):
                 code = node.wait(timeout=30)
     with open(log_path, encoding='utf-8') as handle:
         text = handle.read()
-    lines = [line for line in probe.stdout.splitlines() if line.startswith('{')]
-    assert lines, f'probe printed nothing: {probe.stderr[-2000:]}\nnode log:\n{text[-3000:]}'
+    lines = [line for line in probe_out.splitlines() if line.startswith('{')]
+    assert lines, f'probe printed nothing: {probe_err[-2000:]}\nnode log:\n{text[-3000:]}'
     result = json.loads(lines[-1])
     assert result['ok'], (result, text[-3000:])
     assert code == 0, text[-3000:]
@@ -119,7 +130,7 @@ def _dds_env():
 
 
 def _du_mb(path):
-    out = subprocess.run(['du', '-sm', path], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(['du', '-sm', os.path.realpath(path)], capture_output=True, text=True, check=True).stdout
     return int(out.split()[0])
 
 
@@ -153,7 +164,7 @@ def test_colcon_workspace_on_python312_runs_the_node_without_torch(jazzy_venv, t
     with open(tracker, encoding='utf-8') as handle:
         shebang = handle.readline().strip()
     # setuptools writes the interpreter that built the package: the venv's, not `env python3`.
-    assert shebang == f'#!{python}', shebang
+    assert shebang in (f'#!{python}', f'#!{python}3'), shebang
 
     # A new shell that knows nothing (no venv active): source the workspace, resolve `ros2 run
     # siamsa_ros tracker` through AMENT_PREFIX_PATH (ros2_run.py applies ros2 run's rule and
@@ -184,5 +195,6 @@ def test_colcon_workspace_on_python312_runs_the_node_without_torch(jazzy_venv, t
     figures = {'py312_torch_free': {'venv_mb': _du_mb(jazzy_venv),
                                     'start_to_first_status_s': round(startup_312, 2)},
                'py311_torch': {'venv_mb': _du_mb(os.path.dirname(os.path.dirname(
-                   sys.executable))), 'start_to_first_status_s': round(startup_311, 2)}}
+                   sys.executable))), 'torch_mb': _du_mb(os.path.dirname(torch.__file__)),
+                   'start_to_first_status_s': round(startup_311, 2)}}
     sys.stdout.write(f'\njazzy workspace figures: {json.dumps(figures)}\n')
