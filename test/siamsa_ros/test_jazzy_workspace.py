@@ -130,7 +130,8 @@ def _dds_env():
 
 
 def _du_mb(path):
-    out = subprocess.run(['du', '-sm', os.path.realpath(path)], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(['du', '-sm', os.path.realpath(path)], capture_output=True, text=True,
+                         check=True).stdout
     return int(out.split()[0])
 
 
