@@ -91,7 +91,7 @@ def test_truth_does_not_depend_on_the_textures():
 
 
 def test_photos_are_bundled_licence_safe_and_documented():
-    with open(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'README.md'),
+    with open(os.path.join(os.path.dirname(__file__), '..', '..', '..', 'docs', 'simulator.md'),
               encoding='utf-8') as handle:
         readme = handle.read()
     for name, photo in textures.PHOTOS.items():
