@@ -166,3 +166,54 @@ def test_flake8():
     proc = subprocess.run([sys.executable, '-m', 'flake8', 'siamsa_core', 'siamsa_ros', 'test',
                            'setup.py'], capture_output=True, text=True, cwd=REPO_ROOT)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def _module_level_imports(path):
+    """Imports that run when a module is imported: its top level (``if``/``try`` bodies
+    included) minus ``if TYPE_CHECKING:`` blocks; not those inside functions."""
+    with open(path, encoding='utf-8') as handle:
+        body = list(ast.parse(handle.read()).body)
+    names = set()
+    while body:
+        node = body.pop()
+        if isinstance(node, ast.If):
+            if not (isinstance(node.test, ast.Name) and node.test.id == 'TYPE_CHECKING'):
+                body += node.body + node.orelse
+        elif isinstance(node, ast.Try):
+            body += node.body + node.orelse + node.finalbody
+            for handler in node.handlers:
+                body += handler.body
+        elif isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+            names.update(f'{node.module}.{a.name}' for a in node.names)
+    return names
+
+
+# What the node and the exported-graph path load at import time must not include torch: the
+# node runs where torch is not installed (test/siamsa_core/deploy/test_torch_free.py runs it).
+TORCH_FREE_ENTRY_POINTS = ('siamsa_ros.node', 'siamsa_ros.params', 'siamsa_core',
+                           'siamsa_core.cli', 'siamsa_core.deploy.builder',
+                           'siamsa_core.deploy.runtimes', 'siamsa_core.tracking.tracker')
+
+
+def test_the_inference_path_imports_no_torch_at_module_level():
+    known = {**CORE, **_modules('siamsa_ros')}
+    loaded, external, todo = set(), set(), list(TORCH_FREE_ENTRY_POINTS)
+    while todo:
+        name = todo.pop()
+        parts = name.split('.')
+        for i in range(1, len(parts) + 1):  # a module imports its parent packages first
+            module = '.'.join(parts[:i])
+            if module in loaded:
+                continue
+            if module not in known:
+                if i == 1:
+                    external.add(module)
+                continue
+            loaded.add(module)
+            todo += sorted(_module_level_imports(known[module]))
+    assert 'siamsa_core.tracking.backend' in loaded and 'numpy' in external  # the walk works
+    assert 'torch' not in external, sorted(m for m in loaded
+                                           if 'torch' in _module_level_imports(known[m]))
