@@ -184,6 +184,12 @@ def test_colcon_workspace_on_python312_runs_the_node_without_torch(jazzy_venv, t
     assert 'backend auto runs ONNX Runtime' in log, log[-3000:]
     assert 'bundled default model as exported graphs' in log, log[-3000:]
     assert os.path.join(install, 'siamsa_ros') in log  # the graphs of the install, not the repo
+    # Asking for torch where there is none: one line, exit 2, the install hint.
+    asked = subprocess.run([*_clean_env(**dds), 'bash', '-c', script + ' -p backend:=torch'],
+                           capture_output=True, text=True, timeout=120)
+    assert asked.returncode == 2, asked.stderr[-2000:]
+    assert "the torch backend needs PyTorch" in asked.stderr and "'torch' extra" in asked.stderr
+    assert 'Traceback' not in asked.stderr
 
     # The full path beside it for the figures: Python 3.11, torch, the same resolution.
     env311 = installed_env(install_prefix)
