@@ -22,13 +22,12 @@ from siamsa_core.config import AUTO_BACKEND, BACKEND_PRECISIONS, RANDOM_MODEL_WI
 from siamsa_core.deploy.graphs import weights_sha256
 from siamsa_core.deploy.runtimes import OnnxBackend, OpenVinoBackend
 from siamsa_core.errors import ConfigError
-from siamsa_core.runtime import configure_threads, require_torch, torch_available
+from siamsa_core.runtime import (configure_threads, require_torch, resolve_device,
+                                 torch_available)
 
 if TYPE_CHECKING:  # annotations only: the graphs path loads no torch
     from siamsa_core.network.model import SiamSA
     from siamsa_core.tracking.backend import InferenceBackend
-
-RUNTIME_BACKENDS = ('onnx', 'openvino')
 
 
 @dataclass(frozen=True)
@@ -148,7 +147,6 @@ def load_choice_model(choice: ModelChoice, missing_hint: str) -> LoadedInference
         raise ConfigError('--checkpoint and --random-weights exclude each other')
     from siamsa_core.network.checkpoint import default_checkpoint, load_model
     from siamsa_core.network.random_model import build_random_model
-    from siamsa_core.runtime import resolve_device
 
     if choice.random_weights:
         variant = choice.variant or 'iros22'
