@@ -44,7 +44,8 @@ _TORCH_NAMES = {
 }
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> object:
+    """Load a torch-dependent public name on first use."""
     module = _TORCH_NAMES.get(name)
     if module is None:
         raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from siamsa_core.cli.common import add_model_arguments, load_cli_model
 from siamsa_core.errors import ExportError
+
+if TYPE_CHECKING:  # annotations only
+    from siamsa_core.network.model import SiamSA
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -66,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _provenance(args: argparse.Namespace, model) -> dict:
+def _provenance(args: argparse.Namespace, model: 'SiamSA') -> dict:
     """The checkpoint's provenance plus its file name and SHA-256 (the graphs' link to it)."""
     import os
 

@@ -9,7 +9,7 @@ numpy and the runtime are all they need.
 from __future__ import annotations
 
 import os
-from typing import Dict, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -17,6 +17,9 @@ from siamsa_core.config import BACKEND_PRECISIONS
 from siamsa_core.deploy.graphs import graph_pair_contract, graph_pair_paths, require_onnxruntime
 from siamsa_core.errors import ExportError
 from siamsa_core.network_io import OUTPUT_NAMES
+
+if TYPE_CHECKING:  # annotations only
+    import openvino
 
 ONNX_PRECISIONS = BACKEND_PRECISIONS['onnx']
 
@@ -144,7 +147,7 @@ class OpenVinoBackend:
         return {name: np.array(results[o]) for name, o in zip(OUTPUT_NAMES, self._track_outputs)}
 
 
-def _openvino_metadata(core, path: str) -> Dict[str, str]:
+def _openvino_metadata(core: 'openvino.Core', path: str) -> Dict[str, str]:
     """The ONNX ``metadata_props`` of ``path`` as OpenVINO reads them (``rt_info['framework']``).
 
     Raises:
