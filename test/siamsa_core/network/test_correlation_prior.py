@@ -59,7 +59,8 @@ def test_head_logit_weight_scales_the_heads_evidence_not_the_prior():
     config = _prior_config()
     model = build_random_model(config)
     g = torch.Generator().manual_seed(2)
-    z, x = torch.rand(1, 3, 127, 127, generator=g) * 255, torch.rand(1, 3, 287, 287, generator=g) * 255
+    z = torch.rand(1, 3, 127, 127, generator=g) * 255
+    x = torch.rand(1, 3, 287, 287, generator=g) * 255
     with torch.no_grad():
         features = model.template(z)
         full = model.track(x, features)
@@ -83,7 +84,8 @@ def test_head_logit_weight_scales_the_heads_evidence_not_the_prior():
 def test_prior_adds_to_the_foreground_logits_only(tmp_path):
     model = build_random_model(_prior_config())
     g = torch.Generator().manual_seed(1)
-    z, x = torch.rand(1, 3, 127, 127, generator=g) * 255, torch.rand(1, 3, 287, 287, generator=g) * 255
+    z = torch.rand(1, 3, 127, 127, generator=g) * 255
+    x = torch.rand(1, 3, 287, 287, generator=g) * 255
     with torch.no_grad():
         features = model.template(z)
         out = model.track(x, features)
