@@ -28,6 +28,11 @@ from siamsa_core.errors import ExportError
 # Quantised op types: every convolution (backbone, SE, heads, the correlations) and the
 # attention matrix products.
 QUANTIZED_OPS = ('Conv', 'MatMul')
+# Node-name prefixes kept in fp32: the pretrained EfficientNet features (depthwise convolutions
+# and ReLU6 with per-tensor uint8 activations). Measured on datasets/val with the round-3
+# correlation-prior model: ORT int8 of the whole graph 0.293 AUC against fp32 0.414; with these
+# nodes in fp32 0.416 (OpenVINO running that graph: 0.394). AlexNet graphs have no such nodes.
+FP32_NODE_PREFIXES = ('/backbone/features/',)
 
 
 def calibration_pairs(dataset_root: str, videos: Sequence[str] = (),
@@ -92,9 +97,12 @@ def quantize_track_graph(export_dir: str, pairs: Sequence[CropPair],
     with tempfile.TemporaryDirectory(prefix='siamsa_int8_') as work:
         prepared = os.path.join(work, 'track_prepared.onnx')
         quant_pre_process(track_path, prepared)
+        keep_fp32 = [node.name for node in onnx.load(prepared).graph.node
+                     if node.name.startswith(FP32_NODE_PREFIXES)]
         quantize_static(prepared, out_path, _Reader(), quant_format=QuantFormat.QDQ,
                         per_channel=True, activation_type=QuantType.QUInt8,
                         weight_type=QuantType.QInt8, op_types_to_quantize=list(QUANTIZED_OPS),
+                        nodes_to_exclude=keep_fp32,
                         calibrate_method=CalibrationMethod.MinMax)
     source = onnx.load(track_path)
     proto = onnx.load(out_path)

@@ -93,3 +93,34 @@ def test_errors_say_what_to_do(quantized, tmp_path):
         build_backend(model, 'tensorrt')
     with pytest.raises(ExportError, match='at least one'):
         quantize_track_graph(str(tmp_path), [])
+
+
+def test_int8_keeps_pretrained_features_in_fp32_and_quantises_alexnet(tmp_path):
+    # The EfficientNet features stay fp32 (int8 there cost 0.12 val AUC); the heads and every
+    # AlexNet layer are quantised.
+    import dataclasses
+
+    import onnx
+
+    from siamsa_core.config import ModelConfig
+    from siamsa_core.network.random_model import build_random_model
+
+    def quantised_convs(model, name):
+        out = str(tmp_path / name)
+        export_onnx(model, out)
+        quantize_track_graph(out, real_crop_pairs(VAL_DATASET, 'VOT_ball1', 1))
+        graph = onnx.load(os.path.join(out, TRACK_INT8_FILE)).graph
+        dequantised = {n.output[0] for n in graph.node if n.op_type == 'DequantizeLinear'}
+        convs = [n for n in graph.node if n.op_type == 'Conv']
+        return {n.name for n in convs if n.input[0] in dequantised}, {n.name for n in convs}
+
+    effnet = build_random_model(dataclasses.replace(
+        ModelConfig.preset('iros22', 0.125, backbone='efficientnet_lite0_s4s16'),
+        correlation_prior=True))
+    quantised, convs = quantised_convs(effnet, 'effnet')
+    features = {n for n in convs if n.startswith('/backbone/features/')}
+    assert features and not quantised & features
+    assert any(n.startswith('/psan/') for n in quantised)
+    alexnet = build_random_model(ModelConfig.preset('iros22', 0.125))
+    quantised, _ = quantised_convs(alexnet, 'alexnet')
+    assert any(n.startswith('/backbone/layer1/') for n in quantised)
