@@ -47,7 +47,8 @@ def main() -> int:
         paths = [('torch', 'fp32'), ('torch', 'bf16'), ('onnx', 'fp32'), ('onnx', 'int8'),
                  ('openvino', 'fp32'), ('openvino', 'bf16'), ('openvino', 'int8')]
         print(f'reference clip: {len(frames) - 1} steps, release boxes from iros_small.pth')
-        print(f'{"path":16s} {"per step: box px":>17s} {"score":>9s} {"free running: box px":>21s}')
+        print(f'{"path":16s} {"per step: box px":>17s} {"score":>9s} '
+              f'{"free running: box px":>21s}')
         for backend_name, precision in paths:
             backend = build_backend(model, backend_name, precision,
                                     onnx_dir=None if backend_name == 'torch' else out,
