@@ -28,17 +28,13 @@ def _epochs(text):
 
 def _ope_auc(model, dataset, names):
     import siamsa_core
-    from siamsa_core.datasets import read_image_bgr
     from siamsa_core.evaluation import evaluate_video
-    from siamsa_core.runs.ope import release_init_box
+    from siamsa_core.runs.ope import track_video
 
     aucs = {}
     for name in names:
         clip = dataset.video(name)
-        tracker = siamsa_core.SiamSATracker(model)
-        boxes = [release_init_box(clip.gt_xywh[0])]
-        tracker.init(read_image_bgr(clip.frame_paths[0]), boxes[0])
-        boxes += [tracker.update(read_image_bgr(p)).box_xywh for p in clip.frame_paths[1:]]
+        boxes, _ = track_video(siamsa_core.SiamSATracker(model), clip)
         aucs[name] = float(evaluate_video(clip.gt_xywh, np.asarray(boxes), mode='release')['auc'])
     return float(np.mean(list(aucs.values()))), aucs
 

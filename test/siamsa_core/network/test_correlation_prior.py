@@ -25,6 +25,13 @@ def _prior_config(backbone='efficientnet_lite0_s4s16'):
                                correlation_prior=True)
 
 
+def _random_crops(seed):
+    """A seeded random template ``(1, 3, 127, 127)`` and search crop ``(1, 3, 287, 287)``."""
+    g = torch.Generator().manual_seed(seed)
+    template = torch.rand(1, 3, 127, 127, generator=g) * 255
+    return template, torch.rand(1, 3, 287, 287, generator=g) * 255
+
+
 def test_normalised_xcorr_is_the_cosine_of_each_window():
     g = torch.Generator().manual_seed(0)
     x = torch.rand(2, 5, 12, 12, generator=g)
@@ -58,9 +65,7 @@ def test_config_records_the_prior_only_when_on():
 def test_head_logit_weight_scales_the_heads_evidence_not_the_prior():
     config = _prior_config()
     model = build_random_model(config)
-    g = torch.Generator().manual_seed(2)
-    z = torch.rand(1, 3, 127, 127, generator=g) * 255
-    x = torch.rand(1, 3, 287, 287, generator=g) * 255
+    z, x = _random_crops(2)
     with torch.no_grad():
         features = model.template(z)
         full = model.track(x, features)
@@ -83,9 +88,7 @@ def test_head_logit_weight_scales_the_heads_evidence_not_the_prior():
 
 def test_prior_adds_to_the_foreground_logits_only(tmp_path):
     model = build_random_model(_prior_config())
-    g = torch.Generator().manual_seed(1)
-    z = torch.rand(1, 3, 127, 127, generator=g) * 255
-    x = torch.rand(1, 3, 287, 287, generator=g) * 255
+    z, x = _random_crops(1)
     with torch.no_grad():
         features = model.template(z)
         out = model.track(x, features)

@@ -65,7 +65,8 @@ def test_shape_loss_gradient_sign():
     assert (pred.grad > 0).all()
 
 
-def test_total_uses_the_release_weights():
+def _zero_outputs_one_positive():
+    """All-zero head outputs and targets with one positive cell (cell 0) of 441, box 40x40."""
     n, k = 1, 441
     outputs = {'cls1': torch.zeros(n, 2, 21, 21), 'cls2': torch.zeros(n, 2, 21, 21),
                'cls3': torch.zeros(n, 1, 21, 21), 'loc': torch.zeros(n, 4, 21, 21),
@@ -76,6 +77,11 @@ def test_total_uses_the_release_weights():
     anchors[:, 2:] = 40.0
     targets = Targets(labels, labels, torch.zeros(n, k), torch.full((n, 4, k), 0.1),
                       torch.full((n, 4, k), 0.5), torch.ones(n, k), anchors)
+    return outputs, targets
+
+
+def test_total_uses_the_release_weights():
+    outputs, targets = _zero_outputs_one_positive()
     cfg = LossConfig()
     losses = compute_losses(outputs, targets, torch.tensor([[0.0, 0.0, 40.0, 40.0]]), cfg)
     assert math.isclose(losses['cls1'].item(), math.log(2), rel_tol=1e-5)
@@ -88,21 +94,12 @@ def test_total_uses_the_release_weights():
 
 
 def test_prior_loss_is_the_balanced_ce_of_the_prior_alone():
-    n, k = 1, 441
-    outputs = {'cls1': torch.zeros(n, 2, 21, 21), 'cls2': torch.zeros(n, 2, 21, 21),
-               'cls3': torch.zeros(n, 1, 21, 21), 'loc': torch.zeros(n, 4, 21, 21),
-               'shape': torch.zeros(n, 4, 21, 21)}
-    labels = torch.zeros(n, k, dtype=torch.long)
-    labels[0, 0] = 1
-    anchors = torch.zeros(n, 4, k)
-    anchors[:, 2:] = 40.0
-    targets = Targets(labels, labels, torch.zeros(n, k), torch.full((n, 4, k), 0.1),
-                      torch.full((n, 4, k), 0.5), torch.ones(n, k), anchors)
+    outputs, targets = _zero_outputs_one_positive()
     box = torch.tensor([[0.0, 0.0, 40.0, 40.0]])
     cfg = LossConfig(prior_weight=2.0)
     without = compute_losses(outputs, targets, box, cfg)
     assert 'prior' not in without
-    prior = torch.full((n, 1, 21, 21), -1.0)
+    prior = torch.full((1, 1, 21, 21), -1.0)
     prior.view(-1)[0] = 3.0
     losses = compute_losses(dict(outputs, prior=prior), targets, box, cfg)
     # Positive cell: -log sigmoid(3); negatives: -log(1 - sigmoid(-1)); balanced halves.
