@@ -63,6 +63,10 @@ class ModelChoice:
     onnx_dir: Optional[str] = None
     cache_dir: Optional[str] = None
 
+    def __post_init__(self) -> None:
+        if self.checkpoint and self.random_weights:
+            raise ConfigError('--checkpoint and --random-weights exclude each other')
+
 
 @dataclass
 class LoadedInference:
@@ -143,8 +147,6 @@ def load_choice_model(choice: ModelChoice, missing_hint: str) -> LoadedInference
         ModelLoadError: the checkpoint cannot be loaded.
     """
     configure_threads(choice.threads)
-    if choice.checkpoint and choice.random_weights:
-        raise ConfigError('--checkpoint and --random-weights exclude each other')
     from siamsa_core.network.checkpoint import default_checkpoint, load_model
     from siamsa_core.network.random_model import build_random_model
 
@@ -168,8 +170,6 @@ def load_inference(choice: ModelChoice, missing_hint: str,
             checkpoint is set (their weights are then not checked against it); graphs without
             a checkpoint always run alone.
     """
-    if choice.checkpoint and choice.random_weights:
-        raise ConfigError('--checkpoint and --random-weights exclude each other')
     resolved, alone, note = resolve_choice(choice, missing_hint)
     alone = alone or bool(graphs_alone and resolved.onnx_dir and resolved.backend != 'torch')
     if alone:
