@@ -63,6 +63,10 @@ def default_group_norm_groups(head_channels: int) -> int:
     return max(1, min(32, head_channels // 4))
 
 
+# What ``loc`` is decoded against (:attr:`ModelConfig.box_anchor`); ``'apn'`` is the release.
+BOX_ANCHORS = ('apn', 'previous')
+
+
 @dataclass(frozen=True)
 class ModelConfig:
     """Architecture of a SiamSA network.
@@ -88,6 +92,12 @@ class ModelConfig:
             heads' evidence next to the prior: ``cls1`` / ``cls2`` foreground probability
             ``sigmoid(w (fg - bg) + prior)`` and ``cls3`` times ``w``. Training uses 1; a
             smaller value, chosen on held-back training videos, leans on the generic prior.
+        box_anchor: what the ``loc`` offsets are relative to. ``'apn'`` (the release): the
+            SA-APN anchors decoded from ``shape``. ``'previous'``: the tracker's previous box,
+            in search-crop px, centred on every cell; ``shape`` is still computed (and trained)
+            but not used for boxes. Regressing a change of the previous box instead of an
+            absolute shape keeps the training set's shape prior (mostly tall people) out of the
+            boxes. Written to checkpoints only when not ``'apn'``.
     """
 
     variant: str = 'iros22'
@@ -100,9 +110,13 @@ class ModelConfig:
     backbone: str = 'alexnet'
     correlation_prior: bool = False
     head_logit_weight: float = 1.0
+    box_anchor: str = 'apn'
 
     def __post_init__(self) -> None:
         _check_variant(self.variant)
+        if self.box_anchor not in BOX_ANCHORS:
+            raise ConfigError(f'box_anchor must be one of {BOX_ANCHORS}, got '
+                              f'{self.box_anchor!r}')
         spec = backbone_spec(self.backbone)
         channels = tuple(int(c) for c in self.backbone_channels)
         object.__setattr__(self, 'backbone_channels', channels)
@@ -194,6 +208,8 @@ class ModelConfig:
         if not self.correlation_prior:
             del data['correlation_prior']
             del data['head_logit_weight']
+        if self.box_anchor == 'apn':
+            del data['box_anchor']
         return data
 
     @classmethod

@@ -85,6 +85,16 @@ def graph_pair_contract(export_dir: str, graphs: Dict[str, Tuple[str, Dict[str, 
             contract['track']['search'][-1])
 
 
+def box_anchor_of(metadata: Dict[str, str]) -> str:
+    """The ``box_anchor`` of the model a graph was exported from (``'apn'`` when its
+    ``siamsa.model_config`` does not name one: every graph written before the field existed)."""
+    try:
+        config = json.loads(metadata.get('siamsa.model_config', '{}'))
+    except ValueError:
+        raise ExportError('graph metadata siamsa.model_config is not JSON') from None
+    return str(config.get('box_anchor', 'apn'))
+
+
 def graph_pair_paths(export_dir: str, precision: str = 'fp32') -> Dict[str, str]:
     """``{'template': path, 'track': path}`` of a runtime backend's graphs in ``export_dir``.
 

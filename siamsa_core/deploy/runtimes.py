@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING, Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from siamsa_core.config import BACKEND_PRECISIONS
-from siamsa_core.deploy.graphs import graph_pair_contract, graph_pair_paths, require_onnxruntime
+from siamsa_core.deploy.graphs import (box_anchor_of, graph_pair_contract, graph_pair_paths,
+                                       require_onnxruntime)
 from siamsa_core.errors import ExportError
 from siamsa_core.network_io import OUTPUT_NAMES
 
@@ -66,6 +67,7 @@ class OnnxBackend:
         self.precision = precision
         (self.metadata, self.variant, self.template_size,
          self.search_size) = graph_pair_contract(export_dir, graphs)
+        self.box_anchor = box_anchor_of(self.metadata)
         self.providers = self._track.get_providers()
         self._feature_names = [i.name for i in self._track.get_inputs()][1:]
 
@@ -128,6 +130,7 @@ class OpenVinoBackend:
                 raise ExportError(f'OpenVINO cannot compile {path}: {exc}') from None
         (self.metadata, self.variant, self.template_size,
          self.search_size) = graph_pair_contract(export_dir, graphs)
+        self.box_anchor = box_anchor_of(self.metadata)
         self._template = compiled['template'].create_infer_request()
         self._track = compiled['track'].create_infer_request()
         self._track_outputs = [compiled['track'].output(n) for n in OUTPUT_NAMES]

@@ -61,6 +61,7 @@ class TorchBackend:
         self.model = model.eval()
         self.precision = precision
         self.variant = model.config.variant
+        self.box_anchor = model.config.box_anchor
         self.template_size = model.template_size
         self.search_size = model.search_size
 

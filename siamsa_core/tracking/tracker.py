@@ -17,7 +17,7 @@ import numpy as np
 
 from siamsa_core.tracking.anchors import anchors_from_shape, decode_boxes, grid_xy_px
 from siamsa_core.tracking.backend import InferenceBackend, as_backend
-from siamsa_core.config import TrackerConfig, TrackStatus
+from siamsa_core.config import BOX_ANCHORS, TrackerConfig, TrackStatus
 from siamsa_core.geometry import CONTEXT_AMOUNT, context_size
 from siamsa_core.tracking.crop import crop_subwindow
 from siamsa_core.errors import ConfigError, NotInitializedError
@@ -121,6 +121,11 @@ class SiamSATracker:
         self._window = np.outer(hanning, hanning).reshape(-1)
         # Score-map cell centres relative to the search-crop centre, px, row-major.
         self._grid_x, self._grid_y = grid_xy_px(size, cfg.stride, cfg.grid_offset_px)
+        # What ``loc`` is relative to (ModelConfig.box_anchor); backends without it are 'apn'.
+        self.box_anchor = getattr(self.backend, 'box_anchor', 'apn')
+        if self.box_anchor not in BOX_ANCHORS:
+            raise ConfigError(f'the network\'s box_anchor {self.box_anchor!r} is not one of '
+                              f'{BOX_ANCHORS}')
         self.state: Optional[TrackerState] = None
 
     # -- functional interface -------------------------------------------------------------
@@ -161,7 +166,10 @@ class SiamSATracker:
         # NaN wins np.argmax as in the release, and the step is then "lost" (below), without a
         # warning per frame.
         with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
-            anchors = self._anchors(outputs['shape'][0])
+            if self.box_anchor == 'previous':
+                anchors = self._previous_anchors(size_wh * scale_z)
+            else:
+                anchors = self._anchors(outputs['shape'][0])
             boxes = self._decode(outputs['loc'][0], anchors)
             w1, w2, w3 = cfg.score_weights
             # cls3 enters raw (a logit, no sigmoid), as released.
@@ -283,6 +291,13 @@ class SiamSATracker:
         """
         return anchors_from_shape(shape.reshape(4, -1), self._grid_x, self._grid_y,
                                   self.config.anchor_scale_px)
+
+    def _previous_anchors(self, size_wh_crop: np.ndarray) -> np.ndarray:
+        """Anchors ``(4, K)`` of ``box_anchor='previous'``: every cell centre with the
+        previous target size ``size_wh_crop`` ``(w, h)`` in search-crop px."""
+        ones = np.ones_like(self._grid_x)
+        return np.stack([self._grid_x, self._grid_y, ones * size_wh_crop[0],
+                         ones * size_wh_crop[1]]).astype(np.float32)
 
     @staticmethod
     def _decode(loc: np.ndarray, anchors: np.ndarray) -> np.ndarray:

@@ -184,6 +184,7 @@ class TrainConfig:
     width: float = 1.0
     backbone: str = 'alexnet'
     correlation_prior: bool = False
+    box_anchor: str = 'apn'
     pretrained_backbone: bool = False
     init_checkpoint: str = ''
     sources: Tuple[SourceConfig, ...] = ()
@@ -211,11 +212,12 @@ class TrainConfig:
 
     def model_config(self) -> ModelConfig:
         """The network architecture: the variant's preset at ``width`` on ``backbone``, with
-        the correlation prior when ``correlation_prior``."""
+        the correlation prior when ``correlation_prior`` and ``box_anchor``
+        (:attr:`siamsa_core.config.ModelConfig.box_anchor`)."""
         config = ModelConfig.preset(self.variant, self.width, self.backbone)
         if self.correlation_prior:
             config = dataclasses.replace(config, correlation_prior=True)
-        return config
+        return dataclasses.replace(config, box_anchor=self.box_anchor)
 
     @property
     def steps_per_epoch(self) -> int:

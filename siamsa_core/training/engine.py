@@ -14,6 +14,7 @@ validation), ``val/epoch_XXX/`` (OPE result files).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import csv
 import json
 import logging
@@ -239,10 +240,14 @@ class Trainer:
         cfg = self.config
         if cfg.init_checkpoint:
             model = load_model(cfg.init_checkpoint, variant=cfg.variant)
-            if model.config != cfg.model_config():
+            # box_anchor and head_logit_weight own no parameters: the recipe's values apply.
+            wanted = cfg.model_config()
+            if dataclasses.replace(model.config, box_anchor=wanted.box_anchor,
+                                   head_logit_weight=wanted.head_logit_weight) != wanted:
                 raise ConfigError(f'init_checkpoint {cfg.init_checkpoint} holds another '
                                   f'architecture than {cfg.variant} width {cfg.width} '
                                   f'backbone {cfg.backbone}')
+            model.config = wanted
             # Keep the backbone's origin in the provenance of what this run writes.
             pretrained = model.checkpoint_metadata.get('provenance', {}).get('pretrained')
             if pretrained:
@@ -344,8 +349,9 @@ class Trainer:
             outputs = self.network(batch['template'], batch['search'])
         generator = torch.Generator().manual_seed(
             (cfg.seed * 1_000_003 + self.step) * 64 + self.rank)
+        anchor_wh = batch['anchor_wh'] if self.model.config.box_anchor == 'previous' else None
         targets = build_targets(self.grid, outputs['shape'], batch['target'],
-                                batch['negative'], cfg.loss, generator)
+                                batch['negative'], cfg.loss, generator, anchor_wh)
         losses = compute_losses(outputs, targets, batch['target'], cfg.loss)
         self.optimizer.zero_grad(set_to_none=True)
         losses['total'].backward()

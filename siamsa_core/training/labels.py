@@ -133,9 +133,18 @@ class Targets:
     anchors: torch.Tensor
 
 
+def previous_anchors(grid: Grid, anchor_wh: torch.Tensor) -> torch.Tensor:
+    """Anchors ``(N, 4, K)`` of ``box_anchor='previous'``: every cell centre with the size
+    ``anchor_wh (N, 2)`` (the previous box in search-crop px), as the tracker builds them."""
+    n, k = anchor_wh.shape[0], grid.x.numel()
+    centres = torch.stack([grid.x, grid.y]).to(anchor_wh)[None].expand(n, 2, k)
+    return torch.cat([centres, anchor_wh.float()[:, :, None].expand(n, 2, k)], dim=1)
+
+
 def build_targets(grid: Grid, shape_pred: torch.Tensor, target: torch.Tensor,
                   negative: torch.Tensor, cfg: LossConfig,
-                  generator: torch.Generator) -> Targets:
+                  generator: torch.Generator,
+                  anchor_wh: Optional[torch.Tensor] = None) -> Targets:
     """All labels of a batch.
 
     Args:
@@ -145,6 +154,10 @@ def build_targets(grid: Grid, shape_pred: torch.Tensor, target: torch.Tensor,
         negative: ``(N,)`` bool.
         cfg: thresholds and sample counts.
         generator: drives the cls1 sampling (seeded by the training loop).
+        anchor_wh: ``(N, 2)`` previous-box sizes, search-crop px, for
+            ``box_anchor='previous'``: ``loc`` is then relative to them, and ``cls1`` labels
+            come from the IoU of the target-sized box at each cell (a position label; the
+            size error is the regression's job). None: the SA-APN anchors (the release).
     """
     target = target.float()
     positive = (~negative.bool())[:, None]
@@ -153,10 +166,16 @@ def build_targets(grid: Grid, shape_pred: torch.Tensor, target: torch.Tensor,
     cls2 = (region_mask(grid, target, cfg.center_region) & positive).long()
     weight = centre * region_mask(grid, target, cfg.shape_region)
 
-    anchor_boxes = anchors(grid, shape_pred.detach().float())
+    if anchor_wh is None:
+        anchor_boxes = anchors(grid, shape_pred.detach().float())
+        label_boxes = anchor_boxes
+    else:
+        anchor_boxes = previous_anchors(grid, anchor_wh)
+        label_boxes = torch.cat([anchor_boxes[:, :2],
+                                 target[:, 2:, None].expand_as(anchor_boxes[:, 2:])], dim=1)
     # Untrained APNs can predict negative sizes; a 1 px floor keeps log targets finite.
     anchor_boxes = torch.cat([anchor_boxes[:, :2], anchor_boxes[:, 2:].clamp(min=1.0)], dim=1)
-    iou = box_iou(anchor_boxes, target[:, :, None])
+    iou = box_iou(label_boxes, target[:, :, None])
     cls1 = torch.full_like(cls2, IGNORE)
     cls1[iou <= cfg.negative_iou] = 0
     cls1[(iou > cfg.positive_iou) & positive] = 1

@@ -138,6 +138,20 @@ def crop_around(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,
     return crop, target
 
 
+def previous_anchor_wh(box_wh: Sequence[float], stretch: float = 1.0) -> np.ndarray:
+    """The tracker's previous-box anchor ``(w, h)`` in search-crop px for a target of size
+    ``box_wh`` (image px) seen with the aspect change ``stretch``.
+
+    The tracker cuts its search crop around the previous box, so that box always appears at
+    ``size * 127 / context_size(size)`` px: its context square is the template side. The
+    anchor is the target before the search crop's scale and aspect jitter, so ``loc`` learns
+    to undo exactly that jitter (``ModelConfig.box_anchor='previous'``).
+    """
+    w = float(box_wh[0]) * np.sqrt(stretch)
+    h = float(box_wh[1]) / np.sqrt(stretch)
+    return np.array([w, h]) * TEMPLATE_SIZE / context_size(w, h)
+
+
 def _augment_colour(crop: np.ndarray, rng: np.random.Generator, cfg_color: float,
                     blur: float, gray: float) -> np.ndarray:
     out = crop
@@ -180,7 +194,8 @@ class PairDataset(torch.utils.data.Dataset):
 
     Items are dicts: ``template (3, 127, 127)`` and ``search (3, 287, 287)`` float32 BGR 0..255,
     ``target (4,)`` float32 ``(cx, cy, w, h)`` relative to the search-crop centre, px, and
-    ``negative`` (bool; its target is that of the other video's object and carries no label).
+    ``negative`` (bool; its target is that of the other video's object and carries no label)
+    and ``anchor_wh (2,)`` float32, the previous-box anchor of :func:`previous_anchor_wh`.
     A mirrored pair (``augment.flip``) has both crops flipped and ``cx`` negated.
     """
 
@@ -212,7 +227,9 @@ class PairDataset(torch.utils.data.Dataset):
                                      TEMPLATE_SIZE, aug.template_shift, aug.template_scale,
                                      aug.template_color, aug.template_blur, aug.gray, rng,
                                      stretch)
-        search, target = augmented_crop(s_image, s_track.boxes_xywh[spec.search_entry],
+        s_box = s_track.boxes_xywh[spec.search_entry]
+        anchor_wh = previous_anchor_wh(s_box[2:], stretch)
+        search, target = augmented_crop(s_image, s_box,
                                         SEARCH_SIZE, aug.search_shift, aug.search_scale,
                                         aug.search_color, aug.search_blur, aug.gray, rng,
                                         stretch, aug.search_aspect)
@@ -223,4 +240,5 @@ class PairDataset(torch.utils.data.Dataset):
         return {'template': torch.from_numpy(template.transpose(2, 0, 1).astype(np.float32)),
                 'search': torch.from_numpy(search.transpose(2, 0, 1).astype(np.float32)),
                 'target': torch.from_numpy(target.astype(np.float32)),
-                'negative': torch.tensor(spec.negative)}
+                'negative': torch.tensor(spec.negative),
+                'anchor_wh': torch.from_numpy(anchor_wh.astype(np.float32))}

@@ -121,3 +121,19 @@ def test_correlation_prior_model_exports_with_parity(tmp_path):
     export_onnx(model, out)
     diffs = compare_outputs(model, OnnxBackend(out), real_crop_pairs(VAL_DATASET, 'VOT_ball1', 2))
     assert max(diffs.values()) <= 1e-4, diffs
+
+
+def test_box_anchor_travels_in_the_graph_metadata(tmp_path):
+    # The runtime backends tell the tracker what loc is relative to; old graphs mean 'apn'.
+    from siamsa_core.config import ModelConfig
+    from siamsa_core.network.random_model import build_random_model
+    from siamsa_core.tracking.tracker import SiamSATracker
+
+    config = dataclasses.replace(ModelConfig.preset('iros22', 0.125), box_anchor='previous')
+    out = str(tmp_path / 'previous')
+    export_onnx(build_random_model(config), out)
+    backend = OnnxBackend(out)
+    assert backend.box_anchor == 'previous'
+    assert SiamSATracker(backend).box_anchor == 'previous'
+    from siamsa_core.bundled import bundled_graphs
+    assert OnnxBackend(bundled_graphs()).box_anchor == 'apn'
