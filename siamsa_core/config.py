@@ -24,9 +24,12 @@ RANDOM_MODEL_WIDTH = 0.25
 # siamsa_core.deploy.runtimes); CLI options and node parameters take their choices from here.
 BACKEND_PRECISIONS = {'torch': ('fp32', 'bf16'), 'onnx': ('fp32', 'int8'),
                       'openvino': ('fp32', 'bf16', 'int8')}
-PRECISION_CHOICES = tuple(dict.fromkeys(p for ps in BACKEND_PRECISIONS.values() for p in ps))
-# 'auto': torch where it is installed, else ONNX Runtime (siamsa_core.deploy.builder).
+# 'auto' (backend and precision): the fastest measured choice on this machine (OpenVINO bf16
+# where OpenVINO is installed and the CPU runs bf16 natively; siamsa_core.deploy.builder).
 AUTO_BACKEND = 'auto'
+AUTO_PRECISION = 'auto'
+PRECISION_CHOICES = (AUTO_PRECISION,) + tuple(
+    dict.fromkeys(p for ps in BACKEND_PRECISIONS.values() for p in ps))
 BACKEND_CHOICES = (AUTO_BACKEND,) + tuple(BACKEND_PRECISIONS)
 
 # AlexNet channel plan of the release (conv1..conv5 outputs) at width 1.

@@ -33,6 +33,22 @@ def torch_available() -> bool:
     return True
 
 
+def openvino_available() -> bool:
+    """Whether the ``openvino`` package is installed (not imported)."""
+    import importlib.util
+    try:
+        return importlib.util.find_spec('openvino') is not None
+    except (ImportError, ValueError):  # a blocking import hook, or a broken install
+        return False
+
+
+def openvino_cpu_has_bf16() -> bool:
+    """Whether OpenVINO's CPU plugin runs bf16 natively here (AMX or AVX-512-BF16)."""
+    import openvino
+    capabilities = openvino.Core().get_property('CPU', 'OPTIMIZATION_CAPABILITIES')
+    return 'BF16' in [str(c).upper() for c in capabilities]
+
+
 def require_torch(what: str) -> Any:
     """Import and return torch, or raise one :class:`ConfigError` saying how to get it.
 

@@ -14,8 +14,9 @@ import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Optional, Tuple
 
-from siamsa_core.config import (AUTO_BACKEND, BACKEND_CHOICES, BACKEND_PRECISIONS,
-                                PRECISION_CHOICES, RANDOM_MODEL_WIDTH, VARIANTS, TrackerConfig)
+from siamsa_core.config import (AUTO_BACKEND, AUTO_PRECISION, BACKEND_CHOICES,
+                                BACKEND_PRECISIONS, PRECISION_CHOICES, RANDOM_MODEL_WIDTH,
+                                VARIANTS, TrackerConfig)
 from siamsa_core.errors import ConfigError
 
 if TYPE_CHECKING:  # annotations only: the table imports neither rclpy nor torch
@@ -58,10 +59,12 @@ PARAMETERS = (
               'random_weights model', minimum=0.05, maximum=1.0),
     ParamSpec('random_seed', 0, 'seed of the random_weights model', minimum=0, maximum=2**31 - 1),
     ParamSpec('device', 'cpu', 'inference device: cpu, cuda, cuda:N or auto'),
-    ParamSpec('backend', AUTO_BACKEND, 'inference backend: auto (torch where it is installed, '
-              'else onnx), torch, onnx (ONNX Runtime; CPU, or CUDA / TensorRT providers when '
-              'installed) or openvino (OpenVINO on the CPU)', choices=BACKEND_CHOICES),
-    ParamSpec('precision', 'fp32', 'fp32 (the release\'s numbers); bf16 (torch or openvino, '
+    ParamSpec('backend', AUTO_BACKEND, 'inference backend: auto (openvino where it is '
+              'installed, else onnx; torch for a GPU device), torch, onnx (ONNX Runtime; CPU, '
+              'or CUDA / TensorRT providers when installed) or openvino (OpenVINO on the CPU)',
+              choices=BACKEND_CHOICES),
+    ParamSpec('precision', AUTO_PRECISION, 'auto (bf16 on openvino where the CPU runs bf16 '
+              'natively, else fp32); fp32 (the release\'s numbers); bf16 (torch or openvino, '
               'AMX / AVX-512); int8 (onnx or openvino, needs onnx_dir from siamsa export '
               '--int8)',
               choices=PRECISION_CHOICES),
@@ -185,7 +188,7 @@ class NodeSettings:
             raise ConfigError('checkpoint and random_weights exclude each other')
         # auto: the resolved backend's precisions are checked when the model loads (builder).
         allowed = (PRECISION_CHOICES if self.backend == AUTO_BACKEND
-                   else BACKEND_PRECISIONS[self.backend])
+                   else (AUTO_PRECISION,) + BACKEND_PRECISIONS[self.backend])
         if self.precision not in allowed:
             raise ConfigError(f'precision {self.precision!r} is not available with backend '
                               f'{self.backend!r} (choose one of {allowed})')
@@ -298,14 +301,13 @@ def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] =
         description = f'{variant} model from the graphs in {loaded.graphs}'
     else:
         description = f'{variant} model from {settings.checkpoint or loaded.checkpoint}'
-    resolved = loaded.choice.backend
+    resolved, precision = loaded.choice.backend, loaded.choice.precision
     if resolved == 'onnx':
-        description += (f', ONNX Runtime {settings.precision} '
-                        f'({", ".join(backend.providers)})')
+        description += f', ONNX Runtime {precision} ({", ".join(backend.providers)})'
     elif resolved == 'openvino':
-        description += f', OpenVINO {settings.precision}'
-    elif settings.precision != 'fp32':
-        description += f', torch {settings.precision}'
+        description += f', OpenVINO {precision}'
+    else:
+        description += f', torch {precision}'
     if loaded.note:
         description += f' [{loaded.note}]'
     tracker = siamsa_core.SiamSATracker(backend, tracker_config(settings, backend.variant))

@@ -18,12 +18,13 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Optional, Tuple
 
 from siamsa_core.bundled import bundled_graphs, default_overridden
-from siamsa_core.config import AUTO_BACKEND, BACKEND_PRECISIONS, RANDOM_MODEL_WIDTH, ModelConfig
+from siamsa_core.config import (AUTO_BACKEND, AUTO_PRECISION, BACKEND_PRECISIONS,
+                                RANDOM_MODEL_WIDTH, ModelConfig)
 from siamsa_core.deploy.graphs import weights_sha256
 from siamsa_core.deploy.runtimes import OnnxBackend, OpenVinoBackend
 from siamsa_core.errors import ConfigError
-from siamsa_core.runtime import (configure_threads, require_torch, resolve_device,
-                                 torch_available)
+from siamsa_core.runtime import (configure_threads, openvino_available, openvino_cpu_has_bf16,
+                                 require_torch, resolve_device, torch_available)
 
 if TYPE_CHECKING:  # annotations only: the graphs path loads no torch
     from siamsa_core.network.model import SiamSA
@@ -42,9 +43,10 @@ class ModelChoice:
         random_weights: run a seeded UNTRAINED model instead (pipeline checks only).
         random_width: width multiplier of that model.
         random_seed: its seed.
-        backend: ``'torch'``, ``'onnx'``, ``'openvino'`` or ``'auto'`` (torch where it is
-            installed, else ``'onnx'``).
-        precision: a precision of that backend (:data:`siamsa_core.config.BACKEND_PRECISIONS`).
+        backend: ``'torch'``, ``'onnx'``, ``'openvino'`` or ``'auto'`` (see
+            :func:`resolve_choice`).
+        precision: a precision of that backend (:data:`siamsa_core.config.BACKEND_PRECISIONS`)
+            or ``'auto'``.
         onnx_dir: graphs from ``siamsa export`` for the onnx / openvino backends; None with
             no checkpoint (the default model): the bundled graphs of the default model.
         cache_dir: OpenVINO's compiled-model cache folder (a restart then skips compilation);
@@ -96,7 +98,12 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
 
     Rules, in order:
 
-    - backend ``'auto'``: ``'torch'`` where torch is importable, else ``'onnx'``;
+    - backend ``'auto'``: ``'torch'`` on a GPU device; else ``'openvino'`` where OpenVINO is
+      installed, else ``'onnx'`` (ONNX Runtime, a base dependency). Measured on the node end
+      to end (docs/onnx.md): OpenVINO bf16 13.7 ms p50, fp32 18.3, ONNX Runtime 19.6, torch
+      30.0, at the same val AUC within 0.01;
+    - precision ``'auto'``: ``'bf16'`` on OpenVINO where its CPU plugin runs bf16 natively (AMX
+      or AVX-512-BF16), else ``'fp32'``;
     - backend ``'torch'`` without torch: :class:`ConfigError` saying how to install it;
     - onnx / openvino without ``onnx_dir``, checkpoint or random weights, with the bundled
       default model (``$SIAMSA_DEFAULT_WEIGHTS`` unset): the bundled graphs, run alone;
@@ -107,19 +114,19 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
         ConfigError: an unknown backend, a precision the resolved backend does not have, torch
             needed but missing, the bundled graphs missing.
     """
-    note = ''
-    backend = choice.backend
-    if backend == AUTO_BACKEND:
-        backend = 'torch' if torch_available() else 'onnx'
-        if backend == 'onnx':
-            note = 'torch is not installed: backend auto runs ONNX Runtime'
+    backend, precision, note = _auto_backend(choice)
     if backend not in BACKEND_PRECISIONS:
         raise ConfigError(f'backend must be one of {(AUTO_BACKEND,) + tuple(BACKEND_PRECISIONS)}'
                           f', got {choice.backend!r}')
-    if choice.precision not in BACKEND_PRECISIONS[backend]:
+    if precision == AUTO_PRECISION:
+        precision = 'bf16' if backend == 'openvino' and openvino_cpu_has_bf16() else 'fp32'
+        if choice.precision == AUTO_PRECISION:
+            note = ((note + '; ') if note else '') + f'precision auto runs {precision}'
+    if precision not in BACKEND_PRECISIONS[backend]:
         raise ConfigError(f'the {backend} backend runs {BACKEND_PRECISIONS[backend]}, not '
-                          f'{choice.precision!r}' + (f' ({note})' if note else ''))
-    resolved = dataclasses.replace(choice, backend=backend)
+                          f'{precision!r}' + (f' ({note})' if note else ''))
+    resolved = dataclasses.replace(choice, backend=backend, precision=precision)
+    choice = resolved
     if backend == 'torch':
         require_torch('the torch backend')
         return resolved, False, note
@@ -133,6 +140,19 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
     if choice.precision != 'int8':  # int8 without graphs: build_backend says what to export
         require_torch(f'backend {backend} without onnx_dir (exporting the model at start-up)')
     return resolved, False, note
+
+
+def _auto_backend(choice: ModelChoice) -> Tuple[str, str, str]:
+    """``(backend, precision, note)`` with an ``'auto'`` backend settled (precision may still
+    be ``'auto'``)."""
+    if choice.backend != AUTO_BACKEND:
+        return choice.backend, choice.precision, ''
+    if (choice.device != 'cpu' and torch_available()
+            and resolve_device(choice.device).type != 'cpu'):
+        return 'torch', choice.precision, 'backend auto runs torch on the GPU device'
+    if openvino_available():
+        return 'openvino', choice.precision, 'backend auto runs OpenVINO'
+    return 'onnx', choice.precision, 'openvino is not installed: backend auto runs ONNX Runtime'
 
 
 def load_choice_model(choice: ModelChoice, missing_hint: str) -> LoadedInference:

@@ -80,7 +80,7 @@ def lockstep_run(sequence_bag, ros_checkpoint, val_dataset_root, tmp_path_factor
     node_command = siamsa_command('node', '--ros-args', '-p', f'checkpoint:={ros_checkpoint}',
                                   '-p', 'image_transport:=compressed', '-p',
                                   'image_qos:=reliable', '-p', 'threads:=1', '-p',
-                                  'object_width_m:=0.5')
+                                  'object_width_m:=0.5', '-p', 'backend:=torch')
     with NodeProcess(node_command, str(work / 'node.log')) as node:
         lockstep = run('bag', 'replay', sequence_bag, '--lockstep', '--record', record,
                        '--results-out', results, '--annotate', check=False)

@@ -10,3 +10,45 @@ def test_a_checkpoint_and_random_weights_exclude_each_other():
     with pytest.raises(ConfigError, match='exclude each other'):
         ModelChoice(checkpoint='model.pt', random_weights=True)
     assert ModelChoice(random_weights=True).random_weights
+
+
+def _resolve(**fields):
+    from siamsa_core.deploy.builder import resolve_choice
+    return resolve_choice(ModelChoice(**fields))
+
+
+def test_auto_runs_openvino_where_installed_bf16_where_the_cpu_has_it(monkeypatch):
+    from siamsa_core.deploy import builder
+
+    monkeypatch.setattr(builder, 'openvino_available', lambda: True)
+    monkeypatch.setattr(builder, 'openvino_cpu_has_bf16', lambda: True)
+    resolved, alone, note = _resolve(backend='auto', precision='auto')
+    assert (resolved.backend, resolved.precision, alone) == ('openvino', 'bf16', True)
+    assert 'backend auto runs OpenVINO' in note and 'precision auto runs bf16' in note
+    monkeypatch.setattr(builder, 'openvino_cpu_has_bf16', lambda: False)
+    assert _resolve(backend='auto', precision='auto')[0].precision == 'fp32'
+    # An explicit precision is kept; one the resolved backend lacks is an error.
+    assert _resolve(backend='auto', precision='int8', onnx_dir='g')[0].precision == 'int8'
+
+
+def test_auto_without_openvino_runs_onnx_runtime_fp32(monkeypatch):
+    from siamsa_core.deploy import builder
+
+    monkeypatch.setattr(builder, 'openvino_available', lambda: False)
+    resolved, _, note = _resolve(backend='auto', precision='auto')
+    assert (resolved.backend, resolved.precision) == ('onnx', 'fp32')
+    assert 'openvino is not installed: backend auto runs ONNX Runtime' in note
+    with pytest.raises(ConfigError, match='runs'):
+        _resolve(backend='auto', precision='bf16')
+
+
+def test_precision_auto_on_a_named_backend():
+    assert _resolve(backend='torch', precision='auto')[0].precision == 'fp32'
+    assert _resolve(backend='onnx', precision='auto')[0].precision == 'fp32'
+
+
+def test_the_cpu_check_reads_openvino():
+    pytest.importorskip('openvino')
+    from siamsa_core.runtime import openvino_available, openvino_cpu_has_bf16
+    assert openvino_available()
+    assert isinstance(openvino_cpu_has_bf16(), bool)

@@ -17,13 +17,14 @@ from test.conftest import REPO_ROOT
 VIDEO = 'UAV123_10fps_building4'
 STEPS = 12
 
-# Makes torch (and every torch.* module) unimportable, as in an install without it.
+# Makes torch and openvino (and their submodules) unimportable, as in an install without them
+# (the Jazzy path: ROS wheels and onnxruntime only).
 BLOCKER = '''
 import sys
 
 class _NoTorch:
     def find_spec(self, name, path=None, target=None):
-        if name == 'torch' or name.startswith('torch.'):
+        if name.split('.')[0] in ('torch', 'openvino'):
             raise ImportError(f'No module named {name!r} (blocked by the test)')
         return None
 
@@ -91,7 +92,8 @@ def test_node_path_runs_the_bundled_graphs_without_torch(val_dataset_root):
     assert out['loaded'] == [], out['loaded']  # neither torch nor the onnx package
     assert out['node_backend'] == 'OnnxBackend'
     assert 'ONNX Runtime' in out['description']
-    assert 'torch is not installed: backend auto runs ONNX Runtime' in out['description']
+    assert 'openvino is not installed: backend auto runs ONNX Runtime' in out['description']
+    assert 'ONNX Runtime fp32' in out['description']  # precision auto
     assert 'bundled default model as exported graphs' in out['description']
 
     # The same steps on the torch backend and the bundled checkpoint: within the ONNX
