@@ -16,7 +16,7 @@ import json
 import os
 import warnings
 from dataclasses import dataclass
-from typing import Dict, Iterable, List, Optional, Tuple
+from typing import Any, Dict, Iterable, List, Optional, Tuple
 
 import numpy as np
 import torch
@@ -116,6 +116,7 @@ def export_onnx(model: SiamSA, out_dir: str, provenance: Optional[Dict[str, str]
         except Exception as exc:  # the exporter raises many types
             raise ExportError(f'exporting the {kind} graph failed: {exc}') from None
         proto = onnx.load(paths[kind])
+        fold_odd_sample_convs(proto.graph)
         del proto.metadata_props[:]
         for key, value in {**metadata, 'siamsa.graph': kind}.items():
             entry = proto.metadata_props.add()
@@ -129,6 +130,77 @@ def export_onnx(model: SiamSA, out_dir: str, provenance: Optional[Dict[str, str]
     with open(os.path.join(out_dir, MANIFEST_FILE), 'w', encoding='utf-8') as handle:
         json.dump(manifest, handle, indent=2)
     return ExportedModel(out_dir, paths['template'], paths['track'], metadata)
+
+
+_INT64_MAX = 2 ** 63 - 1
+
+
+def fold_odd_sample_convs(graph: Any) -> int:
+    """Fold ``Conv (stride 1) -> Slice [1::2]`` on a spatial axis into one stride-2 ``Conv``
+    with asymmetric padding, in place; return how many axes were folded.
+
+    :class:`~siamsa_core.network.efficientnet.SamePadConv2d` writes TensorFlow's
+    ``(k//2 - 1, k//2)`` "same" padding of a stride-2 conv as the stride-1 conv with padding
+    ``k // 2`` sampled at odd positions (torch has no asymmetric conv padding); ONNX ``Conv``
+    has it, and the folded conv computes a quarter of the outputs. The same windows, so the
+    same sums.
+    """
+    from onnx import numpy_helper
+
+    constants = {i.name: numpy_helper.to_array(i) for i in graph.initializer}
+    for node in graph.node:
+        if node.op_type == 'Constant' and node.attribute and node.attribute[0].name == 'value':
+            constants[node.output[0]] = numpy_helper.to_array(node.attribute[0].t)
+    consumers: Dict[str, List[Any]] = {}
+    for node in graph.node:
+        for name in node.input:
+            consumers.setdefault(name, []).append(node)
+    graph_outputs = {o.name for o in graph.output}
+
+    def odd_sample_axis(node: Any) -> Optional[int]:
+        if node.op_type != 'Slice' or len(node.input) != 5:
+            return None
+        try:
+            starts, ends, axes, steps = (constants[n].tolist() for n in node.input[1:])
+        except KeyError:
+            return None
+        if starts == [1] and ends == [_INT64_MAX] and steps == [2] and axes in ([2], [3]):
+            return axes[0]
+        return None
+
+    folded, removed = 0, set()
+    for conv in list(graph.node):
+        if conv.op_type != 'Conv':
+            continue
+        attrs = {a.name: a for a in conv.attribute}
+        if 'strides' not in attrs or 'pads' not in attrs or 'kernel_shape' not in attrs:
+            continue
+        strides, pads = list(attrs['strides'].ints), list(attrs['pads'].ints)
+        kernel = list(attrs['kernel_shape'].ints)
+        dilations = list(attrs['dilations'].ints) if 'dilations' in attrs else [1, 1]
+        output = conv.output[0]
+        while output not in graph_outputs and len(consumers.get(output, [])) == 1:
+            slice_node = consumers[output][0]
+            axis = odd_sample_axis(slice_node)
+            if axis is None:
+                break
+            a = axis - 2
+            if not (strides[a] == 1 and dilations[a] == 1 and kernel[a] % 2 == 1
+                    and pads[a] == pads[a + 2] == kernel[a] // 2 >= 1):
+                break
+            strides[a], pads[a] = 2, pads[a] - 1
+            output = slice_node.output[0]
+            removed.add(id(slice_node))
+            folded += 1
+        if output != conv.output[0]:
+            attrs['strides'].ints[:] = strides
+            attrs['pads'].ints[:] = pads
+            conv.output[0] = output
+    if removed:
+        kept = [n for n in graph.node if id(n) not in removed]
+        del graph.node[:]
+        graph.node.extend(kept)
+    return folded
 
 
 def compare_outputs(model: SiamSA, backend: InferenceBackend,

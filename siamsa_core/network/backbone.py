@@ -88,18 +88,21 @@ class EfficientNetBackbone(nn.Module):
 
     def forward(self, x: torch.Tensor, cells: int) -> Tuple[torch.Tensor, torch.Tensor]:
         feat = self.features(x)
+        conv, norm, relu = self.neck4
         if self.upsample > 1:
-            # Bilinear, half-pixel centres: cell k of the result sits at input cell
-            # (k + 0.5) / u - 0.5, the same shift for template and search, so the two stay
-            # centred alike (see the alignment note above).
-            feat = F.interpolate(feat, scale_factor=float(self.upsample), mode='bilinear',
-                                 align_corners=False)
+            # The neck's 1x1 conv and batch norm are linear per pixel and bilinear weights sum
+            # to 1, so they run before the upsampling, on 1 / u**2 of the cells and c4 instead
+            # of the backbone's channels; the ReLU after it. Bilinear, half-pixel centres:
+            # cell k of the result sits at input cell (k + 0.5) / u - 0.5, the same shift for
+            # template and search, so the two stay centred alike (see the alignment note).
+            feat = F.interpolate(norm(conv(feat)), scale_factor=float(self.upsample),
+                                 mode='bilinear', align_corners=False)
         size = int(feat.shape[-1])
         if size < cells:
             raise ValueError(f'backbone map of {size} cells is smaller than the {cells} needed')
         start = (size - cells) // 2
         feat = feat[:, :, start:start + cells, start:start + cells]
-        f4 = self.neck4(feat)
+        f4 = relu(feat) if self.upsample > 1 else self.neck4(feat)
         return f4, self.neck5(f4)
 
 

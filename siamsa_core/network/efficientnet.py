@@ -89,14 +89,50 @@ def same_padding(size: int, kernel_size: int, stride: int, dilation: int = 1) ->
 class SamePadConv2d(nn.Conv2d):
     """``nn.Conv2d`` with TensorFlow "same" padding computed from each input's size."""
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, weight: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """The convolution of ``x``, with ``weight`` instead of the module's when given."""
+        weight = self.weight if weight is None else weight
+        axes = [_axis_plan(int(x.shape[-2 + a]), self.kernel_size[a], self.stride[a],
+                           self.dilation[a]) for a in range(2)]
+        if all(plan is not None for plan in axes):
+            # No padded copy: the conv's own (symmetric) padding, and for TensorFlow's
+            # one-pixel-larger "after" padding of a stride-2 conv, the stride-1 conv sampled
+            # at odd positions. Same sums as padding first: exported graphs stay static and
+            # runtimes fuse the padding into the convolution.
+            (stride_h, pad_h, odd_h), (stride_w, pad_w, odd_w) = axes
+            y = F.conv2d(x, weight, self.bias, (stride_h, stride_w), (pad_h, pad_w),
+                         self.dilation, self.groups)
+            if odd_h:
+                y = y[:, :, 1::2]
+            if odd_w:
+                y = y[:, :, :, 1::2]
+            return y
         top, bottom = same_padding(int(x.shape[-2]), self.kernel_size[0], self.stride[0],
                                    self.dilation[0])
         left, right = same_padding(int(x.shape[-1]), self.kernel_size[1], self.stride[1],
                                    self.dilation[1])
         if top or bottom or left or right:
             x = _zero_pad(x, left, right, top, bottom)
-        return F.conv2d(x, self.weight, self.bias, self.stride, 0, self.dilation, self.groups)
+        return F.conv2d(x, weight, self.bias, self.stride, 0, self.dilation, self.groups)
+
+
+def _axis_plan(size: int, kernel_size: int, stride: int, dilation: int
+               ) -> Optional[Tuple[int, int, bool]]:
+    """How one axis of a "same" conv runs without a padded copy: ``(stride, padding,
+    odd_samples)``, or None when neither form below applies.
+
+    - symmetric "same" padding ``p``: the conv with stride ``stride`` and padding ``p``;
+    - stride 2, no dilation, odd kernel ``k``, padding ``(k//2 - 1, k//2)`` (an even ``size``):
+      window ``i`` of TensorFlow covers ``[2i - k//2 + 1, 2i + k//2 + 1]``, centred on
+      ``2i + 1``, which is output ``2i + 1`` of the stride-1 conv with padding ``k // 2``.
+    """
+    before, after = same_padding(size, kernel_size, stride, dilation)
+    if before == after:
+        return stride, before, False
+    if (stride == 2 and dilation == 1 and kernel_size % 2 == 1
+            and (before, after) == (kernel_size // 2 - 1, kernel_size // 2)):
+        return 1, kernel_size // 2, True
+    return None
 
 
 def _zero_pad(x: torch.Tensor, left: int, right: int, top: int, bottom: int) -> torch.Tensor:
@@ -225,8 +261,10 @@ class EfficientNetLiteFeatures(nn.Module):
         return max(i for i, first in enumerate(self.stage_first_block) if first <= block_index)
 
     def forward(self, x_bgr: torch.Tensor) -> torch.Tensor:
-        x = (x_bgr.flip(1) - INPUT_MEAN) / INPUT_STD
-        x = F.relu6(self.stem_bn(self.stem_conv(x)))
+        # RGB weights on BGR pixels: the stem's input channels reversed instead of the image
+        # (the same sums; exported graphs fold the flip into a constant).
+        x = (x_bgr - INPUT_MEAN) / INPUT_STD
+        x = F.relu6(self.stem_bn(self.stem_conv(x, self.stem_conv.weight.flip(1))))
         for block in self.blocks:
             x = block(x)
         return x

@@ -121,6 +121,16 @@ def test_correlation_prior_model_exports_with_parity(tmp_path):
     export_onnx(model, out)
     diffs = compare_outputs(model, OnnxBackend(out), real_crop_pairs(VAL_DATASET, 'VOT_ball1', 2))
     assert max(diffs.values()) <= 1e-4, diffs
+    # The stride-2 "same" convs are single convs with asymmetric padding in the graph (no
+    # padded copies, no stride-1 conv sampled by Slice).
+    import onnx
+    graph = onnx.load(os.path.join(out, 'track.onnx')).graph
+    features = [n for n in graph.node if n.name.startswith('/backbone/features/')]
+    conv_outputs = {o for n in features if n.op_type == 'Conv' for o in n.output}
+    assert not [n.name for n in features if n.op_type == 'Concat']
+    assert not [n.name for n in features if n.op_type == 'Slice' and n.input[0] in conv_outputs]
+    assert any(list(a.ints) == [0, 0, 1, 1] for n in graph.node if n.op_type == 'Conv'
+               for a in n.attribute if a.name == 'pads')
 
 
 def test_box_anchor_travels_in_the_graph_metadata(tmp_path):

@@ -74,6 +74,28 @@ def test_same_padding_is_tensorflows(size, kernel, stride, expected):
     assert conv(torch.zeros(1, 1, size, size)).shape[-1] == -(-size // stride)
 
 
+@pytest.mark.parametrize('kernel,stride,dilation,depthwise', [
+    (1, 1, 1, False), (3, 2, 1, False), (3, 2, 1, True), (5, 2, 1, True), (3, 1, 2, True),
+    (5, 1, 1, True), (3, 2, 2, True)])
+def test_same_conv_without_a_padded_copy_equals_padding_first(kernel, stride, dilation,
+                                                               depthwise):
+    # The conv's own padding, or the stride-1 conv sampled at odd positions, must give the
+    # sums of padding first (TensorFlow "same") for every size the crops reach.
+    torch.manual_seed(0)
+    conv = SamePadConv2d(8, 8, kernel, stride=stride, dilation=dilation,
+                         groups=8 if depthwise else 1)
+    for h, w in ((287, 287), (144, 144), (72, 73), (127, 127), (8, 9)):
+        x = torch.randn(1, 8, h, w)
+        top, bottom = same_padding(h, kernel, stride, dilation)
+        left, right = same_padding(w, kernel, stride, dilation)
+        padded = torch.nn.functional.pad(x, (left, right, top, bottom))
+        expected = torch.nn.functional.conv2d(padded, conv.weight, conv.bias, stride, 0,
+                                              dilation, conv.groups)
+        got = conv(x)
+        assert got.shape == expected.shape
+        assert torch.allclose(got, expected, atol=1e-5, rtol=0), (h, w)
+
+
 def test_features_are_centred_alike_on_template_and_search():
     # Centroid of the input gradient of the centre 2x2 cells of the cropped map (all weights
     # positive, so the centroid is the receptive field's centre): both crops must put it at the
