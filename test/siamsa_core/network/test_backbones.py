@@ -77,8 +77,8 @@ def test_same_padding_is_tensorflows(size, kernel, stride, expected):
 @pytest.mark.parametrize('kernel,stride,dilation,depthwise', [
     (1, 1, 1, False), (3, 2, 1, False), (3, 2, 1, True), (5, 2, 1, True), (3, 1, 2, True),
     (5, 1, 1, True), (3, 2, 2, True)])
-def test_same_conv_without_a_padded_copy_equals_padding_first(kernel, stride, dilation,
-                                                               depthwise):
+def test_same_conv_without_a_padded_copy_equals_padding_first(
+        kernel, stride, dilation, depthwise):
     # The conv's own padding, or the stride-1 conv sampled at odd positions, must give the
     # sums of padding first (TensorFlow "same") for every size the crops reach.
     torch.manual_seed(0)
