@@ -266,6 +266,11 @@ class TrackerConfig:
             regression moves only part of the way from the current size, and ``lr`` smooths
             that again); with the predicted size the lag of a steady approach goes to zero.
         max_size_rate: bound of that growth rate, log size per frame (0.2: 22 % per frame).
+        aspect_rate: share of each size update that may change the box's aspect ratio (not in
+            the release; 1 = the release's independent ``w`` / ``h`` update, bit for bit; 0 =
+            the init box's aspect ratio is kept and only the scale ``sqrt(w h)`` follows the
+            regression). For rigid objects whose aspect barely changes, a regression head
+            that learned the training set's shapes then cannot reshape the box.
     """
 
     exemplar_size: int = geometry.EXEMPLAR_SIZE
@@ -283,6 +288,7 @@ class TrackerConfig:
     lost_patience: int = 3
     size_rate_gain: float = 0.0
     max_size_rate: float = 0.2
+    aspect_rate: float = 1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))
@@ -292,8 +298,9 @@ class TrackerConfig:
             raise ConfigError('instance_size must exceed exemplar_size, both positive')
         if self.stride < 1 or (self.instance_size - self.exemplar_size) % self.stride:
             raise ConfigError('instance_size - exemplar_size must be a multiple of stride')
-        if not 0.0 <= self.size_rate_gain <= 1.0:
-            raise ConfigError(f'size_rate_gain must be in [0, 1], got {self.size_rate_gain}')
+        for name in ('size_rate_gain', 'aspect_rate'):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f'{name} must be in [0, 1], got {getattr(self, name)}')
         for name in ('context_amount', 'penalty_k', 'lr', 'min_size_px', 'max_size_rate'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:

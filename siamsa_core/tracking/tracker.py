@@ -196,8 +196,12 @@ class SiamSATracker:
         img_h, img_w = image.shape[:2]
         cx = max(0.0, min(float(box[0] + state.center_xy[0]), img_w))
         cy = max(0.0, min(float(box[1] + state.center_xy[1]), img_h))
-        new_w = max(cfg.min_size_px, min(float(width * (1 - lr) + box[2] * lr), img_w))
-        new_h = max(cfg.min_size_px, min(float(height * (1 - lr) + box[3] * lr), img_h))
+        new_w = float(width * (1 - lr) + box[2] * lr)
+        new_h = float(height * (1 - lr) + box[3] * lr)
+        if cfg.aspect_rate < 1 and new_w > 0 and new_h > 0:
+            new_w, new_h = self._aspect_limited(size_wh, new_w, new_h)
+        new_w = max(cfg.min_size_px, min(new_w, img_w))
+        new_h = max(cfg.min_size_px, min(new_h, img_h))
 
         best_score = float(score[best])
         below = state.frames_below_lost + 1 if best_score < cfg.lost_score else 0
@@ -212,6 +216,16 @@ class SiamSATracker:
         result = TrackResult(new_state.box_xywh, best_score,
                              self.status_for(best_score, below), new_state.frame_index)
         return new_state, result
+
+    def _aspect_limited(self, size_wh: np.ndarray, new_w: float, new_h: float
+                        ) -> Tuple[float, float]:
+        """``(w, h)`` with the scale ``sqrt(new_w new_h)`` and an aspect ratio moved from the
+        previous one towards ``new_w / new_h`` by ``aspect_rate`` (in log aspect)."""
+        scale = np.sqrt(new_w * new_h)
+        log_aspect = ((1 - self.config.aspect_rate) * np.log(size_wh[0] / size_wh[1])
+                      + self.config.aspect_rate * np.log(new_w / new_h))
+        root = float(np.exp(log_aspect / 2))
+        return float(scale * root), float(scale / root)
 
     def _updated_size_rate(self, state: TrackerState, new_size: np.ndarray,
                            score: float) -> np.ndarray:

@@ -7,8 +7,8 @@ import pytest
 import torch
 
 import siamsa_core
-from siamsa_core import (InvalidInputError, NotInitializedError, SiamSATracker, TrackerConfig,
-                         TrackStatus)
+from siamsa_core import (ConfigError, InvalidInputError, NotInitializedError, SiamSATracker,
+                         TrackerConfig, TrackStatus)
 from test.conftest import reference_file
 
 
@@ -279,3 +279,25 @@ def test_non_finite_network_outputs_are_lost_never_tracking(name, value):
         assert np.isnan(result.score) == name.startswith('cls')
         assert result.box_xywh == before and result.frame_index == index
     assert np.all(np.isfinite(tracker.state.center_xy))
+
+
+def test_aspect_rate_zero_keeps_the_aspect_and_follows_the_scale():
+    box = (100.0, 80.0, 40.0, 30.0)
+    # Cell (10, 10) with anchors of the shape output; a wider and a flatter box than that.
+    release = SiamSATracker(ScriptedBackend(loc=(0.0, 0.0, 0.4, -0.2)))
+    release.init(_frame(), box)
+    w1, h1 = release.update(_frame()).box_xywh[2:]
+    kept = SiamSATracker(ScriptedBackend(loc=(0.0, 0.0, 0.4, -0.2)),
+                         TrackerConfig.preset('iros22', aspect_rate=0.0))
+    kept.init(_frame(), box)
+    w0, h0 = kept.update(_frame()).box_xywh[2:]
+    assert w1 / h1 != pytest.approx(40 / 30, rel=1e-3)  # the release reshapes the box
+    assert w0 / h0 == pytest.approx(40 / 30, rel=1e-9)  # aspect_rate 0 keeps it
+    assert w0 * h0 == pytest.approx(w1 * h1, rel=1e-9)  # with the release's scale
+    half = SiamSATracker(ScriptedBackend(loc=(0.0, 0.0, 0.4, -0.2)),
+                         TrackerConfig.preset('iros22', aspect_rate=0.5))
+    half.init(_frame(), box)
+    wh, hh = half.update(_frame()).box_xywh[2:]
+    assert np.log(wh / hh) == pytest.approx((np.log(40 / 30) + np.log(w1 / h1)) / 2)
+    with pytest.raises(ConfigError, match='aspect_rate'):
+        TrackerConfig(aspect_rate=1.5)
