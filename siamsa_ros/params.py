@@ -94,6 +94,10 @@ PARAMETERS = (
               'the size growth rate that predicts the box size one frame ahead, so that the '
               'size (and Z) keeps up with an approach; 0 = the release\'s size update',
               minimum=0.0, maximum=1.0),
+    ParamSpec('aspect_rate', 1.0, 'share of each size update that may change the box\'s '
+              'aspect ratio (not in the release): 1 = the release\'s independent w / h update, '
+              '0 = keep the init box\'s aspect ratio (rigid objects), only the scale follows',
+              minimum=0.0, maximum=1.0),
     ParamSpec('target_child_frame_id', 'target', 'child_frame_id of ~/target (the target\'s '
               'frame; header.frame_id is the image\'s)'),
     ParamSpec('target_accel_noise_mps2', 1.0, '~/target filter: standard deviation of the '
@@ -153,6 +157,7 @@ class NodeSettings:
     initial_range_m: float = DEFAULTS['initial_range_m']
     object_height_m: float = DEFAULTS['object_height_m']
     size_rate_gain: float = DEFAULTS['size_rate_gain']
+    aspect_rate: float = DEFAULTS['aspect_rate']
     target_child_frame_id: str = DEFAULTS['target_child_frame_id']
     target_accel_noise_mps2: float = DEFAULTS['target_accel_noise_mps2']
     target_range_noise: float = DEFAULTS['target_range_noise']
@@ -249,7 +254,8 @@ def tracker_config(settings: NodeSettings, variant: str) -> TrackerConfig:
     return TrackerConfig.preset(variant, low_confidence_score=settings.low_confidence_score,
                                 lost_score=settings.lost_score,
                                 lost_patience=settings.lost_patience,
-                                size_rate_gain=settings.size_rate_gain)
+                                size_rate_gain=settings.size_rate_gain,
+                                aspect_rate=settings.aspect_rate)
 
 
 def estimator_config(settings: NodeSettings) -> 'EstimatorConfig':
