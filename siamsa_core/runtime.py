@@ -44,8 +44,11 @@ def openvino_available() -> bool:
 
 def openvino_cpu_has_bf16() -> bool:
     """Whether OpenVINO's CPU plugin runs bf16 natively here (AMX or AVX-512-BF16)."""
-    import openvino
-    capabilities = openvino.Core().get_property('CPU', 'OPTIMIZATION_CAPABILITIES')
+    try:
+        import openvino
+        capabilities = openvino.Core().get_property('CPU', 'OPTIMIZATION_CAPABILITIES')
+    except (ImportError, RuntimeError):  # no openvino, or no CPU plugin: run fp32
+        return False
     return 'BF16' in [str(c).upper() for c in capabilities]
 
 
