@@ -183,6 +183,10 @@ class TrackerNode(Node):
         try:
             self._process(frame, received_s)
         except Exception:  # a bug: logged, and the image is still answered
+            if not self.context.ok():
+                # Shutting down (Ctrl-C) while this image was in flight: the publishers are
+                # gone, so there is nobody to answer and nothing went wrong.
+                return
             self._reject('internal', 'error while processing an image:\n'
                          + traceback.format_exc(), error=True)
             status = 'lost' if self._state is not None else STATUS_IDLE

@@ -5,6 +5,7 @@ import math
 import cv2
 import pytest
 import torch
+import rclpy
 from geometry_msgs.msg import Point32, PolygonStamped
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, RegionOfInterest
 from std_srvs.srv import Trigger
@@ -333,6 +334,23 @@ def test_random_weights_demo_model_is_labelled_untrained(env):
     harness = env(checkpoint='', random_weights=True)
     assert harness.node.settings.random_weights
     assert set(PARAMETER_NAMES) <= set(harness.node._parameters)
+
+
+def test_an_image_in_flight_at_shutdown_is_dropped_quietly(env, monkeypatch):
+    # Ctrl-C while a step runs: rclpy invalidates the context, the step's publish fails;
+    # that is no internal error (no traceback in the log, and no second publish attempt).
+    harness = env()
+    images = frames(2)
+    feed(harness, images[:1])
+    harness.node._on_init_roi(make_roi(*INIT))
+
+    def interrupted(*args):
+        rclpy.try_shutdown(context=harness.context)
+        raise RuntimeError('Failed to publish: publisher\'s context is invalid')
+
+    monkeypatch.setattr(harness.node, '_process', interrupted)
+    harness.node._on_image(make_image(images[1], T0 + 100_000_000), image_to_bgr)
+    assert harness.node.rejected['internal'] == 0
 
 
 def test_an_unexpected_error_in_a_callback_is_logged_not_raised(env, monkeypatch):
