@@ -166,15 +166,12 @@ def build_targets(grid: Grid, shape_pred: torch.Tensor, target: torch.Tensor,
     cls2 = (region_mask(grid, target, cfg.center_region) & positive).long()
     weight = centre * region_mask(grid, target, cfg.shape_region)
 
-    if anchor_wh is None:
-        anchor_boxes = anchors(grid, shape_pred.detach().float())
-        label_boxes = anchor_boxes
-    else:
-        anchor_boxes = previous_anchors(grid, anchor_wh)
-        label_boxes = torch.cat([anchor_boxes[:, :2],
-                                 target[:, 2:, None].expand_as(anchor_boxes[:, 2:])], dim=1)
+    anchor_boxes = (anchors(grid, shape_pred.detach().float()) if anchor_wh is None
+                    else previous_anchors(grid, anchor_wh))
     # Untrained APNs can predict negative sizes; a 1 px floor keeps log targets finite.
     anchor_boxes = torch.cat([anchor_boxes[:, :2], anchor_boxes[:, 2:].clamp(min=1.0)], dim=1)
+    label_boxes = anchor_boxes if anchor_wh is None else torch.cat(
+        [anchor_boxes[:, :2], target[:, 2:, None].expand_as(anchor_boxes[:, 2:])], dim=1)
     iou = box_iou(label_boxes, target[:, :, None])
     cls1 = torch.full_like(cls2, IGNORE)
     cls1[iou <= cfg.negative_iou] = 0
