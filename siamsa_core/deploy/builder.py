@@ -114,7 +114,8 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
         ConfigError: an unknown backend, a precision the resolved backend does not have, torch
             needed but missing, the bundled graphs missing.
     """
-    backend, precision, note = _auto_backend(choice)
+    backend, note = _auto_backend(choice)
+    precision = choice.precision
     if backend not in BACKEND_PRECISIONS:
         raise ConfigError(f'backend must be one of {(AUTO_BACKEND,) + tuple(BACKEND_PRECISIONS)}'
                           f', got {choice.backend!r}')
@@ -126,33 +127,31 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
         raise ConfigError(f'the {backend} backend runs {BACKEND_PRECISIONS[backend]}, not '
                           f'{precision!r}' + (f' ({note})' if note else ''))
     resolved = dataclasses.replace(choice, backend=backend, precision=precision)
-    choice = resolved
     if backend == 'torch':
         require_torch('the torch backend')
         return resolved, False, note
     own_model = bool(choice.checkpoint or choice.random_weights)
     if choice.onnx_dir:
         return resolved, not own_model, note
-    if not own_model and not default_overridden() and choice.precision != 'int8':
+    if not own_model and not default_overridden() and precision != 'int8':
         graphs = bundled_graphs(missing_hint)
         note = ((note + '; ') if note else '') + 'the bundled default model as exported graphs'
         return dataclasses.replace(resolved, onnx_dir=graphs), True, note
-    if choice.precision != 'int8':  # int8 without graphs: build_backend says what to export
+    if precision != 'int8':  # int8 without graphs: build_backend says what to export
         require_torch(f'backend {backend} without onnx_dir (exporting the model at start-up)')
     return resolved, False, note
 
 
-def _auto_backend(choice: ModelChoice) -> Tuple[str, str, str]:
-    """``(backend, precision, note)`` with an ``'auto'`` backend settled (precision may still
-    be ``'auto'``)."""
+def _auto_backend(choice: ModelChoice) -> Tuple[str, str]:
+    """``(backend, note)``: ``choice.backend`` with ``'auto'`` settled, and why."""
     if choice.backend != AUTO_BACKEND:
-        return choice.backend, choice.precision, ''
+        return choice.backend, ''
     if (choice.device != 'cpu' and torch_available()
             and resolve_device(choice.device).type != 'cpu'):
-        return 'torch', choice.precision, 'backend auto runs torch on the GPU device'
+        return 'torch', 'backend auto runs torch on the GPU device'
     if openvino_available():
-        return 'openvino', choice.precision, 'backend auto runs OpenVINO'
-    return 'onnx', choice.precision, 'openvino is not installed: backend auto runs ONNX Runtime'
+        return 'openvino', 'backend auto runs OpenVINO'
+    return 'onnx', 'openvino is not installed: backend auto runs ONNX Runtime'
 
 
 def load_choice_model(choice: ModelChoice, missing_hint: str) -> LoadedInference:
