@@ -50,6 +50,12 @@ def feed(harness, images, start=0, encoding='bgr8'):
                                image_to_bgr)
 
 
+def start_tracking(harness, images):
+    """Feed ``images[0]`` and init on ``INIT`` there (the usual start of a test)."""
+    feed(harness, images[:1])
+    harness.node._on_init_roi(make_roi(*INIT))
+
+
 def wait_outputs(harness, count, name='bbox'):
     assert harness.spin_until(lambda: len(harness.recorder.received[name]) >= count), (
         f'expected {count} {name} messages, got {len(harness.recorder.received[name])}')
@@ -232,8 +238,7 @@ def _bad(image, **changes):
 def test_bad_images_are_skipped_with_a_clear_message(env, changes, message):
     harness = env()
     images = frames(2)
-    feed(harness, images[:1])
-    harness.node._on_init_roi(make_roi(*INIT))
+    start_tracking(harness, images)
     harness.node._on_image(_bad(images[1], **changes), image_to_bgr)
     assert harness.node.rejected['image'] == 1
     assert message in harness.node.last_warning['image']
@@ -322,8 +327,7 @@ def test_onnx_backend_gives_the_torch_boxes(env):
         harness = env(backend=backend)
         assert type(harness.node.tracker.backend).__name__ == (
             'OnnxBackend' if backend == 'onnx' else 'TorchBackend')
-        feed(harness, images[:1])
-        harness.node._on_init_roi(make_roi(*INIT))
+        start_tracking(harness, images)
         feed(harness, images[1:], start=1)
         boxes[backend] = [box_of(m) for m in wait_outputs(harness, 4)]
     for torch_box, onnx_box in zip(boxes['torch'], boxes['onnx']):
@@ -341,8 +345,7 @@ def test_an_image_in_flight_at_shutdown_is_dropped_quietly(env, monkeypatch):
     # that is no internal error (no traceback in the log, and no second publish attempt).
     harness = env()
     images = frames(2)
-    feed(harness, images[:1])
-    harness.node._on_init_roi(make_roi(*INIT))
+    start_tracking(harness, images)
 
     def interrupted(*args):
         rclpy.try_shutdown(context=harness.context)
@@ -356,8 +359,7 @@ def test_an_image_in_flight_at_shutdown_is_dropped_quietly(env, monkeypatch):
 def test_an_unexpected_error_in_a_callback_is_logged_not_raised(env, monkeypatch):
     harness = env()
     images = frames(3)
-    feed(harness, images[:1])
-    harness.node._on_init_roi(make_roi(*INIT))
+    start_tracking(harness, images)
 
     def broken(*args):
         raise RuntimeError('simulated bug')
@@ -387,8 +389,7 @@ def _answered(harness, count):
 def test_a_warning_then_an_unexpected_error_does_not_kill_the_node(env, monkeypatch):
     harness = env()
     images = frames(3)
-    feed(harness, images[:1])
-    harness.node._on_init_roi(make_roi(*INIT))
+    start_tracking(harness, images)
     harness.node._image_sub.callback(_bad(images[1], encoding='xyz16'))  # a warning first
 
     def broken(*args):
