@@ -28,8 +28,9 @@ BACKEND_PRECISIONS = {'torch': ('fp32', 'bf16'), 'onnx': ('fp32', 'int8'),
 # where OpenVINO is installed and the CPU runs bf16 natively; siamsa_core.deploy.builder).
 AUTO_BACKEND = 'auto'
 AUTO_PRECISION = 'auto'
-PRECISION_CHOICES = (AUTO_PRECISION,) + tuple(
-    dict.fromkeys(p for ps in BACKEND_PRECISIONS.values() for p in ps))
+# Every precision some backend runs (the CLI's choices), and with 'auto' (the node's).
+RUNTIME_PRECISIONS = tuple(dict.fromkeys(p for ps in BACKEND_PRECISIONS.values() for p in ps))
+PRECISION_CHOICES = (AUTO_PRECISION,) + RUNTIME_PRECISIONS
 BACKEND_CHOICES = (AUTO_BACKEND,) + tuple(BACKEND_PRECISIONS)
 
 # AlexNet channel plan of the release (conv1..conv5 outputs) at width 1.

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import TYPE_CHECKING, List, Optional, Tuple
 
-from siamsa_core.config import (BACKEND_PRECISIONS, PRECISION_CHOICES, RANDOM_MODEL_WIDTH,
+from siamsa_core.config import (BACKEND_PRECISIONS, RANDOM_MODEL_WIDTH, RUNTIME_PRECISIONS,
                                 VARIANTS)
 
 if TYPE_CHECKING:  # torch-free at import: the CLI registers its commands fast
@@ -51,7 +51,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--backend', choices=tuple(BACKEND_PRECISIONS), default='torch',
                        help='inference backend (default torch; onnx = ONNX Runtime; openvino '
                        '= OpenVINO on the CPU, needs the openvino package)')
-    group.add_argument('--precision', choices=PRECISION_CHOICES[1:], default='fp32',
+    group.add_argument('--precision', choices=RUNTIME_PRECISIONS, default='fp32',
                        help='fp32 (default, the release\'s numbers); bf16 (torch / openvino '
                        'backends, AMX/AVX-512); int8 (onnx / openvino backends, graphs from '
                        '`siamsa export --int8`)')
