@@ -183,9 +183,7 @@ class TrackerNode(Node):
         try:
             self._process(frame, received_s)
         except Exception:  # a bug: logged, and the image is still answered
-            if not self.context.ok():
-                # Shutting down (Ctrl-C) while this image was in flight: the publishers are
-                # gone, so there is nobody to answer and nothing went wrong.
+            if self._shut_down():
                 return
             self._reject('internal', 'error while processing an image:\n'
                          + traceback.format_exc(), error=True)
@@ -360,9 +358,16 @@ class TrackerNode(Node):
             try:
                 callback(msg)
             except Exception:  # the node never dies on input; a bug is logged, not raised
+                if self._shut_down():
+                    return
                 self._reject('internal', 'error while handling a message:\n'
                              + traceback.format_exc(), error=True)
         return guarded
+
+    def _shut_down(self) -> bool:
+        """Whether rclpy has shut the context down (Ctrl-C): a callback in flight then fails
+        to publish, which is no error, and there is nobody left to answer."""
+        return not self.context.ok()
 
     def _reject(self, kind: str, text: str, error: bool = False) -> None:
         """Count a skipped input of ``kind`` and log it, at most once per ``log_throttle_s``.

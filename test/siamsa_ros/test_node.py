@@ -354,6 +354,10 @@ def test_an_image_in_flight_at_shutdown_is_dropped_quietly(env, monkeypatch):
     monkeypatch.setattr(harness.node, '_process', interrupted)
     harness.node._on_image(make_image(images[1], T0 + 100_000_000), image_to_bgr)
     assert harness.node.rejected['internal'] == 0
+    # The same for the other subscriptions (an init whose first publish meets the shutdown).
+    monkeypatch.setattr(harness.node, '_init_on_latest', interrupted)
+    harness.node._guarded(harness.node._on_init_roi)(make_roi(*INIT))
+    assert harness.node.rejected['internal'] == 0
 
 
 def test_an_unexpected_error_in_a_callback_is_logged_not_raised(env, monkeypatch):
