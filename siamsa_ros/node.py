@@ -365,8 +365,11 @@ class TrackerNode(Node):
         return guarded
 
     def _shut_down(self) -> bool:
-        """Whether rclpy has shut the context down (Ctrl-C): a callback in flight then fails
-        to publish, which is no error, and there is nobody left to answer."""
+        """Tell whether rclpy has shut the context down (Ctrl-C).
+
+        A callback in flight then fails to publish, which is no error, and nobody is left to
+        answer.
+        """
         return not self.context.ok()
 
     def _reject(self, kind: str, text: str, error: bool = False) -> None:
