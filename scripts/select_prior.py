@@ -42,12 +42,17 @@ def _ope_auc(model, dataset, names):
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('run', help='training run folder (config.json, epoch_NNN.pt)')
-    parser.add_argument('--epochs', type=_epochs, required=True, help='e.g. 3-8')
+    parser.add_argument('--epochs', type=_epochs, help='e.g. 3-8')
+    parser.add_argument('--checkpoints', nargs='+',
+                        help='score these files instead of the run\'s epochs (e.g. averages '
+                        'of scripts/average_checkpoints.py); the run gives the held-back videos')
     parser.add_argument('--weights', default='0,0.3,1', help='head_logit_weight values')
     parser.add_argument('--sims', required=True, help='held-back simulated approaches (UAMT)')
     parser.add_argument('--threads', type=int, default=1)
     parser.add_argument('--json', help='write every candidate here')
     args = parser.parse_args()
+    if not (args.epochs or args.checkpoints):
+        parser.error('give --epochs or --checkpoints')
     import torch
     from siamsa_core.datasets import UAMTDataset
     from siamsa_core.network.checkpoint import load_model
@@ -58,8 +63,9 @@ def main() -> int:
     videos = UAMTDataset(validation['root'], list(validation['videos']))
     sims = UAMTDataset(args.sims)
     rows = []
-    for epoch in args.epochs:
-        path = os.path.join(args.run, f'epoch_{epoch:03d}.pt')
+    candidates = ([(0, path) for path in args.checkpoints] if args.checkpoints else
+                  [(e, os.path.join(args.run, f'epoch_{e:03d}.pt')) for e in args.epochs])
+    for epoch, path in candidates:
         for weight in (float(w) for w in args.weights.split(',')):
             model = load_model(path)
             model.config = dataclasses.replace(model.config, head_logit_weight=weight)
@@ -68,10 +74,10 @@ def main() -> int:
             rows.append({'checkpoint': path, 'epoch': epoch, 'head_logit_weight': weight,
                          'videos_auc': real, 'sims_auc': sim, 'mean': (real + sim) / 2,
                          'per_video': per_video, 'per_sim': per_sim})
-            print(f'epoch {epoch:2d}  weight {weight:4.2f}  held-back videos {real:.3f}  '
+            print(f'{os.path.basename(path)}  weight {weight:4.2f}  held-back videos {real:.3f}  '
                   f'sim approaches {sim:.3f}  mean {(real + sim) / 2:.3f}', flush=True)
     best = max(rows, key=lambda r: r['mean'])
-    print(f'best: epoch {best["epoch"]} weight {best["head_logit_weight"]:g} '
+    print(f'best: {os.path.basename(best["checkpoint"])} weight {best["head_logit_weight"]:g} '
           f'(mean {best["mean"]:.3f})')
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)

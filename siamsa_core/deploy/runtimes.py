@@ -18,6 +18,7 @@ from siamsa_core.deploy.graphs import (box_anchor_of, graph_pair_contract, graph
                                        require_onnxruntime)
 from siamsa_core.errors import ExportError
 from siamsa_core.network_io import OUTPUT_NAMES
+from siamsa_core.tracking.crop import CROP_NHWC_UINT8
 
 if TYPE_CHECKING:  # annotations only
     import openvino
@@ -101,7 +102,14 @@ class OpenVinoBackend:
             tracker runs batch 1, one frame at a time.
         cache_dir: OpenVINO's compiled-model cache (a restart then skips compilation);
             None: no cache.
+
+    The tracker's crops come as ``(1, S, S, 3)`` uint8 (``crop_format``): the compiled graphs
+    take them as they are and convert to float and to the network's layout themselves, which
+    is faster than numpy's transpose and float copy and gives the same values. ``(1, 3, S, S)``
+    float32 inputs work too (through graphs compiled for them on first use).
     """
+
+    crop_format = CROP_NHWC_UINT8
 
     def __init__(self, export_dir: str, precision: str = 'fp32',
                  num_threads: Optional[int] = None, cache_dir: Optional[str] = None) -> None:
@@ -121,33 +129,58 @@ class OpenVinoBackend:
         config = {'INFERENCE_PRECISION_HINT': 'bf16' if precision == 'bf16' else 'f32',
                   'INFERENCE_NUM_THREADS': int(num_threads or (os.cpu_count() or 1)),
                   'PERFORMANCE_HINT': 'LATENCY', 'NUM_STREAMS': 1}
-        compiled, graphs = {}, {}
-        for kind, path in graph_pair_paths(export_dir, precision).items():
-            graphs[kind] = (path, _openvino_metadata(core, path))
-            try:
-                compiled[kind] = core.compile_model(path, 'CPU', config)
-            except RuntimeError as exc:
-                raise ExportError(f'OpenVINO cannot compile {path}: {exc}') from None
+        graphs = {kind: (path, _openvino_metadata(core, path))
+                  for kind, path in graph_pair_paths(export_dir, precision).items()}
         (self.metadata, self.variant, self.template_size,
          self.search_size) = graph_pair_contract(export_dir, graphs)
         self.box_anchor = box_anchor_of(self.metadata)
-        self._template = compiled['template'].create_infer_request()
-        self._track = compiled['track'].create_infer_request()
-        self._track_outputs = [compiled['track'].output(n) for n in OUTPUT_NAMES]
-        self._template_outputs = list(compiled['template'].outputs)
-        self._feature_names = [i.get_any_name() for i in compiled['track'].inputs][1:]
         self.precision = precision
+        self._core, self._config = core, config
+        self._paths = {kind: path for kind, (path, _) in graphs.items()}
+        # Infer requests per (graph, input dtype): uint8 NHWC now, float32 NCHW on first use.
+        self._requests: Dict[Tuple[str, str], 'openvino.InferRequest'] = {}
+        for kind in self._paths:
+            self._request(kind, np.dtype(np.uint8))
+        self._track_outputs = list(OUTPUT_NAMES)
+        self._feature_names = [i.get_any_name()
+                               for i in self._requests['track', 'uint8'].model_inputs][1:]
+
+    def _request(self, kind: str, dtype: np.dtype) -> 'openvino.InferRequest':
+        """The infer request of graph ``kind`` for crops of ``dtype`` (compiled on first use)."""
+        key = (kind, 'uint8' if dtype == np.uint8 else 'float32')
+        if key not in self._requests:
+            import openvino
+            from openvino.preprocess import PrePostProcessor
+
+            path = self._paths[kind]
+            try:
+                model = self._core.read_model(path)
+                if key[1] == 'uint8':
+                    ppp = PrePostProcessor(model)
+                    crop = ppp.input(model.inputs[0].get_any_name())
+                    crop.tensor().set_element_type(openvino.Type.u8).set_layout(
+                        openvino.Layout('NHWC'))
+                    crop.model().set_layout(openvino.Layout('NCHW'))
+                    model = ppp.build()
+                compiled = self._core.compile_model(model, 'CPU', self._config)
+            except RuntimeError as exc:
+                raise ExportError(f'OpenVINO cannot compile {path}: {exc}') from None
+            self._requests[key] = compiled.create_infer_request()
+        return self._requests[key]
 
     def template(self, z_crop: np.ndarray) -> Tuple[np.ndarray, ...]:
-        """The three template features of a ``(1, 3, 127, 127)`` crop."""
-        results = self._template.infer({'template': z_crop})
-        return tuple(np.array(results[o]) for o in self._template_outputs)
+        """The three template features of a ``(1, 127, 127, 3)`` uint8 (or NCHW float32) crop."""
+        request = self._request('template', z_crop.dtype)
+        results = request.infer({0: z_crop}, share_inputs=True)
+        return tuple(np.array(results[o]) for o in request.model_outputs)
 
     def track(self, x_crop: np.ndarray, features: Sequence[np.ndarray]) -> Dict[str, np.ndarray]:
-        """The outputs ``cls1..shape`` for a ``(1, 3, 287, 287)`` crop."""
-        feeds = {'search': x_crop, **dict(zip(self._feature_names, features))}
-        results = self._track.infer(feeds)
-        return {name: np.array(results[o]) for name, o in zip(OUTPUT_NAMES, self._track_outputs)}
+        """The outputs ``cls1..shape`` for a ``(1, 287, 287, 3)`` uint8 (or NCHW float32) crop."""
+        request = self._request('track', x_crop.dtype)
+        feeds = {0: x_crop, **dict(zip(self._feature_names, features))}
+        # Shared, not copied: the crop and the features are contiguous and outlive the call.
+        results = request.infer(feeds, share_inputs=True)
+        return {name: np.array(results[name]) for name in self._track_outputs}
 
 
 def _openvino_metadata(core: 'openvino.Core', path: str) -> Dict[str, str]:

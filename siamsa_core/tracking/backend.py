@@ -28,7 +28,13 @@ if TYPE_CHECKING:  # annotations only: this module loads no torch
 
 
 class InferenceBackend(Protocol):
-    """What the tracker needs from a network implementation."""
+    """What the tracker needs from a network implementation.
+
+    A backend may also name ``crop_format`` (one of
+    :data:`siamsa_core.tracking.crop.CROP_FORMATS`): the tracker then passes its crops as
+    ``(1, S, S, 3)`` uint8 instead of the default ``(1, 3, S, S)`` float32. A backend that names
+    it still takes the float32 layout too (tests and parity checks pass that).
+    """
 
     variant: str
     template_size: int

@@ -27,7 +27,41 @@ def crop_window_px(center_xy: Sequence[float], crop_size: float
     return xmin, ymin, xmin + crop_size - 1, ymin + crop_size - 1
 
 
+# How a backend takes its crops (``InferenceBackend.crop_format``): the network's own input
+# ``(1, 3, S, S)`` float32 (torch, ONNX Runtime), or ``(1, S, S, 3)`` uint8, the crop's pixels as
+# they are, for a runtime that converts inside its compiled graph (OpenVINO): no transpose or
+# float copy in numpy, and the same values.
+CROP_NCHW_FLOAT32 = 'nchw_float32'
+CROP_NHWC_UINT8 = 'nhwc_uint8'
+CROP_FORMATS = (CROP_NCHW_FLOAT32, CROP_NHWC_UINT8)
+
+
 def crop_subwindow(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: int,
+                   crop_size: float, pad_color_bgr: np.ndarray,
+                   max_canvas_px: int = MAX_CANVAS_PX) -> np.ndarray:
+    """:func:`crop_patch_bgr` as the network's input: ``(1, 3, out_size, out_size)`` float32."""
+    return to_network_input(crop_patch_bgr(image_bgr, center_xy, out_size, crop_size,
+                                           pad_color_bgr, max_canvas_px))
+
+
+def to_network_input(patch_bgr: np.ndarray) -> np.ndarray:
+    """``(S, S, 3)`` uint8 BGR patch -> ``(1, 3, S, S)`` float32, values 0..255."""
+    return np.ascontiguousarray(patch_bgr.transpose(2, 0, 1)[np.newaxis], dtype=np.float32)
+
+
+def crop_in_format(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: int,
+                   crop_size: float, pad_color_bgr: np.ndarray, crop_format: str) -> np.ndarray:
+    """The crop of :func:`crop_patch_bgr` in ``crop_format``, one of :data:`CROP_FORMATS`.
+
+    Returns ``(1, 3, S, S)`` float32 or ``(1, S, S, 3)`` uint8 (contiguous): the same values.
+    """
+    patch = crop_patch_bgr(image_bgr, center_xy, out_size, crop_size, pad_color_bgr)
+    if crop_format == CROP_NHWC_UINT8:
+        return np.ascontiguousarray(patch[np.newaxis])
+    return to_network_input(patch)
+
+
+def crop_patch_bgr(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: int,
                    crop_size: float, pad_color_bgr: np.ndarray,
                    max_canvas_px: int = MAX_CANVAS_PX) -> np.ndarray:
     """Crop a ``crop_size`` square centred on ``center_xy`` and resize it to ``out_size``.
@@ -49,7 +83,8 @@ def crop_subwindow(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: 
         max_canvas_px: largest canvas built the release's way, px.
 
     Returns:
-        ``(1, 3, out_size, out_size)`` float32 crop, BGR, values 0..255.
+        ``(out_size, out_size, 3)`` uint8 crop, BGR (a view of the image where no resize or
+        padding was needed).
     """
     height, width = image_bgr.shape[:2]
     xmin, ymin, xmax, ymax = crop_window_px(center_xy, crop_size)
@@ -69,7 +104,7 @@ def crop_subwindow(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: 
             patch[y0 - ymin:y1 - ymin, x0 - xmin:x1 - xmin] = image_bgr[y0:y1, x0:x1]
     if patch.shape[0] != out_size or patch.shape[1] != out_size:
         patch = cv2.resize(patch, (out_size, out_size))
-    return np.ascontiguousarray(patch.transpose(2, 0, 1)[np.newaxis], dtype=np.float32)
+    return patch
 
 
 def _resample_from_image(image_bgr: np.ndarray, xmin: int, ymin: int, side: int, out_size: int,

@@ -19,7 +19,7 @@ from siamsa_core.tracking.anchors import anchors_from_shape, decode_boxes, grid_
 from siamsa_core.tracking.backend import InferenceBackend, as_backend
 from siamsa_core.config import BOX_ANCHORS, TrackerConfig, TrackStatus
 from siamsa_core.geometry import CONTEXT_AMOUNT, context_size
-from siamsa_core.tracking.crop import crop_subwindow
+from siamsa_core.tracking.crop import CROP_FORMATS, CROP_NCHW_FLOAT32, crop_in_format
 from siamsa_core.errors import ConfigError, NotInitializedError
 from siamsa_core.tracking.validation import check_box_xywh, check_image_bgr
 
@@ -126,6 +126,12 @@ class SiamSATracker:
         if self.box_anchor not in BOX_ANCHORS:
             raise ConfigError(f'the network\'s box_anchor {self.box_anchor!r} is not one of '
                               f'{BOX_ANCHORS}')
+        # How the backend takes its crops (InferenceBackend.crop_format; default the network's
+        # own NCHW float32 input).
+        self.crop_format = getattr(self.backend, 'crop_format', CROP_NCHW_FLOAT32)
+        if self.crop_format not in CROP_FORMATS:
+            raise ConfigError(f'the backend\'s crop_format {self.crop_format!r} is not one of '
+                              f'{CROP_FORMATS}')
         self.state: Optional[TrackerState] = None
 
     # -- functional interface -------------------------------------------------------------
@@ -138,7 +144,8 @@ class SiamSATracker:
         pad_color = np.mean(image, axis=(0, 1))
         # max(1, .) only matters for sub-pixel boxes, where the release would crash.
         crop_size = max(1, round(self._context_size(size)))
-        z_crop = crop_subwindow(image, center, self.config.exemplar_size, crop_size, pad_color)
+        z_crop = crop_in_format(image, center, self.config.exemplar_size, crop_size, pad_color,
+                                self.crop_format)
         features = self.backend.template(z_crop)
         return TrackerState(center, size, pad_color, features)
 
@@ -157,8 +164,8 @@ class SiamSATracker:
         s_z = self._context_size(size_wh)
         scale_z = cfg.exemplar_size / s_z
         s_x = s_z * (cfg.instance_size / cfg.exemplar_size)
-        x_crop = crop_subwindow(image, state.center_xy, cfg.instance_size, max(1, round(s_x)),
-                                state.pad_color_bgr)
+        x_crop = crop_in_format(image, state.center_xy, cfg.instance_size, max(1, round(s_x)),
+                                state.pad_color_bgr, self.crop_format)
         outputs = self.backend.track(x_crop, state.features)
         self._check_outputs(outputs)
 

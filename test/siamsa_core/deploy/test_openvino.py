@@ -43,6 +43,25 @@ def test_fp32_matches_torch_on_reference_vectors_and_real_crops(exported, tmp_pa
     assert max(compare_outputs(model, again, pairs[:1]).values()) <= 1e-4
 
 
+@pytest.mark.parametrize('precision', ['fp32', 'bf16'])
+def test_uint8_crops_give_the_float_crops_outputs_exactly(exported, precision):
+    # The tracker's crops (crop_format): uint8 NHWC, converted inside the compiled graph.
+    _, out = exported
+    backend = OpenVinoBackend(out, precision=precision, num_threads=2)
+    assert SiamSATracker(backend).crop_format == 'nhwc_uint8'
+    z_crop, x_crop = real_crop_pairs(VAL_DATASET, 'VOT_ball1', 1)[0]
+    as_uint8 = [np.ascontiguousarray(c.transpose(0, 2, 3, 1).astype(np.uint8))
+                for c in (z_crop, x_crop)]
+    assert np.array_equal(as_uint8[1].transpose(0, 3, 1, 2), x_crop)
+    features = backend.template(z_crop)
+    for a, b in zip(features, backend.template(as_uint8[0])):
+        np.testing.assert_array_equal(a, b)
+    want = backend.track(x_crop, features)
+    got = backend.track(as_uint8[1], features)
+    for name in want:
+        np.testing.assert_array_equal(got[name], want[name])
+
+
 def test_fp32_reproduces_the_reference_clip(exported):
     _, out = exported
     clip = np.load(reference_file('iros22', '_tracker.npz'))

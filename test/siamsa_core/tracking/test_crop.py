@@ -4,7 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from siamsa_core.tracking.crop import crop_subwindow, crop_window_px
+from siamsa_core.tracking.crop import (CROP_NCHW_FLOAT32, CROP_NHWC_UINT8, crop_in_format,
+                                       crop_subwindow, crop_window_px)
 
 
 def release_subwindow(im, pos, model_sz, original_sz, avg_chans):
@@ -65,6 +66,18 @@ def test_crop_matches_the_release(image, center, crop_size, out_size):
     theirs = release_subwindow(image, center, out_size, crop_size, pad)
     assert ours.shape == (1, 3, out_size, out_size) and ours.dtype == np.float32
     np.testing.assert_array_equal(ours, theirs)
+
+
+@pytest.mark.parametrize('center', CENTERS[:4])
+@pytest.mark.parametrize('crop_size,out_size', [(127, 127), (517, 287)])
+def test_the_uint8_crop_format_holds_the_same_values(image, center, crop_size, out_size):
+    pad = np.mean(image, axis=(0, 1))
+    nhwc = crop_in_format(image, center, out_size, crop_size, pad, CROP_NHWC_UINT8)
+    nchw = crop_in_format(image, center, out_size, crop_size, pad, CROP_NCHW_FLOAT32)
+    assert nhwc.shape == (1, out_size, out_size, 3) and nhwc.dtype == np.uint8
+    assert nhwc.flags['C_CONTIGUOUS']
+    np.testing.assert_array_equal(nchw, crop_subwindow(image, center, out_size, crop_size, pad))
+    np.testing.assert_array_equal(nhwc.transpose(0, 3, 1, 2).astype(np.float32), nchw)
 
 
 def test_pad_colour_is_truncated_to_uint8(image):

@@ -301,3 +301,32 @@ def test_aspect_rate_zero_keeps_the_aspect_and_follows_the_scale():
     assert np.log(wh / hh) == pytest.approx((np.log(40 / 30) + np.log(w1 / h1)) / 2)
     with pytest.raises(ConfigError, match='aspect_rate'):
         TrackerConfig(aspect_rate=1.5)
+
+
+class Uint8Backend(ScriptedBackend):
+    """Takes the crops as ``(1, S, S, 3)`` uint8, as the OpenVINO backend does."""
+
+    crop_format = 'nhwc_uint8'
+
+    def template(self, z_crop):
+        assert z_crop.shape == (1, 127, 127, 3) and z_crop.dtype == np.uint8
+        return super().template(z_crop.transpose(0, 3, 1, 2).astype(np.float32))
+
+    def track(self, x_crop, features):
+        assert x_crop.shape == (1, 287, 287, 3) and x_crop.dtype == np.uint8
+        return super().track(x_crop.transpose(0, 3, 1, 2).astype(np.float32), features)
+
+
+def test_the_backends_crop_format_is_what_the_tracker_passes():
+    box = (100.0, 80.0, 40.0, 30.0)
+    results = []
+    for backend in (ScriptedBackend(peak=(9, 12), loc=(0.1, 0.0, 0.2, 0.0)),
+                    Uint8Backend(peak=(9, 12), loc=(0.1, 0.0, 0.2, 0.0))):
+        tracker = SiamSATracker(backend)
+        tracker.init(_frame(), box)
+        results.append(tracker.update(_frame()).box_xywh)
+    np.testing.assert_array_equal(results[0], results[1])
+    bad = ScriptedBackend()
+    bad.crop_format = 'nchw_uint16'
+    with pytest.raises(ConfigError, match='crop_format'):
+        SiamSATracker(bad)
