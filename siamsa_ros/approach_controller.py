@@ -16,20 +16,19 @@ from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from siamsa_core.control import controller as law
-from siamsa_core.errors import ConfigError, SiamSAError
+from siamsa_core.errors import ConfigError
 from siamsa_ros.conversions import stamp_to_ns
 from siamsa_ros.node import OUTPUT_QOS
 from siamsa_ros.params import ParamSpec, _descriptor
+from siamsa_ros.spin import spin_node
 
 NODE_NAME = 'siamsa_approach_controller'
 MODE_LEVELS = {law.Mode.APPROACHING: DiagnosticStatus.OK, law.Mode.HOLDING: DiagnosticStatus.OK,
@@ -185,21 +184,7 @@ class ApproachControllerNode(Node):
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the controller until Ctrl-C (exit 0); a bad parameter exits 2 with a message."""
-    rclpy.init(args=args)
-    node, code = None, 0
-    try:
-        node = ApproachControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SiamSAError as exc:
-        print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_node(NODE_NAME, ApproachControllerNode, args=args)
 
 
 def console_main() -> None:

@@ -20,11 +20,9 @@ from dataclasses import dataclass
 from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Point32, PointStamped, PolygonStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, RegionOfInterest
@@ -40,6 +38,7 @@ from siamsa_ros.conversions import (ImageTooLargeError, MessageError, box_corner
 from siamsa_ros.geometry import PinholeCamera, position_m, relative_scale
 from siamsa_ros.params import (NODE_NAME, NodeSettings, build_tracker, declare_and_read,
                                estimator_config)
+from siamsa_ros.spin import spin_node
 
 # Variance given to what ~/target does not estimate (orientation, angular velocity).
 UNKNOWN_VARIANCE = 1e9
@@ -426,37 +425,14 @@ def target_odometry(target: estimator.TargetEstimate, header: Any, child_frame_i
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the node until Ctrl-C (exit 0); a bad parameter or model exits 2 with a message."""
-    rclpy.init(args=args)
     # OpenCV logs its own line for every undecodable image; the node reports each rejection
     # itself (throttled), so a flood of bad images must not flood the log through OpenCV.
     import cv2
 
     cv2.setLogLevel(0)  # LOG_LEVEL_SILENT
-    node = None
-    code = 0
-    try:
-        node = TrackerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SiamSAError as exc:
-        print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
-        code = 2
-    except RuntimeError:
-        # SIGINT shuts the context down from rclpy's signal handler; an executor that was
-        # building its wait set, or taking a message, at that moment raises the bindings'
-        # RCLError (a RuntimeError subclass, so no private rclpy import is needed) or a plain
-        # RuntimeError ("Unable to convert call argument '0' to Python object",
-        # seen in the fuzz runs) instead of the exceptions above.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            # printed, not logged: after Ctrl-C the context (and /rosout) is already shut down
-            print(f'{NODE_NAME}: {node.rejected_summary()}', file=sys.stderr)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_node(NODE_NAME, TrackerNode, args=args,
+                     on_exit=lambda node: print(f'{NODE_NAME}: {node.rejected_summary()}',
+                                                file=sys.stderr))
 
 
 def console_main() -> None:
