@@ -17,6 +17,9 @@ def register(commands: argparse._SubParsersAction) -> None:
                        'clip, rendered to a temporary folder)')
     bench.add_argument('--video', help='video of --dataset (default: its first)')
     bench.add_argument('--steps', type=int, default=50, help='timed tracker steps (default 50)')
+    bench.add_argument('--warmup-s', type=float, default=1.0,
+                       help='untimed warm-up before each timed run, seconds (at least 3 steps; '
+                       'default 1)')
     bench.add_argument('--no-baseline', action='store_true', help='skip the release baseline')
     bench.add_argument('--json', help='write the figures as JSON here')
     add_model_arguments(bench)
@@ -31,6 +34,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.steps < 1:
         raise ConfigError('--steps must be >= 1')
+    if not args.warmup_s >= 0:
+        raise ConfigError('--warmup-s must be >= 0')
     if not args.checkpoint and not args.random_weights:
         # The default model; without one, random weights (speed does not depend on the values).
         from siamsa_core.network.checkpoint import default_checkpoint
@@ -54,14 +59,16 @@ def run(args: argparse.Namespace) -> int:
     if len(frames) < 2:
         raise ConfigError(f'{video.name} needs at least 2 frames')
     report = run_bench(model, frames, release_init_box(video.gt_xywh[0]), args.steps, backend,
-                       baseline=not args.no_baseline, label=label)
+                       baseline=not args.no_baseline, label=label, warmup_s=args.warmup_s)
     report['video'] = video.name
     print(f'{label} {report["variant"]} {report["backbone"]} widths '
           f'{report["backbone_channels"]} on '
           f'{video.name} {report["frame_size"][0]}x{report["frame_size"][1]}, '
-          f'{report["steps"]} steps, {report["torch_threads"]} threads')
-    print(f'  tracker step  p50 {report["ms_p50"]:7.1f} ms  p90 {report["ms_p90"]:7.1f}  '
-          f'p99 {report["ms_p99"]:7.1f}  {report["fps"]:6.1f} FPS')
+          f'{report["steps"]} steps after {args.warmup_s:g} s of warm-up, '
+          f'{report["torch_threads"]} threads')
+    print(f'  tracker step  p50 {report["ms_p50"]:7.2f} ms  p90 {report["ms_p90"]:7.2f}  '
+          f'p99 {report["ms_p99"]:7.2f}  {report["fps"]:6.1f} FPS (mean), '
+          f'{1e3 / report["ms_p50"]:6.1f} FPS (p50)')
     if 'baseline_ms_p50' in report:
         print(f'  release-style p50 {report["baseline_ms_p50"]:7.1f} ms  p90 '
               f'{report["baseline_ms_p90"]:7.1f}  p99 {report["baseline_ms_p99"]:7.1f}  '

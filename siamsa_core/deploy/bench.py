@@ -49,19 +49,26 @@ def _peak_rss_mb() -> float:
 
 
 def time_tracker(tracker: SiamSATracker, frames: Sequence[np.ndarray], init_box: Sequence[float],
-                 steps: int, warmup: int = 3) -> np.ndarray:
-    """Time ``steps`` tracker updates over ``frames`` (cycled), after ``warmup`` updates.
+                 steps: int, warmup: int = 3, warmup_s: float = 0.0) -> np.ndarray:
+    """Time ``steps`` tracker updates over ``frames`` (cycled), after a warm-up.
 
-    Returns the per-step latencies in ms.
+    The warm-up is ``warmup`` updates and at least ``warmup_s`` seconds of them: a runtime's
+    first inferences allocate memory and fill caches (OpenVINO's first 50 or so steps of the
+    bundled model run about 25 % slower than its steady state), so a fast model needs more
+    than a few steps. Returns the per-step latencies in ms.
     """
     tracker.init(frames[0], init_box)
     times: List[float] = []
-    for index in range(warmup + steps):
+    index = 0
+    warm_until = time.perf_counter() + warmup_s
+    while index < warmup or time.perf_counter() < warm_until:
+        tracker.update(frames[1 + index % (len(frames) - 1)])
+        index += 1
+    for index in range(index, index + steps):
         frame = frames[1 + index % (len(frames) - 1)]
         start = time.perf_counter()
         tracker.update(frame)
-        if index >= warmup:
-            times.append((time.perf_counter() - start) * 1e3)
+        times.append((time.perf_counter() - start) * 1e3)
     return np.asarray(times)
 
 
@@ -77,8 +84,11 @@ def summarize(times_ms: np.ndarray, prefix: str = '') -> Dict[str, float]:
 def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box: Sequence[float],
               steps: int = 50,
               backend: Optional[InferenceBackend] = None, baseline: bool = True, warmup: int = 3,
-              label: Optional[str] = None) -> Dict[str, object]:
-    """Benchmark ``backend`` (default: torch fp32) and, if asked, the release-style baseline."""
+              label: Optional[str] = None, warmup_s: float = 1.0) -> Dict[str, object]:
+    """Benchmark ``backend`` (default: torch fp32) and, if asked, the release-style baseline.
+
+    Each is timed after ``warmup`` steps and at least ``warmup_s`` seconds of warm-up steps.
+    """
     backend = backend or TorchBackend(model)
     report: Dict[str, object] = {
         'backend': label or type(backend).__name__,
@@ -87,15 +97,16 @@ def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box: Sequence[fl
         'backbone_channels': list(model.config.backbone_channels),
         'frame_size': list(frames[0].shape[:2][::-1]),
         'steps': steps,
+        'warmup_s': warmup_s,
         'torch_threads': torch.get_num_threads(),
         'cpu': platform.processor() or platform.machine(),
     }
     report.update(summarize(time_tracker(SiamSATracker(backend), frames, init_box, steps,
-                                         warmup)))
+                                         warmup, warmup_s)))
     report['peak_rss_mb'] = _peak_rss_mb()
     if baseline:
         base = time_tracker(SiamSATracker(ReleaseStyleBackend(model)), frames, init_box, steps,
-                            warmup)
+                            warmup, warmup_s)
         report.update(summarize(base, 'baseline_'))
         report['speedup_p50'] = report['baseline_ms_p50'] / report['ms_p50']
     return report

@@ -197,8 +197,14 @@ class SEBlock(nn.Module):
 
 
 def max_projection(x: torch.Tensor) -> torch.Tensor:
-    """Max over the scale axis: ``(N, C, S, H, W) -> (N, C, H, W)``."""
-    return x.amax(dim=2)
+    """Max over the scale axis: ``(N, C, S, H, W) -> (N, C, H, W)``.
+
+    Reduced over a 4-D view ``(N, C, S, H * W)``: the same maximum (exact), and OpenVINO runs a
+    4-D reduction faster than a 5-D one (bundled model's track graph, 2 threads: 5 % at fp32,
+    7 % at bf16).
+    """
+    n, c, s, h, w = x.shape
+    return x.reshape(n, c, s, h * w).amax(dim=2).view(n, c, h, w)
 
 
 def depthwise_xcorr(search: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:

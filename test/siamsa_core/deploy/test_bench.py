@@ -1,10 +1,12 @@
 """The benchmark: the release-style baseline computes the same boxes; the report has its keys."""
 
+import time
+
 import numpy as np
 
 from siamsa_core import ModelConfig, SiamSATracker
 from siamsa_core.tracking.backend import TorchBackend
-from siamsa_core.deploy.bench import ReleaseStyleBackend, run_bench
+from siamsa_core.deploy.bench import ReleaseStyleBackend, run_bench, time_tracker
 from siamsa_core.datasets import UAMTDataset
 from siamsa_core.network.random_model import build_random_model
 from test.conftest import VAL_DATASET
@@ -30,7 +32,7 @@ def test_baseline_and_fast_path_give_identical_results():
 def test_bench_report_keys():
     model = build_random_model(ModelConfig.preset('iros22', 0.25))
     frames, box = _frames(4)
-    report = run_bench(model, frames, box, steps=3, warmup=1)
+    report = run_bench(model, frames, box, steps=3, warmup=1, warmup_s=0.0)
     for key in ('ms_p50', 'ms_p90', 'ms_p99', 'fps', 'baseline_ms_p50', 'peak_rss_mb',
                 'speedup_p50'):
         assert report[key] > 0, key
@@ -47,3 +49,24 @@ def test_bf16_backend_runs_close_to_fp32():
         results[precision] = [tracker.update(f).box_xywh for f in frames[1:]]
     assert np.isfinite(results['bf16']).all()
     assert np.abs(np.subtract(results['fp32'], results['bf16'])).max() < 20.0
+
+
+def test_the_warm_up_runs_its_steps_and_seconds_untimed():
+    class Sleeper:
+        """10 ms per update, counted."""
+
+        updates = 0
+
+        def init(self, frame, box):
+            self.updates = 0
+
+        def update(self, frame):
+            self.updates += 1
+            time.sleep(0.01)
+
+    tracker = Sleeper()
+    times = time_tracker(tracker, [None] * 3, (0, 0, 1, 1), steps=4, warmup=2, warmup_s=0.1)
+    assert len(times) == 4 and (times >= 9.0).all()
+    assert tracker.updates - 4 >= 8  # about 0.1 s of 10 ms steps, more than the 2 asked
+    time_tracker(tracker, [None] * 3, (0, 0, 1, 1), steps=4, warmup=2, warmup_s=0.0)
+    assert tracker.updates == 6

@@ -107,6 +107,17 @@ def test_backend_rejects_bad_folders(exported, tmp_path):
         OnnxBackend(out, providers=['NoSuchExecutionProvider'])
 
 
+def test_the_max_over_scales_reduces_a_4d_view(exported):
+    # OpenVINO runs a 4-D ReduceMax faster than the 5-D one over the scale axis.
+    import onnx
+
+    _, _, out = exported
+    graph = onnx.shape_inference.infer_shapes(onnx.load(os.path.join(out, 'track.onnx'))).graph
+    ranks = {v.name: len(v.type.tensor_type.shape.dim) for v in graph.value_info}
+    reductions = [n for n in graph.node if n.op_type == 'ReduceMax']
+    assert len(reductions) == 4 and all(ranks[n.input[0]] == 4 for n in reductions)
+
+
 def test_correlation_prior_model_exports_with_parity(tmp_path):
     # The stride-16 EfficientNet cut with the correlation prior: the graphs keep the five
     # outputs (the prior is folded into cls1 / cls2) and match torch on real crops.

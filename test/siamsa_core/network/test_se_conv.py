@@ -92,7 +92,7 @@ def test_depthwise_xcorr_and_max_projection():
     expected = (x[n, c, i:i + 4, j:j + 4] * z[n, c]).sum()
     assert abs(out[n, c, i, j].item() - expected.item()) < 1e-5
     stack = torch.randn(2, 3, 4, 5, 5)
-    torch.testing.assert_close(max_projection(stack), stack.max(dim=2).values)
+    assert torch.equal(max_projection(stack), stack.max(dim=2).values)  # exact
 
 
 def test_kernel_cache_follows_the_weights():
