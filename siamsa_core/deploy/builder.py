@@ -102,8 +102,10 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
       installed, else ``'onnx'`` (ONNX Runtime, a base dependency). Measured on the node end
       to end (docs/onnx.md): OpenVINO bf16 13.7 ms p50, fp32 18.3, ONNX Runtime 19.6, torch
       30.0, at the same val AUC within 0.01;
-    - precision ``'auto'``: ``'bf16'`` on OpenVINO where its CPU plugin runs bf16 natively (AMX
-      or AVX-512-BF16), else ``'fp32'``;
+    - precision ``'auto'``: ``'fp32'`` on every backend. bf16 is offered, not chosen: on the
+      bundled model it costs 0.06 val AUC (OpenVINO bf16 0.467 against fp32 0.529) for a 12 %
+      shorter tracker step (11.3 against 12.9 ms); the note says where OpenVINO's CPU plugin
+      has native bf16 (AMX or AVX-512-BF16);
     - backend ``'torch'`` without torch: :class:`ConfigError` saying how to install it;
     - onnx / openvino without ``onnx_dir``, checkpoint or random weights, with the bundled
       default model (``$SIAMSA_DEFAULT_WEIGHTS`` unset): the bundled graphs, run alone;
@@ -120,9 +122,11 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
         raise ConfigError(f'backend must be one of {(AUTO_BACKEND,) + tuple(BACKEND_PRECISIONS)}'
                           f', got {choice.backend!r}')
     if precision == AUTO_PRECISION:
-        precision = 'bf16' if backend == 'openvino' and openvino_cpu_has_bf16() else 'fp32'
-        if choice.precision == AUTO_PRECISION:
-            note = ((note + '; ') if note else '') + f'precision auto runs {precision}'
+        precision = 'fp32'
+        note = ((note + '; ') if note else '') + 'precision auto runs fp32'
+        if backend == 'openvino' and openvino_cpu_has_bf16():
+            note += (' (this CPU runs bf16 natively: precision bf16 is faster but costs the '
+                     'bundled model 0.06 val AUC)')
     if precision not in BACKEND_PRECISIONS[backend]:
         raise ConfigError(f'the {backend} backend runs {BACKEND_PRECISIONS[backend]}, not '
                           f'{precision!r}' + (f' ({note})' if note else ''))

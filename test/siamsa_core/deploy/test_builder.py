@@ -17,16 +17,20 @@ def _resolve(**fields):
     return resolve_choice(ModelChoice(**fields))
 
 
-def test_auto_runs_openvino_where_installed_bf16_where_the_cpu_has_it(monkeypatch):
+def test_auto_runs_openvino_fp32_where_installed_and_names_native_bf16(monkeypatch):
+    # bf16 costs the bundled model 0.06 val AUC: offered, never chosen by auto.
     from siamsa_core.deploy import builder
 
     monkeypatch.setattr(builder, 'openvino_available', lambda: True)
     monkeypatch.setattr(builder, 'openvino_cpu_has_bf16', lambda: True)
     resolved, alone, note = _resolve(backend='auto', precision='auto')
-    assert (resolved.backend, resolved.precision, alone) == ('openvino', 'bf16', True)
-    assert 'backend auto runs OpenVINO' in note and 'precision auto runs bf16' in note
+    assert (resolved.backend, resolved.precision, alone) == ('openvino', 'fp32', True)
+    assert 'backend auto runs OpenVINO' in note and 'precision auto runs fp32' in note
+    assert 'runs bf16 natively' in note
     monkeypatch.setattr(builder, 'openvino_cpu_has_bf16', lambda: False)
-    assert _resolve(backend='auto', precision='auto')[0].precision == 'fp32'
+    resolved, _, note = _resolve(backend='auto', precision='auto')
+    assert resolved.precision == 'fp32' and 'bf16' not in note
+    assert _resolve(backend='auto', precision='bf16')[0].precision == 'bf16'
     # An explicit precision is kept; one the resolved backend lacks is an error.
     assert _resolve(backend='auto', precision='int8', onnx_dir='g')[0].precision == 'int8'
 

@@ -1,5 +1,6 @@
 """The bundled default model: loads, is small, documented, and really tracks."""
 
+import dataclasses
 import os
 
 import numpy as np
@@ -20,14 +21,19 @@ CARD = os.path.join(os.path.dirname(BUNDLED_WEIGHTS), 'MODEL_CARD.md')
 def test_default_weights_are_bundled_small_and_documented():
     assert os.path.getsize(BUNDLED_WEIGHTS) <= 20 * 2 ** 20
     model = siamsa_core.load_model(BUNDLED_WEIGHTS)
-    assert model.config == siamsa_core.ModelConfig.preset('iros22', 0.125)
+    # The pretrained-backbone model of the accuracy issue (MODEL_CARD.md).
+    assert model.config == dataclasses.replace(
+        siamsa_core.ModelConfig.preset('iros22', 0.125, backbone='efficientnet_lite0_s4s16'),
+        correlation_prior=True, head_logit_weight=0.7)
     provenance = model.checkpoint_metadata['provenance']
     assert provenance['source_layout'] == 'trained'
+    assert provenance['pretrained']['backbone_licence'].startswith('Apache-2.0')
     sources = provenance['training_config']['sources']
     assert all(os.path.basename(os.path.normpath(s['root'])) != 'val' for s in sources)
     with open(CARD, encoding='utf-8') as handle:
         card = handle.read()
-    for needed in ('datasets/val', 'nano', 'scripts/train_default.sh', 'Wall time'):
+    for needed in ('datasets/val', 'nano', 'scripts/train_bundled.sh', 'Wall time',
+                   'Apache-2.0', 'held-back'):
         assert needed in card
 
 

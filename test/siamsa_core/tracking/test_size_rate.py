@@ -37,7 +37,8 @@ def test_predicted_size_keeps_up_with_an_approach(approach):
     assert np.all(rated_state.size_rate > 0)  # the box grows: the rate found it
     # the release's box lags (too small); the predicted size lags less
     assert np.mean(release[-10:]) < -0.05
-    assert np.mean(np.abs(rated[-10:])) < 0.8 * np.mean(np.abs(release[-10:]))  # 0.71 measured
+    # measured: 0.83 with the bundled model (EfficientNet), 0.71 with the previous (AlexNet)
+    assert np.mean(np.abs(rated[-10:])) < 0.9 * np.mean(np.abs(release[-10:]))
     copy = rated_state.copy()
     copy.size_rate[0] = 9.0
     assert rated_state.size_rate[0] != 9.0
