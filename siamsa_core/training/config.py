@@ -86,6 +86,11 @@ class AugmentConfig:
     targets' aspect ratios spread while template and target still agree; ``search_aspect``
     stretches the search crop alone on top, so the box head must read the box from the search
     region instead of copying the template's shape.
+
+    ``search_log_scale`` (default False, the release) draws the search crop's scale jitter
+    uniformly in log terms (``exp(U(-log(1 + s), log(1 + s)))``): the release's ``1 +- s`` makes
+    a target smaller than its template more often and by more than larger, a prior towards
+    small boxes that grows with ``s``.
     """
 
     template_shift: float = 4
@@ -101,6 +106,7 @@ class AugmentConfig:
     flip: float = 0.0
     pair_aspect: float = 0.0
     search_aspect: float = 0.0
+    search_log_scale: bool = False
 
 
 @dataclass(frozen=True)

@@ -168,18 +168,25 @@ def _augment_colour(crop: np.ndarray, rng: np.random.Generator, cfg_color: float
 
 def augmented_crop(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: int,
                    shift: float, scale: float, color: float, blur: float, gray: float,
-                   rng: np.random.Generator, stretch: float = 1.0, aspect: float = 0.0
-                   ) -> Tuple[np.ndarray, np.ndarray]:
+                   rng: np.random.Generator, stretch: float = 1.0, aspect: float = 0.0,
+                   log_scale: bool = False) -> Tuple[np.ndarray, np.ndarray]:
     """Template (``out_size`` 127) or search (287) crop with the release's jitter.
 
     The crop side is the context square scaled to ``out_size / 127`` and jittered by
-    ``1 +- scale``; the target moves up to ``shift`` output px from the centre (kept inside).
+    ``1 +- scale`` (the release: uniform in linear terms, so with ``scale`` 0.45 the target
+    shrinks down to 0.55x but grows only up to 1.45x), or with ``log_scale`` by
+    ``exp(U(-log(1 + scale), log(1 + scale)))``, as likely to grow as to shrink; the target
+    moves up to ``shift`` output px from the centre (kept inside).
     The crop is stretched by ``stretch`` times ``exp(U(-aspect, aspect))`` (drawn only when
     ``aspect > 0``, so configs without it keep their pairs).
     """
     w, h = float(box_xywh[2]), float(box_xywh[3])
     side = context_size(w, h) * out_size / TEMPLATE_SIZE
-    side /= 1.0 + float(rng.uniform(-scale, scale))
+    if log_scale and scale > 0:
+        bound = float(np.log1p(scale))
+        side /= float(np.exp(rng.uniform(-bound, bound)))
+    else:
+        side /= 1.0 + float(rng.uniform(-scale, scale))
     limit = out_size / 2 - 1
     shift_xy = tuple(float(np.clip(rng.uniform(-shift, shift), -limit, limit)) for _ in 'xy')
     if aspect > 0:
@@ -232,7 +239,7 @@ class PairDataset(torch.utils.data.Dataset):
         search, target = augmented_crop(s_image, s_box,
                                         SEARCH_SIZE, aug.search_shift, aug.search_scale,
                                         aug.search_color, aug.search_blur, aug.gray, rng,
-                                        stretch, aug.search_aspect)
+                                        stretch, aug.search_aspect, aug.search_log_scale)
         # Drawn last and only when enabled, so the pairs of flip-free configs stay the same.
         if aug.flip > 0 and aug.flip > rng.random():
             template, search = template[:, ::-1], search[:, ::-1]

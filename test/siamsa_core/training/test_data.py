@@ -312,6 +312,26 @@ def test_aspect_jitter_spreads_the_target_shapes_and_keeps_old_pairs(tmp_path):
     assert np.array_equal(again[3]['search'].numpy(), plain[3]['search'].numpy())
 
 
+def test_log_scale_jitter_grows_as_often_as_it_shrinks(tmp_path):
+    from siamsa_core.training.pairs import augmented_crop
+
+    image = np.full((240, 320, 3), 40, np.uint8)
+    box = (140.0, 80.0, 40.0, 40.0)
+    nominal = augmented_crop(image, box, 287, 0.0, 0.0, 0.0, 0.0, 0.0,
+                             np.random.default_rng(0))[1][2]
+    logs = {}
+    for log_scale in (False, True):
+        rng = np.random.default_rng(1)
+        logs[log_scale] = np.log([augmented_crop(image, box, 287, 0.0, 0.45, 0.0, 0.0, 0.0, rng,
+                                                 log_scale=log_scale)[1][2] / nominal
+                                  for _ in range(400)])
+    # The release's 1 +- 0.45: log scale in [log 0.55, log 1.45] = [-0.60, 0.37], mean below 0.
+    assert logs[False].min() < -0.55 and logs[False].max() < 0.38 and logs[False].mean() < -0.02
+    # Log-uniform: [-0.37, 0.37], centred.
+    assert abs(logs[True].min() + logs[True].max()) < 0.03 and logs[True].max() < 0.38
+    assert abs(logs[True].mean()) < 0.03
+
+
 def test_patch_source_draws_seeded_random_boxes_inside_the_frames():
     from siamsa_core.training.sources import PATCH_ASPECT_RANGE, load_tracks
 
