@@ -12,6 +12,21 @@ from rclpy.node import Node
 from siamsa_core.errors import SiamSAError
 
 
+def ignore_rclpy_teardown_artefact(unraisable: 'sys.UnraisableHookArgs') -> None:
+    """``sys.unraisablehook`` that drops one known rclpy teardown artefact, reports the rest.
+
+    A SIGINT that lands while the executor constructs a callback ``Task`` leaves a half-built
+    object, and its ``Future.__del__`` then raises ``AttributeError: ... '_exception'`` during
+    garbage collection, printed as "Exception ignored in ..." with a traceback after a clean
+    exit. Nothing is lost (the node was stopping); everything else goes to the default hook.
+    """
+    function = getattr(unraisable.object, '__qualname__', '')
+    if (function == 'Future.__del__' and isinstance(unraisable.exc_value, AttributeError)
+            and "'_exception'" in str(unraisable.exc_value)):
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def spin_node(name: str, make_node: Callable[[], Node],
               on_exit: Optional[Callable[[Node], None]] = None,
               args: Optional[List[str]] = None) -> int:
@@ -20,7 +35,11 @@ def spin_node(name: str, make_node: Callable[[], Node],
     Ctrl-C or an external shutdown exits 0. A :class:`SiamSAError` (a bad parameter, a model
     that does not load) exits 2 with one line ``name: error: ...`` on stderr. ``on_exit(node)``
     runs before the node is destroyed (the context may already be shut down: print, do not log).
+    Installs :func:`ignore_rclpy_teardown_artefact` as the process's unraisable hook where the
+    default one is in place.
     """
+    if sys.unraisablehook is sys.__unraisablehook__:  # not where a host (pytest) set its own
+        sys.unraisablehook = ignore_rclpy_teardown_artefact
     rclpy.init(args=args)
     node: Optional[Node] = None
     code = 0

@@ -48,3 +48,30 @@ def test_a_runtime_error_while_running_is_not_swallowed():
     with pytest.raises(RuntimeError, match='boom'):
         spin_node('spin_test', lambda: RaisingNode(RuntimeError('boom')), args=[])
     assert not rclpy.ok()
+
+
+def test_only_the_rclpy_teardown_artefact_is_silenced(monkeypatch):
+    import sys
+    import types
+
+    from rclpy.task import Future
+
+    from siamsa_ros.spin import ignore_rclpy_teardown_artefact
+
+    def unraisable(function, error):
+        return types.SimpleNamespace(exc_type=type(error), exc_value=error, exc_traceback=None,
+                                     err_msg=None, object=function)
+
+    reported = []
+    monkeypatch.setattr(sys, '__unraisablehook__', reported.append)  # the default hook
+    artefact = unraisable(Future.__del__,
+                          AttributeError("'Task' object has no attribute '_exception'"))
+    ignore_rclpy_teardown_artefact(artefact)
+    assert reported == []
+    assert Future.__del__.__qualname__ == 'Future.__del__'  # what the filter matches
+    other = unraisable(Future.__del__, ValueError('something else'))
+    ignore_rclpy_teardown_artefact(other)
+    elsewhere = unraisable(test_only_the_rclpy_teardown_artefact_is_silenced,
+                           AttributeError("'Task' object has no attribute '_exception'"))
+    ignore_rclpy_teardown_artefact(elsewhere)
+    assert reported == [other, elsewhere]
