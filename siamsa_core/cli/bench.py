@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
           f'{report["torch_threads"]} threads')
     print(f'  tracker step  p50 {report["ms_p50"]:7.2f} ms  p90 {report["ms_p90"]:7.2f}  '
           f'p99 {report["ms_p99"]:7.2f}  {report["fps"]:6.1f} FPS (mean), '
-          f'{1e3 / report["ms_p50"]:6.1f} FPS (p50)')
+          f'{report["fps_p50"]:6.1f} FPS (p50)')
     if 'baseline_ms_p50' in report:
         print(f'  release-style p50 {report["baseline_ms_p50"]:7.1f} ms  p90 '
               f'{report["baseline_ms_p90"]:7.1f}  p99 {report["baseline_ms_p99"]:7.1f}  '

@@ -73,12 +73,11 @@ def time_tracker(tracker: SiamSATracker, frames: Sequence[np.ndarray], init_box:
 
 
 def summarize(times_ms: np.ndarray, prefix: str = '') -> Dict[str, float]:
-    """p50 / p90 / p99 / mean in ms and FPS (from the mean)."""
+    """p50 / p90 / p99 / mean in ms, FPS from the mean and from the p50."""
     mean = float(times_ms.mean())
-    return {f'{prefix}ms_p50': float(np.percentile(times_ms, 50)),
-            f'{prefix}ms_p90': float(np.percentile(times_ms, 90)),
-            f'{prefix}ms_p99': float(np.percentile(times_ms, 99)),
-            f'{prefix}ms_mean': mean, f'{prefix}fps': 1e3 / mean}
+    p50, p90, p99 = (float(v) for v in np.percentile(times_ms, [50, 90, 99]))
+    return {f'{prefix}ms_p50': p50, f'{prefix}ms_p90': p90, f'{prefix}ms_p99': p99,
+            f'{prefix}ms_mean': mean, f'{prefix}fps': 1e3 / mean, f'{prefix}fps_p50': 1e3 / p50}
 
 
 def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box: Sequence[float],

@@ -125,8 +125,8 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
         precision = 'fp32'
         note = ((note + '; ') if note else '') + 'precision auto runs fp32'
         if backend == 'openvino' and openvino_cpu_has_bf16():
-            note += (' (this CPU runs bf16 natively: precision bf16 is faster but costs the '
-                     'bundled model 0.06 val AUC)')
+            note += (' (this CPU runs bf16 natively: precision bf16 is faster but changes '
+                     'the accuracy, measure it; the bundled model loses 0.06 val AUC)')
     if precision not in BACKEND_PRECISIONS[backend]:
         raise ConfigError(f'the {backend} backend runs {BACKEND_PRECISIONS[backend]}, not '
                           f'{precision!r}' + (f' ({note})' if note else ''))

@@ -141,7 +141,6 @@ class OpenVinoBackend:
         self._requests: Dict[Tuple[str, str], 'openvino.InferRequest'] = {}
         for kind in self._paths:
             self._request(kind, np.dtype(np.uint8))
-        self._track_outputs = list(OUTPUT_NAMES)
         self._feature_names = [i.get_any_name()
                                for i in self._requests['track', 'uint8'].model_inputs][1:]
 
@@ -180,7 +179,7 @@ class OpenVinoBackend:
         feeds = {0: x_crop, **dict(zip(self._feature_names, features))}
         # Shared, not copied: the crop and the features are contiguous and outlive the call.
         results = request.infer(feeds, share_inputs=True)
-        return {name: np.array(results[name]) for name in self._track_outputs}
+        return {name: np.array(results[name]) for name in OUTPUT_NAMES}
 
 
 def _openvino_metadata(core: 'openvino.Core', path: str) -> Dict[str, str]:

@@ -33,7 +33,7 @@ def test_bench_report_keys():
     model = build_random_model(ModelConfig.preset('iros22', 0.25))
     frames, box = _frames(4)
     report = run_bench(model, frames, box, steps=3, warmup=1, warmup_s=0.0)
-    for key in ('ms_p50', 'ms_p90', 'ms_p99', 'fps', 'baseline_ms_p50', 'peak_rss_mb',
+    for key in ('ms_p50', 'ms_p90', 'ms_p99', 'fps', 'fps_p50', 'baseline_ms_p50', 'peak_rss_mb',
                 'speedup_p50'):
         assert report[key] > 0, key
     assert report['ms_p50'] <= report['ms_p99']
