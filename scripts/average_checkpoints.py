@@ -29,7 +29,7 @@ def main() -> int:
     if len(args.checkpoints) < 2:
         parser.error('give at least two checkpoints')
     import torch
-    from siamsa_core.network.checkpoint import load_model, save_checkpoint
+    from siamsa_core.network.checkpoint import load_model, save_derived_checkpoint
 
     models = [load_model(path) for path in args.checkpoints]
     first = models[0]
@@ -46,11 +46,10 @@ def main() -> int:
         else:  # e.g. batch-norm step counters: integers, not weights
             averaged[name] = value
     first.load_state_dict(averaged, strict=True)
-    if args.head_weight is not None:
-        first.config = dataclasses.replace(first.config, head_logit_weight=args.head_weight)
-    provenance = dict(first.checkpoint_metadata.get('provenance', {}))
-    provenance['averaged_from'] = ', '.join(os.path.basename(p) for p in args.checkpoints)
-    save_checkpoint(first, args.out, provenance)
+    weight = first.config.head_logit_weight if args.head_weight is None else args.head_weight
+    save_derived_checkpoint(first, args.out, 'averaged_from',
+                            ', '.join(os.path.basename(p) for p in args.checkpoints),
+                            head_logit_weight=weight)
     print(f'wrote {args.out}: mean of {len(models)} checkpoints, head_logit_weight '
           f'{first.config.head_logit_weight:g}')
     return 0

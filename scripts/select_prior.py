@@ -50,6 +50,9 @@ def main() -> int:
     parser.add_argument('--sims', required=True, help='held-back simulated approaches (UAMT)')
     parser.add_argument('--threads', type=int, default=1)
     parser.add_argument('--json', help='write every candidate here')
+    parser.add_argument('--write-best', metavar='OUT.pt',
+                        help='write the best candidate here (its checkpoint with its '
+                        'head_logit_weight)')
     args = parser.parse_args()
     if not (args.epochs or args.checkpoints):
         parser.error('give --epochs or --checkpoints')
@@ -83,6 +86,16 @@ def main() -> int:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, 'w', encoding='utf-8') as handle:
             json.dump({'candidates': rows, 'best': best}, handle, indent=2)
+    if args.write_best:
+        from siamsa_core.network.checkpoint import save_derived_checkpoint
+
+        save_derived_checkpoint(
+            load_model(best['checkpoint']), args.write_best, 'selected_by',
+            f'scripts/select_prior.py: {os.path.basename(best["checkpoint"])} at '
+            f'head_logit_weight {best["head_logit_weight"]:g}, held-back videos '
+            f'{best["videos_auc"]:.3f}, simulated approaches {best["sims_auc"]:.3f}',
+            head_logit_weight=best['head_logit_weight'])
+        print(f'wrote {args.write_best}')
     return 0
 
 

@@ -10,7 +10,6 @@ chosen on held-back training data (``scripts/select_epoch.sh``), never on ``data
 """
 
 import argparse
-import dataclasses
 import os
 import sys
 
@@ -23,17 +22,15 @@ def main() -> int:
     parser.add_argument('weight', type=float, help='head_logit_weight in [0, 1]')
     parser.add_argument('out')
     args = parser.parse_args()
-    from siamsa_core.network.checkpoint import load_model, save_checkpoint
+    from siamsa_core.network.checkpoint import load_model, save_derived_checkpoint
 
     model = load_model(args.checkpoint)
     if not model.config.correlation_prior:
         print(f'{args.checkpoint} has no correlation prior', file=sys.stderr)
         return 2
-    model.config = dataclasses.replace(model.config, head_logit_weight=args.weight)
-    provenance = dict(model.checkpoint_metadata.get('provenance', {}))
-    provenance['head_logit_weight_from'] = (f'{os.path.basename(args.checkpoint)}, '
-                                            f'head_logit_weight set to {args.weight:g}')
-    save_checkpoint(model, args.out, provenance)
+    save_derived_checkpoint(model, args.out, 'head_logit_weight_from',
+                            f'{os.path.basename(args.checkpoint)}, head_logit_weight set to '
+                            f'{args.weight:g}', head_logit_weight=args.weight)
     print(f'wrote {args.out}: head_logit_weight {args.weight:g}')
     return 0
 

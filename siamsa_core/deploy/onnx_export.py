@@ -29,7 +29,7 @@ from siamsa_core.deploy.graphs import (FEATURE_NAMES, MANIFEST_FILE, OPSET, TEMP
 from siamsa_core.errors import ExportError
 from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
 from siamsa_core.tracking.backend import InferenceBackend, TorchBackend
-from siamsa_core.tracking.crop import crop_subwindow
+from siamsa_core.tracking.crop import crop_in_format
 
 PARITY_TOLERANCE = 1e-4
 
@@ -235,7 +235,7 @@ def real_crop_pairs(dataset_root: str, video: str, count: int = 4) -> List[CropP
     exemplar, instance = geometry.EXEMPLAR_SIZE, geometry.INSTANCE_SIZE
     s_z = float(geometry.context_size(w, h))
     center = (x + (w - 1) / 2, y + (h - 1) / 2)
-    z_crop = crop_subwindow(first, center, exemplar, round(s_z), pad)
+    z_crop = crop_in_format(first, center, exemplar, round(s_z), pad)
     pairs = []
     step = max(1, (len(clip) - 1) // count)
     for index in range(1, len(clip), step)[:count]:
@@ -243,7 +243,7 @@ def real_crop_pairs(dataset_root: str, video: str, count: int = 4) -> List[CropP
         if not np.all(np.isfinite([gx, gy, gw, gh])):
             continue
         frame = read_image_bgr(clip.frame_paths[index])
-        x_crop = crop_subwindow(frame, (gx + (gw - 1) / 2, gy + (gh - 1) / 2), instance,
+        x_crop = crop_in_format(frame, (gx + (gw - 1) / 2, gy + (gh - 1) / 2), instance,
                                 round(s_z * instance / exemplar), pad)
         pairs.append((z_crop, x_crop))
     return pairs

@@ -330,6 +330,37 @@ def save_checkpoint(model: SiamSA, path: str, provenance: Optional[Mapping] = No
     torch.save(payload, path)
 
 
+def save_derived_checkpoint(model: SiamSA, path: str, note_key: str, note: str,
+                            **config_changes) -> SiamSA:
+    """Write ``model`` with some of its config's parameter-free fields changed.
+
+    For copies that keep the weights of a loaded checkpoint (or their average) and change
+    only how they are used, such as ``head_logit_weight``: the new config is validated, the
+    loaded file's provenance is kept and ``note_key: note`` is added to it.
+
+    Args:
+        model: a model from :func:`load_model` (its ``checkpoint_metadata`` gives the
+            provenance).
+        path: output file.
+        note_key: provenance key saying what was derived (e.g. ``'averaged_from'``).
+        note: its value.
+        config_changes: :class:`ModelConfig` fields to replace.
+
+    Returns:
+        ``model``, with the new config.
+
+    Raises:
+        ConfigError: a changed field is invalid for this model.
+    """
+    import dataclasses
+
+    model.config = dataclasses.replace(model.config, **config_changes)
+    provenance = dict(model.checkpoint_metadata.get('provenance', {}))
+    provenance[note_key] = note
+    save_checkpoint(model, path, provenance)
+    return model
+
+
 def convert_release_checkpoint(source: str, destination: str, variant: str,
                                group_norm_groups: Optional[int] = None,
                                note: Optional[str] = None) -> SiamSA:

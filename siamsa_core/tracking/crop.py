@@ -36,26 +36,24 @@ CROP_NHWC_UINT8 = 'nhwc_uint8'
 CROP_FORMATS = (CROP_NCHW_FLOAT32, CROP_NHWC_UINT8)
 
 
-def crop_subwindow(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: int,
-                   crop_size: float, pad_color_bgr: np.ndarray,
-                   max_canvas_px: int = MAX_CANVAS_PX) -> np.ndarray:
-    """:func:`crop_patch_bgr` as the network's input: ``(1, 3, out_size, out_size)`` float32."""
-    return to_network_input(crop_patch_bgr(image_bgr, center_xy, out_size, crop_size,
-                                           pad_color_bgr, max_canvas_px))
-
-
 def to_network_input(patch_bgr: np.ndarray) -> np.ndarray:
     """``(S, S, 3)`` uint8 BGR patch -> ``(1, 3, S, S)`` float32, values 0..255."""
     return np.ascontiguousarray(patch_bgr.transpose(2, 0, 1)[np.newaxis], dtype=np.float32)
 
 
 def crop_in_format(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: int,
-                   crop_size: float, pad_color_bgr: np.ndarray, crop_format: str) -> np.ndarray:
+                   crop_size: float, pad_color_bgr: np.ndarray,
+                   crop_format: str = CROP_NCHW_FLOAT32,
+                   max_canvas_px: int = MAX_CANVAS_PX) -> np.ndarray:
     """The crop of :func:`crop_patch_bgr` in ``crop_format``, one of :data:`CROP_FORMATS`.
 
-    Returns ``(1, 3, S, S)`` float32 or ``(1, S, S, 3)`` uint8 (contiguous): the same values.
+    Returns ``(1, 3, S, S)`` float32 (the network's input, the default) or ``(1, S, S, 3)``
+    uint8 (contiguous): the same values.
     """
-    patch = crop_patch_bgr(image_bgr, center_xy, out_size, crop_size, pad_color_bgr)
+    if crop_format not in CROP_FORMATS:
+        raise ValueError(f'crop_format must be one of {CROP_FORMATS}, got {crop_format!r}')
+    patch = crop_patch_bgr(image_bgr, center_xy, out_size, crop_size, pad_color_bgr,
+                           max_canvas_px)
     if crop_format == CROP_NHWC_UINT8:
         return np.ascontiguousarray(patch[np.newaxis])
     return to_network_input(patch)

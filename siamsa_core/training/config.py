@@ -34,7 +34,8 @@ class SourceConfig:
             image, as the release does with COCO), ``'crop511'`` (pysot pre-cropped layout) or
             ``'got10k'`` (GOT-10k as downloaded: ``root`` is its ``train`` or ``val`` folder) or
             ``'patches'`` (self-supervised: random boxes on the frames of a UAMT-layout
-            ``root``, template and search from the same frame; no labels are read).
+            ``root`` or on the images of a still-image ``root`` with a ``boxes.json``,
+            template and search from the same frame; no labels are read).
         root: dataset folder.
         frame_range: largest frame distance between template and search, in stored frames
             (the release: VID 100, YTBB 3, COCO 1, GOT 50).
@@ -47,7 +48,7 @@ class SourceConfig:
         exclude_videos: video names left out (uamt, crop511, got10k, patches): validation
             sequences held back from a pre-cropped copy of a training set, for example.
         patches_per_frame: (patches) random boxes drawn on each used frame.
-        patch_frame_step: (patches) use every n-th stored frame.
+        patch_frame_step: (patches) use every n-th stored frame (or image).
     """
 
     kind: str

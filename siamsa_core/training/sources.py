@@ -257,21 +257,41 @@ PATCH_ASPECT_RANGE = (1 / 3, 3.0)
 PATCH_AREA_RANGE = (0.02, 0.25)
 
 
+def _patch_frames(source: SourceConfig, exclude: Sequence[str]):
+    """``(track name prefix, video key, frame paths)`` of the frames a patch source draws on.
+
+    A UAMT-layout root gives every ``patch_frame_step``-th frame of each video (minus
+    ``exclude``); a still-image root (one with a ``boxes.json``) gives every
+    ``patch_frame_step``-th image, each its own "video" (its boxes are not read).
+    """
+    if os.path.isfile(os.path.join(source.root, 'boxes.json')):
+        index = _json_index(source.root, 'boxes.json', 'boxes.json')
+        prefix = os.path.basename(os.path.normpath(source.root))
+        for image in sorted(index)[::source.patch_frame_step]:
+            yield f'{prefix}/{image}', f'{prefix}/{image}', [os.path.join(source.root, image)]
+        return
+    for prefix, name, video in _uamt_videos(source, exclude):
+        yield f'{prefix}/{name}', f'{prefix}/{name}', video.frame_paths[::source.patch_frame_step]
+
+
 def patch_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
-    """Random-box single-frame tracks on the frames of a UAMT-layout dataset (seeded by the
-    frame path, so the boxes do not change between runs)."""
+    """Random-box single-frame tracks on the frames of a UAMT-layout dataset or on the images
+    of a still-image collection (seeded by the frame path, so the boxes do not change between
+    runs; each image's own size bounds its boxes)."""
     import zlib
 
     import cv2
 
     tracks = []
-    for prefix, name, video in _uamt_videos(source, exclude):
-        paths = video.frame_paths[::source.patch_frame_step]
-        first = cv2.imread(paths[0], cv2.IMREAD_GRAYSCALE) if paths else None
-        if first is None:
-            continue
-        height, width = first.shape
+    for name, key, paths in _patch_frames(source, exclude):
+        size_wh = None
         for index, path in enumerate(paths):
+            if size_wh is None or len(paths) == 1:
+                frame = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+                if frame is None:
+                    raise DatasetError(f'{path}: not a readable image')
+                size_wh = frame.shape[1], frame.shape[0]
+            width, height = size_wh
             rng = np.random.default_rng(zlib.crc32(os.path.relpath(path, source.root).encode()))
             for number in range(source.patches_per_frame):
                 area = rng.uniform(*PATCH_AREA_RANGE) * width * height
@@ -279,8 +299,7 @@ def patch_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Trac
                 w = min(math.sqrt(area * aspect), 0.9 * width)
                 h = min(math.sqrt(area / aspect), 0.9 * height)
                 box = [rng.uniform(0, width - w), rng.uniform(0, height - h), w, h]
-                track = _track(f'{prefix}/{name}/{index}/patch{number}', f'{prefix}/{name}',
-                               [0], [path], [box], 0)
+                track = _track(f'{name}/{index}/patch{number}', key, [0], [path], [box], 0)
                 if track is not None:
                     tracks.append(track)
     return tracks

@@ -133,3 +133,27 @@ def test_prior_peaks_where_the_template_was_cut(backbone):
             prior = model.track(search, model.template(template))[PRIOR_OUTPUT][0, 0]
         peak = divmod(int(prior.argmax()), 21)
         assert peak == (10 + cells[0], 10 + cells[1]), (backbone, cells, peak)
+
+
+def test_derived_checkpoint_keeps_weights_and_provenance_and_changes_the_config(tmp_path):
+    from siamsa_core.errors import ConfigError
+    from siamsa_core.network.checkpoint import (load_model, save_checkpoint,
+                                                save_derived_checkpoint)
+
+    source = str(tmp_path / 'epoch_003.pt')
+    save_checkpoint(build_random_model(_prior_config()), source, {'trained_on': 'train'})
+    model = load_model(source)
+    out = str(tmp_path / 'w0.4.pt')
+    save_derived_checkpoint(model, out, 'head_logit_weight_from', 'epoch_003.pt at 0.4',
+                            head_logit_weight=0.4)
+    derived, original = load_model(out), load_model(source)
+    assert derived.config == dataclasses.replace(original.config, head_logit_weight=0.4)
+    provenance = derived.checkpoint_metadata['provenance']
+    assert provenance['trained_on'] == 'train'
+    assert provenance['head_logit_weight_from'] == 'epoch_003.pt at 0.4'
+    for (name, a), (_, b) in zip(derived.state_dict().items(), original.state_dict().items()):
+        assert torch.equal(a, b), name
+    with pytest.raises(ConfigError):
+        save_derived_checkpoint(load_model(source), str(tmp_path / 'bad.pt'), 'k', 'v',
+                                head_logit_weight=1.5)
+    assert not (tmp_path / 'bad.pt').exists()

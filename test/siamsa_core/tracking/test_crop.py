@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from siamsa_core.tracking.crop import (CROP_NCHW_FLOAT32, CROP_NHWC_UINT8, crop_in_format,
-                                       crop_subwindow, crop_window_px)
+                                       crop_window_px)
 
 
 def release_subwindow(im, pos, model_sz, original_sz, avg_chans):
@@ -62,7 +62,7 @@ CENTERS = [(80.0, 60.0), (0.0, 0.0), (159.0, 119.0), (0.0, 119.0), (159.0, 0.0),
                                                 (517, 287), (1000, 127)])
 def test_crop_matches_the_release(image, center, crop_size, out_size):
     pad = np.mean(image, axis=(0, 1))
-    ours = crop_subwindow(image, center, out_size, crop_size, pad)
+    ours = crop_in_format(image, center, out_size, crop_size, pad)
     theirs = release_subwindow(image, center, out_size, crop_size, pad)
     assert ours.shape == (1, 3, out_size, out_size) and ours.dtype == np.float32
     np.testing.assert_array_equal(ours, theirs)
@@ -76,13 +76,13 @@ def test_the_uint8_crop_format_holds_the_same_values(image, center, crop_size, o
     nchw = crop_in_format(image, center, out_size, crop_size, pad, CROP_NCHW_FLOAT32)
     assert nhwc.shape == (1, out_size, out_size, 3) and nhwc.dtype == np.uint8
     assert nhwc.flags['C_CONTIGUOUS']
-    np.testing.assert_array_equal(nchw, crop_subwindow(image, center, out_size, crop_size, pad))
+    np.testing.assert_array_equal(nchw, crop_in_format(image, center, out_size, crop_size, pad))
     np.testing.assert_array_equal(nhwc.transpose(0, 3, 1, 2).astype(np.float32), nchw)
 
 
 def test_pad_colour_is_truncated_to_uint8(image):
     pad = np.array([12.7, 200.2, 3.99])
-    crop = crop_subwindow(image, (-1000.0, -1000.0), 20, 20, pad)
+    crop = crop_in_format(image, (-1000.0, -1000.0), 20, 20, pad)
     assert crop[0, :, 0, 0].tolist() == [12.0, 200.0, 3.0]
 
 
@@ -97,7 +97,7 @@ def test_crops_beyond_the_canvas_cap_are_resampled_like_the_release(image, cente
     pad = np.mean(image, axis=(0, 1))
     smooth = cv2.GaussianBlur(image, (9, 9), 3)  # camera-like: no pixel-to-pixel noise
     for picture, max_diff, mean_diff in ((smooth, 1.0, 0.05), (image, 8.0, 0.5)):
-        ours = crop_subwindow(picture, center, 255, crop_size, pad)
+        ours = crop_in_format(picture, center, 255, crop_size, pad)
         theirs = release_subwindow(picture, center, 255, crop_size, pad)
         # bilinear weights rounded differently (warpAffine vs resize), nothing else
         difference = np.abs(ours - theirs)
@@ -110,8 +110,13 @@ def test_a_crop_of_any_size_costs_no_more_than_its_output(image):
     pad = np.mean(image, axis=(0, 1))
     start = time.perf_counter()
     for crop_size in (10 ** 5, 10 ** 7, 4294967295):  # the release would pad a 10^19 px canvas
-        crop = crop_subwindow(image, (80.0, 60.0), 127, crop_size, pad)
+        crop = crop_in_format(image, (80.0, 60.0), 127, crop_size, pad)
         assert crop.shape == (1, 3, 127, 127)
     assert time.perf_counter() - start < 1.0
     # nearly all the crop is padding; the image shrinks to a few px in its centre
     assert crop[0, :, 0, 0].tolist() == [float(int(v)) for v in pad]
+
+
+def test_an_unknown_crop_format_is_an_error(image):
+    with pytest.raises(ValueError, match='crop_format'):
+        crop_in_format(image, (80.0, 60.0), 127, 127, np.zeros(3), 'nchw_uint8')

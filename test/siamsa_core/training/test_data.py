@@ -351,3 +351,21 @@ def test_patch_source_draws_seeded_random_boxes_inside_the_frames():
     assert aspects.min() >= PATCH_ASPECT_RANGE[0] - 1e-6 and aspects.max() > 1.5
     assert len({tuple(b) for b in boxes}) == len(boxes)
     assert all(len(t) == 1 and t.frame_range == 0 for t in tracks)
+
+
+def test_patch_source_on_a_still_image_collection_bounds_boxes_by_each_image():
+    from siamsa_core.training.sources import load_tracks
+
+    root = os.path.join(SHARED_DATASETS, 'train_images')
+    source = SourceConfig('patches', root, patches_per_frame=2, patch_frame_step=40)
+    tracks = load_tracks(source)
+    images = sorted({t.image_paths[0] for t in tracks})
+    assert len(tracks) == 2 * len(images) and len(images) >= 20
+    assert len({os.path.dirname(p) for p in images}) >= 5   # several groups, not one
+    for track in tracks:
+        height, width = cv2.imread(track.image_paths[0]).shape[:2]
+        x, y, w, h = track.boxes_xywh[0]
+        assert x >= 0 and y >= 0 and x + w <= width and y + h <= height
+        assert w * h >= 0.02 * width * height - 1e-6
+    again = load_tracks(source)
+    assert all(np.array_equal(a.boxes_xywh, b.boxes_xywh) for a, b in zip(tracks, again))
