@@ -171,12 +171,13 @@ def position_from_box(box_xywh: Sequence[float], object_width_m: float,
     return np.array([(u - camera.cx) * z / camera.fx, (v - camera.cy) * z / camera.fy, z])
 
 
-def _rot_y(angle: float) -> np.ndarray:
+def rotation_y(angle: float) -> np.ndarray:
+    """``(3, 3)`` rotation about the camera's y axis (down) by ``angle`` rad."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
 
 
-class _Episode:
+class Episode:
     """A random interval of frames ``[start, stop)``."""
 
     def __init__(self, rng, frames: int, min_len: int, max_len: int, lo=0.15, hi=0.85):
@@ -214,13 +215,13 @@ def _trajectory(config: ApproachConfig, rng) -> Tuple[np.ndarray, np.ndarray]:
         y += gust[:, 1]
     if dist.fast_motion:
         for _ in range(2):
-            episode = _Episode(rng, n, 3, 5)
+            episode = Episode(rng, n, 3, 5)
             kick = rng.normal(0, 0.25, 2)
             for i in range(episode.start, min(n, episode.stop)):
                 x[i] += kick[0] * np.sin(np.pi * episode.phase(i))
                 y[i] += kick[1] * np.sin(np.pi * episode.phase(i))
     if dist.out_of_view:
-        episode = _Episode(rng, n, 6, 10, lo=0.3, hi=0.7)
+        episode = Episode(rng, n, 6, 10, lo=0.3, hi=0.7)
         side = rng.choice([-1.0, 1.0])
         for i in range(episode.start, min(n, episode.stop)):
             # Drift sideways until the object leaves the view, then come back.
@@ -284,7 +285,7 @@ def _wall_size(config: ApproachConfig) -> Tuple[int, int, float]:
             px_per_m)
 
 
-def _photo_scene(config: ApproachConfig, rng) -> _Scene:
+def photo_scene(config: ApproachConfig, rng) -> _Scene:
     """Photo wall with posters, a photo print as the target, similar prints as distractors."""
     height, width, px_per_m = _wall_size(config)
     wall_surface = textures.SURFACES[int(rng.integers(len(textures.SURFACES)))]
@@ -339,7 +340,7 @@ def _procedural_scene(rng) -> _Scene:
                   occluder)
 
 
-def _vignette(cam: CameraIntrinsics) -> np.ndarray:
+def vignette(cam: CameraIntrinsics) -> np.ndarray:
     """Relative illumination ``(H, W, 1)`` float32: a mild cos^4 fall-off (a quarter of it)."""
     u = (np.arange(cam.width, dtype=np.float32) - cam.cx) / cam.fx
     v = (np.arange(cam.height, dtype=np.float32) - cam.cy) / cam.fy
@@ -356,14 +357,14 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
     motion_rng, texture_rng, noise_rng = (np.random.default_rng(s) for s in
                                           np.random.SeedSequence(config.seed).spawn(3))
     cam, dist = config.camera, config.disturbances
-    scene = (_photo_scene(config, texture_rng) if config.textures == 'photo'
+    scene = (photo_scene(config, texture_rng) if config.textures == 'photo'
              else _procedural_scene(texture_rng))
     positions, yaws = _trajectory(config, motion_rng)
-    occlusion = _Episode(motion_rng, config.frames, 8, 14) if dist.occlusion else None
-    stick = _Episode(motion_rng, config.frames, 5, 8) if dist.stick_attack else None
+    occlusion = Episode(motion_rng, config.frames, 8, 14) if dist.occlusion else None
+    stick = Episode(motion_rng, config.frames, 5, 8) if dist.stick_attack else None
     lights = motion_rng.uniform(0, 2 * np.pi)
-    shadow = _Episode(motion_rng, config.frames, 10, 20) if dist.low_light else None
-    vignette = _vignette(cam)
+    shadow = Episode(motion_rng, config.frames, 10, 20) if dist.low_light else None
+    shading = vignette(cam)
     # Sensor noise: one field of standard normals, read at a random offset each frame (drawing
     # a frame of normals every frame would cost as much as the rest of the rendering).
     margin = 32
@@ -377,15 +378,15 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
         position, yaw = positions[index], yaws[index]
         # Background wall, fronto-parallel behind the object; it moves with the object's drift.
         wall_z = position[2] + config.background_range_m
-        frame = _render_wall(scene, position, wall_z, cam)
+        frame = render_wall(scene, position, wall_z, cam)
         if dist.distractors:
             for offset, mip in zip((-0.55, 0.6), scene.distractors):
                 center = np.array([position[0] + offset, position[1] + 0.1 * offset,
                                    wall_z - 0.05])
-                _composite(frame, mip, _project(corners_obj + center, cam))
-        corners = corners_obj @ _rot_y(yaw).T + position
-        projected = _project(corners, cam)
-        _composite(frame, scene.target, projected)
+                composite(frame, mip, project_points(corners_obj + center, cam))
+        corners = corners_obj @ rotation_y(yaw).T + position
+        projected = project_points(corners, cam)
+        composite(frame, scene.target, projected)
         if occlusion is not None and occlusion.phase(index) is not None:
             box = box_from_position(position, config.object_size_m, cam)
             cover = 0.25 + 0.35 * np.sin(np.pi * occlusion.phase(index))
@@ -402,7 +403,7 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
             # The UAM flies through a shadow: dark, and noisy from the camera's gain.
             gain *= 0.3 + 0.3 * abs(2 * shadow.phase(index) - 1)
             noise_scale = 2.4
-        frame *= vignette * np.float32(gain)
+        frame *= shading * np.float32(gain)
         # Shot and read noise: variance 2.25 + 0.05 I DN^2 (sigma 1.5 DN dark, 3 DN at I=128).
         sigma = np.sqrt(frame * np.float32(0.05) + np.float32(2.25)) * np.float32(noise_scale)
         dy, dx = (int(v) for v in noise_rng.integers(0, 2 * margin + 1, 2))
@@ -418,7 +419,7 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
         yield SimFrame(index, index / config.rate_hz, frame, box, position.copy(), visible)
 
 
-def _render_wall(scene: _Scene, position, wall_z: float, cam: CameraIntrinsics) -> np.ndarray:
+def render_wall(scene: _Scene, position, wall_z: float, cam: CameraIntrinsics) -> np.ndarray:
     """The wall seen from the camera, ``(H, W, 3)`` float32, sampled from its mip level."""
     scale_x = cam.fx / wall_z / scene.wall_px_per_m
     scale_y = cam.fy / wall_z / scene.wall_px_per_m
@@ -437,12 +438,13 @@ def _render_wall(scene: _Scene, position, wall_z: float, cam: CameraIntrinsics) 
     return frame.astype(np.float32)
 
 
-def _project(points_m: np.ndarray, cam: CameraIntrinsics) -> np.ndarray:
+def project_points(points_m: np.ndarray, cam: CameraIntrinsics) -> np.ndarray:
+    """Pinhole projection of ``(N, 3)`` camera-frame points, m, to ``(N, 2)`` image px."""
     return np.stack([cam.fx * points_m[:, 0] / points_m[:, 2] + cam.cx,
                      cam.fy * points_m[:, 1] / points_m[:, 2] + cam.cy], axis=1)
 
 
-def _composite(frame: np.ndarray, mip: _Mip, projected: np.ndarray) -> None:
+def composite(frame: np.ndarray, mip: _Mip, projected: np.ndarray) -> None:
     """Blend ``mip`` into float32 ``frame`` in place where its corners project to ``projected``.
 
     Only the bounding box of the projected quad is warped; the coverage mask is warped with

@@ -160,20 +160,20 @@ class ClosedLoopCamera:
         motion_rng, texture_rng, self._noise_rng = (
             np.random.default_rng(s) for s in np.random.SeedSequence(
                 [config.seed, 15]).spawn(3))
-        self.scene = _approach._photo_scene(self.approach, texture_rng)
+        self.scene = _approach.photo_scene(self.approach, texture_rng)
         cam = config.camera
-        self._vignette = _approach._vignette(cam)
+        self._vignette = _approach.vignette(cam)
         self._margin = 32
         self._noise = self._noise_rng.standard_normal(
             (cam.height + 2 * self._margin, cam.width + 2 * self._margin, 3), dtype=np.float32)
         # Viewpoint: the card turns by up to 25 deg and back over the episode's first half.
         self._yaw_sign = motion_rng.choice([-1.0, 1.0])
         first_half = max(2, frames // 2)
-        self.occlusion = (_approach._Episode(motion_rng, first_half, 6, 10)
+        self.occlusion = (_approach.Episode(motion_rng, first_half, 6, 10)
                           if dist.occlusion else None)
-        self.stick = (_approach._Episode(motion_rng, first_half, 4, 6)
+        self.stick = (_approach.Episode(motion_rng, first_half, 4, 6)
                       if dist.stick_attack else None)
-        self.shadow = (_approach._Episode(motion_rng, first_half, 8, 14)
+        self.shadow = (_approach.Episode(motion_rng, first_half, 8, 14)
                        if dist.low_light else None)
         self._lights = motion_rng.uniform(0, 2 * np.pi)
         self._previous = None
@@ -193,15 +193,16 @@ class ClosedLoopCamera:
         cam, dist, scene = self.config.camera, self.disturbances, self.scene
         position = np.asarray(position_m, np.float64)
         wall_z = position[2] + self.approach.background_range_m
-        frame = _approach._render_wall(scene, position, wall_z, cam)
+        frame = _approach.render_wall(scene, position, wall_z, cam)
         if dist.distractors:
             for offset, mip in zip((-0.55, 0.6), scene.distractors):
                 center = np.array([position[0] + offset, position[1] + 0.1 * offset,
                                    wall_z - 0.05])
-                _approach._composite(frame, mip, _approach._project(self._corners + center, cam))
-        corners = self._corners @ _approach._rot_y(self.yaw(index)).T + position
-        projected = _approach._project(corners, cam)
-        _approach._composite(frame, scene.target, projected)
+                _approach.composite(frame, mip,
+                                    _approach.project_points(self._corners + center, cam))
+        corners = self._corners @ _approach.rotation_y(self.yaw(index)).T + position
+        projected = _approach.project_points(corners, cam)
+        _approach.composite(frame, scene.target, projected)
         if self.occlusion is not None and self.occlusion.phase(index) is not None:
             box = _approach.box_from_position(position, self.approach.object_size_m, cam)
             cover = 0.25 + 0.35 * np.sin(np.pi * self.occlusion.phase(index))

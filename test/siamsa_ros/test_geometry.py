@@ -109,11 +109,12 @@ def test_a_non_finite_position_is_an_error_not_a_message():
 def test_area_range_reads_a_turned_target_better_than_its_width():
     camera = PinholeCamera(620.0, 620.0, 399.5, 299.5)
     # 0.30 x 0.20 m at 2 m, turned by 30 deg about its vertical axis: narrower, a bit taller.
-    from siamsa_core.sim.approach import CameraIntrinsics, _clipped_box, _project, _rot_y
+    from siamsa_core.sim.approach import (CameraIntrinsics, _clipped_box, project_points,
+                                          rotation_y)
 
     half = np.array([[-0.15, -0.1, 0], [0.15, -0.1, 0], [0.15, 0.1, 0], [-0.15, 0.1, 0]])
-    corners = half @ _rot_y(np.deg2rad(30)).T + (0.0, 0.0, 2.0)
-    box, _ = _clipped_box(_project(corners, CameraIntrinsics()), CameraIntrinsics())
+    corners = half @ rotation_y(np.deg2rad(30)).T + (0.0, 0.0, 2.0)
+    box, _ = _clipped_box(project_points(corners, CameraIntrinsics()), CameraIntrinsics())
     width_only = depth_m(box, box, camera, object_width_m=0.3)
     area = depth_m(box, box, camera, object_width_m=0.3, object_height_m=0.2)
     assert abs(width_only - 2.0) > 0.25 and abs(area - 2.0) < 0.4 * abs(width_only - 2.0)
