@@ -33,6 +33,7 @@ from siamsa_core.errors import ConfigError, ModelLoadError
 from siamsa_core.network.checkpoint import load_model, load_state_strict, save_checkpoint
 from siamsa_core.network.model import SiamSA
 from siamsa_core.network.random_model import build_random_model
+from siamsa_core.runtime import resolve_device
 from siamsa_core.training.config import UAMT_LAYOUT_KINDS, TrainConfig
 from siamsa_core.training.labels import Grid, build_targets
 from siamsa_core.training.losses import compute_losses
@@ -225,14 +226,11 @@ class Trainer:
             self._wrap()
 
     def _device(self, name: str) -> torch.device:
-        if name == 'auto':
-            name = 'cuda' if torch.cuda.is_available() else 'cpu'
-        device = torch.device(name)
+        """``resolve_device(name)``; under DDP on CUDA without an index, this rank's GPU."""
+        device = resolve_device(name)
         if device.type == 'cuda':
-            if not torch.cuda.is_available():
-                raise ConfigError('device cuda requested but no GPU is available')
-            device = torch.device('cuda', self.local_rank if device.index is None
-                                  else device.index)
+            if device.index is None:
+                device = torch.device('cuda', self.local_rank)
             torch.cuda.set_device(device)
         return device
 

@@ -97,6 +97,16 @@ def test_resume_continues_steps_lr_and_pairs(tmp_path):
     assert [r['total'] for r in rows] == [r['total'] for r in reference]
 
 
+@pytest.mark.parametrize('device', ['cuda:7', 'tpu', 'nonsense'])
+def test_an_unusable_device_is_a_config_error(tmp_path, device):
+    from siamsa_core.errors import ConfigError
+
+    if device.startswith('cuda') and torch.cuda.device_count() > 7:
+        pytest.skip('this machine has a cuda:7')
+    with pytest.raises(ConfigError, match='device'):
+        Trainer(_config(tmp_path, device=device), log=lambda m: None)
+
+
 def test_resume_without_state_is_an_error(tmp_path):
     from siamsa_core.errors import ConfigError
 
