@@ -30,6 +30,8 @@ import time
 import cv2
 import numpy as np
 
+from node_process import node_pid, proc_status_kb  # scripts/node_process.py
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VALID_T0 = 1_700_000_000_000_000_000
 U32 = 2 ** 32 - 1
@@ -189,32 +191,6 @@ def forged_header(kind, width, height):
             + b'\x03\x01\x22\x00\x02\x11\x01\x03\x11\x01\xff\xd9')
 
 
-def proc_kb(pid, field):
-    """A ``/proc/<pid>/status`` field (VmRSS, VmHWM) in kB; None when the process is gone."""
-    try:
-        with open(f'/proc/{pid}/status', encoding='ascii') as handle:
-            for line in handle:
-                if line.startswith(field + ':'):
-                    return int(line.split()[1])
-    except OSError:
-        return None
-    return None
-
-
-def node_pid(pid):
-    """The process that runs the node (the ROS wheels re-execute Python once at start-up)."""
-    for _ in range(200):
-        try:
-            with open(f'/proc/{pid}/task/{pid}/children', encoding='ascii') as handle:
-                children = handle.read().split()
-        except OSError:
-            return pid
-        if children:
-            return int(children[0])
-        time.sleep(0.05)
-    return pid
-
-
 class Peer:
     """Publishers on every subscription of the node, and the status answers by stamp."""
 
@@ -328,7 +304,7 @@ def run_phase(transport, seconds, seed, args, work):
             return False
 
         send_valid()
-        figures['rss_idle_mb'] = proc_kb(pid, 'VmRSS') / 1024
+        figures['rss_idle_mb'] = proc_status_kb(pid, 'VmRSS') / 1024
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             if args.per_type and min(sent.values()) >= args.per_type:
@@ -344,8 +320,8 @@ def run_phase(transport, seconds, seed, args, work):
                 proc, log = start_node(command, log_path)
                 peer.spin_until(peer.connected, args.start_timeout)
                 pid = node_pid(proc.pid)
-        figures['rss_peak_mb'] = proc_kb(pid, 'VmHWM') / 1024
-        figures['rss_end_mb'] = proc_kb(pid, 'VmRSS') / 1024
+        figures['rss_peak_mb'] = proc_status_kb(pid, 'VmHWM') / 1024
+        figures['rss_end_mb'] = proc_status_kb(pid, 'VmRSS') / 1024
     finally:
         if proc.poll() is None:
             proc.send_signal(2)

@@ -31,6 +31,8 @@ import time
 import cv2
 import numpy as np
 
+from node_process import node_pid, proc_status_kb  # scripts/node_process.py
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -84,29 +86,9 @@ def write_bag(path, frames, width, height, rate_hz, raw):
 
 
 def rss_mb(pid):
-    """Resident memory of a process, MB (VmRSS)."""
-    with open(f'/proc/{pid}/status', encoding='ascii') as handle:
-        for line in handle:
-            if line.startswith('VmRSS:'):
-                return int(line.split()[1]) / 1024
-    return float('nan')
-
-
-def child_pid(pid):
-    """The process that runs the node (the ROS wheels re-execute Python once at start-up)."""
-    for _ in range(100):
-        try:
-            with open(f'/proc/{pid}/task/{pid}/children', encoding='ascii') as handle:
-                children = handle.read().split()
-        except OSError:
-            return pid
-        if children:
-            return int(children[0])
-        with open(f'/proc/{pid}/cmdline', 'rb') as handle:
-            if b'siamsa' in handle.read():
-                return pid
-        time.sleep(0.05)
-    return pid
+    """Resident memory of a process, MB (VmRSS); NaN when it is gone."""
+    kb = proc_status_kb(pid, 'VmRSS')
+    return float('nan') if kb is None else kb / 1024
 
 
 def make_checkpoint(folder):
@@ -183,7 +165,7 @@ def main():
         stop = threading.Event()
 
         def sample():
-            pid = child_pid(node.pid)
+            pid = node_pid(node.pid)
             while not stop.is_set() and node.poll() is None:
                 samples.append((time.perf_counter(), rss_mb(pid)))
                 stop.wait(1.0)
@@ -195,7 +177,7 @@ def main():
             result = replay(bag_path, rate=None if args.lockstep else 1.0,
                             lockstep=args.lockstep, allow_missing=True, loops=args.loop,
                             grace_s=5.0, log=lambda text: print(text, flush=True))
-            rss_end = rss_mb(child_pid(node.pid))
+            rss_end = rss_mb(node_pid(node.pid))
         finally:
             stop.set()
             node.send_signal(2)
