@@ -39,6 +39,19 @@ def _ope_auc(model, dataset, names):
     return float(np.mean(list(aucs.values()))), aucs
 
 
+def _step_iou(model, dataset, names):
+    """Mean over the frames of ``names`` of the one-step IoU from the truth."""
+    import siamsa_core
+    from siamsa_core.runs.ope import step_ious_from_truth
+
+    ious = np.concatenate([step_ious_from_truth(siamsa_core.SiamSATracker(model),
+                                                dataset.video(name)) for name in names])
+    return float(np.mean(ious))
+
+
+RANKINGS = ('ope', 'step', 'both')
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('run', help='training run folder (config.json, epoch_NNN.pt)')
@@ -50,6 +63,11 @@ def main() -> int:
     parser.add_argument('--sims', required=True, help='held-back simulated approaches (UAMT)')
     parser.add_argument('--threads', type=int, default=1)
     parser.add_argument('--json', help='write every candidate here')
+    parser.add_argument('--rank-by', choices=RANKINGS, default='ope',
+                        help="ope: mean of the two success AUCs (default); step: mean of the "
+                        "two one-step IoUs from the truth (runs.ope.step_ious_from_truth: "
+                        "no drift, so lower variance, but blind to robustness); both: the "
+                        "mean of all four. step and both also compute the one-step IoUs")
     parser.add_argument('--write-best', metavar='OUT.pt',
                         help='write the best candidate here (its checkpoint with its '
                         'head_logit_weight)')
@@ -74,14 +92,25 @@ def main() -> int:
             model.config = dataclasses.replace(model.config, head_logit_weight=weight)
             real, per_video = _ope_auc(model, videos, videos.video_names)
             sim, per_sim = _ope_auc(model, sims, sims.video_names)
-            rows.append({'checkpoint': path, 'epoch': epoch, 'head_logit_weight': weight,
-                         'videos_auc': real, 'sims_auc': sim, 'mean': (real + sim) / 2,
-                         'per_video': per_video, 'per_sim': per_sim})
-            print(f'{os.path.basename(path)}  weight {weight:4.2f}  held-back videos {real:.3f}  '
-                  f'sim approaches {sim:.3f}  mean {(real + sim) / 2:.3f}', flush=True)
-    best = max(rows, key=lambda r: r['mean'])
-    print(f'best: {os.path.basename(best["checkpoint"])} weight {best["head_logit_weight"]:g} '
-          f'(mean {best["mean"]:.3f})')
+            row = {'checkpoint': path, 'epoch': epoch, 'head_logit_weight': weight,
+                   'videos_auc': real, 'sims_auc': sim, 'mean': (real + sim) / 2,
+                   'per_video': per_video, 'per_sim': per_sim}
+            line = (f'{os.path.basename(path)}  weight {weight:4.2f}  held-back videos '
+                    f'{real:.3f}  sim approaches {sim:.3f}  mean {(real + sim) / 2:.3f}')
+            if args.rank_by != 'ope':
+                row['videos_step_iou'] = _step_iou(model, videos, videos.video_names)
+                row['sims_step_iou'] = _step_iou(model, sims, sims.video_names)
+                row['step_mean'] = (row['videos_step_iou'] + row['sims_step_iou']) / 2
+                line += (f'  one-step IoU videos {row["videos_step_iou"]:.3f} sims '
+                         f'{row["sims_step_iou"]:.3f} mean {row["step_mean"]:.3f}')
+            row['rank'] = {'ope': row['mean'], 'step': row.get('step_mean'),
+                           'both': (row['mean'] + row.get('step_mean', 0.0)) / 2
+                           }[args.rank_by]
+            rows.append(row)
+            print(line, flush=True)
+    best = max(rows, key=lambda r: r['rank'])
+    print(f'best by {args.rank_by}: {os.path.basename(best["checkpoint"])} weight '
+          f'{best["head_logit_weight"]:g} ({best["rank"]:.3f})')
     if args.json:
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, 'w', encoding='utf-8') as handle:

@@ -12,12 +12,16 @@ import math
 import os
 import time
 from dataclasses import asdict, dataclass
-from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import (TYPE_CHECKING, Any, Callable, Dict, Iterable, List, Optional, Sequence,
+                    Tuple)
 
 import numpy as np
 
 from siamsa_core.datasets import UAMTDataset, Video, read_image_bgr
 from siamsa_core.errors import DatasetError
+
+if TYPE_CHECKING:
+    from siamsa_core.tracking.tracker import SiamSATracker
 
 _LOG = logging.getLogger(__name__)
 # Anything with init(image_bgr, box_xywh) and update(image_bgr) (module docstring).
@@ -118,6 +122,40 @@ def track_video(tracker: Tracker, video: Video, progress: bool = False
                    float(np.median(steps)) if steps.size else math.nan,
                    1e3 / mean_ms if steps.size and mean_ms > 0 else math.nan, '')
     return boxes, run
+
+
+def step_ious_from_truth(tracker: 'SiamSATracker', video: Video) -> np.ndarray:
+    """IoU of one tracker step started from the truth, for every frame with a usable truth.
+
+    For frame ``t`` the tracker state is the truth of frame ``t - 1`` (centre and size; the
+    template is the first frame's, cut from OPE's init box) and one :meth:`SiamSATracker.step` on frame
+    ``t`` is scored against the truth of frame ``t``. Unlike OPE, no frame depends on the
+    ones before it, so one lost target cannot decide a whole sequence's figure: a
+    lower-variance measure of the per-frame box quality (scale, aspect, position) than
+    success AUC, and no measure of robustness. Frames whose truth at ``t - 1`` or ``t`` is
+    missing, non-finite or under 1 px are skipped. Returns ``(K,)`` float64 IoUs.
+    """
+    from siamsa_core.evaluation.metrics import overlap_ratio
+    from siamsa_core.tracking.tracker import TrackerState
+
+    truth = np.asarray(video.gt_xywh, dtype=np.float64)
+    usable = np.all(np.isfinite(truth), axis=1) & (truth[:, 2] >= 1) & (truth[:, 3] >= 1)
+    if not usable[0]:
+        raise DatasetError(f'{video.name}: the first frame has no usable truth box')
+    start = tracker.start(read_image_bgr(video.frame_paths[0]), release_init_box(truth[0]))
+    ious = []
+    for index in range(1, len(truth)):
+        if not (usable[index - 1] and usable[index]):
+            continue
+        # The centre OPE's init box (x + 0.5, y + 0.5, w, h) gives, so the state's box_xywh
+        # is the truth itself.
+        x, y, w, h = truth[index - 1]
+        state = TrackerState(np.array([x + w / 2, y + h / 2]), np.array([w, h]),
+                             start.pad_color_bgr, start.features)
+        _, result = tracker.step(state, read_image_bgr(video.frame_paths[index]))
+        ious.append(float(overlap_ratio(np.asarray([result.box_xywh]),
+                                        truth[index:index + 1])[0]))
+    return np.asarray(ious, dtype=np.float64)
 
 
 def run_ope(make_tracker: Callable[[], object], dataset: UAMTDataset, out_dir: str,
