@@ -1,17 +1,19 @@
 #!/usr/bin/env bash
 # Score every epoch of the default model's training runs on held-back simulated approaches
-# (seeds 3000-3005, never trained on), next to the held-back train videos that each run's
-# log.json already holds; prints one line per epoch. The shipped epoch is the best mean of the two.
+# (seeds 3000-3023, never trained on; SIMS=6 for the first six, which rounds 1-8 used), next
+# to the held-back train videos that each run's log.json already holds; prints one line per
+# epoch. The shipped epoch is the best mean of the two.
 #   scripts/select_epoch.sh runs/effnet runs/effnet_stage2 > results/select.txt
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SIAMSA=${SIAMSA:-.venv/bin/siamsa}
-SEL=runs/data/sim_select
-scripts/render_approaches.sh "$SEL" 3000 6 photo > /dev/null
+SIMS=${SIMS:-24}
+SEL=runs/data/sim_select$([ "$SIMS" = 6 ] || echo "$SIMS")
+scripts/render_approaches.sh "$SEL" 3000 "$SIMS" photo > /dev/null
 for run in "$@"; do
   for ckpt in "$run"/epoch_*.pt; do
     name=$(basename "$run")_$(basename "$ckpt" .pt)
-    out=results/select/$name
+    out=results/select_$(basename "$SEL")/$name
     [ -f "$out.json" ] || {
       "$SIAMSA" run-ope --dataset "$SEL" --out "$out" --checkpoint "$ckpt" --backend onnx \
         --threads 1 --no-progress > /dev/null 2>&1
