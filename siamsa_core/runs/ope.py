@@ -128,9 +128,10 @@ def step_ious_from_truth(tracker: 'SiamSATracker', video: Video) -> np.ndarray:
     """IoU of one tracker step started from the truth, for every frame with a usable truth.
 
     For frame ``t`` the tracker state is the truth of frame ``t - 1`` (centre and size; the
-    template is the first frame's, cut from OPE's init box) and one :meth:`SiamSATracker.step` on frame
-    ``t`` is scored against the truth of frame ``t``. Unlike OPE, no frame depends on the
-    ones before it, so one lost target cannot decide a whole sequence's figure: a
+    template is the first frame's, cut from OPE's init box) and one
+    :meth:`SiamSATracker.step` on frame ``t`` is scored against the truth of frame ``t``.
+    Unlike OPE, no frame depends on the ones before it, so one lost target cannot decide a
+    whole sequence's figure: a
     lower-variance measure of the per-frame box quality (scale, aspect, position) than
     success AUC, and no measure of robustness. Frames whose truth at ``t - 1`` or ``t`` is
     missing, non-finite or under 1 px are skipped. Returns ``(K,)`` float64 IoUs.

@@ -284,14 +284,12 @@ def patch_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Trac
 
     tracks = []
     for name, key, paths in _patch_frames(source, exclude):
-        size_wh = None
         for index, path in enumerate(paths):
-            if size_wh is None or len(paths) == 1:
-                frame = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
-                if frame is None:
+            if index == 0:  # a video's frames share one size; an image is a group of its own
+                first = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+                if first is None:
                     raise DatasetError(f'{path}: not a readable image')
-                size_wh = frame.shape[1], frame.shape[0]
-            width, height = size_wh
+                height, width = first.shape
             rng = np.random.default_rng(zlib.crc32(os.path.relpath(path, source.root).encode()))
             for number in range(source.patches_per_frame):
                 area = rng.uniform(*PATCH_AREA_RANGE) * width * height
