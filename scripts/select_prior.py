@@ -52,6 +52,24 @@ def _step_iou(model, dataset, names):
 RANKINGS = ('ope', 'step', 'both')
 
 
+def _extra_videos(text, run_config):
+    """``ROOT=VIDEO,VIDEO``: held-back tracks of another training root, checked to be left out
+    of every source of the run that reads that root (a leak would make the figure a training
+    score)."""
+    root, _, names = text.partition('=')
+    videos = [n for n in names.split(',') if n]
+    if not videos:
+        raise SystemExit(f'--extra {text}: give ROOT=VIDEO[,VIDEO...]')
+    root = os.path.realpath(root)
+    for source in run_config['sources']:
+        if os.path.realpath(source['root']) == root:
+            missing = sorted(set(videos) - set(source.get('exclude_videos') or ()))
+            if missing:
+                raise SystemExit(f'--extra: the run trains on {missing} ({source["kind"]} '
+                                 f'source of {source["root"]}); they are not held back')
+    return root, videos
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('run', help='training run folder (config.json, epoch_NNN.pt)')
@@ -62,6 +80,10 @@ def main() -> int:
     parser.add_argument('--weights', default='0,0.3,1', help='head_logit_weight values')
     parser.add_argument('--sims', required=True, help='held-back simulated approaches (UAMT)')
     parser.add_argument('--threads', type=int, default=1)
+    parser.add_argument('--extra', metavar='ROOT=VIDEO,VIDEO',
+                        help='a third held-back set: these tracks of a UAMT root, which the '
+                        "run's sources must exclude (exclude_videos); the mean is then over "
+                        'three AUCs')
     parser.add_argument('--json', help='write every candidate here')
     parser.add_argument('--rank-by', choices=RANKINGS, default='ope',
                         help="ope: mean of the two success AUCs (default); step: mean of the "
@@ -80,9 +102,11 @@ def main() -> int:
 
     torch.set_num_threads(args.threads)
     with open(os.path.join(args.run, 'config.json'), encoding='utf-8') as handle:
-        validation = json.load(handle)['validation']
+        run_config = json.load(handle)
+    validation = run_config['validation']
     videos = UAMTDataset(validation['root'], list(validation['videos']))
     sims = UAMTDataset(args.sims)
+    extra = UAMTDataset(*_extra_videos(args.extra, run_config)) if args.extra else None
     rows = []
     candidates = ([(0, path) for path in args.checkpoints] if args.checkpoints else
                   [(e, os.path.join(args.run, f'epoch_{e:03d}.pt')) for e in args.epochs])
@@ -96,7 +120,12 @@ def main() -> int:
                    'videos_auc': real, 'sims_auc': sim, 'mean': (real + sim) / 2,
                    'per_video': per_video, 'per_sim': per_sim}
             line = (f'{os.path.basename(path)}  weight {weight:4.2f}  held-back videos '
-                    f'{real:.3f}  sim approaches {sim:.3f}  mean {(real + sim) / 2:.3f}')
+                    f'{real:.3f}  sim approaches {sim:.3f}')
+            if extra is not None:
+                row['extra_auc'], row['per_extra'] = _ope_auc(model, extra, extra.video_names)
+                row['mean'] = (real + sim + row['extra_auc']) / 3
+                line += f'  extra tracks {row["extra_auc"]:.3f}'
+            line += f'  mean {row["mean"]:.3f}'
             if args.rank_by != 'ope':
                 row['videos_step_iou'] = _step_iou(model, videos, videos.video_names)
                 row['sims_step_iou'] = _step_iou(model, sims, sims.video_names)
