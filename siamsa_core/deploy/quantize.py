@@ -58,6 +58,17 @@ def calibration_pairs(dataset_root: str, videos: Sequence[str] = (),
     return pairs
 
 
+def _backbone_of(model_proto) -> str:
+    """The ``backbone`` of the model a graph was exported from (``'alexnet'`` when its
+    ``siamsa.model_config`` does not name one)."""
+    metadata = {p.key: p.value for p in model_proto.metadata_props}
+    try:
+        config = json.loads(metadata.get('siamsa.model_config', '{}'))
+    except ValueError:
+        raise ExportError('graph metadata siamsa.model_config is not JSON') from None
+    return str(config.get('backbone', 'alexnet'))
+
+
 def quantize_track_graph(export_dir: str, pairs: Sequence[CropPair],
                          calibration: str = '') -> str:
     """Write ``export_dir/track_int8.onnx``, calibrated on ``pairs``; returns its path.
@@ -99,6 +110,12 @@ def quantize_track_graph(export_dir: str, pairs: Sequence[CropPair],
         quant_pre_process(track_path, prepared)
         keep_fp32 = [node.name for node in onnx.load(prepared).graph.node
                      if node.name.startswith(FP32_NODE_PREFIXES)]
+        backbone = _backbone_of(onnx.load(track_path, load_external_data=False))
+        if backbone != 'alexnet' and not keep_fp32:
+            # The prefixes are module paths: a renamed module would quantise the pretrained
+            # features silently (and cost the accuracy measured above).
+            raise ExportError(f'{track_path}: no node of the {backbone} backbone matches '
+                              f'{FP32_NODE_PREFIXES}, the nodes int8 keeps in fp32')
         quantize_static(prepared, out_path, _Reader(), quant_format=QuantFormat.QDQ,
                         per_channel=True, activation_type=QuantType.QUInt8,
                         weight_type=QuantType.QInt8, op_types_to_quantize=list(QUANTIZED_OPS),

@@ -124,3 +124,22 @@ def test_int8_keeps_pretrained_features_in_fp32_and_quantises_alexnet(tmp_path):
     alexnet = build_random_model(ModelConfig.preset('iros22', 0.125))
     quantised, _ = quantised_convs(alexnet, 'alexnet')
     assert any(n.startswith('/backbone/layer1/') for n in quantised)
+
+
+def test_pretrained_features_matching_no_fp32_prefix_are_an_error(tmp_path, monkeypatch):
+    # The kept-fp32 nodes are found by module path; a renamed module must not quantise the
+    # pretrained features silently.
+    import dataclasses
+
+    from siamsa_core.config import ModelConfig
+    from siamsa_core.deploy import quantize
+    from siamsa_core.network.random_model import build_random_model
+
+    model = build_random_model(dataclasses.replace(
+        ModelConfig.preset('iros22', 0.125, backbone='efficientnet_lite0_s4s16'),
+        correlation_prior=True))
+    out = str(tmp_path / 'effnet')
+    export_onnx(model, out)
+    monkeypatch.setattr(quantize, 'FP32_NODE_PREFIXES', ('/backbone/renamed/',))
+    with pytest.raises(ExportError, match='efficientnet_lite0_s4s16 backbone matches'):
+        quantize_track_graph(out, real_crop_pairs(VAL_DATASET, 'VOT_ball1', 1))
