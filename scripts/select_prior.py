@@ -86,10 +86,11 @@ def main() -> int:
                         'three AUCs')
     parser.add_argument('--json', help='write every candidate here')
     parser.add_argument('--rank-by', choices=RANKINGS, default='ope',
-                        help="ope: mean of the two success AUCs (default); step: mean of the "
-                        "two one-step IoUs from the truth (runs.ope.step_ious_from_truth: "
-                        "no drift, so lower variance, but blind to robustness); both: the "
-                        "mean of all four. step and both also compute the one-step IoUs")
+                        help="ope: mean of the success AUCs (default); step: mean of the "
+                        "one-step IoUs from the truth of the same sets "
+                        "(runs.ope.step_ious_from_truth: no drift, so lower variance, but "
+                        "blind to robustness); both: the mean of the two. step and both also "
+                        "compute the one-step IoUs")
     parser.add_argument('--write-best', metavar='OUT.pt',
                         help='write the best candidate here (its checkpoint with its '
                         'head_logit_weight)')
@@ -127,11 +128,13 @@ def main() -> int:
                 line += f'  extra tracks {row["extra_auc"]:.3f}'
             line += f'  mean {row["mean"]:.3f}'
             if args.rank_by != 'ope':
-                row['videos_step_iou'] = _step_iou(model, videos, videos.video_names)
-                row['sims_step_iou'] = _step_iou(model, sims, sims.video_names)
-                row['step_mean'] = (row['videos_step_iou'] + row['sims_step_iou']) / 2
-                line += (f'  one-step IoU videos {row["videos_step_iou"]:.3f} sims '
-                         f'{row["sims_step_iou"]:.3f} mean {row["step_mean"]:.3f}')
+                sets = {'videos': videos, 'sims': sims, **({'extra': extra} if extra else {})}
+                steps = {key: _step_iou(model, data, data.video_names)
+                         for key, data in sets.items()}
+                row.update({f'{key}_step_iou': value for key, value in steps.items()})
+                row['step_mean'] = float(np.mean(list(steps.values())))
+                line += ('  one-step IoU ' + ' '.join(f'{k} {v:.3f}' for k, v in steps.items())
+                         + f' mean {row["step_mean"]:.3f}')
             row['rank'] = {'ope': row['mean'], 'step': row.get('step_mean'),
                            'both': (row['mean'] + row.get('step_mean', 0.0)) / 2
                            }[args.rank_by]
