@@ -93,6 +93,11 @@ class LoadedInference:
     note: str = ''
 
 
+# Measured with scripts/precision_accuracy.sh on datasets/val (README, *Default model*).
+BUNDLED_BF16_NOTE = ('bf16 costs the bundled model 0.06 val AUC: OpenVINO bf16 0.467, torch '
+                     'bf16 0.461, fp32 0.529')
+
+
 def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelChoice, bool, str]:
     """Settle what ``choice`` runs: ``(resolved choice, graphs alone, note)``.
 
@@ -100,12 +105,13 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
 
     - backend ``'auto'``: ``'torch'`` on a GPU device; else ``'openvino'`` where OpenVINO is
       installed, else ``'onnx'`` (ONNX Runtime, a base dependency). Measured on the node end
-      to end (docs/onnx.md): OpenVINO bf16 13.7 ms p50, fp32 18.3, ONNX Runtime 19.6, torch
-      30.0, at the same val AUC within 0.01;
+      to end with the bundled model (docs/ros_node.md): OpenVINO fp32 21.9 ms p50, ONNX
+      Runtime fp32 29.2, torch fp32 57.3, all at val AUC 0.529;
     - precision ``'auto'``: ``'fp32'`` on every backend. bf16 is offered, not chosen: on the
       bundled model it costs 0.06 val AUC (OpenVINO bf16 0.467 against fp32 0.529) for a 12 %
       shorter tracker step (11.3 against 12.9 ms); the note says where OpenVINO's CPU plugin
-      has native bf16 (AMX or AVX-512-BF16);
+      has native bf16 (AMX or AVX-512-BF16), and it states that loss when bf16 is asked for
+      the bundled model;
     - backend ``'torch'`` without torch: :class:`ConfigError` saying how to install it;
     - onnx / openvino without ``onnx_dir``, checkpoint or random weights, with the bundled
       default model (``$SIAMSA_DEFAULT_WEIGHTS`` unset): the bundled graphs, run alone;
@@ -131,10 +137,13 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
         raise ConfigError(f'the {backend} backend runs {BACKEND_PRECISIONS[backend]}, not '
                           f'{precision!r}' + (f' ({note})' if note else ''))
     resolved = dataclasses.replace(choice, backend=backend, precision=precision)
+    own_model = bool(choice.checkpoint or choice.random_weights)
+    if (precision == 'bf16' and not own_model and not choice.onnx_dir
+            and not default_overridden()):
+        note = ((note + '; ') if note else '') + BUNDLED_BF16_NOTE
     if backend == 'torch':
         require_torch('the torch backend')
         return resolved, False, note
-    own_model = bool(choice.checkpoint or choice.random_weights)
     if choice.onnx_dir:
         return resolved, not own_model, note
     if not own_model and not default_overridden() and precision != 'int8':

@@ -56,3 +56,22 @@ def test_the_cpu_check_reads_openvino():
     from siamsa_core.runtime import openvino_available, openvino_cpu_has_bf16
     assert openvino_available()
     assert isinstance(openvino_cpu_has_bf16(), bool)
+
+
+def test_bf16_on_the_bundled_model_states_its_measured_loss(monkeypatch):
+    from siamsa_core.deploy import builder
+
+    monkeypatch.delenv('SIAMSA_DEFAULT_WEIGHTS', raising=False)
+    for backend in ('openvino', 'torch'):
+        if backend == 'openvino':
+            pytest.importorskip('openvino')
+        else:
+            pytest.importorskip('torch')
+        note = _resolve(backend=backend, precision='bf16')[2]
+        assert builder.BUNDLED_BF16_NOTE in note, (backend, note)
+    # Other models' bf16 loss is not known: no such note.
+    assert builder.BUNDLED_BF16_NOTE not in _resolve(backend='openvino', precision='bf16',
+                                                     onnx_dir='graphs')[2]
+    assert builder.BUNDLED_BF16_NOTE not in _resolve(backend='torch', precision='bf16',
+                                                     checkpoint='model.pt')[2]
+    assert builder.BUNDLED_BF16_NOTE not in _resolve(backend='openvino', precision='fp32')[2]
