@@ -132,21 +132,21 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
         note = ((note + '; ') if note else '') + 'precision auto runs fp32'
         if backend == 'openvino' and openvino_cpu_has_bf16():
             note += (' (this CPU runs bf16 natively: precision bf16 is faster but changes '
-                     'the accuracy, measure it; the bundled model loses 0.06 val AUC)')
+                     f'the accuracy, measure it; {BUNDLED_BF16_NOTE})')
     if precision not in BACKEND_PRECISIONS[backend]:
         raise ConfigError(f'the {backend} backend runs {BACKEND_PRECISIONS[backend]}, not '
                           f'{precision!r}' + (f' ({note})' if note else ''))
     resolved = dataclasses.replace(choice, backend=backend, precision=precision)
     own_model = bool(choice.checkpoint or choice.random_weights)
-    if (precision == 'bf16' and not own_model and not choice.onnx_dir
-            and not default_overridden()):
+    bundled = not own_model and not default_overridden()
+    if precision == 'bf16' and bundled and not choice.onnx_dir:
         note = ((note + '; ') if note else '') + BUNDLED_BF16_NOTE
     if backend == 'torch':
         require_torch('the torch backend')
         return resolved, False, note
     if choice.onnx_dir:
         return resolved, not own_model, note
-    if not own_model and not default_overridden() and precision != 'int8':
+    if bundled and precision != 'int8':
         graphs = bundled_graphs(missing_hint)
         note = ((note + '; ') if note else '') + 'the bundled default model as exported graphs'
         return dataclasses.replace(resolved, onnx_dir=graphs), True, note

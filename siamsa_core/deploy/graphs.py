@@ -85,14 +85,18 @@ def graph_pair_contract(export_dir: str, graphs: Dict[str, Tuple[str, Dict[str, 
             contract['track']['search'][-1])
 
 
+def model_config_of(metadata: Dict[str, str]) -> Dict[str, object]:
+    """The ``siamsa.model_config`` of a graph's metadata as a dict (empty when absent)."""
+    try:
+        return json.loads(metadata.get('siamsa.model_config', '{}'))
+    except ValueError:
+        raise ExportError('graph metadata siamsa.model_config is not JSON') from None
+
+
 def box_anchor_of(metadata: Dict[str, str]) -> str:
     """The ``box_anchor`` of the model a graph was exported from (``'apn'`` when its
     ``siamsa.model_config`` does not name one: every graph written before the field existed)."""
-    try:
-        config = json.loads(metadata.get('siamsa.model_config', '{}'))
-    except ValueError:
-        raise ExportError('graph metadata siamsa.model_config is not JSON') from None
-    return str(config.get('box_anchor', 'apn'))
+    return str(model_config_of(metadata).get('box_anchor', 'apn'))
 
 
 def graph_pair_paths(export_dir: str, precision: str = 'fp32') -> Dict[str, str]:

@@ -22,7 +22,8 @@ from typing import Dict, List, Sequence
 import numpy as np
 
 from siamsa_core.deploy.graphs import (FEATURE_NAMES, MANIFEST_FILE, TEMPLATE_FILE, TRACK_FILE,
-                                       TRACK_INT8_FILE, CropPair, require_onnx)
+                                       TRACK_INT8_FILE, CropPair, model_config_of,
+                                       require_onnx)
 from siamsa_core.deploy.onnx_export import real_crop_pairs
 from siamsa_core.errors import ExportError
 # Quantised op types: every convolution (backbone, SE, heads, the correlations) and the
@@ -56,17 +57,6 @@ def calibration_pairs(dataset_root: str, videos: Sequence[str] = (),
     if not pairs:
         raise ExportError(f'no calibration crops in {dataset_root} (videos {names})')
     return pairs
-
-
-def _backbone_of(model_proto) -> str:
-    """The ``backbone`` of the model a graph was exported from (``'alexnet'`` when its
-    ``siamsa.model_config`` does not name one)."""
-    metadata = {p.key: p.value for p in model_proto.metadata_props}
-    try:
-        config = json.loads(metadata.get('siamsa.model_config', '{}'))
-    except ValueError:
-        raise ExportError('graph metadata siamsa.model_config is not JSON') from None
-    return str(config.get('backbone', 'alexnet'))
 
 
 def quantize_track_graph(export_dir: str, pairs: Sequence[CropPair],
@@ -105,12 +95,13 @@ def quantize_track_graph(export_dir: str, pairs: Sequence[CropPair],
             return next(self._feeds, None)
 
     out_path = os.path.join(export_dir, TRACK_INT8_FILE)
+    metadata = {p.key: p.value for p in onnx.load(track_path).metadata_props}
     with tempfile.TemporaryDirectory(prefix='siamsa_int8_') as work:
         prepared = os.path.join(work, 'track_prepared.onnx')
         quant_pre_process(track_path, prepared)
         keep_fp32 = [node.name for node in onnx.load(prepared).graph.node
                      if node.name.startswith(FP32_NODE_PREFIXES)]
-        backbone = _backbone_of(onnx.load(track_path, load_external_data=False))
+        backbone = str(model_config_of(metadata).get('backbone', 'alexnet'))
         if backbone != 'alexnet' and not keep_fp32:
             # The prefixes are module paths: a renamed module would quantise the pretrained
             # features silently (and cost the accuracy measured above).
@@ -121,10 +112,8 @@ def quantize_track_graph(export_dir: str, pairs: Sequence[CropPair],
                         weight_type=QuantType.QInt8, op_types_to_quantize=list(QUANTIZED_OPS),
                         nodes_to_exclude=keep_fp32,
                         calibrate_method=CalibrationMethod.MinMax)
-    source = onnx.load(track_path)
     proto = onnx.load(out_path)
     del proto.metadata_props[:]
-    metadata = {p.key: p.value for p in source.metadata_props}
     metadata.update({'siamsa.precision': 'int8', 'siamsa.calibration': calibration,
                      'siamsa.calibration_pairs': str(len(feeds))})
     for key, value in metadata.items():
