@@ -12,6 +12,7 @@ siamsa_tracker:
     initial_range_m: 0.0
     object_height_m: 0.0        # with object_width_m: Z from the box area [m]
     size_rate_gain: 0.0         # approach-aware size update (0 = the release; 0.5 for approaches)
+    size_source: network        # network (the release) | flow (box scale from optical flow)
     low_confidence_score: 0.3
     lost_score: 0.15
     lost_patience: 3            # [frames]

@@ -48,15 +48,18 @@ def _seeds(text):
     return list(range(int(first), int(last or first) + 1))
 
 
-def track_sequence(frames, camera, gain, model, rows, object_size_m=(0.30, 0.20)):
-    """Track one rendered approach with ``size_rate_gain=gain``; append per-frame figures."""
+def track_sequence(frames, camera, gain, model, rows, object_size_m=(0.30, 0.20),
+                   size_source='network'):
+    """Track one rendered approach with ``size_rate_gain=gain`` and ``size_source``; append
+    per-frame figures."""
     from siamsa_core import SiamSATracker, TrackerConfig
     from siamsa_core.control import estimator
     from siamsa_core.runs.ope import release_init_box
     from siamsa_ros.geometry import PinholeCamera, position_m
 
     tracker = SiamSATracker(model, TrackerConfig.preset(model.config.variant,
-                                                        size_rate_gain=gain))
+                                                        size_rate_gain=gain,
+                                                        size_source=size_source))
     config = estimator.EstimatorConfig()
     cam = PinholeCamera(camera.fx, camera.fy, camera.cx, camera.cy)
     init = release_init_box(frames[0].box_xywh)
@@ -107,6 +110,9 @@ def main(argv=None) -> int:
     parser.add_argument('--seeds', default='0-19')
     parser.add_argument('--profile', default='default', choices=('calm', 'default', 'stress'))
     parser.add_argument('--gains', default='0,0.5', help='size_rate_gain values to compare')
+    parser.add_argument('--size-sources', default='network',
+                        help='TrackerConfig.size_source values to compare (network, flow), '
+                        'each with every gain')
     parser.add_argument('--frames', type=int, default=80)
     parser.add_argument('--demo', action='store_true',
                         help='the demo clip (bags/demo_approach) instead of --seeds')
@@ -120,28 +126,34 @@ def main(argv=None) -> int:
 
     configure_threads(1)
     model = siamsa_core.load_model(default_checkpoint('no bundled model'))
-    gains = [float(g) for g in args.gains.split(',')]
-    rows = {gain: {k: [] for k in ('z_width', 'z_area', 'x', 'y', 'z_target', 'inside')}
-            for gain in gains}
+    settings = [(float(g), source) for source in args.size_sources.split(',')
+                for g in args.gains.split(',')]
+    rows = {setting: {k: [] for k in ('z_width', 'z_area', 'x', 'y', 'z_target', 'inside')}
+            for setting in settings}
     if args.demo:
         from siamsa_core.sim.demo import DEMO_CONFIG
 
         frames = _demo_frames()
-        for gain in gains:
-            track_sequence(frames, DEMO_CONFIG.camera, gain, model, rows[gain])
+        for gain, source in settings:
+            track_sequence(frames, DEMO_CONFIG.camera, gain, model, rows[gain, source],
+                           size_source=source)
         args.profile, args.seeds = 'demo clip', '2022'
     for seed in [] if args.demo else _seeds(args.seeds):
         config = ApproachConfig(frames=args.frames, start_range_m=3.0, end_range_m=0.5,
                                 disturbances=PROFILES[args.profile], seed=seed)
         frames = list(render_approach(config))
-        for gain in gains:
-            track_sequence(frames, config.camera, gain, model, rows[gain])
+        for gain, source in settings:
+            track_sequence(frames, config.camera, gain, model, rows[gain, source],
+                           size_source=source)
     report = {'profile': args.profile, 'seeds': args.seeds, 'settings': {}}
-    for gain in gains:
-        figures = summarise(rows[gain])
-        report['settings'][f'size_rate_gain={gain:g}'] = figures
+    for gain, source in settings:
+        figures = summarise(rows[gain, source])
+        name = f'size_rate_gain={gain:g}'
+        if source != 'network':
+            name += f',size_source={source}'
+        report['settings'][name] = figures
         pct = {k: 100 * v for k, v in figures.items()}
-        print(f'{args.profile} seeds {args.seeds} size_rate_gain {gain:g}: '
+        print(f'{args.profile} seeds {args.seeds} size_rate_gain {gain:g} size_source {source}: '
               f'Z (width) {pct["z_width_median"]:.1f} / {pct["z_width_p90"]:.1f} %, '
               f'Z (area) {pct["z_area_median"]:.1f} / {pct["z_area_p90"]:.1f} %, '
               f'X {pct["x_median"]:.2f} / {pct["x_p90"]:.2f} %, '

@@ -70,6 +70,10 @@ def default_group_norm_groups(head_channels: int) -> int:
 # What ``loc`` is decoded against (:attr:`ModelConfig.box_anchor`); ``'apn'`` is the release.
 BOX_ANCHORS = ('apn', 'previous')
 
+# Where the tracker's box scale comes from (:attr:`TrackerConfig.size_source`); ``'network'``
+# is the release.
+SIZE_SOURCES = ('network', 'flow')
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -267,6 +271,14 @@ class TrackerConfig:
             regression moves only part of the way from the current size, and ``lr`` smooths
             that again); with the predicted size the lag of a steady approach goes to zero.
         max_size_rate: bound of that growth rate, log size per frame (0.2: 22 % per frame).
+        size_source: where the box's scale ``sqrt(w h)`` comes from (not in the release; one
+            of :data:`SIZE_SOURCES`). ``'network'``: the release's size update. ``'flow'``: the
+            previous scale times the target's own image expansion, measured by optical flow
+            inside the box (:mod:`siamsa_core.tracking.flow_scale`), whenever that measurement
+            succeeds and the score is at least ``low_confidence_score``; the network's update
+            otherwise, and for the aspect ratio always. For rigid targets on an approach: the
+            flow has no learnt size prior, so the range from the box does not inherit the
+            model's size bias; it costs about 2-4 ms per frame.
         aspect_rate: share of each size update that may change the box's aspect ratio (not in
             the release; 1 = the release's independent ``w`` / ``h`` update, bit for bit; 0 =
             the init box's aspect ratio is kept and only the scale ``sqrt(w h)`` follows the
@@ -290,6 +302,7 @@ class TrackerConfig:
     size_rate_gain: float = 0.0
     max_size_rate: float = 0.2
     aspect_rate: float = 1.0
+    size_source: str = 'network'
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))
@@ -312,6 +325,9 @@ class TrackerConfig:
             raise ConfigError('lost_score must not exceed low_confidence_score')
         if self.lost_patience < 1:
             raise ConfigError(f'lost_patience must be >= 1, got {self.lost_patience}')
+        if self.size_source not in SIZE_SOURCES:
+            raise ConfigError(f'size_source must be one of {SIZE_SOURCES}, got '
+                              f'{self.size_source!r}')
 
     @property
     def score_size(self) -> int:

@@ -62,7 +62,8 @@ def node_commands(python: str, tracker_params: Sequence[str], controller_params:
     tracker = [python, '-m', 'siamsa_core.cli', 'node', '--ros-args',
                '-p', 'image_transport:=compressed', '-p', 'image_qos:=reliable',
                '-p', 'object_width_m:=0.3', '-p', 'object_height_m:=0.2',
-               '-p', 'size_rate_gain:=0.5', '-p', 'threads:=1', '-p', 'log_throttle_s:=30.0']
+               '-p', 'size_rate_gain:=0.5', '-p', 'size_source:=flow', '-p', 'threads:=1',
+               '-p', 'log_throttle_s:=30.0']
     for param in tracker_params:
         tracker += ['-p', param]
     controller = [python, '-m', 'siamsa_core.cli', 'controller', '--ros-args',
@@ -88,7 +89,7 @@ class _Link:
 
         self.record = record
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        rclpy.init(args=['siamsa_closed_loop'], context=self.context)
         self.node = rclpy.create_node('siamsa_closed_loop', context=self.context)
         qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          depth=10, durability=DurabilityPolicy.VOLATILE)

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, Callable, Optional, Tuple
 
 from siamsa_core.config import (AUTO_BACKEND, AUTO_PRECISION, BACKEND_CHOICES,
                                 BACKEND_PRECISIONS, PRECISION_CHOICES, RANDOM_MODEL_WIDTH,
-                                VARIANTS, TrackerConfig)
+                                SIZE_SOURCES, VARIANTS, TrackerConfig)
 from siamsa_core.errors import ConfigError
 
 if TYPE_CHECKING:  # annotations only: the table imports neither rclpy nor torch
@@ -94,6 +94,12 @@ PARAMETERS = (
               'the size growth rate that predicts the box size one frame ahead, so that the '
               'size (and Z) keeps up with an approach; 0 = the release\'s size update',
               minimum=0.0, maximum=1.0),
+    ParamSpec('size_source', 'network', 'where the box scale comes from (not in the '
+              'release): network = the release\'s size update; flow = the previous scale times '
+              'the target\'s image expansion measured by optical flow in the box (no learnt '
+              'size prior, so Z does not inherit the model\'s size bias; rigid targets; about '
+              '2-4 ms per frame), the network\'s when the flow fails or the score is low',
+              choices=SIZE_SOURCES),
     ParamSpec('aspect_rate', 1.0, 'share of each size update that may change the box\'s '
               'aspect ratio (not in the release): 1 = the release\'s independent w / h update, '
               '0 = keep the init box\'s aspect ratio (rigid objects), only the scale follows',
@@ -157,6 +163,7 @@ class NodeSettings:
     initial_range_m: float = DEFAULTS['initial_range_m']
     object_height_m: float = DEFAULTS['object_height_m']
     size_rate_gain: float = DEFAULTS['size_rate_gain']
+    size_source: str = DEFAULTS['size_source']
     aspect_rate: float = DEFAULTS['aspect_rate']
     target_child_frame_id: str = DEFAULTS['target_child_frame_id']
     target_accel_noise_mps2: float = DEFAULTS['target_accel_noise_mps2']
@@ -255,7 +262,8 @@ def tracker_config(settings: NodeSettings, variant: str) -> TrackerConfig:
                                 lost_score=settings.lost_score,
                                 lost_patience=settings.lost_patience,
                                 size_rate_gain=settings.size_rate_gain,
-                                aspect_rate=settings.aspect_rate)
+                                aspect_rate=settings.aspect_rate,
+                                size_source=settings.size_source)
 
 
 def estimator_config(settings: NodeSettings) -> 'EstimatorConfig':

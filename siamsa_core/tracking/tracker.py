@@ -18,6 +18,7 @@ import numpy as np
 from siamsa_core.tracking.anchors import anchors_from_shape, decode_boxes, grid_xy_px
 from siamsa_core.tracking.backend import InferenceBackend, as_backend
 from siamsa_core.config import BOX_ANCHORS, TrackerConfig, TrackStatus
+from siamsa_core.tracking import flow_scale
 from siamsa_core.geometry import CONTEXT_AMOUNT, context_size
 from siamsa_core.tracking.crop import CROP_FORMATS, CROP_NCHW_FLOAT32, crop_in_format
 from siamsa_core.errors import ConfigError, NotInitializedError
@@ -39,6 +40,9 @@ class TrackerState:
         frame_index: frames processed since init (0 at init).
         size_rate: growth rate of ``(w, h)``, log size per frame, float64 ``(2,)``; only
             ``TrackerConfig.size_rate_gain > 0`` updates and uses it (zero otherwise).
+        gray: the last frame in 8-bit grey ``(H, W)``, kept only for
+            ``TrackerConfig.size_source == 'flow'`` (``None`` otherwise; read-only).
+        flow_frames: steps whose scale came from the flow since init (``'flow'`` only).
     """
 
     center_xy: np.ndarray
@@ -49,9 +53,12 @@ class TrackerState:
     frames_below_lost: int = 0
     frame_index: int = 0
     size_rate: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
+    gray: Optional[np.ndarray] = None
+    flow_frames: int = 0
 
     def copy(self) -> 'TrackerState':
-        """Return an independent copy (the template features are shared: they never change)."""
+        """Return an independent copy (the template features and the grey frame are shared:
+        they never change)."""
         return dataclasses.replace(self, center_xy=self.center_xy.copy(),
                                    size_wh=self.size_wh.copy(),
                                    pad_color_bgr=self.pad_color_bgr.copy(),
@@ -147,7 +154,8 @@ class SiamSATracker:
         z_crop = crop_in_format(image, center, self.config.exemplar_size, crop_size, pad_color,
                                 self.crop_format)
         features = self.backend.template(z_crop)
-        return TrackerState(center, size, pad_color, features)
+        gray = flow_scale.to_gray(image) if self.config.size_source == 'flow' else None
+        return TrackerState(center, size, pad_color, features, gray=gray)
 
     def step(self, state: TrackerState, image_bgr: np.ndarray) -> Tuple[TrackerState,
                                                                         TrackResult]:
@@ -197,7 +205,8 @@ class SiamSATracker:
             box = boxes[:, best] / scale_z
             lr = penalty[best] * score[best] * cfg.lr
         if not (np.all(np.isfinite(box)) and np.isfinite(lr) and np.isfinite(pscore[best])):
-            return self._lost_on_non_finite(state, float(score[best]))
+            gray = flow_scale.to_gray(image) if cfg.size_source == 'flow' else None
+            return self._lost_on_non_finite(state, float(score[best]), gray)
         if cfg.clamp_lr:
             lr = min(max(lr, 0.0), 1.0)
         img_h, img_w = image.shape[:2]
@@ -211,6 +220,14 @@ class SiamSATracker:
         new_h = max(cfg.min_size_px, min(new_h, img_h))
 
         best_score = float(score[best])
+        gray, flow_frames = None, state.flow_frames
+        if cfg.size_source == 'flow':
+            gray = flow_scale.to_gray(image)
+            flow_size = self._flow_size(state, gray, (cx, cy), (new_w, new_h), best_score)
+            if flow_size is not None:
+                new_w = max(cfg.min_size_px, min(flow_size[0], img_w))
+                new_h = max(cfg.min_size_px, min(flow_size[1], img_h))
+                flow_frames += 1
         below = state.frames_below_lost + 1 if best_score < cfg.lost_score else 0
         new_size = np.array([new_w, new_h])
         size_rate = state.size_rate
@@ -219,7 +236,8 @@ class SiamSATracker:
         new_state = dataclasses.replace(state, center_xy=np.array([cx, cy]),
                                         size_wh=new_size, score=best_score,
                                         frames_below_lost=below,
-                                        frame_index=state.frame_index + 1, size_rate=size_rate)
+                                        frame_index=state.frame_index + 1, size_rate=size_rate,
+                                        gray=gray, flow_frames=flow_frames)
         result = TrackResult(new_state.box_xywh, best_score,
                              self.status_for(best_score, below), new_state.frame_index)
         return new_state, result
@@ -233,6 +251,23 @@ class SiamSATracker:
                       + self.config.aspect_rate * np.log(new_w / new_h))
         root = float(np.exp(log_aspect / 2))
         return float(scale * root), float(scale / root)
+
+    def _flow_size(self, state: TrackerState, gray: np.ndarray, center_xy: Tuple[float, float],
+                   network_wh: Tuple[float, float], score: float
+                   ) -> Optional[Tuple[float, float]]:
+        """``(w, h)`` of ``size_source='flow'``: the previous scale times the flow's scale
+        change, with the aspect ratio of the network's update; ``None`` (keep the network's
+        size) when the score is below ``low_confidence_score`` or the flow fails."""
+        if state.gray is None or state.gray.shape != gray.shape or not (
+                score >= self.config.low_confidence_score):
+            return None
+        shift = (center_xy[0] - state.center_xy[0], center_xy[1] - state.center_xy[1])
+        measured = flow_scale.measure_scale(state.gray, gray, state.box_xywh, shift)
+        if measured is None or not (network_wh[0] > 0 and network_wh[1] > 0):
+            return None
+        scale = float(np.sqrt(state.size_wh[0] * state.size_wh[1])) * measured.scale
+        root_aspect = float(np.sqrt(network_wh[0] / network_wh[1]))
+        return scale * root_aspect, scale / root_aspect
 
     def _updated_size_rate(self, state: TrackerState, new_size: np.ndarray,
                            score: float) -> np.ndarray:
@@ -248,8 +283,9 @@ class SiamSATracker:
         rate = state.size_rate + cfg.size_rate_gain * (growth - state.size_rate)
         return np.clip(rate, -cfg.max_size_rate, cfg.max_size_rate)
 
-    def _lost_on_non_finite(self, state: TrackerState,
-                            score: float) -> Tuple[TrackerState, TrackResult]:
+    def _lost_on_non_finite(self, state: TrackerState, score: float,
+                            gray: Optional[np.ndarray] = None
+                            ) -> Tuple[TrackerState, TrackResult]:
         """A step whose chosen output is NaN / inf: the box stays and the status is ``lost``.
 
         NaN never reaches the state (it would poison every later crop), and a diverged network
@@ -259,7 +295,7 @@ class SiamSATracker:
         score = score if np.isfinite(score) else float('nan')
         below = max(state.frames_below_lost + 1, self.config.lost_patience)
         new_state = dataclasses.replace(state, score=score, frames_below_lost=below,
-                                        frame_index=state.frame_index + 1)
+                                        frame_index=state.frame_index + 1, gray=gray)
         return new_state, TrackResult(new_state.box_xywh, score, TrackStatus.LOST,
                                       new_state.frame_index)
 

@@ -306,6 +306,7 @@ def test_a_missing_default_model_fails_to_start_with_a_clear_message(monkeypatch
     ({'object_width_m': 0.5, 'initial_range_m': 2.0}, 'set only one'),
     ({'object_width_m': -1.0}, 'object_width_m'),
     ({'image_transport': 'theora'}, 'image_transport'),
+    ({'size_source': 'depth'}, 'size_source'),
     ({'lost_patience': 'many'}, 'lost_patience'),
     ({'device': 'cuda:7'}, 'cuda'),
     ({'backend': 'onnx', 'precision': 'bf16'}, 'not available with backend'),

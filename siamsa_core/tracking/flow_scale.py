@@ -1,0 +1,176 @@
+"""Scale change of the target between two frames from its own image motion (not in the release).
+
+The network's size regression is learnt and inherits the training set's biases (the bundled
+model's boxes settle 3 to 15 % too small on a close target, docs/closing_the_loop.md). The
+image of a rigid target, though, says by how much it grew: corners inside the previous box are
+followed into the new frame with pyramidal Lucas-Kanade optical flow, kept where the flow back
+from the new frame returns within ``fb_error_px`` of the start (forward-backward check), and an
+affine map is fitted to the kept pairs by least median of squares. Its area scale
+``sqrt(|det A|)`` is the ratio of the target's size in the new frame to the previous one, the
+same quantity as ``sqrt(w h)`` of the box; it has no learnt prior, so integrated from an exact
+init box it carries no size bias, only a random drift (about 0.2 % per frame on the demo clip).
+
+Everything here is in image px, ``(x, y, w, h)`` boxes with the top-left corner, and 8-bit
+grey images ``(H, W)``. Large targets are measured on a ``1 / work_scale`` copy of the region
+so that the cost stays near constant (about 1-3 ms per frame on this 2-core CPU).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import cv2
+import numpy as np
+
+from siamsa_core.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class FlowScaleConfig:
+    """Settings of :func:`measure_scale`.
+
+    Attributes:
+        max_points: most corners taken inside the box.
+        window_px: side of the Lucas-Kanade window, px of the working image.
+        pyramid_levels: Lucas-Kanade pyramid levels above the working image.
+        work_size_px: a box whose ``sqrt(w h)`` is larger is measured on a copy of its region
+            scaled down to this size, px.
+        inner_margin: share of ``w`` and ``h`` left out at each side of the box (at least half
+            a window), so that the corners and their windows lie on the target and not on its
+            border or the background behind it.
+        fb_error_px: largest forward-backward error of a kept point, px of the working image.
+        min_points: fewest kept points (and affine inliers) for a measurement.
+        max_log_scale: largest ``|ln scale|`` of one frame taken as a measurement (0.3: 35 %
+            per frame); a larger one is treated as a failure.
+    """
+
+    max_points: int = 64
+    window_px: int = 15
+    pyramid_levels: int = 2
+    work_size_px: float = 128.0
+    inner_margin: float = 0.1
+    fb_error_px: float = 1.0
+    min_points: int = 8
+    max_log_scale: float = 0.3
+
+    def __post_init__(self) -> None:
+        for name in ('max_points', 'window_px', 'min_points'):
+            if getattr(self, name) < 3:
+                raise ConfigError(f'{name} must be >= 3, got {getattr(self, name)}')
+        if self.pyramid_levels < 0:
+            raise ConfigError(f'pyramid_levels must be >= 0, got {self.pyramid_levels}')
+        if not 0.0 <= self.inner_margin < 0.5:
+            raise ConfigError(f'inner_margin must be in [0, 0.5), got {self.inner_margin}')
+        for name in ('work_size_px', 'fb_error_px', 'max_log_scale'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f'{name} must be a finite positive number, got {value}')
+
+
+@dataclass(frozen=True)
+class FlowScale:
+    """One measurement of :func:`measure_scale`.
+
+    Attributes:
+        scale: size in the new frame over size in the previous one (area scale of the fitted
+            affine map, so comparable with ``sqrt(w h)`` of a box).
+        points: corners that passed the forward-backward check.
+        inliers: of those, the inliers of the affine fit.
+    """
+
+    scale: float
+    points: int
+    inliers: int
+
+
+def to_gray(image_bgr: np.ndarray) -> np.ndarray:
+    """8-bit grey ``(H, W)`` of a BGR ``(H, W, 3)`` image (uint8 or float 0..255)."""
+    if image_bgr.dtype != np.uint8:
+        image_bgr = np.clip(image_bgr, 0, 255).astype(np.uint8)
+    return cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
+
+
+def measure_scale(prev_gray: np.ndarray, gray: np.ndarray, box_xywh: Sequence[float],
+                  shift_xy: Sequence[float] = (0.0, 0.0),
+                  config: FlowScaleConfig = FlowScaleConfig()) -> Optional[FlowScale]:
+    """Scale change of the target in ``box_xywh`` of ``prev_gray`` into ``gray``.
+
+    Args:
+        prev_gray: previous frame, uint8 ``(H, W)``.
+        gray: new frame, uint8 ``(H, W)``, same size.
+        box_xywh: the target's box in ``prev_gray``, image px.
+        shift_xy: expected motion of the target's centre from ``prev_gray`` to ``gray``, image
+            px (e.g. the tracker's new centre minus its old one); it seeds the flow so that
+            large motions are found.
+        config: settings.
+
+    Returns:
+        The measurement, or ``None`` when the target's region has too few trackable corners,
+        too few points pass the checks, or the scale is implausible (see the config).
+    """
+    if prev_gray.shape != gray.shape or prev_gray.ndim != 2:
+        raise ValueError(f'frames must be grey images of one size, got {prev_gray.shape} and '
+                         f'{gray.shape}')
+    x, y, w, h = (float(v) for v in box_xywh)
+    dx, dy = (float(v) for v in shift_xy)
+    if not all(math.isfinite(v) for v in (x, y, w, h, dx, dy)) or w <= 0 or h <= 0:
+        return None
+    factor = max(1.0, math.sqrt(w * h) / config.work_size_px)
+    # The region read: the box, its expected motion and the flow window around it.
+    pad = factor * config.window_px * 2 ** config.pyramid_levels / 2 + 0.25 * max(w, h)
+    img_h, img_w = gray.shape
+    x0 = int(max(0, math.floor(min(x, x + dx) - pad)))
+    y0 = int(max(0, math.floor(min(y, y + dy) - pad)))
+    x1 = int(min(img_w, math.ceil(max(x, x + dx) + w + pad)))
+    y1 = int(min(img_h, math.ceil(max(y, y + dy) + h + pad)))
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    prev_roi, roi = prev_gray[y0:y1, x0:x1], gray[y0:y1, x0:x1]
+    if factor > 1.0:
+        size = (max(8, round((x1 - x0) / factor)), max(8, round((y1 - y0) / factor)))
+        prev_roi = cv2.resize(prev_roi, size, interpolation=cv2.INTER_AREA)
+        roi = cv2.resize(roi, size, interpolation=cv2.INTER_AREA)
+    # Box in working-image px.
+    bx, by, bw, bh = (x - x0) / factor, (y - y0) / factor, w / factor, h / factor
+    mask = np.zeros(prev_roi.shape, np.uint8)
+    # A window that reaches over the target's border follows the border (strong edges), which
+    # moves by the full scale change: points near the border then read a larger scale change
+    # than they undergo (+2 % per frame on the simulator's cards with 21 px windows). So every
+    # window lies inside the box.
+    half = config.window_px / 2 + 1
+    mx, my = max(config.inner_margin * bw, half), max(config.inner_margin * bh, half)
+    mask[max(0, int(by + my)):max(0, int(math.ceil(by + bh - my))),
+         max(0, int(bx + mx)):max(0, int(math.ceil(bx + bw - mx)))] = 255
+    if not mask.any():
+        return None
+    points = cv2.goodFeaturesToTrack(prev_roi, config.max_points, 0.01,
+                                     max(2.0, min(bw, bh) / 12), mask=mask)
+    if points is None or len(points) < config.min_points:
+        return None
+    points = points.astype(np.float32)
+    guess = points + np.float32([dx / factor, dy / factor])
+    lk = dict(winSize=(config.window_px, config.window_px), maxLevel=config.pyramid_levels,
+              flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+              criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01))
+    moved, status, _ = cv2.calcOpticalFlowPyrLK(prev_roi, roi, points, guess, **lk)
+    back, status_back, _ = cv2.calcOpticalFlowPyrLK(roi, prev_roi, moved, points.copy(), **lk)
+    fb_error = np.linalg.norm((back - points).reshape(-1, 2), axis=1)
+    kept = (status.ravel() == 1) & (status_back.ravel() == 1) & (fb_error < config.fb_error_px)
+    if int(kept.sum()) < config.min_points:
+        return None
+    start, end = points.reshape(-1, 2)[kept], moved.reshape(-1, 2)[kept]
+    affine, inliers = cv2.estimateAffine2D(start, end, method=cv2.LMEDS)
+    if affine is None or int(inliers.sum()) < config.min_points:
+        return None
+    area_scale = abs(float(np.linalg.det(affine[:, :2])))
+    if not (math.isfinite(area_scale) and area_scale > 0):
+        return None
+    scale = math.sqrt(area_scale)
+    if abs(math.log(scale)) > config.max_log_scale:
+        return None
+    return FlowScale(scale, int(kept.sum()), int(inliers.sum()))
+
+
+__all__ = ['FlowScale', 'FlowScaleConfig', 'measure_scale', 'to_gray']

@@ -1,0 +1,127 @@
+"""Scale from the target's own image motion (``flow_scale``, ``TrackerConfig.size_source``)."""
+
+import cv2
+import numpy as np
+import pytest
+
+from siamsa_core import SiamSATracker, TrackerConfig
+from siamsa_core.errors import ConfigError
+from siamsa_core.runs.ope import release_init_box
+from siamsa_core.sim.approach import ApproachConfig, Disturbances, render_approach
+from siamsa_core.tracking.flow_scale import FlowScaleConfig, measure_scale, to_gray
+
+
+def _textured(size=(480, 640), seed=0):
+    """A smooth random texture with corners at every scale, uint8 ``(H, W)``."""
+    rng = np.random.default_rng(seed)
+    image = np.zeros(size, np.float32)
+    for cell in (4, 9, 23):
+        small = rng.uniform(0, 255, (size[0] // cell + 2, size[1] // cell + 2)).astype(np.float32)
+        big = cv2.resize(small, (size[1] + 2 * cell, size[0] + 2 * cell),
+                         interpolation=cv2.INTER_NEAREST)
+        image += big[cell:cell + size[0], cell:cell + size[1]]
+    return cv2.GaussianBlur(image / 3, (0, 0), 1.0).astype(np.uint8)
+
+
+def _zoomed(image, scale, center_xy, shift_xy):
+    """``image`` scaled by ``scale`` about ``center_xy`` and moved by ``shift_xy``, px."""
+    cx, cy = center_xy
+    matrix = np.float32([[scale, 0, (1 - scale) * cx + shift_xy[0]],
+                         [0, scale, (1 - scale) * cy + shift_xy[1]]])
+    return cv2.warpAffine(image, matrix, image.shape[::-1], flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REFLECT)
+
+
+@pytest.mark.parametrize('scale,box', [(1.05, (280, 200, 60, 40)), (0.96, (250, 150, 140, 110)),
+                                       (1.0, (300, 220, 48, 40)), (1.08, (100, 60, 400, 300))])
+def test_scale_of_a_known_zoom(scale, box):
+    prev = _textured()
+    x, y, w, h = box
+    center = (x + w / 2, y + h / 2)
+    shift = (7.0, -4.0)
+    cur = _zoomed(prev, scale, center, shift)
+    measured = measure_scale(prev, cur, box, shift)
+    assert measured is not None and measured.inliers >= 8
+    assert abs(np.log(measured.scale / scale)) < 0.003
+
+
+def test_large_motion_needs_the_seed_shift():
+    prev = _textured()
+    box = (280, 200, 60, 40)
+    cur = _zoomed(prev, 1.03, (310, 220), (45.0, 30.0))
+    seeded = measure_scale(prev, cur, box, (45.0, 30.0))
+    assert seeded is not None and abs(np.log(seeded.scale / 1.03)) < 0.003
+
+
+@pytest.mark.parametrize('box', [(280, 200, 60, 40), (-50, -50, 20, 20), (630, 470, 40, 40),
+                                 (10, 10, 0, 5), (float('nan'), 0, 10, 10)])
+def test_no_measurement_without_texture_or_box(box):
+    flat = np.full((480, 640), 128, np.uint8)
+    assert measure_scale(flat, flat, box) is None
+
+
+def test_implausible_scale_is_no_measurement():
+    prev = _textured()
+    box = (280, 200, 60, 40)
+    cur = _zoomed(prev, 1.6, (310, 220), (0.0, 0.0))
+    measured = measure_scale(prev, cur, box, config=FlowScaleConfig(max_log_scale=0.3))
+    assert measured is None or abs(np.log(measured.scale)) <= 0.3
+
+
+def test_frames_must_match():
+    with pytest.raises(ValueError):
+        measure_scale(np.zeros((10, 10), np.uint8), np.zeros((10, 12), np.uint8), (1, 1, 5, 5))
+
+
+def test_to_gray_accepts_float_images():
+    image = np.full((4, 5, 3), 300.0)
+    gray = to_gray(image)
+    assert gray.dtype == np.uint8 and gray.shape == (4, 5) and gray.max() == 255
+
+
+@pytest.mark.parametrize('changes', [{'max_points': 2}, {'inner_margin': 0.5},
+                                     {'fb_error_px': 0.0}, {'pyramid_levels': -1},
+                                     {'work_size_px': float('inf')}])
+def test_bad_flow_settings(changes):
+    with pytest.raises(ConfigError):
+        FlowScaleConfig(**changes)
+
+
+def test_unknown_size_source():
+    with pytest.raises(ConfigError, match='size_source'):
+        TrackerConfig.preset('iros22', size_source='depth')
+
+
+@pytest.fixture(scope='module')
+def approach():
+    config = ApproachConfig(frames=30, start_range_m=3.0, end_range_m=1.2, seed=11,
+                            disturbances=Disturbances.none())
+    return list(render_approach(config))
+
+
+def test_flow_size_follows_an_approach(approach):
+    """On a calm simulated approach the flow's size stays within 4 % of the truth's; the
+    network's size (same tracker otherwise) lags by more than 5 %."""
+    from siamsa_core import load_model
+    from siamsa_core.network.checkpoint import default_checkpoint
+
+    model = load_model(default_checkpoint('the bundled default model is needed'))
+
+    def size_errors(source):
+        tracker = SiamSATracker(model, TrackerConfig.preset('iros22', size_source=source))
+        state = tracker.start(approach[0].image_bgr, release_init_box(approach[0].box_xywh))
+        errors = []
+        for frame in approach[1:]:
+            state, result = tracker.step(state, frame.image_bgr)
+            errors.append(np.log(np.sqrt(state.size_wh.prod() / frame.box_xywh[2:].prod())))
+        return np.array(errors), state
+
+    network, network_state = size_errors('network')
+    flow, flow_state = size_errors('flow')
+    assert network_state.gray is None and network_state.flow_frames == 0
+    assert flow_state.gray is not None and flow_state.flow_frames >= 25
+    assert np.mean(network[-10:]) < -0.05
+    assert np.max(np.abs(flow)) < 0.04  # measured 0.03 (+0.1 % per frame, see flow_scale)
+    # a copy shares the grey frame (read-only) but not the arrays it may change
+    copy = flow_state.copy()
+    assert copy.gray is flow_state.gray
