@@ -13,13 +13,13 @@ MS = 1_000_000
 
 def test_proportional_law_centres_and_closes():
     config = ControllerConfig(max_accel_mps2=100.0)
-    state, cmd = command(ControllerState(), config, (0.05, -0.02, 0.8), 'tracking', 0, 10 * MS)
+    state, cmd = command(ControllerState(), config, (0.05, -0.02, 0.7), 'tracking', 0, 10 * MS)
     assert cmd.mode == Mode.APPROACHING
-    assert cmd.velocity_mps == pytest.approx((1.2 * 0.05, -1.2 * 0.02, 0.6 * 0.3))
-    assert np.allclose(cmd.error_m, (0.05, -0.02, 0.3))
+    assert cmd.velocity_mps == pytest.approx((2.4 * 0.05, -2.4 * 0.02, 1.2 * 0.2))
+    assert np.allclose(cmd.error_m, (0.05, -0.02, 0.2))
     # beyond the standoff goes forward, inside it backs off
     _, back = command(ControllerState(), config, (0.0, 0.0, 0.4), 'tracking', 0, 0)
-    assert back.velocity_mps[2] == pytest.approx(-0.06)
+    assert back.velocity_mps[2] == pytest.approx(-0.12)
     _, hold = command(ControllerState(), config, (0.01, 0.0, 0.51), 'tracking', 0, 0)
     assert hold.mode == Mode.HOLDING
 
