@@ -13,6 +13,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
+from siamsa_core.control.controller import ControllerConfig
 from siamsa_ros.approach_controller import PARAMETERS, ApproachControllerNode
 from siamsa_ros.node import OUTPUT_QOS
 from test.conftest import REPO_ROOT
@@ -98,7 +99,8 @@ def test_one_command_per_frame_with_the_frame_header(harness):
     assert (cmd.header.stamp.sec * 10**9 + cmd.header.stamp.nanosec) == stamp
     assert cmd.header.frame_id == 'camera_optical_frame'
     v = cmd.twist.linear
-    assert (v.x, v.y, v.z) == pytest.approx((0.12, -0.06, 0.3))  # z limited to 0.3 m/s
+    gain = ControllerConfig().lateral_gain
+    assert (v.x, v.y, v.z) == pytest.approx((gain * 0.1, -gain * 0.05, 0.3))  # z: 0.3 m/s limit
     assert h.spin_until(lambda: h.modes == ['approaching'])
     h.spin_until(lambda: False, 0.2)  # 100 m/s^2 over 0.2 s: the change is not limited
     h.frame(stamp + 100_000_000, 'low_confidence', (0.0, 0.0, 1.5))
