@@ -11,8 +11,9 @@ same quantity as ``sqrt(w h)`` of the box; it has no learnt prior, so integrated
 init box it carries no size bias, only a random drift (about 0.2 % per frame on the demo clip).
 
 Everything here is in image px, ``(x, y, w, h)`` boxes with the top-left corner, and 8-bit
-grey images ``(H, W)``. Large targets are measured on a ``1 / work_scale`` copy of the region
-so that the cost stays near constant (2.1 ms p50, 3.7 ms p90 per frame on the demo clip, one thread of this CPU).
+grey images ``(H, W)``. Large targets are measured on a copy of their region scaled down to
+``work_size_px``, so that the cost stays near constant (2.1 ms p50, 3.7 ms p90 per frame on
+the demo clip, one thread of this CPU).
 """
 
 from __future__ import annotations
