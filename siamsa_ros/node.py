@@ -345,6 +345,10 @@ class TrackerNode(Node):
         values = [('status', status), ('score', repr(float(score))),
                   ('frame_index', str(frame_index)), ('step_ms', f'{step_ms:.3f}'),
                   ('processing_ms', f'{processing_ms:.3f}')]
+        if self.settings.size_source == 'flow':
+            # Steps since init whose scale came from the optical flow (the rest: the network's).
+            flow_frames = self._state.flow_frames if self._state is not None else 0
+            values.append(('flow_frames', str(flow_frames)))
         entry = DiagnosticStatus(level=STATUS_LEVELS[status], name=self.get_fully_qualified_name(),
                                  message=status, hardware_id=str(header.frame_id),
                                  values=[KeyValue(key=k, value=v) for k, v in values])

@@ -98,6 +98,25 @@ def test_tracks_over_dds_and_every_output_carries_the_image_header(env):
     assert float(statuses[2]['step_ms']) > 0
 
 
+def test_flow_size_source_reports_its_frames_in_status(env):
+    harness = env(size_source='flow')
+    images = frames(5)
+    start_tracking(harness, images)
+    feed(harness, images[1:], start=1)
+    wait_outputs(harness, 5, 'status')
+    statuses = [{kv.key: kv.value for kv in m.status[0].values}
+                for m in harness.recorder.received['status']]
+    # a plain square target: few corners, so most steps fall back to the network's size
+    counts = [int(s['flow_frames']) for s in statuses[-5:]]
+    assert counts[0] == 0 and counts == sorted(counts) and counts[-1] <= 4
+    assert harness.node.tracker.config.size_source == 'flow'
+    plain = env()
+    start_tracking(plain, images)
+    wait_outputs(plain, 1, 'status')
+    assert 'flow_frames' not in {kv.key for kv in plain.recorder.received['status'][-1]
+                                 .status[0].values}
+
+
 def test_position_is_exact_from_object_width(env):
     harness = env(object_width_m=0.5)
     harness.node._on_camera_info(make_camera_info(FX, FY, CX, CY, 320, 240))
