@@ -1,0 +1,59 @@
+"""AUC on held-back training videos with each ``TrackerConfig.size_source`` (never val).
+
+Tracks the five train videos that model selection holds back (the ``validation`` videos of the
+training configs) with a checkpoint (default: the bundled model), once per size source, and
+prints the mean success AUC (release mode) and the per-video AUCs. It answers whether the
+optical-flow scale, made for rigid targets on an approach, is fit for general tracking.
+
+    python scripts/heldback_size_source.py [--checkpoint F] [--sources network,flow]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+HELD_BACK = ('UAV123_10fps_group1_4', 'OTB_Human3', 'UAV123_10fps_car10', 'UAV123_10fps_boat5',
+             'DTB70_Surfing06')
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--checkpoint', help='default: the bundled model')
+    parser.add_argument('--dataset', default='../shared/datasets/train')
+    parser.add_argument('--videos', default=','.join(HELD_BACK))
+    parser.add_argument('--sources', default='network,flow')
+    args = parser.parse_args()
+
+    import siamsa_core
+    from siamsa_core import SiamSATracker, TrackerConfig
+    from siamsa_core.datasets import UAMTDataset
+    from siamsa_core.evaluation import evaluate_video
+    from siamsa_core.network.checkpoint import default_checkpoint
+    from siamsa_core.runs.ope import track_video
+    from siamsa_core.runtime import configure_threads
+
+    configure_threads(1)
+    model = siamsa_core.load_model(args.checkpoint or default_checkpoint('no bundled model'))
+    dataset = UAMTDataset(args.dataset)
+    for source in args.sources.split(','):
+        config = TrackerConfig.preset(model.config.variant, size_source=source)
+        aucs = {}
+        for name in args.videos.split(','):
+            clip = dataset.video(name)
+            boxes, _ = track_video(SiamSATracker(model, config), clip)
+            aucs[name] = float(evaluate_video(clip.gt_xywh, np.asarray(boxes),
+                                              mode='release')['auc'])
+        per_video = ', '.join(f'{name} {auc:.3f}' for name, auc in aucs.items())
+        print(f'size_source {source}: mean AUC {np.mean(list(aucs.values())):.3f} '
+              f'({per_video})', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
