@@ -138,8 +138,8 @@ def measure_scale(prev_gray: np.ndarray, gray: np.ndarray, box_xywh: Sequence[fl
     mask = np.zeros(prev_roi.shape, np.uint8)
     # A window that reaches over the target's border follows the border (strong edges), which
     # moves by the full scale change: points near the border then read a larger scale change
-    # than they undergo (+2 % per frame on the simulator's cards with 21 px windows). So every
-    # window lies inside the box.
+    # than they undergo (7 % too much growth over a calm 3.0 to 1.2 m approach of the
+    # simulator's cards with 21 px windows; 3 % with every window inside the box, as here).
     half = config.window_px / 2 + 1
     mx, my = max(config.inner_margin * bw, half), max(config.inner_margin * bh, half)
     mask[max(0, int(by + my)):max(0, int(math.ceil(by + bh - my))),
