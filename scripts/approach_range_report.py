@@ -23,7 +23,7 @@ import sys
 import numpy as np
 
 
-def _demo_frames():
+def demo_frames():
     """The demo clip's frames as the bag carries them (JPEG-decoded), with their truth."""
     import glob
     import os
@@ -133,7 +133,7 @@ def main(argv=None) -> int:
     if args.demo:
         from siamsa_core.sim.demo import DEMO_CONFIG
 
-        frames = _demo_frames()
+        frames = demo_frames()
         for gain, source in settings:
             track_sequence(frames, DEMO_CONFIG.camera, gain, model, rows[gain, source],
                            size_source=source)

@@ -21,11 +21,11 @@ import numpy as np
 def main() -> int:
     import cv2
 
-    from approach_range_report import _demo_frames
+    from approach_range_report import demo_frames
     from siamsa_core.tracking.flow_scale import measure_scale, to_gray
 
     cv2.setNumThreads(1)
-    frames = _demo_frames()
+    frames = demo_frames()
     boxes = np.array([f.box_xywh for f in frames], np.float64)
     centres = boxes[:, :2] + boxes[:, 2:] / 2
     previous = to_gray(frames[0].image_bgr)

@@ -33,9 +33,8 @@ def main() -> int:
     import siamsa_core
     from siamsa_core import SiamSATracker, TrackerConfig
     from siamsa_core.datasets import UAMTDataset
-    from siamsa_core.evaluation import evaluate_video
     from siamsa_core.network.checkpoint import default_checkpoint
-    from siamsa_core.runs.ope import track_video
+    from siamsa_core.runs.ope import video_aucs
     from siamsa_core.runtime import configure_threads
 
     configure_threads(1)
@@ -43,12 +42,8 @@ def main() -> int:
     dataset = UAMTDataset(args.dataset)
     for source in args.sources.split(','):
         config = TrackerConfig.preset(model.config.variant, size_source=source)
-        aucs = {}
-        for name in args.videos.split(','):
-            clip = dataset.video(name)
-            boxes, _ = track_video(SiamSATracker(model, config), clip)
-            aucs[name] = float(evaluate_video(clip.gt_xywh, np.asarray(boxes),
-                                              mode='release')['auc'])
+        aucs = video_aucs(lambda: SiamSATracker(model, config), dataset,
+                          args.videos.split(','))
         per_video = ', '.join(f'{name} {auc:.3f}' for name, auc in aucs.items())
         print(f'size_source {source}: mean AUC {np.mean(list(aucs.values())):.3f} '
               f'({per_video})', flush=True)

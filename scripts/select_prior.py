@@ -28,14 +28,9 @@ def _epochs(text):
 
 def _ope_auc(model, dataset, names):
     import siamsa_core
-    from siamsa_core.evaluation import evaluate_video
-    from siamsa_core.runs.ope import track_video
+    from siamsa_core.runs.ope import video_aucs
 
-    aucs = {}
-    for name in names:
-        clip = dataset.video(name)
-        boxes, _ = track_video(siamsa_core.SiamSATracker(model), clip)
-        aucs[name] = float(evaluate_video(clip.gt_xywh, np.asarray(boxes), mode='release')['auc'])
+    aucs = video_aucs(lambda: siamsa_core.SiamSATracker(model), dataset, names)
     return float(np.mean(list(aucs.values()))), aucs
 
 
@@ -135,9 +130,12 @@ def main() -> int:
                 row['step_mean'] = float(np.mean(list(steps.values())))
                 line += ('  one-step IoU ' + ' '.join(f'{k} {v:.3f}' for k, v in steps.items())
                          + f' mean {row["step_mean"]:.3f}')
-            row['rank'] = {'ope': row['mean'], 'step': row.get('step_mean'),
-                           'both': (row['mean'] + row.get('step_mean', 0.0)) / 2
-                           }[args.rank_by]
+            if args.rank_by == 'ope':
+                row['rank'] = row['mean']
+            elif args.rank_by == 'step':
+                row['rank'] = row['step_mean']
+            else:
+                row['rank'] = (row['mean'] + row['step_mean']) / 2
             rows.append(row)
             print(line, flush=True)
     best = max(rows, key=lambda r: r['rank'])

@@ -58,6 +58,15 @@ def _check_variant(variant: str) -> str:
     return variant
 
 
+def require_finite_non_negative(config: Any, names: Tuple[str, ...] = ()) -> None:
+    """Raise :class:`ConfigError` unless every field of the dataclass ``config`` (or only
+    ``names``) is a finite number >= 0; the configs then add their own stricter bounds."""
+    for name in names or tuple(f.name for f in dataclasses.fields(config)):
+        value = getattr(config, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise ConfigError(f'{name} must be a finite non-negative number, got {value!r}')
+
+
 def default_group_norm_groups(head_channels: int) -> int:
     """Return the GroupNorm group count used for a head width.
 
@@ -315,10 +324,8 @@ class TrackerConfig:
         for name in ('size_rate_gain', 'aspect_rate'):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f'{name} must be in [0, 1], got {getattr(self, name)}')
-        for name in ('context_amount', 'penalty_k', 'lr', 'min_size_px', 'max_size_rate'):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0:
-                raise ConfigError(f'{name} must be a finite non-negative number, got {value}')
+        require_finite_non_negative(self, ('context_amount', 'penalty_k', 'lr', 'min_size_px',
+                                           'max_size_rate'))
         if not 0.0 <= self.window_influence <= 1.0:
             raise ConfigError(f'window_influence must be in [0, 1], got {self.window_influence}')
         if self.lost_score > self.low_confidence_score:

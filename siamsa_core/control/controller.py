@@ -29,7 +29,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from siamsa_core.control.fields import require_finite_non_negative
+from siamsa_core.config import require_finite_non_negative
 from siamsa_core.errors import ConfigError
 
 

@@ -29,7 +29,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from siamsa_core.control.fields import require_finite_non_negative
+from siamsa_core.config import require_finite_non_negative
 from siamsa_core.errors import ConfigError, InvalidInputError
 
 # chi-square quantiles for 3 degrees of freedom: the 95 % ellipsoid and the default gate.

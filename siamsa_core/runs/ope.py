@@ -159,6 +159,21 @@ def step_ious_from_truth(tracker: 'SiamSATracker', video: Video) -> np.ndarray:
     return np.asarray(ious, dtype=np.float64)
 
 
+def video_aucs(make_tracker: Callable[[], object], dataset: UAMTDataset,
+               names: Sequence[str]) -> Dict[str, float]:
+    """Success AUC (release mode) of a fresh ``make_tracker()`` on each video of ``names``,
+    by name; no result files."""
+    from siamsa_core.evaluation import evaluate_video
+
+    aucs = {}
+    for name in names:
+        clip = dataset.video(name)
+        boxes, _ = track_video(make_tracker(), clip)
+        aucs[name] = float(evaluate_video(clip.gt_xywh, np.asarray(boxes),
+                                          mode='release')['auc'])
+    return aucs
+
+
 def run_ope(make_tracker: Callable[[], object], dataset: UAMTDataset, out_dir: str,
             progress: bool = True, log: Optional[Callable[[str], None]] = _LOG.info
             ) -> Dict[str, VideoRun]:

@@ -25,6 +25,7 @@ from typing import Optional, Sequence
 import cv2
 import numpy as np
 
+from siamsa_core.config import require_finite_non_negative
 from siamsa_core.errors import ConfigError
 
 
@@ -57,17 +58,15 @@ class FlowScaleConfig:
     max_log_scale: float = 0.3
 
     def __post_init__(self) -> None:
+        require_finite_non_negative(self)
         for name in ('max_points', 'window_px', 'min_points'):
             if getattr(self, name) < 3:
                 raise ConfigError(f'{name} must be >= 3, got {getattr(self, name)}')
-        if self.pyramid_levels < 0:
-            raise ConfigError(f'pyramid_levels must be >= 0, got {self.pyramid_levels}')
-        if not 0.0 <= self.inner_margin < 0.5:
+        if self.inner_margin >= 0.5:
             raise ConfigError(f'inner_margin must be in [0, 0.5), got {self.inner_margin}')
         for name in ('work_size_px', 'fb_error_px', 'max_log_scale'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f'{name} must be a finite positive number, got {value}')
+            if getattr(self, name) == 0:
+                raise ConfigError(f'{name} must be positive, got 0')
 
 
 @dataclass(frozen=True)

@@ -154,8 +154,7 @@ class SiamSATracker:
         z_crop = crop_in_format(image, center, self.config.exemplar_size, crop_size, pad_color,
                                 self.crop_format)
         features = self.backend.template(z_crop)
-        gray = flow_scale.to_gray(image) if self.config.size_source == 'flow' else None
-        return TrackerState(center, size, pad_color, features, gray=gray)
+        return TrackerState(center, size, pad_color, features, gray=self._gray(image))
 
     def step(self, state: TrackerState, image_bgr: np.ndarray) -> Tuple[TrackerState,
                                                                         TrackResult]:
@@ -165,6 +164,7 @@ class SiamSATracker:
         """
         cfg = self.config
         image = check_image_bgr(image_bgr)
+        gray = self._gray(image)
         size_wh = state.size_wh
         if cfg.size_rate_gain > 0:
             # Approach-aware: search at the size the growth rate predicts for this frame.
@@ -205,7 +205,6 @@ class SiamSATracker:
             box = boxes[:, best] / scale_z
             lr = penalty[best] * score[best] * cfg.lr
         if not (np.all(np.isfinite(box)) and np.isfinite(lr) and np.isfinite(pscore[best])):
-            gray = flow_scale.to_gray(image) if cfg.size_source == 'flow' else None
             return self._lost_on_non_finite(state, float(score[best]), gray)
         if cfg.clamp_lr:
             lr = min(max(lr, 0.0), 1.0)
@@ -216,17 +215,14 @@ class SiamSATracker:
         new_h = float(height * (1 - lr) + box[3] * lr)
         if cfg.aspect_rate < 1 and new_w > 0 and new_h > 0:
             new_w, new_h = self._aspect_limited(size_wh, new_w, new_h)
-        new_w = max(cfg.min_size_px, min(new_w, img_w))
-        new_h = max(cfg.min_size_px, min(new_h, img_h))
+        new_w, new_h = self._clipped_size(new_w, new_h, img_w, img_h)
 
         best_score = float(score[best])
-        gray, flow_frames = None, state.flow_frames
-        if cfg.size_source == 'flow':
-            gray = flow_scale.to_gray(image)
+        flow_frames = state.flow_frames
+        if gray is not None:
             flow_size = self._flow_size(state, gray, (cx, cy), (new_w, new_h), best_score)
             if flow_size is not None:
-                new_w = max(cfg.min_size_px, min(flow_size[0], img_w))
-                new_h = max(cfg.min_size_px, min(flow_size[1], img_h))
+                new_w, new_h = self._clipped_size(*flow_size, img_w, img_h)
                 flow_frames += 1
         below = state.frames_below_lost + 1 if best_score < cfg.lost_score else 0
         new_size = np.array([new_w, new_h])
@@ -252,6 +248,15 @@ class SiamSATracker:
         root = float(np.exp(log_aspect / 2))
         return float(scale * root), float(scale / root)
 
+    def _gray(self, image: np.ndarray) -> Optional[np.ndarray]:
+        """The frame in grey for ``size_source='flow'`` (once per frame), else ``None``."""
+        return flow_scale.to_gray(image) if self.config.size_source == 'flow' else None
+
+    def _clipped_size(self, w: float, h: float, img_w: int, img_h: int) -> Tuple[float, float]:
+        """``(w, h)`` bounded to ``[min_size_px, image size]``, px."""
+        return (max(self.config.min_size_px, min(w, img_w)),
+                max(self.config.min_size_px, min(h, img_h)))
+
     def _flow_size(self, state: TrackerState, gray: np.ndarray, center_xy: Tuple[float, float],
                    network_wh: Tuple[float, float], score: float
                    ) -> Optional[Tuple[float, float]]:
@@ -259,11 +264,12 @@ class SiamSATracker:
         change, with the aspect ratio of the network's update; ``None`` (keep the network's
         size) when the score is below ``low_confidence_score`` or the flow fails."""
         if state.gray is None or state.gray.shape != gray.shape or not (
-                score >= self.config.low_confidence_score):
+                score >= self.config.low_confidence_score
+                and network_wh[0] > 0 and network_wh[1] > 0):
             return None
         shift = (center_xy[0] - state.center_xy[0], center_xy[1] - state.center_xy[1])
         measured = flow_scale.measure_scale(state.gray, gray, state.box_xywh, shift)
-        if measured is None or not (network_wh[0] > 0 and network_wh[1] > 0):
+        if measured is None:
             return None
         scale = float(np.sqrt(state.size_wh[0] * state.size_wh[1])) * measured.scale
         root_aspect = float(np.sqrt(network_wh[0] / network_wh[1]))
@@ -284,8 +290,7 @@ class SiamSATracker:
         return np.clip(rate, -cfg.max_size_rate, cfg.max_size_rate)
 
     def _lost_on_non_finite(self, state: TrackerState, score: float,
-                            gray: Optional[np.ndarray] = None
-                            ) -> Tuple[TrackerState, TrackResult]:
+                            gray: Optional[np.ndarray]) -> Tuple[TrackerState, TrackResult]:
         """A step whose chosen output is NaN / inf: the box stays and the status is ``lost``.
 
         NaN never reaches the state (it would poison every later crop), and a diverged network

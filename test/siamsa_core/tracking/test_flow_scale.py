@@ -6,9 +6,8 @@ import pytest
 
 from siamsa_core import SiamSATracker, TrackerConfig
 from siamsa_core.errors import ConfigError
-from siamsa_core.runs.ope import release_init_box
-from siamsa_core.sim.approach import ApproachConfig, Disturbances, render_approach
 from siamsa_core.tracking.flow_scale import FlowScaleConfig, measure_scale, to_gray
+from test.siamsa_core.tracking.conftest import size_log_errors
 
 
 def _textured(size=(480, 640), seed=0):
@@ -92,29 +91,12 @@ def test_unknown_size_source():
         TrackerConfig.preset('iros22', size_source='depth')
 
 
-@pytest.fixture(scope='module')
-def approach():
-    config = ApproachConfig(frames=30, start_range_m=3.0, end_range_m=1.2, seed=11,
-                            disturbances=Disturbances.none())
-    return list(render_approach(config))
-
-
-def test_flow_size_follows_an_approach(approach):
+def test_flow_size_follows_an_approach(calm_approach, bundled_model):
     """On a calm simulated approach the flow's size stays within 4 % of the truth's; the
     network's size (same tracker otherwise) lags by more than 5 %."""
-    from siamsa_core import load_model
-    from siamsa_core.network.checkpoint import default_checkpoint
-
-    model = load_model(default_checkpoint('the bundled default model is needed'))
-
     def size_errors(source):
-        tracker = SiamSATracker(model, TrackerConfig.preset('iros22', size_source=source))
-        state = tracker.start(approach[0].image_bgr, release_init_box(approach[0].box_xywh))
-        errors = []
-        for frame in approach[1:]:
-            state, result = tracker.step(state, frame.image_bgr)
-            errors.append(np.log(np.sqrt(state.size_wh.prod() / frame.box_xywh[2:].prod())))
-        return np.array(errors), state
+        config = TrackerConfig.preset('iros22', size_source=source)
+        return size_log_errors(SiamSATracker(bundled_model, config), calm_approach)
 
     network, network_state = size_errors('network')
     flow, flow_state = size_errors('flow')
