@@ -24,9 +24,11 @@ if [ -z "${SIAMSA_DEFAULT_WEIGHTS:-}" ] && [ ! -f siamsa_core/weights/default.pt
 fi
 # The simulated object is a 0.30 x 0.20 m card: the node's Z comes from its box area, with the
 # approach-aware size update (size_rate_gain) so that the box keeps up with the approach, and
-# the box's scale from the card's own image expansion (size_source:=flow, docs/closing_the_loop.md).
+# the box's scale from the card's own image expansion (size_source:=flow, docs/closing_the_loop.md)
+# and the ~/target covariance's range term sized for the flow (target_scale_bias:=0.05).
 .venv/bin/siamsa node --ros-args -p image_transport:=compressed -p object_width_m:=0.30 \
-  -p object_height_m:=0.20 -p size_rate_gain:=0.5 -p size_source:=flow "${MODEL_PARAMS[@]}" \
+  -p object_height_m:=0.20 -p size_rate_gain:=0.5 -p size_source:=flow \
+  -p target_scale_bias:=0.05 "${MODEL_PARAMS[@]}" \
   > "$OUT/node.log" 2>&1 &
 NODE_PID=$!
 trap 'kill -INT $NODE_PID 2>/dev/null || true; wait $NODE_PID 2>/dev/null || true' EXIT

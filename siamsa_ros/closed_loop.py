@@ -62,7 +62,8 @@ def node_commands(python: str, tracker_params: Sequence[str], controller_params:
     tracker = [python, '-m', 'siamsa_core.cli', 'node', '--ros-args',
                '-p', 'image_transport:=compressed', '-p', 'image_qos:=reliable',
                '-p', 'object_width_m:=0.3', '-p', 'object_height_m:=0.2',
-               '-p', 'size_rate_gain:=0.5', '-p', 'size_source:=flow', '-p', 'threads:=1',
+               '-p', 'size_rate_gain:=0.5', '-p', 'size_source:=flow',
+               '-p', 'target_scale_bias:=0.05', '-p', 'threads:=1',
                '-p', 'log_throttle_s:=30.0']
     for param in tracker_params:
         tracker += ['-p', param]
@@ -199,7 +200,7 @@ def run_episode(link: _Link, writer: Any, config: Any, episode_index: int,
     base_ns = START_STAMP_NS + episode_index * EPISODE_SPACING_NS
     dt_s = 1.0 / config.rate_hz
     link.reset()
-    times, truth, statuses, estimates, inside = [], [], [], [], []
+    times, truth, statuses, estimates, inside, commands = [], [], [], [], [], []
     for index in range(config.frames):
         stamp_ns = base_ns + round(index * 1e9 / config.rate_hz)
         position = vehicle.position_m.copy()
@@ -247,6 +248,7 @@ def run_episode(link: _Link, writer: Any, config: Any, episode_index: int,
             estimates.append(target[0])
         else:
             estimates.append(np.full(3, np.nan))
+        commands.append(np.asarray(command, np.float64))
         vehicle.command(index * dt_s, command)
         vehicle.advance(dt_s)
     figures = score_episode(config, times, np.array(truth), statuses)
@@ -261,7 +263,8 @@ def run_episode(link: _Link, writer: Any, config: Any, episode_index: int,
         f'{figures["tracking_losses"]}  ~/target in 95 %: '
         f'{figures["target_inside_95"]}/{figures["target_frames"]}')
     series = {'t_s': times, 'true_m': np.array(truth).tolist(),
-              'estimate_m': np.array(estimates).tolist(), 'statuses': statuses}
+              'estimate_m': np.array(estimates).tolist(), 'statuses': statuses,
+              'command_mps': np.array(commands).tolist()}
     return {'figures': figures, 'series': series}
 
 
@@ -367,6 +370,9 @@ def run(seeds: Sequence[int], profile: str, out_dir: str, json_path: Optional[st
              title=f'closed loop, {profile} profile, {len(seeds)} seeds: success '
                    f'{100 * summary["success_rate"]:.0f} %')
     result = {'summary': summary, 'episodes': figures}
+    series = [dict(e['series'], seed=e['figures']['seed']) for e in episodes]
+    with open(os.path.join(out_dir, 'series.json'), 'w', encoding='utf-8') as handle:
+        json.dump({'episodes': series}, handle)
     with open(os.path.join(out_dir, 'closed_loop.json'), 'w', encoding='utf-8') as handle:
         json.dump(result, handle, indent=2)
     if json_path:

@@ -47,7 +47,10 @@ class EstimatorConfig:
         range_accel_noise: the same for ``ln Z``, 1/s^2 (0.5: a range rate that may change by
             half the range per second each second).
         center_noise_px: standard deviation of the box centre at a full score, px.
-        center_noise_fraction: added to it, as a fraction of the box side ``sqrt(w h)``.
+        center_noise_fraction: added to it, as a fraction of the box side ``sqrt(w h)``
+            (0.035: the X error of the bundled model's boxes over 100 simulated closed-loop
+            approaches, seeds 100-199, normalised by the filter's own standard deviation, has
+            an RMS of 1.0; 0.04 gave 0.89).
         range_noise: standard deviation of ``ln Z`` of one box at a full score (0.08: 8 %).
         score_ref: scores at or above give the nominal noise; below, the noise grows by
             ``score_ref / score`` (the release's score is not a probability: 1.0 is a good box).
@@ -67,7 +70,7 @@ class EstimatorConfig:
     accel_noise_mps2: float = 1.0
     range_accel_noise: float = 0.5
     center_noise_px: float = 1.0
-    center_noise_fraction: float = 0.04
+    center_noise_fraction: float = 0.035
     range_noise: float = 0.08
     score_ref: float = 1.0
     min_score: float = 0.05

@@ -28,6 +28,10 @@ def test_a_short_closed_loop_episode_records_everything_and_reports(tmp_path):
     assert episode['min_range_m'] > 0.2 and episode['target_frames'] >= 9
     assert 0.0 <= figures['target_coverage_95'] <= 1.0
     assert (out / 'closed_loop.png').stat().st_size > 10_000
+    (series,) = json.loads((out / 'series.json').read_text())['episodes']
+    assert series['seed'] == 4 and len(series['t_s']) == 11
+    assert len(series['true_m']) == len(series['estimate_m']) == len(series['command_mps']) == 11
+    assert series['true_m'][0][2] == 2.5 and len(series['statuses']) == 11
     topics = {m.topic for m in read_bag(str(out / 'closed_loop'))}
     for topic in ('/clock', '/camera_info', '/image_raw/compressed', '/ground_truth/position',
                   '/siamsa_tracker/init_box', '/siamsa_tracker/bbox', '/siamsa_tracker/target',
