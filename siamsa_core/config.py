@@ -356,7 +356,7 @@ class TrackerConfig:
         """Return the released tracker settings of ``variant``, with optional overrides."""
         _check_variant(variant)
         try:
-            return cls(score_weights=_SCORE_WEIGHTS[variant], **overrides)
+            return cls(**{'score_weights': _SCORE_WEIGHTS[variant], **overrides})
         except TypeError as exc:
             raise ConfigError(f'bad tracker config override: {exc}') from None
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from siamsa_core.cli.common import add_model_arguments, load_cli_backend
+from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments, load_cli_backend,
+                                    parse_overrides, tracker_config)
 from siamsa_core.errors import ConfigError
 
 
@@ -23,6 +24,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     bench.add_argument('--no-baseline', action='store_true', help='skip the release baseline')
     bench.add_argument('--json', help='write the figures as JSON here')
     add_model_arguments(bench)
+    add_tracker_arguments(bench)
     bench.set_defaults(func=run)
 
 
@@ -59,8 +61,10 @@ def run(args: argparse.Namespace) -> int:
     if len(frames) < 2:
         raise ConfigError(f'{video.name} needs at least 2 frames')
     report = run_bench(model, frames, release_init_box(video.gt_xywh[0]), args.steps, backend,
-                       baseline=not args.no_baseline, label=label, warmup_s=args.warmup_s)
+                       baseline=not args.no_baseline, label=label, warmup_s=args.warmup_s,
+                       config=tracker_config(model.config.variant, args.tracker_set))
     report['video'] = video.name
+    report['tracker_overrides'] = parse_overrides(args.tracker_set)
     print(f'{label} {report["variant"]} {report["backbone"]} widths '
           f'{report["backbone_channels"]} on '
           f'{video.name} {report["frame_size"][0]}x{report["frame_size"][1]}, '

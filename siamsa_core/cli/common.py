@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import sys
-from typing import TYPE_CHECKING, List, Optional, Tuple
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple
 
 from siamsa_core.config import (BACKEND_PRECISIONS, RANDOM_MODEL_WIDTH, RUNTIME_PRECISIONS,
                                 VARIANTS)
 
 if TYPE_CHECKING:  # torch-free at import: the CLI registers its commands fast
+    from siamsa_core.config import TrackerConfig
     from siamsa_core.deploy.builder import ModelChoice
     from siamsa_core.network.model import SiamSA
     from siamsa_core.tracking.backend import InferenceBackend
@@ -110,3 +113,61 @@ def load_cli_backend(args: argparse.Namespace
     loaded = load_inference(model_choice(args), MISSING_MODEL_HINT, graphs_alone)
     _report(loaded, args)
     return loaded.model, loaded.backend
+
+
+def parse_overrides(items: Optional[Sequence[str]]) -> dict:
+    """``['a.b=1', 'c="x"']`` -> ``{'a': {'b': 1}, 'c': 'x'}`` (values are JSON, else text)."""
+    from siamsa_core.errors import ConfigError
+
+    out: dict = {}
+    for item in items or ():
+        key, sep, text = item.partition('=')
+        if not sep or not key:
+            raise ConfigError(f'--set expects KEY=VALUE, got {item!r}')
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        node = out
+        parts = key.split('.')
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
+def add_tracker_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--set KEY=JSON``: overrides of the tracker's settings (``TrackerConfig``)."""
+    parser.add_argument('--set', dest='tracker_set', action='append', default=[],
+                        metavar='KEY=JSON',
+                        help='change one tracker setting of siamsa_core.TrackerConfig '
+                        '(repeatable; values are JSON, else text), e.g. --set '
+                        'size_source=flow --set size_rate_gain=0.5; default: the release '
+                        'settings of the model\'s variant')
+
+
+def tracker_config(variant: str, items: Optional[Sequence[str]] = None) -> 'TrackerConfig':
+    """The release's tracker settings of ``variant`` with the ``--set`` overrides ``items``.
+
+    Raises:
+        ConfigError: an unknown setting, a value of the wrong type, or one out of its range.
+    """
+    from siamsa_core.config import TrackerConfig
+    from siamsa_core.errors import ConfigError
+
+    defaults = {f.name: f.default for f in dataclasses.fields(TrackerConfig)}
+    overrides: Dict[str, Any] = {}
+    for key, value in parse_overrides(items).items():
+        if key not in defaults or isinstance(value, dict):
+            raise ConfigError(f'--set {key}: not a tracker setting (one of '
+                              f'{", ".join(sorted(defaults))})')
+        default = defaults[key]
+        if isinstance(default, tuple) and isinstance(value, list):
+            value = tuple(value)
+        number = (isinstance(default, float) and isinstance(value, (int, float))
+                  and not isinstance(value, bool))
+        if not (number or type(value) is type(default)):
+            raise ConfigError(f'--set {key}: expected {type(default).__name__} like '
+                              f'{json.dumps(default)}, got {json.dumps(value)}')
+        overrides[key] = float(value) if number else value
+    return TrackerConfig.preset(variant, **overrides)

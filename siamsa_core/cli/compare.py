@@ -6,7 +6,8 @@ import argparse
 import os
 import sys
 
-from siamsa_core.cli.common import add_model_arguments, video_list
+from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments, tracker_config,
+                                    video_list)
 from siamsa_core.errors import ConfigError
 from siamsa_core.evaluation.metrics import MODES
 
@@ -37,6 +38,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument('--report', help='write a report folder (tables, PNG plots) here')
     parser.add_argument('--no-progress', action='store_true', help='no progress bars')
     add_model_arguments(parser)
+    add_tracker_arguments(parser)
     parser.set_defaults(func=run)
 
 
@@ -45,7 +47,7 @@ def _siamsa_factory(args):
     from siamsa_core.cli.common import load_cli_model
 
     model = load_cli_model(args)
-    config = siamsa_core.TrackerConfig.preset(model.config.variant)
+    config = tracker_config(model.config.variant, args.tracker_set)
     label = 'siamsa-untrained' if args.random_weights else 'siamsa'
     return label, lambda: siamsa_core.SiamSATracker(model, config)
 

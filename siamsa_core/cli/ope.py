@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from siamsa_core.cli.common import add_model_arguments, load_cli_backend, video_list
+from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments, load_cli_backend,
+                                    tracker_config, video_list)
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -16,6 +17,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     ope.add_argument('--videos', help='comma-separated subset of videos')
     ope.add_argument('--no-progress', action='store_true', help='no progress bars')
     add_model_arguments(ope)
+    add_tracker_arguments(ope)
     ope.set_defaults(func=run)
 
 
@@ -28,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)
     _, backend = load_cli_backend(args)
-    config = siamsa_core.TrackerConfig.preset(backend.variant)
+    config = tracker_config(backend.variant, args.tracker_set)
     print(f'OPE on {dataset.root}: {len(dataset)} videos -> {args.out}', file=sys.stderr)
     run_ope(lambda: siamsa_core.SiamSATracker(backend, config), dataset, args.out,
             progress=not args.no_progress, log=print)

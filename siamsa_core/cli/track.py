@@ -10,7 +10,8 @@ from typing import Iterator, Optional, Tuple
 
 import numpy as np
 
-from siamsa_core.cli.common import add_model_arguments, load_cli_backend, parse_box
+from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments, load_cli_backend,
+                                    parse_box, tracker_config)
 from siamsa_core.errors import ConfigError
 
 
@@ -24,6 +25,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     track.add_argument('--video-out', help='annotated video to write (.mp4)')
     track.add_argument('--fps', type=float, default=10.0, help='fps of --video-out')
     add_model_arguments(track)
+    add_tracker_arguments(track)
     track.set_defaults(func=run)
 
 
@@ -60,8 +62,8 @@ def run(args: argparse.Namespace) -> int:
     from siamsa_core.runs.ope import format_box_line
 
     _, backend = load_cli_backend(args)
-    tracker = siamsa_core.SiamSATracker(backend, siamsa_core.TrackerConfig.preset(
-        backend.variant))
+    tracker = siamsa_core.SiamSATracker(backend, tracker_config(backend.variant,
+                                                                args.tracker_set))
     writer = None
     lines, step_s = [], []
     colors = {'tracking': (0, 255, 0), 'low_confidence': (0, 200, 255), 'lost': (0, 0, 255)}

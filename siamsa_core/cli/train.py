@@ -6,8 +6,8 @@ Distributed: ``torchrun --nproc_per_node N -m siamsa_core.cli train --config FIL
 from __future__ import annotations
 
 import argparse
-from typing import Optional, Sequence
-import json
+
+from siamsa_core.cli.common import parse_overrides
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -24,27 +24,6 @@ def register(commands: argparse._SubParsersAction) -> None:
                        help='override a config value, e.g. --set epochs=2 --set optim.base_lr='
                        '0.005 (repeatable)')
     train.set_defaults(func=run)
-
-
-def parse_overrides(items: Optional[Sequence[str]]) -> dict:
-    """``['a.b=1', 'c="x"']`` -> ``{'a': {'b': 1}, 'c': 'x'}`` (values are JSON, else text)."""
-    from siamsa_core.errors import ConfigError
-
-    out: dict = {}
-    for item in items:
-        key, sep, text = item.partition('=')
-        if not sep or not key:
-            raise ConfigError(f'--set expects KEY=VALUE, got {item!r}')
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        node = out
-        parts = key.split('.')
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
-    return out
 
 
 def run(args: argparse.Namespace) -> int:

@@ -7,7 +7,8 @@ import json
 import os
 import sys
 
-from siamsa_core.cli.common import add_model_arguments, load_cli_backend, video_list
+from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments, load_cli_backend,
+                                    tracker_config, video_list)
 
 
 def _floats(text: str):
@@ -37,19 +38,19 @@ def register(commands: argparse._SubParsersAction) -> None:
                         help='values to try (default 0.2,0.31,0.45; release 0.31)')
     parser.add_argument('--json', help='write every grid point (best first) here')
     add_model_arguments(parser)
+    add_tracker_arguments(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the command."""
-    import siamsa_core
     from siamsa_core.datasets import UAMTDataset
     from siamsa_core.runs.tuning import load_clips, tune_tracker
 
     videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)
     _, backend = load_cli_backend(args)
-    base = siamsa_core.TrackerConfig.preset(backend.variant)
+    base = tracker_config(backend.variant, args.tracker_set)
     clips = load_clips(dataset, args.max_frames)
     grid = {'penalty_k': args.penalty_k, 'window_influence': args.window_influence,
             'lr': args.lr}

@@ -16,6 +16,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 import torch
 
+from siamsa_core.config import TrackerConfig
 from siamsa_core.tracking.backend import InferenceBackend, TorchBackend
 from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
 from siamsa_core.network.se_conv import kernel_cache
@@ -83,10 +84,12 @@ def summarize(times_ms: np.ndarray, prefix: str = '') -> Dict[str, float]:
 def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box: Sequence[float],
               steps: int = 50,
               backend: Optional[InferenceBackend] = None, baseline: bool = True, warmup: int = 3,
-              label: Optional[str] = None, warmup_s: float = 1.0) -> Dict[str, object]:
+              label: Optional[str] = None, warmup_s: float = 1.0,
+              config: Optional[TrackerConfig] = None) -> Dict[str, object]:
     """Benchmark ``backend`` (default: torch fp32) and, if asked, the release-style baseline.
 
-    Each is timed after ``warmup`` steps and at least ``warmup_s`` seconds of warm-up steps.
+    Each is timed after ``warmup`` steps and at least ``warmup_s`` seconds of warm-up steps;
+    both run the tracker settings ``config`` (default: the release's of the model's variant).
     """
     backend = backend or TorchBackend(model)
     report: Dict[str, object] = {
@@ -100,12 +103,12 @@ def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box: Sequence[fl
         'torch_threads': torch.get_num_threads(),
         'cpu': platform.processor() or platform.machine(),
     }
-    report.update(summarize(time_tracker(SiamSATracker(backend), frames, init_box, steps,
-                                         warmup, warmup_s)))
+    report.update(summarize(time_tracker(SiamSATracker(backend, config), frames, init_box,
+                                         steps, warmup, warmup_s)))
     report['peak_rss_mb'] = _peak_rss_mb()
     if baseline:
-        base = time_tracker(SiamSATracker(ReleaseStyleBackend(model)), frames, init_box, steps,
-                            warmup, warmup_s)
+        base = time_tracker(SiamSATracker(ReleaseStyleBackend(model), config), frames,
+                            init_box, steps, warmup, warmup_s)
         report.update(summarize(base, 'baseline_'))
         report['speedup_p50'] = report['baseline_ms_p50'] / report['ms_p50']
     return report

@@ -77,6 +77,19 @@ def test_track_folder_writes_boxes_and_video(converted_checkpoint, tmp_path):
     capture.release()
 
 
+def test_track_with_tracker_overrides(converted_checkpoint, tmp_path):
+    """``--set`` changes the tracker's settings: a zero size-update rate keeps the init size."""
+    root = make_dataset(tmp_path / 'data', {'clip': 5})
+    boxes_file = str(tmp_path / 'boxes.txt')
+    siamsa('track', '--input', os.path.join(root, 'data_seq', 'clip'), '--init', '10,12,16,20',
+           '--checkpoint', converted_checkpoint, '--out', boxes_file, '--set', 'lr=0',
+           '--set', 'size_source=flow')
+    boxes = read_boxes_xywh(boxes_file)
+    assert boxes.shape == (5, 4)
+    # no size update from the network (lr 0); the flow may move the scale, not the aspect
+    assert np.allclose(boxes[:, 2] / boxes[:, 3], 16 / 20)
+
+
 def test_random_weights_and_info(converted_checkpoint, tmp_path):
     root = make_dataset(tmp_path / 'data', {'clip': 3})
     proc = siamsa('run-ope', '--dataset', root, '--out', str(tmp_path / 'r'), '--random-weights',
@@ -95,6 +108,9 @@ def test_random_weights_and_info(converted_checkpoint, tmp_path):
      'checkpoint not found'),
     (['run-ope', '--dataset', VAL_DATASET, '--out', '/tmp/x', '--random-weights', '--device',
       'cuda:7'], 'cuda'),
+    (['run-ope', '--dataset', VAL_DATASET, '--out', '/tmp/x', '--random-weights', '--set',
+      'window=0.3'], 'not a tracker setting'),
+    (['bench', '--random-weights', '--set', 'lr=fast'], 'expected float'),
 ])
 def test_clear_errors(args, message):
     proc = siamsa(*args, check=False)

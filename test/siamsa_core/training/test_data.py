@@ -206,7 +206,7 @@ def test_prepare_crop511_round_trip(tmp_path):
 
 def test_cli_registers_train_and_prepare_and_parses_overrides():
     from siamsa_core.cli import build_parser
-    from siamsa_core.cli.train import parse_overrides
+    from siamsa_core.cli.common import parse_overrides
 
     args = build_parser().parse_args(['train', '--config', 'c.json', '--resume',
                                       '--set', 'epochs=2', '--set', 'optim.base_lr=0.005'])
