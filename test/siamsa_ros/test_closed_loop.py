@@ -5,6 +5,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from siamsa_ros.bag import read_bag
 
 
@@ -40,3 +42,17 @@ def test_a_short_closed_loop_episode_records_everything_and_reports(tmp_path):
         assert topic in topics, topic
     commands = read_bag(str(out / 'closed_loop'), ['/siamsa_approach_controller/cmd_vel'])
     assert len(commands) >= 11
+    # The same episode without ROS (scripts/closed_loop_in_process.py: the same vehicle, camera
+    # and maths in one process, the network on torch) flies the same way.
+    script = os.path.join(os.path.dirname(__file__), '..', '..', 'scripts',
+                          'closed_loop_in_process.py')
+    in_process = tmp_path / 'in_process.json'
+    proc = subprocess.run([sys.executable, script, '--seeds', '4', '--duration', '1.0',
+                           '--json', str(in_process)], capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert 'in process: success 0 % of 1 episodes' in proc.stdout
+    (alone,) = json.loads(in_process.read_text())['per_episode']
+    assert alone['frames'] == 11 and alone['seed'] == 4
+    for key in ('final_range_m', 'final_lateral_m', 'min_range_m'):
+        assert alone[key] == pytest.approx(episode[key], abs=0.01), key

@@ -1,0 +1,167 @@
+#!/usr/bin/env python3
+"""The closed-loop simulation without ROS: many seeds fast, for tuning the filter or the law.
+
+``siamsa sim closed-loop`` runs the tracker node and the controller node as processes over DDS
+and records everything. This script flies the same simulated vehicle and camera
+(``siamsa_core.sim.closed_loop``) through the same maths in one process: the tracker
+(``TrackerConfig`` with the settings the simulator gives the node: ``size_rate_gain`` 0.5,
+``size_source`` flow), the node's pinhole position (``siamsa_ros.geometry.position_m``, the
+30 x 20 cm card), the ``~/target`` filter (``siamsa_core.control.estimator``, reset on
+``lost``, ``scale_bias`` 0.05 as the simulator passes it) and the reference law
+(``siamsa_core.control.controller``). No bag, no plots: per episode and in all the figures of
+``siamsa sim closed-loop``, and the share of frames whose true position lies inside the
+``~/target`` 95 % ellipsoid. The network runs on torch here (the node: OpenVINO by default), so
+single episodes can differ slightly; use it for statistics over many seeds and confirm a
+change with ``siamsa sim closed-loop``. About 4 episodes a minute on one core of this CPU.
+
+    python scripts/closed_loop_in_process.py --seeds 100-199 [--profile default] \\
+        [--set size_source=network] [--controller lateral_gain=2.0] \\
+        [--estimator center_noise_fraction=0.04] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+# What siamsa_ros.closed_loop.node_commands gives the tracker node.
+TRACKER_SETTINGS = ('size_rate_gain=0.5', 'size_source=flow')
+OBJECT_SIZE_M = (0.3, 0.2)
+SCALE_BIAS = 0.05
+
+
+def _config(cls, items, base=None):
+    """``cls`` (a frozen dataclass) with ``KEY=JSON`` overrides; unknown keys are an error."""
+    from siamsa_core.cli.common import parse_overrides
+
+    overrides = parse_overrides(items)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise SystemExit(f'{cls.__name__} has no {unknown}; it has {sorted(names)}')
+    return dataclasses.replace(base if base is not None else cls(), **overrides)
+
+
+def fly(config, tracker, estimator_config, controller_config):
+    """One episode; returns the figures of ``score_episode`` plus the ``~/target`` coverage."""
+    from siamsa_core.control import controller, estimator
+    from siamsa_core.runs.ope import release_init_box
+    from siamsa_core.sim.closed_loop import ClosedLoopCamera, Vehicle, score_episode
+    from siamsa_ros.geometry import PinholeCamera, position_m
+
+    # The same random streams as siamsa_ros.closed_loop.run_episode.
+    rng = np.random.default_rng(np.random.SeedSequence([config.seed, 16]))
+    vehicle, camera = Vehicle(config, rng), ClosedLoopCamera(config)
+    cam = config.camera
+    pinhole = PinholeCamera(cam.fx, cam.fy, cam.cx, cam.cy)
+    law_state, filt = controller.ControllerState(), None
+    times, truth, statuses, inside = [], [], [], []
+    for index in range(config.frames):
+        stamp_ns = round(index * 1e9 / config.rate_hz)
+        position = vehicle.position_m.copy()
+        image, box = camera.render(index, position)
+        if index == 0:
+            # As over DDS: the first image reaches the node before its init box, so the node
+            # answers it idle and the controller with a zero command.
+            init = release_init_box(box)
+            state = tracker.start(image, init)
+            status = 'idle'
+            law_state, command = controller.stop(controller.Mode.IDLE)
+        else:
+            state, result = tracker.step(state, image)
+            status = result.status.value
+            if status == 'lost':  # as the nodes: no ~/target, the filter restarts; a stop
+                filt = None
+                law_state, command = controller.stop(controller.Mode.LOST)
+            else:
+                measured = position_m(result.box_xywh, init, pinhole,
+                                      object_width_m=OBJECT_SIZE_M[0],
+                                      object_height_m=OBJECT_SIZE_M[1])
+                meas = estimator.measurement(measured, result.box_xywh[2:], (cam.fx, cam.fy),
+                                             result.score, stamp_ns, estimator_config)
+                filt, _ = estimator.step(filt, meas, estimator_config)
+                target = estimator.estimate(filt, estimator_config)
+                inside.append(estimator.mahalanobis_sq(target, position)
+                              <= estimator.CHI2_3DOF_95)
+                law_state, command = controller.command(law_state, controller_config,
+                                                        target.position_m, status, stamp_ns,
+                                                        stamp_ns)
+        times.append(index / config.rate_hz)
+        truth.append(position)
+        statuses.append(status)
+        vehicle.command(index / config.rate_hz, command.velocity_mps)
+        vehicle.advance(1.0 / config.rate_hz)
+    figures = score_episode(config, times, np.array(truth), statuses)
+    figures['target_frames'], figures['target_inside_95'] = len(inside), int(sum(inside))
+    return figures
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seeds', default='0-19', help='e.g. 100-199 or 3,5,8')
+    parser.add_argument('--profile', default='default', choices=('calm', 'default', 'stress'))
+    parser.add_argument('--duration', type=float, default=15.0, help='episode length, s')
+    parser.add_argument('--checkpoint', help='default: the bundled model')
+    parser.add_argument('--set', dest='tracker_set', action='append', default=[],
+                        metavar='KEY=JSON', help='tracker setting (TrackerConfig), on top of '
+                        f'{", ".join(TRACKER_SETTINGS)}')
+    parser.add_argument('--controller', action='append', default=[], metavar='KEY=JSON',
+                        help='ControllerConfig setting (default: the node\'s defaults)')
+    parser.add_argument('--estimator', action='append', default=[], metavar='KEY=JSON',
+                        help=f'EstimatorConfig setting (default: scale_bias {SCALE_BIAS}, '
+                        'the rest its defaults)')
+    parser.add_argument('--json', help='write the summary and every episode here')
+    args = parser.parse_args(argv)
+
+    import siamsa_core
+    from siamsa_core.cli.common import tracker_config
+    from siamsa_core.control.controller import ControllerConfig
+    from siamsa_core.control.estimator import EstimatorConfig
+    from siamsa_core.network.checkpoint import default_checkpoint
+    from siamsa_core.runtime import configure_threads
+    from siamsa_core.sim.closed_loop import ClosedLoopConfig, summarise
+    from siamsa_ros.closed_loop import parse_seeds
+
+    configure_threads(1)
+    model = siamsa_core.load_model(args.checkpoint or default_checkpoint('no bundled model'))
+    tracking = tracker_config(model.config.variant, list(TRACKER_SETTINGS) + args.tracker_set)
+    estimating = _config(EstimatorConfig, args.estimator, EstimatorConfig(scale_bias=SCALE_BIAS))
+    law = _config(ControllerConfig, args.controller)
+    episodes = []
+    for seed in parse_seeds(args.seeds):
+        config = ClosedLoopConfig(profile=args.profile, seed=seed, duration_s=args.duration)
+        figures = fly(config, siamsa_core.SiamSATracker(model, tracking), estimating, law)
+        episodes.append(figures)
+        print(f'seed {seed:3d}: {"success" if figures["success"] else "FAILURE"}  final range '
+              f'error {100 * figures["final_range_error_m"]:+.1f} cm  lateral '
+              f'{100 * figures["final_lateral_m"]:.1f} cm  min range '
+              f'{figures["min_range_m"]:.3f} m  losses {figures["tracking_losses"]}', flush=True)
+    summary = summarise(episodes)
+    frames = sum(e['target_frames'] for e in episodes)
+    summary['target_coverage_95'] = (sum(e['target_inside_95'] for e in episodes) / frames
+                                     if frames else None)
+    summary.update({'profile': args.profile, 'seeds': args.seeds, 'in_process': True,
+                    'tracker_set': args.tracker_set, 'controller': args.controller,
+                    'estimator': args.estimator})
+    coverage = summary['target_coverage_95']
+    print(f'{args.profile}, in process: success {100 * summary["success_rate"]:.0f} % of '
+          f'{len(episodes)} episodes ({summary["contacts"]} contacts); final range error '
+          f'median {100 * summary["final_range_error_median_m"]:.1f} cm, lateral median '
+          f'{100 * summary["final_lateral_median_m"]:.1f} cm; tracking losses '
+          f'{summary["tracking_losses"]}; ~/target 95 % ellipsoid coverage '
+          f'{100 * coverage if coverage is not None else float("nan"):.1f} %')
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as handle:
+            json.dump(dict(summary, per_episode=episodes), handle, indent=2)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
