@@ -83,6 +83,10 @@ BOX_ANCHORS = ('apn', 'previous')
 # is the release.
 SIZE_SOURCES = ('network', 'flow')
 
+# The release's backbone (AlexNet-BN): :attr:`ModelConfig.backbone`'s default, and what a
+# checkpoint or graph that names no backbone was built with.
+RELEASE_BACKBONE = 'alexnet'
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -124,7 +128,7 @@ class ModelConfig:
     scales: Tuple[float, ...] = _RELEASE_SCALES
     kernel_size: int = 3
     effective_size: int = 3
-    backbone: str = 'alexnet'
+    backbone: str = RELEASE_BACKBONE
     correlation_prior: bool = False
     head_logit_weight: float = 1.0
     box_anchor: str = 'apn'
@@ -192,7 +196,7 @@ class ModelConfig:
         return self.effective_size ** 2
 
     @classmethod
-    def preset(cls, variant: str, width: float = 1.0, backbone: str = 'alexnet'
+    def preset(cls, variant: str, width: float = 1.0, backbone: str = RELEASE_BACKBONE
                ) -> 'ModelConfig':
         """Build the released architecture of ``variant``, optionally width-reduced.
 
@@ -208,7 +212,7 @@ class ModelConfig:
         if not (isinstance(width, (int, float)) and math.isfinite(width) and width > 0):
             raise ConfigError(f'width must be a positive number, got {width!r}')
         head = int(_FULL_HEAD_CHANNELS * width)
-        if spec.name == 'alexnet':
+        if spec.name == RELEASE_BACKBONE:
             channels = tuple(int(c * width) for c in _FULL_BACKBONE_CHANNELS)
         else:
             channels = (head,) * len(spec.channel_names)
