@@ -3,11 +3,11 @@
 
 ``siamsa sim closed-loop`` runs the tracker node and the controller node as processes over DDS
 and records everything. This script flies the same simulated vehicle and camera
-(``siamsa_core.sim.closed_loop``) through the same maths in one process: the tracker
-(``TrackerConfig`` with the settings the simulator gives the node: ``size_rate_gain`` 0.5,
-``size_source`` flow), the node's pinhole position (``siamsa_ros.geometry.position_m``, the
-30 x 20 cm card), the ``~/target`` filter (``siamsa_core.control.estimator``, reset on
-``lost``, ``scale_bias`` 0.05 as the simulator passes it) and the reference law
+(``siamsa_core.sim.closed_loop``) through the same maths in one process, with the settings
+the simulator gives the node (``siamsa_ros.closed_loop.APPROACH_PARAMS``): the tracker
+(``size_rate_gain``, ``size_source``), the node's pinhole position
+(``siamsa_ros.geometry.position_m``, the card's size), the ``~/target`` filter
+(``siamsa_core.control.estimator``, reset on ``lost``, ``target_scale_bias``) and the reference law
 (``siamsa_core.control.controller``). No bag, no plots: per episode and in all the figures of
 ``siamsa sim closed-loop``, and the share of frames whose true position lies inside the
 ``~/target`` 95 % ellipsoid. The network runs on torch here (the node: OpenVINO by default), so
@@ -31,22 +31,19 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-# What siamsa_ros.closed_loop.node_commands gives the tracker node.
-TRACKER_SETTINGS = ('size_rate_gain=0.5', 'size_source=flow')
-OBJECT_SIZE_M = (0.3, 0.2)
-SCALE_BIAS = 0.05
+from siamsa_ros.closed_loop import APPROACH_PARAMS  # noqa: E402  (after the path)
+
+TRACKER_SETTINGS = tuple(f'{name}={json.dumps(APPROACH_PARAMS[name])}'
+                         for name in ('size_rate_gain', 'size_source'))
+OBJECT_SIZE_M = (APPROACH_PARAMS['object_width_m'], APPROACH_PARAMS['object_height_m'])
+SCALE_BIAS = APPROACH_PARAMS['target_scale_bias']
 
 
-def _config(cls, items, base=None):
-    """``cls`` (a frozen dataclass) with ``KEY=JSON`` overrides; unknown keys are an error."""
-    from siamsa_core.cli.common import parse_overrides
+def _config(cls, items, base):
+    """``base`` with the ``KEY=JSON`` overrides ``items`` of its fields."""
+    from siamsa_core.cli.common import dataclass_overrides
 
-    overrides = parse_overrides(items)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        raise SystemExit(f'{cls.__name__} has no {unknown}; it has {sorted(names)}')
-    return dataclasses.replace(base if base is not None else cls(), **overrides)
+    return dataclasses.replace(base, **dataclass_overrides(cls, items, f'{cls.__name__} field'))
 
 
 def fly(config, tracker, estimator_config, controller_config):
@@ -133,7 +130,7 @@ def main(argv=None) -> int:
     model = siamsa_core.load_model(args.checkpoint or default_checkpoint('no bundled model'))
     tracking = tracker_config(model.config.variant, list(TRACKER_SETTINGS) + args.tracker_set)
     estimating = _config(EstimatorConfig, args.estimator, EstimatorConfig(scale_bias=SCALE_BIAS))
-    law = _config(ControllerConfig, args.controller)
+    law = _config(ControllerConfig, args.controller, ControllerConfig())
     episodes = []
     for seed in parse_seeds(args.seeds):
         config = ClosedLoopConfig(profile=args.profile, seed=seed, duration_s=args.duration)
@@ -164,4 +161,9 @@ def main(argv=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from siamsa_core.errors import ConfigError
+
+    try:
+        sys.exit(main())
+    except ConfigError as exc:
+        sys.exit(f'error: {exc}')

@@ -18,15 +18,25 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-HELD_BACK = ('UAV123_10fps_group1_4', 'OTB_Human3', 'UAV123_10fps_car10', 'UAV123_10fps_boat5',
-             'DTB70_Surfing06')
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# The recipe of the bundled model: its ``validation`` videos are the held-back ones.
+BUNDLED_RECIPE = os.path.join(REPO, 'configs', 'train_effnet_shapes.json')
+
+
+def held_back_videos(config_path: str = BUNDLED_RECIPE) -> str:
+    """The ``validation`` videos of a training config, comma-separated."""
+    import json
+
+    with open(config_path, encoding='utf-8') as handle:
+        return ','.join(json.load(handle)['validation']['videos'])
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--checkpoint', help='default: the bundled model')
     parser.add_argument('--dataset', default='../shared/datasets/train')
-    parser.add_argument('--videos', default=','.join(HELD_BACK))
+    parser.add_argument('--videos', default=held_back_videos(),
+                        help='default: the validation videos of configs/train_effnet_shapes.json')
     parser.add_argument('--sources', default='network,flow')
     args = parser.parse_args()
 

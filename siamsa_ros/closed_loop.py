@@ -56,15 +56,22 @@ def parse_seeds(text: str) -> List[int]:
     return seeds
 
 
+# The approach settings the simulator gives the tracker node: the 30 x 20 cm card, the box's
+# scale from the flow and the ~/target range term sized for it (scripts/closed_loop_in_process.py
+# runs the same).
+APPROACH_PARAMS: Dict[str, Any] = {'object_width_m': 0.3, 'object_height_m': 0.2,
+                                   'size_rate_gain': 0.5, 'size_source': 'flow',
+                                   'target_scale_bias': 0.05}
+
+
 def node_commands(python: str, tracker_params: Sequence[str], controller_params: Sequence[str]
                   ) -> Tuple[List[str], List[str]]:
     """The two node processes' command lines (the tracker with the approach settings)."""
     tracker = [python, '-m', 'siamsa_core.cli', 'node', '--ros-args',
-               '-p', 'image_transport:=compressed', '-p', 'image_qos:=reliable',
-               '-p', 'object_width_m:=0.3', '-p', 'object_height_m:=0.2',
-               '-p', 'size_rate_gain:=0.5', '-p', 'size_source:=flow',
-               '-p', 'target_scale_bias:=0.05', '-p', 'threads:=1',
-               '-p', 'log_throttle_s:=30.0']
+               '-p', 'image_transport:=compressed', '-p', 'image_qos:=reliable']
+    for name, value in APPROACH_PARAMS.items():
+        tracker += ['-p', f'{name}:={value}']
+    tracker += ['-p', 'threads:=1', '-p', 'log_throttle_s:=30.0']
     for param in tracker_params:
         tracker += ['-p', param]
     controller = [python, '-m', 'siamsa_core.cli', 'controller', '--ros-args',

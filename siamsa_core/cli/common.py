@@ -146,20 +146,22 @@ def add_tracker_arguments(parser: argparse.ArgumentParser) -> None:
                         'settings of the model\'s variant')
 
 
-def tracker_config(variant: str, items: Optional[Sequence[str]] = None) -> 'TrackerConfig':
-    """The release's tracker settings of ``variant`` with the ``--set`` overrides ``items``.
+def dataclass_overrides(cls: type, items: Optional[Sequence[str]], what: str
+                        ) -> Dict[str, Any]:
+    """``KEY=JSON`` items as keyword arguments of the config dataclass ``cls``, each checked
+    to be one of its fields (``what`` names them in the error) with its default's type (an int
+    is taken for a float).
 
     Raises:
-        ConfigError: an unknown setting, a value of the wrong type, or one out of its range.
+        ConfigError: an unknown field or a value of the wrong type.
     """
-    from siamsa_core.config import TrackerConfig
     from siamsa_core.errors import ConfigError
 
-    defaults = {f.name: f.default for f in dataclasses.fields(TrackerConfig)}
+    defaults = {f.name: f.default for f in dataclasses.fields(cls)}
     overrides: Dict[str, Any] = {}
     for key, value in parse_overrides(items).items():
         if key not in defaults or isinstance(value, dict):
-            raise ConfigError(f'--set {key}: not a tracker setting (one of '
+            raise ConfigError(f'{key}: not a {what} (one of '
                               f'{", ".join(sorted(defaults))})')
         default = defaults[key]
         if isinstance(default, tuple) and isinstance(value, list):
@@ -167,7 +169,19 @@ def tracker_config(variant: str, items: Optional[Sequence[str]] = None) -> 'Trac
         number = (isinstance(default, float) and isinstance(value, (int, float))
                   and not isinstance(value, bool))
         if not (number or type(value) is type(default)):
-            raise ConfigError(f'--set {key}: expected {type(default).__name__} like '
+            raise ConfigError(f'{key}: expected {type(default).__name__} like '
                               f'{json.dumps(default)}, got {json.dumps(value)}')
         overrides[key] = float(value) if number else value
-    return TrackerConfig.preset(variant, **overrides)
+    return overrides
+
+
+def tracker_config(variant: str, items: Optional[Sequence[str]] = None) -> 'TrackerConfig':
+    """The release's tracker settings of ``variant`` with the ``--set`` overrides ``items``.
+
+    Raises:
+        ConfigError: an unknown setting, a value of the wrong type, or one out of its range.
+    """
+    from siamsa_core.config import TrackerConfig
+
+    return TrackerConfig.preset(variant,
+                                **dataclass_overrides(TrackerConfig, items, 'tracker setting'))
