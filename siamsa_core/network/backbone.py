@@ -79,15 +79,28 @@ class EfficientNetBackbone(nn.Module):
         super().__init__()
         from siamsa_core.network.efficientnet import EfficientNetLiteFeatures
 
+        from siamsa_core.network.efficientnet import LITE0_STAGES
+
         c4, c5 = channels
         self.features = EfficientNetLiteFeatures(spec.last_stage, spec.dilate_from)
         self.upsample = spec.upsample
         self.neck4 = nn.Sequential(nn.Conv2d(self.features.out_channels, c4, 1, bias=False),
                                    nn.BatchNorm2d(c4), nn.ReLU())
         self.neck5 = nn.Sequential(nn.Conv2d(c4, c5, 3, bias=False), nn.BatchNorm2d(c5))
+        self.skip_stage = spec.skip_stage
+        if spec.skip_stage is not None:
+            if self.upsample != 2:
+                raise ValueError('a skip stage needs the stride-16 cut upsampled 2x')
+            # Zero at the start: a checkpoint of the backbone it extends computes the same.
+            self.skip = nn.Conv2d(LITE0_STAGES[spec.skip_stage].out_channels, c4, 2)
+            nn.init.zeros_(self.skip.weight)
+            nn.init.zeros_(self.skip.bias)
 
     def forward(self, x: torch.Tensor, cells: int) -> Tuple[torch.Tensor, torch.Tensor]:
-        feat = self.features(x)
+        if self.skip_stage is None:
+            feat = self.features(x)
+        else:
+            tap, feat = self.features.forward_taps(x, (self.skip_stage,))
         conv, norm, relu = self.neck4
         if self.upsample > 1:
             # The neck's 1x1 conv and batch norm are linear per pixel and bilinear weights sum
@@ -102,6 +115,15 @@ class EfficientNetBackbone(nn.Module):
             raise ValueError(f'backbone map of {size} cells is smaller than the {cells} needed')
         start = (size - cells) // 2
         feat = feat[:, :, start:start + cells, start:start + cells]
+        if self.skip_stage is not None:
+            # Stage cell j (stride 8) is centred on crop pixel 8 j + 6, upsampled cell k on
+            # 8 k + 10 (16 i + 14 at stride 16, half-pixel bilinear): the 2x2 valid conv's
+            # output k covers cells k and k + 1, centred on 8 k + 10 like the upsampled map.
+            skip = self.skip(tap)
+            if int(skip.shape[-1]) < start + cells:
+                raise ValueError(f'skip map of {int(skip.shape[-1])} cells is smaller than the '
+                                 f'{start + cells} needed')
+            feat = feat + skip[:, :, start:start + cells, start:start + cells]
         f4 = relu(feat) if self.upsample > 1 else self.neck4(feat)
         return f4, self.neck5(f4)
 
@@ -117,6 +139,11 @@ class BackboneSpec:
         last_stage / dilate_from: (EfficientNet) cut point and first dilated stage.
         upsample: (EfficientNet) bilinear factor applied to the features to reach stride 8
             (2 for a plain stride-16 cut: stages 3-4 run on a quarter of the cells).
+        skip_stage: (EfficientNet, with ``upsample`` 2) a stride-8 stage whose features a 2x2
+            conv adds to the upsampled neck before its ReLU (finer detail for the boxes); the
+            conv starts at zero.
+        extends: the backbone whose checkpoints can initialise this one (every parameter but
+            the skip conv's, which keeps its zero start); '' for none.
         description: one line for ``siamsa info`` and model cards.
     """
 
@@ -126,6 +153,8 @@ class BackboneSpec:
     last_stage: int = 0
     dilate_from: Optional[int] = None
     upsample: int = 1
+    skip_stage: Optional[int] = None
+    extends: str = ''
     description: str = ''
 
     def build(self, channels: Sequence[int]) -> nn.Module:
@@ -149,4 +178,9 @@ BACKBONES: Dict[str, BackboneSpec] = {spec.name: spec for spec in (
                  pretrained='efficientnet_lite0', last_stage=4, dilate_from=None, upsample=2,
                  description='EfficientNet-Lite0 stages 0-4 (112 ch, plain stride 16, '
                              'ImageNet) upsampled 2x to stride 8 + neck'),
+    BackboneSpec('efficientnet_lite0_s4s16_skip2', ('neck_f4', 'neck_f5'),
+                 pretrained='efficientnet_lite0', last_stage=4, dilate_from=None, upsample=2,
+                 skip_stage=2, extends='efficientnet_lite0_s4s16',
+                 description='efficientnet_lite0_s4s16 + stage 2 (40 ch, stride 8) added to the '
+                             'neck by a 2x2 conv'),
 )}

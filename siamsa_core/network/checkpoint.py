@@ -11,6 +11,7 @@ config and provenance as metadata.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import hashlib
 import os
@@ -374,3 +375,25 @@ def convert_release_checkpoint(source: str, destination: str, variant: str,
         provenance['note'] = note
     save_checkpoint(model, destination, provenance)
     return model
+
+
+def grown_model(model: SiamSA, backbone: str) -> SiamSA:
+    """A copy of ``model`` with backbone ``backbone``, which extends ``model``'s backbone.
+
+    Every tensor of ``model`` loads strictly into the new network; the tensors the new backbone
+    adds (its ``skip`` conv) are the only ones it may lack, and they keep their zero start, so
+    the grown model computes exactly what ``model`` does until it is trained.
+
+    Raises:
+        ModelLoadError: ``backbone`` does not extend ``model``'s backbone.
+    """
+    from siamsa_core.config import backbone_spec
+
+    if backbone_spec(backbone).extends != model.config.backbone:
+        raise ModelLoadError(f'backbone {backbone} does not extend {model.config.backbone}')
+    grown = SiamSA(dataclasses.replace(model.config, backbone=backbone))
+    state = dict(model.state_dict())
+    added = {k: v for k, v in grown.state_dict().items() if k.startswith('backbone.skip.')}
+    load_state_strict(grown, {**state, **added}, release_names=False, source='grown checkpoint')
+    grown.checkpoint_metadata = dict(model.checkpoint_metadata)
+    return grown.train(model.training)

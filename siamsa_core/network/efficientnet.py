@@ -261,10 +261,27 @@ class EfficientNetLiteFeatures(nn.Module):
         return max(i for i, first in enumerate(self.stage_first_block) if first <= block_index)
 
     def forward(self, x_bgr: torch.Tensor) -> torch.Tensor:
+        return self.forward_taps(x_bgr)[-1]
+
+    def forward_taps(self, x_bgr: torch.Tensor, tap_stages: Sequence[int] = ()
+                     ) -> List[torch.Tensor]:
+        """The outputs of stages ``tap_stages`` (in that order), then the last stage's."""
+        last_block = {stage: self._last_block_of(stage) for stage in tap_stages}
         # RGB weights on BGR pixels: the stem's input channels reversed instead of the image
         # (the same sums; exported graphs fold the flip into a constant).
         x = (x_bgr - INPUT_MEAN) / INPUT_STD
         x = F.relu6(self.stem_bn(self.stem_conv(x, self.stem_conv.weight.flip(1))))
-        for block in self.blocks:
+        taps = {}
+        for index, block in enumerate(self.blocks):
             x = block(x)
-        return x
+            for stage, last in last_block.items():
+                if last == index:
+                    taps[stage] = x
+        return [taps[stage] for stage in tap_stages] + [x]
+
+    def _last_block_of(self, stage: int) -> int:
+        firsts = self.stage_first_block
+        if not 0 <= stage < len(firsts) - 1:
+            raise ValueError(f'stage {stage} is not an inner stage of this cut '
+                             f'(stages 0..{len(firsts) - 1})')
+        return firsts[stage + 1] - 1

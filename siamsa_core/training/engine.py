@@ -30,7 +30,9 @@ from torch import nn
 
 from siamsa_core.datasets import UAMTDataset, Video
 from siamsa_core.errors import ConfigError, ModelLoadError
-from siamsa_core.network.checkpoint import load_model, load_state_strict, save_checkpoint
+from siamsa_core.config import backbone_spec
+from siamsa_core.network.checkpoint import (grown_model, load_model, load_state_strict,
+                                            save_checkpoint)
 from siamsa_core.network.model import SiamSA
 from siamsa_core.network.random_model import build_random_model
 from siamsa_core.runtime import resolve_device
@@ -240,6 +242,10 @@ class Trainer:
             model = load_model(cfg.init_checkpoint, variant=cfg.variant)
             # box_anchor and head_logit_weight own no parameters: the recipe's values apply.
             wanted = cfg.model_config()
+            if backbone_spec(wanted.backbone).extends == model.config.backbone:
+                model = grown_model(model, wanted.backbone)
+                self.log(f'init: {cfg.init_checkpoint} ({backbone_spec(wanted.backbone).extends}'
+                         f') grown to {wanted.backbone}, the new skip conv at zero')
             if dataclasses.replace(model.config, box_anchor=wanted.box_anchor,
                                    head_logit_weight=wanted.head_logit_weight) != wanted:
                 raise ConfigError(f'init_checkpoint {cfg.init_checkpoint} holds another '

@@ -7,6 +7,7 @@ import shutil
 
 import numpy as np
 import pytest
+import torch
 
 import siamsa_core
 from siamsa_core import ExportError, SiamSATracker
@@ -118,16 +119,19 @@ def test_the_max_over_scales_reduces_a_4d_view(exported):
     assert len(reductions) == 4 and all(ranks[n.input[0]] == 4 for n in reductions)
 
 
-def test_correlation_prior_model_exports_with_parity(tmp_path):
+@pytest.mark.parametrize('backbone', ['efficientnet_lite0_s4s16',
+                                      'efficientnet_lite0_s4s16_skip2'])
+def test_correlation_prior_model_exports_with_parity(tmp_path, backbone):
     # The stride-16 EfficientNet cut with the correlation prior: the graphs keep the five
     # outputs (the prior is folded into cls1 / cls2) and match torch on real crops.
     from siamsa_core.config import ModelConfig
     from siamsa_core.network.random_model import build_random_model
 
-    config = dataclasses.replace(
-        ModelConfig.preset('iros22', 0.125, backbone='efficientnet_lite0_s4s16'),
-        correlation_prior=True)
+    config = dataclasses.replace(ModelConfig.preset('iros22', 0.125, backbone=backbone),
+                                 correlation_prior=True)
     model = build_random_model(config)
+    if backbone.endswith('skip2'):
+        torch.nn.init.normal_(model.backbone.skip.weight, std=0.05)  # not the zero start
     out = str(tmp_path / 'prior')
     export_onnx(model, out)
     diffs = compare_outputs(model, OnnxBackend(out), real_crop_pairs(VAL_DATASET, 'VOT_ball1', 2))

@@ -194,3 +194,59 @@ def test_changed_weights_file_is_refused(monkeypatch, tmp_path):
     copy.unlink()
     with pytest.raises(ModelLoadError, match='has no models/'):
         pretrained.weights_path('efficientnet_lite0')
+
+
+def _f4_centroid(backbone, size, cells):
+    """Centre of the input gradient of the 2x2 centre cells of ``f4``, px from the crop centre."""
+    x = torch.full((1, 3, size, size), 255.0, requires_grad=True)
+    f4, _ = backbone(x, cells)
+    centre = cells // 2 - 1
+    f4.sum(1)[0, centre:centre + 2, centre:centre + 2].sum().backward()
+    weight = x.grad[0].abs().sum(0).double()
+    coords = torch.arange(size, dtype=torch.float64)
+    return (float((weight.sum(1) * coords).sum() / weight.sum()) - (size - 1) / 2,
+            float((weight.sum(0) * coords).sum() / weight.sum()) - (size - 1) / 2)
+
+
+def test_skip_stage_is_centred_on_the_upsampled_cells():
+    # The stride-8 skip (stage 2 through the 2x2 conv) and the upsampled stride-16 map must
+    # describe the same crop position per f4 cell (8 k + 10 of the uncropped map). Measured on
+    # the search crop and a larger one: on the 127 px template the stride-16 receptive field
+    # reaches past the crop, so its gradient centroid is pulled inwards (4.8 px against 7).
+    backbone = BACKBONES['efficientnet_lite0_s4s16_skip2'].build((32, 32)).eval()
+    with torch.no_grad():
+        for module in backbone.modules():
+            if isinstance(module, torch.nn.Conv2d):
+                module.weight.fill_(0.02)
+    for size, cells in ((287, 28), (511, 60)):
+        with torch.no_grad():
+            skip_weight = backbone.skip.weight.clone()
+            backbone.skip.weight.zero_()
+        upsampled = _f4_centroid(backbone, size, cells)
+        with torch.no_grad():
+            backbone.skip.weight.copy_(skip_weight)
+            neck_weight = backbone.neck4[0].weight.clone()
+            backbone.neck4[0].weight.zero_()
+        skip = _f4_centroid(backbone, size, cells)
+        with torch.no_grad():
+            backbone.neck4[0].weight.copy_(neck_weight)
+        assert skip == pytest.approx(upsampled, abs=0.1), size
+        assert skip == pytest.approx((7.0, 7.0), abs=0.1), size
+
+
+def test_a_grown_model_computes_what_it_grew_from():
+    from siamsa_core.network.checkpoint import grown_model
+
+    base = build_random_model(ModelConfig.preset('iros22', 0.125,
+                                                 backbone='efficientnet_lite0_s4s16'))
+    grown = grown_model(base, 'efficientnet_lite0_s4s16_skip2')
+    assert grown.config.backbone == 'efficientnet_lite0_s4s16_skip2'
+    assert {k for k in grown.state_dict() if k not in base.state_dict()} == {
+        'backbone.skip.weight', 'backbone.skip.bias'}
+    z, x = torch.rand(1, 3, 127, 127) * 255, torch.rand(1, 3, 287, 287) * 255
+    with torch.no_grad():
+        expected, got = base(z, x), grown(z, x)
+    for key in expected:
+        assert torch.equal(expected[key], got[key]), key
+    with pytest.raises(ModelLoadError, match='does not extend'):
+        grown_model(base, 'efficientnet_lite0_s4')

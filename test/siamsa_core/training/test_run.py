@@ -226,3 +226,33 @@ def test_correlation_prior_run_trains_and_logs_the_prior_loss(tmp_path):
     model = load_model(str(tmp_path / 'epoch_001.pt'))
     assert model.config.correlation_prior and model.config.backbone == 'efficientnet_lite0_s4s16'
     assert float(model.prior.scale.detach()) != 10.0
+
+
+def test_init_checkpoint_grows_into_the_skip_backbone(tmp_path):
+    # A stride-16 checkpoint initialises the skip2 backbone that extends it: every tensor is
+    # carried over, the skip conv starts at zero and is trained.
+    import siamsa_core
+    from siamsa_core.config import ModelConfig
+    from siamsa_core.errors import ConfigError
+    from siamsa_core.network.random_model import build_random_model
+
+    base = build_random_model(ModelConfig.preset('iros22', 0.125,
+                                                 backbone='efficientnet_lite0_s4s16'))
+    path = str(tmp_path / 'base.pt')
+    siamsa_core.save_checkpoint(base, path)
+    lines = []
+    config = _config(tmp_path / 'run', backbone='efficientnet_lite0_s4s16_skip2', width=0.125,
+                     init_checkpoint=path, pairs_per_epoch=4,
+                     optim={'frozen_layers': ['features'], 'freeze_backbone_bn': True,
+                            'warmup_epochs': 0})
+    Trainer(config, log=lines.append).run()
+    assert any('grown to efficientnet_lite0_s4s16_skip2' in line for line in lines)
+    trained = load_model(str(tmp_path / 'run' / 'epoch_001.pt'))
+    assert trained.config.backbone == 'efficientnet_lite0_s4s16_skip2'
+    assert float(trained.backbone.skip.weight.abs().max()) > 0
+    frozen = 'backbone.features.blocks.4.project_conv.weight'
+    assert torch.equal(trained.state_dict()[frozen], base.state_dict()[frozen])
+    # Another architecture is refused, not silently re-initialised.
+    with pytest.raises(ConfigError, match='another architecture'):
+        Trainer(_config(tmp_path / 'bad', backbone='efficientnet_lite0_s4', width=0.125,
+                        init_checkpoint=path, pairs_per_epoch=4), log=lambda m: None)
