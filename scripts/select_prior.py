@@ -8,6 +8,10 @@ with both AUCs and their mean, best last. ``datasets/val`` is never read.
 
     .venv/bin/python scripts/select_prior.py runs/effnet_prior --epochs 3-8 \
         --weights 0,0.3,1 --sims runs/data/sim_select --json results/select_prior.json
+
+``--backend openvino`` scores each candidate through its exported graphs (the shipped model:
+54 s instead of about 3 min, the same 0.520 / 0.661 as torch on the five videos and the 24
+approaches of ``runs/data/sim_select24``).
 """
 
 import argparse
@@ -47,6 +51,18 @@ def _step_iou(model, dataset, names):
 RANKINGS = ('ope', 'step', 'both')
 
 
+def _openvino(model, threads):
+    """``model`` exported to a temporary folder and compiled by OpenVINO at fp32."""
+    import tempfile
+
+    from siamsa_core.deploy.builder import build_backend
+    from siamsa_core.deploy.onnx_export import export_onnx
+
+    folder = tempfile.mkdtemp(prefix='select_prior_')
+    export_onnx(model.cpu().eval(), folder)
+    return build_backend(model, 'openvino', 'fp32', onnx_dir=folder, num_threads=threads)
+
+
 def _extra_videos(text, run_config):
     """``ROOT=VIDEO,VIDEO``: held-back tracks of another training root, checked to be left out
     of every source of the run that reads that root (a leak would make the figure a training
@@ -75,6 +91,11 @@ def main() -> int:
     parser.add_argument('--weights', default='0,0.3,1', help='head_logit_weight values')
     parser.add_argument('--sims', required=True, help='held-back simulated approaches (UAMT)')
     parser.add_argument('--threads', type=int, default=1)
+    parser.add_argument('--backend', choices=('torch', 'openvino'), default='torch',
+                        help='openvino: each candidate exported to a temporary folder and run '
+                        'by OpenVINO fp32 (about 3x faster here; outputs within 1e-4 of '
+                        "torch's, so a chaotic track can end differently: compare candidates "
+                        'scored with the same backend)')
     parser.add_argument('--extra', metavar='ROOT=VIDEO,VIDEO',
                         help='a third held-back set: these tracks of a UAMT root, which the '
                         "run's sources must exclude (exclude_videos); the mean is then over "
@@ -110,6 +131,8 @@ def main() -> int:
         for weight in (float(w) for w in args.weights.split(',')):
             model = load_model(path)
             model.config = dataclasses.replace(model.config, head_logit_weight=weight)
+            if args.backend == 'openvino':
+                model = _openvino(model, args.threads)
             real, per_video = _ope_auc(model, videos, videos.video_names)
             sim, per_sim = _ope_auc(model, sims, sims.video_names)
             row = {'checkpoint': path, 'epoch': epoch, 'head_logit_weight': weight,
