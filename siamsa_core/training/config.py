@@ -92,6 +92,11 @@ class AugmentConfig:
     uniformly in log terms (``exp(U(-log(1 + s), log(1 + s)))``): the release's ``1 +- s`` makes
     a target smaller than its template more often and by more than larger, a prior towards
     small boxes that grows with ``s``.
+
+    ``distractor`` (default 0, off) is the probability of pasting another video's object into
+    a positive pair's search crop, at about the target's size (``x U(0.7, 1.4)``) and where it
+    does not overlap the target: an unlabelled look-alike the classification must reject (the
+    held-back videos lose their target to similar objects, e.g. people among people).
     """
 
     template_shift: float = 4
@@ -108,6 +113,7 @@ class AugmentConfig:
     pair_aspect: float = 0.0
     search_aspect: float = 0.0
     search_log_scale: bool = False
+    distractor: float = 0.0
 
 
 @dataclass(frozen=True)

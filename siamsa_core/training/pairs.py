@@ -21,6 +21,7 @@ from siamsa_core.errors import ConfigError
 from siamsa_core.training.config import AugmentConfig
 from siamsa_core.training.sources import Track
 
+MIN_PASTE_PX = 4
 TEMPLATE_SIZE = geometry.EXEMPLAR_SIZE
 SEARCH_SIZE = geometry.INSTANCE_SIZE
 CONTEXT_AMOUNT = geometry.CONTEXT_AMOUNT
@@ -87,6 +88,12 @@ class PairSampler:
             return PairSpec(t_track, t_entry, s_track, s_entry, True)
         return PairSpec(t_track, t_entry, t_track, self._search_entry(track, t_entry, rng),
                         False)
+
+    def other_video_entry(self, track: int, rng: np.random.Generator) -> Tuple[int, int]:
+        """A ``(track, entry)`` from another video than track ``track``'s."""
+        others = np.flatnonzero(self._key_of != self._key_of[track])
+        other = int(rng.choice(others))
+        return other, int(rng.integers(len(self.tracks[other])))
 
     @staticmethod
     def _search_entry(track: Track, t_entry: int, rng: np.random.Generator) -> int:
@@ -196,6 +203,47 @@ def augmented_crop(image_bgr: np.ndarray, box_xywh: Sequence[float], out_size: i
     return _augment_colour(crop, rng, color, blur, gray), target
 
 
+DISTRACTOR_SIZE_RANGE = (0.7, 1.4)
+
+
+def paste_distractor(search: np.ndarray, target: np.ndarray, image_bgr: np.ndarray,
+                     box_xywh: Sequence[float], rng: np.random.Generator,
+                     tries: int = 10) -> np.ndarray:
+    """``search`` with the object in ``box_xywh`` of ``image_bgr`` pasted in as a distractor.
+
+    The object is resized to the target's size ``sqrt(w h)`` times ``U(0.7, 1.4)`` (log-uniform;
+    its own aspect kept, at most half the crop a side) and placed at a random position where its
+    rectangle does not overlap the target's (``target``: ``(cx, cy, w, h)`` relative to the
+    crop centre, px). After ``tries`` positions that all overlap, or for an object under
+    ``MIN_PASTE_PX``, ``search`` is returned unchanged. Returns a new ``(S, S, 3)`` uint8 array.
+    """
+    side = search.shape[0]
+    x, y, w, h = (float(v) for v in box_xywh)
+    x0, y0 = max(int(np.floor(x)), 0), max(int(np.floor(y)), 0)
+    x1 = min(int(np.ceil(x + w)), image_bgr.shape[1])
+    y1 = min(int(np.ceil(y + h)), image_bgr.shape[0])
+    if x1 - x0 < MIN_PASTE_PX or y1 - y0 < MIN_PASTE_PX:
+        return search
+    low, high = np.log(DISTRACTOR_SIZE_RANGE)
+    ratio = float(np.sqrt(target[2] * target[3]) / np.sqrt((x1 - x0) * (y1 - y0))
+                  * np.exp(rng.uniform(low, high)))
+    ratio = min(ratio, side / 2 / (x1 - x0), side / 2 / (y1 - y0))
+    paste_w, paste_h = int(round((x1 - x0) * ratio)), int(round((y1 - y0) * ratio))
+    if paste_w < MIN_PASTE_PX or paste_h < MIN_PASTE_PX:
+        return search
+    centre = (side - 1) / 2
+    t_x0, t_y0 = centre + target[0] - target[2] / 2, centre + target[1] - target[3] / 2
+    t_x1, t_y1 = t_x0 + target[2], t_y0 + target[3]
+    for _ in range(tries):
+        px, py = int(rng.integers(0, side - paste_w + 1)), int(rng.integers(0, side - paste_h + 1))
+        if px >= t_x1 or px + paste_w <= t_x0 or py >= t_y1 or py + paste_h <= t_y0:
+            out = search.copy()
+            out[py:py + paste_h, px:px + paste_w] = cv2.resize(
+                image_bgr[y0:y1, x0:x1], (paste_w, paste_h), interpolation=cv2.INTER_LINEAR)
+            return out
+    return search
+
+
 class PairDataset(torch.utils.data.Dataset):
     """``pairs_per_epoch`` augmented pairs of one epoch; call :meth:`set_epoch` between epochs.
 
@@ -244,6 +292,12 @@ class PairDataset(torch.utils.data.Dataset):
         if aug.flip > 0 and aug.flip > rng.random():
             template, search = template[:, ::-1], search[:, ::-1]
             target = target * np.array([-1.0, 1.0, 1.0, 1.0])
+        if aug.distractor > 0 and not spec.negative and aug.distractor > rng.random():
+            d_track, d_entry = self.sampler.other_video_entry(spec.search_track, rng)
+            other = self.sampler.tracks[d_track]
+            search = paste_distractor(np.ascontiguousarray(search),
+                                      target, read_image_bgr(other.image_paths[d_entry]),
+                                      other.boxes_xywh[d_entry], rng)
         return {'template': torch.from_numpy(template.transpose(2, 0, 1).astype(np.float32)),
                 'search': torch.from_numpy(search.transpose(2, 0, 1).astype(np.float32)),
                 'target': torch.from_numpy(target.astype(np.float32)),

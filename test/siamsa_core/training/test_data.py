@@ -369,3 +369,50 @@ def test_patch_source_on_a_still_image_collection_bounds_boxes_by_each_image():
         assert w * h >= 0.02 * width * height - 1e-6
     again = load_tracks(source)
     assert all(np.array_equal(a.boxes_xywh, b.boxes_xywh) for a, b in zip(tracks, again))
+
+
+def test_paste_distractor_puts_a_look_alike_beside_the_target():
+    from siamsa_core.training.pairs import paste_distractor
+
+    search = np.full((287, 287, 3), 40, np.uint8)
+    target = np.array([0.0, 0.0, 40.0, 60.0])   # centred 40x60 target
+    search[113:173, 123:163] = 200
+    other = np.zeros((100, 100, 3), np.uint8)
+    other[10:40, 20:40] = (0, 0, 255)            # a 20x30 red object
+    rng = np.random.default_rng(0)
+    out = paste_distractor(search, target, other, [20, 10, 20, 30], rng)
+    assert out is not search and np.array_equal(search[113:173, 123:163], out[113:173, 123:163])
+    ys, xs = np.nonzero((out[:, :, 2] > 200) & (out[:, :, 0] < 50))
+    height, width = ys.max() - ys.min() + 1, xs.max() - xs.min() + 1
+    # At the target's size sqrt(40 * 60) = 49 px times 0.7 .. 1.4, aspect 2:3 kept.
+    assert 0.7 * 49 - 2 <= np.sqrt(height * width) <= 1.4 * 49 + 2
+    assert width / height == pytest.approx(2 / 3, abs=0.06)
+    # No room beside a target that fills the crop: unchanged.
+    assert paste_distractor(search, np.array([0.0, 0.0, 287.0, 287.0]), other,
+                            [20, 10, 20, 30], rng) is search
+
+
+def test_distractor_pairs_keep_target_and_labels_and_old_pairs(tmp_path):
+    from siamsa_core.training.config import AugmentConfig
+    from siamsa_core.training.pairs import PairDataset
+
+    frames = []
+    for key, colour in (('a', (200, 120, 60)), ('b', (0, 0, 255))):
+        image = np.full((240, 320, 3), 40, np.uint8)
+        image[80:140, 140:180] = colour
+        cv2.imwrite(str(tmp_path / f'{key}.jpg'), image)
+        frames.append(Track(f'{key}/1', key, (0, 1), (str(tmp_path / f'{key}.jpg'),) * 2,
+                            np.tile([140.0, 80.0, 40.0, 60.0], (2, 1)), 1, False))
+    sampler = PairSampler([frames], [1.0], negative=0.0, seed=2)
+    plain = PairDataset(sampler, AugmentConfig(), 16)
+    pasted = PairDataset(sampler, AugmentConfig(distractor=1.0), 16)
+    changed = 0
+    for i in range(16):
+        before, after = plain[i], pasted[i]
+        assert np.array_equal(before['target'].numpy(), after['target'].numpy())
+        assert np.array_equal(before['template'].numpy(), after['template'].numpy())
+        changed += not np.array_equal(before['search'].numpy(), after['search'].numpy())
+    assert changed >= 12
+    # Off by default: the pairs of configs without it are unchanged.
+    again = PairDataset(sampler, AugmentConfig(distractor=0.0), 16)
+    assert np.array_equal(again[5]['search'].numpy(), plain[5]['search'].numpy())
