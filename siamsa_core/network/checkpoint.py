@@ -380,9 +380,9 @@ def convert_release_checkpoint(source: str, destination: str, variant: str,
 def grown_model(model: SiamSA, backbone: str) -> SiamSA:
     """A copy of ``model`` with backbone ``backbone``, which extends ``model``'s backbone.
 
-    Every tensor of ``model`` loads strictly into the new network; the tensors the new backbone
-    adds (its ``skip`` conv) are the only ones it may lack, and they keep their zero start, so
-    the grown model computes exactly what ``model`` does until it is trained.
+    Every tensor of ``model`` loads strictly into the new network (an unexpected or mis-shaped
+    one is an error); the tensors the new backbone adds (its ``skip`` conv) keep their zero
+    start, so the grown model computes exactly what ``model`` does until it is trained.
 
     Raises:
         ModelLoadError: ``backbone`` does not extend ``model``'s backbone.
@@ -393,7 +393,7 @@ def grown_model(model: SiamSA, backbone: str) -> SiamSA:
         raise ModelLoadError(f'backbone {backbone} does not extend {model.config.backbone}')
     grown = SiamSA(dataclasses.replace(model.config, backbone=backbone))
     state = dict(model.state_dict())
-    added = {k: v for k, v in grown.state_dict().items() if k.startswith('backbone.skip.')}
+    added = {k: v for k, v in grown.state_dict().items() if k not in state}
     load_state_strict(grown, {**state, **added}, release_names=False, source='grown checkpoint')
     grown.checkpoint_metadata = dict(model.checkpoint_metadata)
     return grown.train(model.training)
