@@ -23,7 +23,8 @@ def test_default_weights_are_bundled_small_and_documented():
     model = siamsa_core.load_model(BUNDLED_WEIGHTS)
     # The pretrained-backbone model of the accuracy issue (MODEL_CARD.md).
     assert model.config == dataclasses.replace(
-        siamsa_core.ModelConfig.preset('iros22', 0.125, backbone='efficientnet_lite0_s4s16'),
+        siamsa_core.ModelConfig.preset('iros22', 0.125,
+                                       backbone='efficientnet_lite0_s4s16_skip2'),
         correlation_prior=True, head_logit_weight=0.7)
     provenance = model.checkpoint_metadata['provenance']
     assert provenance['source_layout'] == 'trained'
