@@ -82,7 +82,8 @@ class EfficientNetBackbone(nn.Module):
         from siamsa_core.network.efficientnet import LITE0_STAGES
 
         c4, c5 = channels
-        self.features = EfficientNetLiteFeatures(spec.last_stage, spec.dilate_from)
+        taps = () if spec.skip_stage is None else (spec.skip_stage,)
+        self.features = EfficientNetLiteFeatures(spec.last_stage, spec.dilate_from, taps)
         self.upsample = spec.upsample
         self.neck4 = nn.Sequential(nn.Conv2d(self.features.out_channels, c4, 1, bias=False),
                                    nn.BatchNorm2d(c4), nn.ReLU())
@@ -100,7 +101,7 @@ class EfficientNetBackbone(nn.Module):
         if self.skip_stage is None:
             feat = self.features(x)
         else:
-            tap, feat = self.features.forward_taps(x, (self.skip_stage,))
+            tap, feat = self.features(x)
         conv, norm, relu = self.neck4
         if self.upsample > 1:
             # The neck's 1x1 conv and batch norm are linear per pixel and bilinear weights sum

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple, Union
 
 import torch
 import torch.nn.functional as F
@@ -237,18 +237,23 @@ class EfficientNetLiteFeatures(nn.Module):
         last_stage: index of the last stage kept (4: 112 channels).
         dilate_from: first stage whose stride is replaced by dilation (3: output stride 8 with
             ``last_stage`` 4); None keeps every stride (output stride 16 at stage 4).
+        tap_stages: inner stages whose output maps :meth:`forward` also returns (before the
+            last stage's); none by default, and then it returns the last map alone.
 
     The BGR -> RGB swap and ``(x - 127) / 128`` happen inside, so callers keep the release's
     input convention. Module names equal :class:`EfficientNetLite0`'s, so the classifier's
     state dict (minus the stages cut off) loads into it.
     """
 
-    def __init__(self, last_stage: int = 4, dilate_from: Optional[int] = 3) -> None:
+    def __init__(self, last_stage: int = 4, dilate_from: Optional[int] = 3,
+                 tap_stages: Sequence[int] = ()) -> None:
         super().__init__()
         self.stem_conv = SamePadConv2d(3, STEM_CHANNELS, 3, stride=2, bias=False)
         self.stem_bn = _bn(STEM_CHANNELS)
         self.blocks, self.stage_first_block = _build_blocks(LITE0_STAGES, last_stage,
                                                             dilate_from)
+        self.tap_stages = tuple(tap_stages)
+        self._tap_blocks = {stage: self._last_block_of(stage) for stage in self.tap_stages}
         self.out_channels = LITE0_STAGES[last_stage].out_channels
         stride = 2
         for index, spec in enumerate(LITE0_STAGES[:last_stage + 1]):
@@ -260,13 +265,10 @@ class EfficientNetLiteFeatures(nn.Module):
         """Stage index of block ``block_index``."""
         return max(i for i, first in enumerate(self.stage_first_block) if first <= block_index)
 
-    def forward(self, x_bgr: torch.Tensor) -> torch.Tensor:
-        return self.forward_taps(x_bgr)[-1]
-
-    def forward_taps(self, x_bgr: torch.Tensor, tap_stages: Sequence[int] = ()
-                     ) -> List[torch.Tensor]:
-        """The outputs of stages ``tap_stages`` (in that order), then the last stage's."""
-        last_block = {stage: self._last_block_of(stage) for stage in tap_stages}
+    def forward(self, x_bgr: torch.Tensor
+                ) -> Union[torch.Tensor, Tuple[torch.Tensor, ...]]:
+        """The last stage's map; with ``tap_stages``, the tuple of those stages' maps (in that
+        order) followed by the last stage's."""
         # RGB weights on BGR pixels: the stem's input channels reversed instead of the image
         # (the same sums; exported graphs fold the flip into a constant).
         x = (x_bgr - INPUT_MEAN) / INPUT_STD
@@ -274,10 +276,12 @@ class EfficientNetLiteFeatures(nn.Module):
         taps = {}
         for index, block in enumerate(self.blocks):
             x = block(x)
-            for stage, last in last_block.items():
+            for stage, last in self._tap_blocks.items():
                 if last == index:
                     taps[stage] = x
-        return [taps[stage] for stage in tap_stages] + [x]
+        if not self.tap_stages:
+            return x
+        return tuple(taps[stage] for stage in self.tap_stages) + (x,)
 
     def _last_block_of(self, stage: int) -> int:
         firsts = self.stage_first_block

@@ -11,6 +11,7 @@ from siamsa_core import ConfigError, ExportError, SiamSATracker
 from siamsa_core.deploy.builder import build_backend
 from siamsa_core.deploy.runtimes import OnnxBackend
 from siamsa_core.tracking.backend import TorchBackend
+from siamsa_core.network.backbone import BACKBONES
 from siamsa_core.network.checkpoint import BUNDLED_WEIGHTS
 from siamsa_core.deploy.graphs import MANIFEST_FILE, TRACK_INT8_FILE
 from siamsa_core.deploy.onnx_export import export_onnx, real_crop_pairs
@@ -143,3 +144,27 @@ def test_pretrained_features_matching_no_fp32_prefix_are_an_error(tmp_path, monk
     monkeypatch.setattr(quantize, 'FP32_NODE_PREFIXES', ('/backbone/renamed/',))
     with pytest.raises(ExportError, match='efficientnet_lite0_s4s16 backbone matches'):
         quantize_track_graph(out, real_crop_pairs(VAL_DATASET, 'VOT_ball1', 1))
+
+
+@pytest.mark.parametrize('backbone', [name for name, spec in sorted(BACKBONES.items())
+                                      if spec.pretrained])
+def test_every_pretrained_feature_conv_carries_the_fp32_prefix(tmp_path, backbone):
+    # int8 keeps nodes named under FP32_NODE_PREFIXES in fp32: every conv of the pretrained
+    # features must be named there in the graph, whichever way the backbone calls them.
+    import dataclasses
+
+    import onnx
+    import torch
+
+    from siamsa_core.config import ModelConfig
+    from siamsa_core.deploy.quantize import FP32_NODE_PREFIXES
+    from siamsa_core.network.random_model import build_random_model
+
+    model = build_random_model(dataclasses.replace(
+        ModelConfig.preset('iros22', 0.125, backbone=backbone), correlation_prior=True))
+    out = str(tmp_path / backbone)
+    export_onnx(model, out)
+    graph = onnx.load(os.path.join(out, 'track.onnx')).graph
+    kept = [n for n in graph.node if n.op_type == 'Conv' and n.name.startswith(FP32_NODE_PREFIXES)]
+    wanted = sum(isinstance(m, torch.nn.Conv2d) for m in model.backbone.features.modules())
+    assert len(kept) == wanted
