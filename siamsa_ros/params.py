@@ -63,8 +63,8 @@ PARAMETERS = (
               'installed, else onnx; torch for a GPU device), torch, onnx (ONNX Runtime; CPU, '
               'or CUDA / TensorRT providers when installed) or openvino (OpenVINO on the CPU)',
               choices=BACKEND_CHOICES),
-    ParamSpec('precision', AUTO_PRECISION, 'auto (fp32; bf16 costs the bundled model 0.06 '
-              'val AUC, so it is never chosen for you); fp32 (the release\'s numbers); bf16 '
+    ParamSpec('precision', AUTO_PRECISION, 'auto (fp32; bf16 is never chosen for you: '
+              'measure a model\'s bf16 accuracy first); fp32 (the release\'s numbers); bf16 '
               '(torch or openvino, AMX / AVX-512; faster); int8 (onnx or openvino, needs '
               'onnx_dir from siamsa export --int8)',
               choices=PRECISION_CHOICES),

@@ -94,8 +94,8 @@ class LoadedInference:
 
 
 # Measured with scripts/precision_accuracy.sh on datasets/val (README, *Default model*).
-BUNDLED_BF16_NOTE = ('bf16 costs the bundled model 0.06 val AUC: OpenVINO bf16 0.467, torch '
-                     'bf16 0.461, fp32 0.529')
+BUNDLED_BF16_NOTE = ('bf16 on the bundled model: val AUC OpenVINO bf16 0.548, torch bf16 0.551, '
+                     'fp32 0.553 (the previous default lost 0.06)')
 
 
 def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelChoice, bool, str]:
@@ -107,11 +107,12 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
       installed, else ``'onnx'`` (ONNX Runtime, a base dependency). Measured on the node end
       to end with the bundled model (docs/ros_node.md): OpenVINO fp32 21.9 ms p50, ONNX
       Runtime fp32 29.2, torch fp32 57.3, all at val AUC 0.529;
-    - precision ``'auto'``: ``'fp32'`` on every backend. bf16 is offered, not chosen: on the
-      bundled model it costs 0.06 val AUC (OpenVINO bf16 0.467 against fp32 0.529) for a 12 %
-      shorter tracker step (11.3 against 12.9 ms); the note says where OpenVINO's CPU plugin
-      has native bf16 (AMX or AVX-512-BF16), and it states that loss when bf16 is asked for
-      the bundled model;
+    - precision ``'auto'``: ``'fp32'`` on every backend. bf16 is offered, not chosen: a
+      model's bf16 accuracy must be measured (the bundled model loses 0.005 val AUC, OpenVINO
+      bf16 0.548 against fp32 0.553, for a tracker step of 7.5 instead of 11.3 ms; the
+      previous default lost 0.06); the note says where OpenVINO's CPU plugin has native bf16
+      (AMX or AVX-512-BF16), and it states the bundled model's figures when bf16 is asked for
+      it;
     - backend ``'torch'`` without torch: :class:`ConfigError` saying how to install it;
     - onnx / openvino without ``onnx_dir``, checkpoint or random weights, with the bundled
       default model (``$SIAMSA_DEFAULT_WEIGHTS`` unset): the bundled graphs, run alone;

@@ -18,7 +18,8 @@ def _resolve(**fields):
 
 
 def test_auto_runs_openvino_fp32_where_installed_and_names_native_bf16(monkeypatch):
-    # bf16 costs the bundled model 0.06 val AUC: offered, never chosen by auto.
+    # bf16 must be measured per model (the previous default lost 0.06 val AUC): offered,
+    # never chosen by auto.
     from siamsa_core.deploy import builder
 
     monkeypatch.setattr(builder, 'openvino_available', lambda: True)
