@@ -182,6 +182,7 @@ BACKBONES: Dict[str, BackboneSpec] = {spec.name: spec for spec in (
     BackboneSpec('efficientnet_lite0_s4s16_skip2', ('neck_f4', 'neck_f5'),
                  pretrained='efficientnet_lite0', last_stage=4, dilate_from=None, upsample=2,
                  skip_stage=2, extends='efficientnet_lite0_s4s16',
-                 description='efficientnet_lite0_s4s16 + stage 2 (40 ch, stride 8) added to the '
-                             'neck by a 2x2 conv'),
+                 description='EfficientNet-Lite0 stages 0-4 (112 ch, plain stride 16, '
+                             'ImageNet) upsampled 2x to stride 8, plus stage 2 (40 ch, stride 8) '
+                             'through a 2x2 conv, + neck'),
 )}
