@@ -23,7 +23,8 @@ from siamsa_core.network.checkpoint import BUNDLED_WEIGHTS, load_model  # noqa: 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--onnx-dir', help='graphs from siamsa export (default: the bundled model)')
+    parser.add_argument('--onnx-dir',
+                        help='graphs from siamsa export (default: the bundled model)')
     parser.add_argument('--precision', default='fp32', choices=('fp32', 'bf16', 'int8'))
     parser.add_argument('--threads', type=int, default=2)
     parser.add_argument('--repeats', type=int, default=3)
