@@ -8,7 +8,8 @@ usable truth is split into:
   ``sqrt(w h)`` of the truth's centre (the rest count as lost);
 - on tracked frames, medians of the centre error over ``sqrt(w h)``, of ``|log|`` of the
   scale ratio ``sqrt(w h) / sqrt(w_gt h_gt)`` (and its signed median, the bias), and of
-  ``|log|`` of the aspect ratio ``(w / h) / (w_gt / h_gt)`` (and its bias).
+  ``|log|`` of the aspect ratio ``(w / h) / (w_gt / h_gt)`` (and its bias); the per-frame
+  parts are :func:`siamsa_core.evaluation.metrics.box_error_components`.
 
 Default sets: the bundled recipe's five held-back training videos and the 24 held-back
 simulated approaches (``scripts/render_approaches.sh runs/data/sim_select24 3000 24 photo``).
@@ -30,22 +31,6 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RECIPE = os.path.join(ROOT, 'configs', 'train_effnet_shapes.json')
 FIELDS = ('auc', 'tracked', 'centre', 'scale', 'scale_bias', 'aspect', 'aspect_bias')
-
-
-def frame_errors(boxes_xywh, truth_xywh):
-    """``(K, 4)`` per frame after the first: centre error / truth size, log scale ratio, log
-    aspect ratio, tracked (1.0 / 0.0); frames without a usable truth or box are left out."""
-    boxes = np.asarray(boxes_xywh, dtype=np.float64)[1:]
-    truth = np.asarray(truth_xywh, dtype=np.float64)[1:]
-    usable = (np.all(np.isfinite(truth), axis=1) & np.all(np.isfinite(boxes), axis=1)
-              & (truth[:, 2] > 1) & (truth[:, 3] > 1) & (boxes[:, 2] > 0) & (boxes[:, 3] > 0))
-    boxes, truth = boxes[usable], truth[usable]
-    size = np.sqrt(truth[:, 2] * truth[:, 3])
-    centre = np.linalg.norm((boxes[:, :2] + boxes[:, 2:] / 2)
-                            - (truth[:, :2] + truth[:, 2:] / 2), axis=1) / size
-    scale = np.log(np.sqrt(boxes[:, 2] * boxes[:, 3]) / size)
-    aspect = np.log((boxes[:, 2] / boxes[:, 3]) / (truth[:, 2] / truth[:, 3]))
-    return np.stack([centre, scale, aspect, (centre < 0.5).astype(np.float64)], axis=1)
 
 
 def summary(errors, aucs):
@@ -105,6 +90,7 @@ def main() -> int:
     parser.add_argument('--json', help='write the table here')
     args = parser.parse_args()
     from siamsa_core.evaluation import evaluate_video
+    from siamsa_core.evaluation.metrics import box_error_components
     from siamsa_core.runs.ope import track_video
 
     trackers = _trackers(args)
@@ -118,7 +104,7 @@ def main() -> int:
             for name in dataset.video_names:
                 clip = dataset.video(name)
                 boxes, _ = track_video(make(), clip)
-                errors.append(frame_errors(boxes, clip.gt_xywh))
+                errors.append(box_error_components(clip.gt_xywh, boxes))
                 aucs.append(evaluate_video(clip.gt_xywh, np.asarray(boxes),
                                            mode='release')['auc'])
             row = {'tracker': label, 'set': dataset.name,

@@ -112,6 +112,37 @@ def normalized_centers(boxes_xywh: np.ndarray, gt_wh: np.ndarray) -> np.ndarray:
         return centers_xy(boxes_xywh) / (gt_wh + 1e-16)
 
 
+def box_error_components(gt_xywh: np.ndarray, pred_xywh: np.ndarray) -> np.ndarray:
+    """Per-frame box errors split into parts, for diagnosis (not an OPE metric).
+
+    Args:
+        gt_xywh: ``(n, 4)`` truth boxes, px.
+        pred_xywh: ``(n, 4)`` tracked boxes, px; frame 0 (the init box) is left out.
+
+    Returns:
+        ``(k, 4)`` float64 for the frames after the first whose truth and box are finite with
+        sides over 1 px (truth) and 0 px (box): the centre error over the truth's size
+        ``sqrt(w h)``; the log scale ratio ``log(sqrt(w h) / sqrt(w_gt h_gt))``; the log aspect
+        ratio ``log((w / h) / (w_gt / h_gt))``; 1.0 where the centre error is under 0.5 of the
+        size (the target counts as tracked), else 0.0.
+    """
+    truth = np.asarray(gt_xywh, dtype=np.float64)[1:]
+    boxes = np.asarray(pred_xywh, dtype=np.float64)[1:]
+    if truth.shape != boxes.shape or truth.ndim != 2 or truth.shape[1:] != (4,):
+        raise InvalidInputError(f'box_error_components needs two (n, 4) box arrays, got '
+                                f'{np.shape(gt_xywh)} and {np.shape(pred_xywh)}')
+    with np.errstate(invalid='ignore'):
+        usable = (np.all(np.isfinite(truth), axis=1) & np.all(np.isfinite(boxes), axis=1)
+                  & (truth[:, 2] > 1) & (truth[:, 3] > 1) & (boxes[:, 2] > 0)
+                  & (boxes[:, 3] > 0))
+    truth, boxes = truth[usable], boxes[usable]
+    size = np.sqrt(truth[:, 2] * truth[:, 3])
+    centre = np.linalg.norm(centers_xy(boxes) - centers_xy(truth), axis=1) / size
+    scale = np.log(np.sqrt(boxes[:, 2] * boxes[:, 3]) / size)
+    aspect = np.log((boxes[:, 2] / boxes[:, 3]) / (truth[:, 2] / truth[:, 3]))
+    return np.stack([centre, scale, aspect, (centre < 0.5).astype(np.float64)], axis=1)
+
+
 def _success_from_iou(iou, thresholds, denominator):
     success = np.zeros(len(thresholds))
     for i in range(len(thresholds)):

@@ -209,3 +209,23 @@ def test_dataset_summary_is_the_unweighted_mean_over_videos():
     assert s['num_videos'] == 2 and s['frames'] == 4
     with pytest.raises(InvalidInputError):
         summarize_videos({})
+
+
+def test_box_error_components_split_centre_scale_and_aspect():
+    from siamsa_core.evaluation.metrics import box_error_components
+
+    gt = np.array([[10, 10, 20, 40], [10, 10, 20, 40], [10, 10, 20, 40], [10, 10, 20, 40],
+                   [10, 10, np.nan, 40]], dtype=float)
+    pred = np.array([[10, 10, 20, 40],            # init box: left out
+                     [14, 10, 20, 40],            # shifted 4 px: centre 4 / sqrt(800)
+                     [0, -10, 40, 80],            # same centre, twice the size
+                     [60, 60, 40, 20],            # far away, transposed aspect
+                     [10, 10, 20, 40]], dtype=float)  # truth unusable: left out
+    parts = box_error_components(gt, pred)
+    size = math.sqrt(800)
+    assert parts.shape == (3, 4)
+    assert parts[0] == pytest.approx([4 / size, 0.0, 0.0, 1.0])
+    assert parts[1] == pytest.approx([0.0, math.log(2), 0.0, 1.0])
+    assert parts[2, 2] == pytest.approx(math.log(4)) and parts[2, 3] == 0.0
+    with pytest.raises(InvalidInputError, match=r'\(n, 4\)'):
+        box_error_components(gt, pred[:, :3])
