@@ -4,16 +4,19 @@
 Inputs: the training run folder (``log.json``: per-epoch loss, wall time, held-back validation),
 the ``siamsa compare --json`` of ``datasets/val`` (SiamSA next to the peers) and any number of
 ``siamsa bench --json`` files (``scripts/speed_report.sh`` writes them). How the bundled card
-was made::
+was made (round 11, 2026-12-18; ``--data-note`` is the paragraph under *Training data*)::
 
     .venv/bin/siamsa compare --dataset ../shared/datasets/val --trackers siamsa,nano,vit,mil \
-        --peers ../shared/peers --threads 1 --json results/final/val_compare.json
-    scripts/speed_report.sh results/speed
-    .venv/bin/python scripts/model_card.py --run runs/default \
-        --checkpoint siamsa_core/weights/default.pt --compare results/final/val_compare.json \
-        --bench results/speed/default_*.json --tried 2=runs/default_stage2 \
-        3=runs/default_stage3 3b=runs/default_stage3b 4=runs/default_stage4 \
-        --notes siamsa_core/weights/MODEL_CARD_NOTES.md --out siamsa_core/weights/MODEL_CARD.md
+        --peers ../shared/peers --threads 1 --json results/final_r11/val_compare.json
+    # siamsa bench --steps 200 --threads 2 --dataset ../shared/datasets/val \
+    #     --video UAV123_10fps_building4 per path, into results/speed_r11/default_*.json
+    .venv/bin/python scripts/model_card.py \
+        --run runs/effnet_prior runs/effnet_shapes runs/effnet_skip2 \
+        --checkpoint siamsa_core/weights/default.pt \
+        --compare results/final_r11/val_compare.json --bench results/speed_r11/default_*.json \
+        --notes siamsa_core/weights/MODEL_CARD_NOTES.md \
+        --recipe 'scripts/train_bundled.sh   # stage 3 ...' --data-note '...' \
+        --out siamsa_core/weights/MODEL_CARD.md
 """
 
 import argparse
