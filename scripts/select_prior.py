@@ -53,14 +53,9 @@ RANKINGS = ('ope', 'step', 'both')
 
 def _openvino(model, threads):
     """``model`` exported to a temporary folder and compiled by OpenVINO at fp32."""
-    import tempfile
-
     from siamsa_core.deploy.builder import build_backend
-    from siamsa_core.deploy.onnx_export import export_onnx
 
-    folder = tempfile.mkdtemp(prefix='select_prior_')
-    export_onnx(model.cpu().eval(), folder)
-    return build_backend(model, 'openvino', 'fp32', onnx_dir=folder, num_threads=threads)
+    return build_backend(model.eval(), 'openvino', 'fp32', num_threads=threads)
 
 
 def _extra_videos(text, run_config):

@@ -253,7 +253,8 @@ class EfficientNetLiteFeatures(nn.Module):
         self.blocks, self.stage_first_block = _build_blocks(LITE0_STAGES, last_stage,
                                                             dilate_from)
         self.tap_stages = tuple(tap_stages)
-        self._tap_blocks = {stage: self._last_block_of(stage) for stage in self.tap_stages}
+        # Stage whose output each tapped block index gives.
+        self._tap_at = {self._last_block_of(stage): stage for stage in self.tap_stages}
         self.out_channels = LITE0_STAGES[last_stage].out_channels
         stride = 2
         for index, spec in enumerate(LITE0_STAGES[:last_stage + 1]):
@@ -276,9 +277,8 @@ class EfficientNetLiteFeatures(nn.Module):
         taps = {}
         for index, block in enumerate(self.blocks):
             x = block(x)
-            for stage, last in self._tap_blocks.items():
-                if last == index:
-                    taps[stage] = x
+            if index in self._tap_at:
+                taps[self._tap_at[index]] = x
         if not self.tap_stages:
             return x
         return tuple(taps[stage] for stage in self.tap_stages) + (x,)

@@ -82,10 +82,7 @@ class PairSampler:
         track = self.tracks[t_track]
         t_entry = int(rng.integers(len(track)))
         if rng.random() < self.negative:
-            others = np.flatnonzero(self._key_of != self._key_of[t_track])
-            s_track = int(rng.choice(others))
-            s_entry = int(rng.integers(len(self.tracks[s_track])))
-            return PairSpec(t_track, t_entry, s_track, s_entry, True)
+            return PairSpec(t_track, t_entry, *self.other_video_entry(t_track, rng), True)
         return PairSpec(t_track, t_entry, t_track, self._search_entry(track, t_entry, rng),
                         False)
 
