@@ -46,8 +46,13 @@ def _config(cls, items, base):
     return dataclasses.replace(base, **dataclass_overrides(cls, items, f'{cls.__name__} field'))
 
 
-def fly(config, tracker, estimator_config, controller_config):
-    """One episode; returns the figures of ``score_episode`` plus the ``~/target`` coverage."""
+def fly(config, tracker, estimator_config, controller_config, coverage_biases=()):
+    """One episode; returns the figures of ``score_episode`` plus the ``~/target`` coverage.
+
+    ``coverage_biases``: further ``scale_bias`` values whose coverage is counted from the same
+    flight (``scale_bias`` only widens the reported covariance; the filter and the commands do
+    not depend on it), as ``target_inside_95_by_bias``.
+    """
     from siamsa_core.control import controller, estimator
     from siamsa_core.runs.ope import release_init_box
     from siamsa_core.sim.closed_loop import ClosedLoopCamera, Vehicle, score_episode
@@ -60,6 +65,8 @@ def fly(config, tracker, estimator_config, controller_config):
     pinhole = PinholeCamera(cam.fx, cam.fy, cam.cx, cam.cy)
     law_state, filt = controller.ControllerState(), None
     times, truth, statuses, inside = [], [], [], []
+    reporting = [dataclasses.replace(estimator_config, scale_bias=b) for b in coverage_biases]
+    inside_by_bias = [0] * len(reporting)
     for index in range(config.frames):
         stamp_ns = round(index * 1e9 / config.rate_hz)
         position = vehicle.position_m.copy()
@@ -87,6 +94,9 @@ def fly(config, tracker, estimator_config, controller_config):
                 target = estimator.estimate(filt, estimator_config)
                 inside.append(estimator.mahalanobis_sq(target, position)
                               <= estimator.CHI2_3DOF_95)
+                for k, other in enumerate(reporting):
+                    inside_by_bias[k] += estimator.mahalanobis_sq(
+                        estimator.estimate(filt, other), position) <= estimator.CHI2_3DOF_95
                 law_state, command = controller.command(law_state, controller_config,
                                                         target.position_m, status, stamp_ns,
                                                         stamp_ns)
@@ -97,6 +107,8 @@ def fly(config, tracker, estimator_config, controller_config):
         vehicle.advance(1.0 / config.rate_hz)
     figures = score_episode(config, times, np.array(truth), statuses)
     figures['target_frames'], figures['target_inside_95'] = len(inside), int(sum(inside))
+    figures['target_inside_95_by_bias'] = {f'{b:g}': int(n)
+                                           for b, n in zip(coverage_biases, inside_by_bias)}
     return figures
 
 
@@ -114,6 +126,9 @@ def main(argv=None) -> int:
     parser.add_argument('--estimator', action='append', default=[], metavar='KEY=JSON',
                         help=f'EstimatorConfig setting (default: scale_bias {SCALE_BIAS}, '
                         'the rest its defaults)')
+    parser.add_argument('--coverage-bias', default='', metavar='B1,B2,...',
+                        help='also report the coverage that these scale_bias values would give '
+                        'on the same flights (e.g. 0,0.02,0.05)')
     parser.add_argument('--json', help='write the summary and every episode here')
     args = parser.parse_args(argv)
 
@@ -131,10 +146,11 @@ def main(argv=None) -> int:
     tracking = tracker_config(model.config.variant, list(TRACKER_SETTINGS) + args.tracker_set)
     estimating = _config(EstimatorConfig, args.estimator, EstimatorConfig(scale_bias=SCALE_BIAS))
     law = _config(ControllerConfig, args.controller, ControllerConfig())
+    biases = [float(b) for b in args.coverage_bias.split(',') if b]
     episodes = []
     for seed in parse_seeds(args.seeds):
         config = ClosedLoopConfig(profile=args.profile, seed=seed, duration_s=args.duration)
-        figures = fly(config, siamsa_core.SiamSATracker(model, tracking), estimating, law)
+        figures = fly(config, siamsa_core.SiamSATracker(model, tracking), estimating, law, biases)
         episodes.append(figures)
         print(f'seed {seed:3d}: {"success" if figures["success"] else "FAILURE"}  final range '
               f'error {100 * figures["final_range_error_m"]:+.1f} cm  lateral '
@@ -144,6 +160,9 @@ def main(argv=None) -> int:
     frames = sum(e['target_frames'] for e in episodes)
     summary['target_coverage_95'] = (sum(e['target_inside_95'] for e in episodes) / frames
                                      if frames else None)
+    summary['target_coverage_95_by_bias'] = {
+        f'{b:g}': sum(e['target_inside_95_by_bias'][f'{b:g}'] for e in episodes) / frames
+        for b in biases} if frames else {}
     summary.update({'profile': args.profile, 'seeds': args.seeds, 'in_process': True,
                     'tracker_set': args.tracker_set, 'controller': args.controller,
                     'estimator': args.estimator})
@@ -154,6 +173,8 @@ def main(argv=None) -> int:
           f'{100 * summary["final_lateral_median_m"]:.1f} cm; tracking losses '
           f'{summary["tracking_losses"]}; ~/target 95 % ellipsoid coverage '
           f'{100 * coverage if coverage is not None else float("nan"):.1f} %')
+    for bias, share in summary['target_coverage_95_by_bias'].items():
+        print(f'  with scale_bias {bias}: coverage {100 * share:.1f} %')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as handle:
             json.dump(dict(summary, per_episode=episodes), handle, indent=2)

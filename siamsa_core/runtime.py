@@ -52,6 +52,20 @@ def openvino_cpu_has_bf16() -> bool:
     return 'BF16' in [str(c).upper() for c in capabilities]
 
 
+def torch_cpu_has_bf16() -> bool:
+    """Whether torch's CPU kernels have a bf16 path here (oneDNN: AVX-512 or AMX).
+
+    False without torch, and on CPUs without AVX-512 (e.g. AVX2 only), where bf16 autocast is
+    emulated: a training step of the bundled recipe took 12.6 s instead of 3.3 s at fp32 on
+    one thread of an AMD EPYC (Zen 3) without AVX-512.
+    """
+    try:
+        import torch
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (ImportError, AttributeError, RuntimeError):
+        return False
+
+
 def require_torch(what: str) -> Any:
     """Import and return torch, or raise one :class:`ConfigError` saying how to get it.
 

@@ -24,7 +24,8 @@ from siamsa_core.deploy.graphs import weights_sha256
 from siamsa_core.deploy.runtimes import OnnxBackend, OpenVinoBackend
 from siamsa_core.errors import ConfigError
 from siamsa_core.runtime import (configure_threads, openvino_available, openvino_cpu_has_bf16,
-                                 require_torch, resolve_device, torch_available)
+                                 require_torch, resolve_device, torch_available,
+                                 torch_cpu_has_bf16)
 
 if TYPE_CHECKING:  # annotations only: the graphs path loads no torch
     from siamsa_core.network.model import SiamSA
@@ -142,6 +143,10 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
     bundled = not own_model and not default_overridden()
     if precision == 'bf16' and bundled and not choice.onnx_dir:
         note = ((note + '; ') if note else '') + BUNDLED_BF16_NOTE
+    if precision == 'bf16':
+        slow = _bf16_caveat(backend, choice.device)
+        if slow:
+            note = ((note + '; ') if note else '') + slow
     if backend == 'torch':
         require_torch('the torch backend')
         return resolved, False, note
@@ -154,6 +159,18 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
     if precision != 'int8':  # int8 without graphs: build_backend says what to export
         require_torch(f'backend {backend} without onnx_dir (exporting the model at start-up)')
     return resolved, False, note
+
+
+def _bf16_caveat(backend: str, device: str) -> str:
+    """What precision bf16 does on this CPU when it has no bf16 instructions ('' otherwise)."""
+    if backend == 'openvino' and not openvino_cpu_has_bf16():
+        return ('this CPU has no native bf16 (AMX or AVX-512-BF16): OpenVINO runs the graphs '
+                'at f32, so bf16 gives fp32 speed and figures')
+    if (backend == 'torch' and torch_available() and resolve_device(device).type == 'cpu'
+            and not torch_cpu_has_bf16()):
+        return ('this CPU has no bf16 kernels (AVX-512 or AMX): torch emulates bf16, slower '
+                'than fp32')
+    return ''
 
 
 def _auto_backend(choice: ModelChoice) -> Tuple[str, str]:

@@ -76,3 +76,29 @@ def test_bf16_on_the_bundled_model_states_its_measured_loss(monkeypatch):
     assert builder.BUNDLED_BF16_NOTE not in _resolve(backend='torch', precision='bf16',
                                                      checkpoint='model.pt')[2]
     assert builder.BUNDLED_BF16_NOTE not in _resolve(backend='openvino', precision='fp32')[2]
+
+
+def test_bf16_on_a_cpu_without_bf16_says_what_runs(monkeypatch):
+    # An AVX2-only CPU (e.g. AMD EPYC Zen 3): OpenVINO quietly runs f32, torch emulates bf16.
+    pytest.importorskip('torch')
+    from siamsa_core.deploy import builder
+
+    monkeypatch.setattr(builder, 'openvino_cpu_has_bf16', lambda: False)
+    monkeypatch.setattr(builder, 'torch_cpu_has_bf16', lambda: False)
+    note = _resolve(backend='openvino', precision='bf16', onnx_dir='graphs')[2]
+    assert 'no native bf16' in note and 'runs the graphs at f32' in note
+    note = _resolve(backend='torch', precision='bf16', checkpoint='model.pt')[2]
+    assert 'torch emulates bf16' in note
+    monkeypatch.setattr(builder, 'openvino_cpu_has_bf16', lambda: True)
+    monkeypatch.setattr(builder, 'torch_cpu_has_bf16', lambda: True)
+    for backend in ('openvino', 'torch'):
+        assert 'bf16' not in _resolve(backend=backend, precision='bf16', checkpoint='m.pt')[2]
+    # Nothing is said where bf16 was not asked for.
+    monkeypatch.setattr(builder, 'torch_cpu_has_bf16', lambda: False)
+    assert 'emulates' not in _resolve(backend='torch', precision='fp32')[2]
+
+
+def test_the_torch_cpu_check_returns_a_bool():
+    pytest.importorskip('torch')
+    from siamsa_core.runtime import torch_cpu_has_bf16
+    assert isinstance(torch_cpu_has_bf16(), bool)

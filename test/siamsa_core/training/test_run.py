@@ -256,3 +256,15 @@ def test_init_checkpoint_grows_into_the_skip_backbone(tmp_path):
     with pytest.raises(ConfigError, match='another architecture'):
         Trainer(_config(tmp_path / 'bad', backbone='efficientnet_lite0_s4', width=0.125,
                         init_checkpoint=path, pairs_per_epoch=4), log=lambda m: None)
+
+
+@pytest.mark.parametrize('native', [False, True])
+def test_bf16_on_a_cpu_without_bf16_kernels_is_a_logged_warning(tmp_path, monkeypatch, native):
+    from siamsa_core.training import engine
+
+    monkeypatch.setattr(engine, 'torch_cpu_has_bf16', lambda: native)
+    lines = []
+    Trainer(_config(tmp_path, bf16=True, device='cpu'), log=lines.append)
+    warned = [line for line in lines if 'bf16 was requested' in line]
+    assert bool(warned) is not native
+    assert all('"bf16": false' in line for line in warned)
