@@ -70,6 +70,9 @@ def run(args: argparse.Namespace) -> int:
           f'{video.name} {report["frame_size"][0]}x{report["frame_size"][1]}, '
           f'{report["steps"]} steps after {args.warmup_s:g} s of warm-up, '
           f'{report["torch_threads"]} threads')
+    native = [k for k, v in report['cpu_bf16_native'].items() if v]
+    print(f'  CPU {report["cpu_model"]}; native bf16: '
+          f'{", ".join(native) if native else "none (bf16 runs at f32 or emulated)"}')
     print(f'  tracker step  p50 {report["ms_p50"]:7.2f} ms  p90 {report["ms_p90"]:7.2f}  '
           f'p99 {report["ms_p99"]:7.2f}  {report["fps"]:6.1f} FPS (mean), '
           f'{report["fps_p50"]:6.1f} FPS (p50)')

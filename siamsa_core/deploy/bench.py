@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from siamsa_core.config import TrackerConfig
+from siamsa_core.runtime import openvino_cpu_has_bf16, torch_cpu_has_bf16
 from siamsa_core.tracking.backend import InferenceBackend, TorchBackend
 from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
 from siamsa_core.network.se_conv import kernel_cache
@@ -73,6 +74,18 @@ def time_tracker(tracker: SiamSATracker, frames: Sequence[np.ndarray], init_box:
     return np.asarray(times)
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux), else ``platform.processor()``."""
+    try:
+        with open('/proc/cpuinfo', encoding='utf-8') as handle:
+            for line in handle:
+                if line.startswith('model name'):
+                    return line.split(':', 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def summarize(times_ms: np.ndarray, prefix: str = '') -> Dict[str, float]:
     """p50 / p90 / p99 / mean in ms, FPS from the mean and from the p50."""
     mean = float(times_ms.mean())
@@ -102,6 +115,9 @@ def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box: Sequence[fl
         'warmup_s': warmup_s,
         'torch_threads': torch.get_num_threads(),
         'cpu': platform.processor() or platform.machine(),
+        # Figures differ a lot by CPU (an AMX Xeon runs bf16 natively, an AVX2 EPYC does not).
+        'cpu_model': cpu_model(),
+        'cpu_bf16_native': {'openvino': openvino_cpu_has_bf16(), 'torch': torch_cpu_has_bf16()},
     }
     report.update(summarize(time_tracker(SiamSATracker(backend, config), frames, init_box,
                                          steps, warmup, warmup_s)))

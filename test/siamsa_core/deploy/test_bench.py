@@ -37,6 +37,10 @@ def test_bench_report_keys():
                 'speedup_p50'):
         assert report[key] > 0, key
     assert report['ms_p50'] <= report['ms_p99']
+    # Figures depend on the CPU: the report names it and its native bf16 paths.
+    assert isinstance(report['cpu_model'], str) and report['cpu_model']
+    assert set(report['cpu_bf16_native']) == {'openvino', 'torch'}
+    assert all(isinstance(v, bool) for v in report['cpu_bf16_native'].values())
 
 
 def test_bf16_backend_runs_close_to_fp32():
