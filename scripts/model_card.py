@@ -190,9 +190,10 @@ def main() -> int:
                          f'{bench["ms_p50"]:.1f}', f'{bench["ms_p90"]:.1f}',
                          f'{bench["ms_p99"]:.1f}', f'{bench["fps"]:.0f}',
                          f'{bench["frame_size"][0]}x{bench["frame_size"][1]}',
-                         bench.get('torch_threads', '-')))
+                         bench.get('torch_threads', '-'),
+                         bench.get('cpu_model', bench.get('cpu', '-'))))
         out += [_table(rows, ['path', 'p50 ms', 'p90 ms', 'p99 ms', 'FPS', 'frames',
-                              'threads']), '']
+                              'threads', 'CPU']), '']
     if args.notes:
         with open(args.notes, encoding='utf-8') as handle:
             out += [handle.read().rstrip(), '']

@@ -81,9 +81,11 @@ def test_onnx_tracker_on_the_reference_clip(exported):
     else:
         # tii22's HW attention has energies in the thousands on real frames: ONNX Runtime's
         # different (equally valid) float32 summation order moves one near-tie of the reference
-        # clip (frames 1 and 9) by a fraction of a pixel. Every other step is exact.
+        # clip (frames 1 and 9) by a fraction of a pixel, which depends on the CPU's kernels:
+        # within 0.25 px on the AVX-512 Xeon, 0.263 px on an AVX2-only AMD EPYC (Zen 3).
+        # Every other step is exact.
         assert exact.sum() >= len(exact) - 2, errors
-        assert errors[:, 0].max() <= 0.25 and errors[:, 1].max() <= 0.02, errors
+        assert errors[:, 0].max() <= 0.35 and errors[:, 1].max() <= 0.02, errors
     if variant == 'iros22':
         tracker.init(clip['frames'][0], clip['init_box'])
         for t in range(1, len(clip['frames'])):
