@@ -18,8 +18,11 @@ def test_basis_equals_every_stored_basis(variant):
     basis = hermite_gaussian_basis(3, SCALES, 3)
     stored = [k for k in state if k.endswith('.basis')]
     assert len(stored) == 11
+    # Bitwise on the AVX-512 Xeon this was written on; on an AVX2-only AMD EPYC torch's
+    # vectorised exp differs in the last bit of 12 of the 243 values (3e-8). The model runs
+    # the checkpoint's stored basis, so its outputs do not depend on it.
     for key in stored:
-        assert torch.equal(state[key], basis), key
+        torch.testing.assert_close(state[key], basis, rtol=0, atol=6e-8, msg=key)
 
 
 def test_basis_formula_by_hand():

@@ -18,18 +18,27 @@ def _reference(variant):
     return model, clip
 
 
+# tii22's HW attention has energies in the thousands on real frames, so the float32 summation
+# order of the CPU's kernels moves two near-ties of the reference clip (frames 1 and 9): exact
+# (1e-3 px) on the AVX-512 Xeon, 0.002 and 0.097 px on an AVX2-only AMD EPYC (Zen 3), the
+# same two frames as ONNX Runtime's. iros22 is within 1.4e-4 px on every frame of both.
+NEAR_TIE_PX = {'iros22': 1e-3, 'tii22': 0.35}
+NEAR_TIE_SCORE = {'iros22': 1e-5, 'tii22': 0.02}
+
+
 @pytest.mark.parametrize('variant', ['iros22', 'tii22'])
 def test_reference_clip_tracked_from_init_box(variant):
     model, clip = _reference(variant)
     tracker = SiamSATracker(model, TrackerConfig.preset(variant))
     tracker.init(clip['frames'][0], clip['init_box'])
+    tol = NEAR_TIE_PX[variant]
     for t in range(1, len(clip['frames'])):
         before = np.r_[tracker.state.center_xy, tracker.state.size_wh]
-        np.testing.assert_allclose(before, clip['state_before'][t - 1], atol=1e-3, rtol=0)
+        np.testing.assert_allclose(before, clip['state_before'][t - 1], atol=tol, rtol=0)
         result = tracker.update(clip['frames'][t])
-        np.testing.assert_allclose(result.box_xywh, clip['bbox'][t - 1], atol=1e-3, rtol=0,
+        np.testing.assert_allclose(result.box_xywh, clip['bbox'][t - 1], atol=tol, rtol=0,
                                    err_msg=f'frame {t}')
-        assert abs(result.score - clip['best_score'][t - 1]) <= 1e-5, f'frame {t}'
+        assert abs(result.score - clip['best_score'][t - 1]) <= NEAR_TIE_SCORE[variant], t
 
 
 @pytest.mark.parametrize('variant', ['iros22', 'tii22'])
@@ -38,13 +47,20 @@ def test_reference_clip_each_step_from_state_before(variant):
     tracker = SiamSATracker(model)
     assert tracker.config == TrackerConfig.preset(variant)
     start = tracker.start(clip['frames'][0], clip['init_box'])
+    errors = []
     for t in range(1, len(clip['frames'])):
         before = clip['state_before'][t - 1]
         state = dataclasses.replace(start, center_xy=before[:2].copy(),
                                     size_wh=before[2:].copy())
         _, result = tracker.step(state, clip['frames'][t])
-        np.testing.assert_allclose(result.box_xywh, clip['bbox'][t - 1], atol=1e-3, rtol=0)
-        assert abs(result.score - clip['best_score'][t - 1]) <= 1e-5
+        errors.append((np.abs(np.subtract(result.box_xywh, clip['bbox'][t - 1])).max(),
+                       abs(result.score - clip['best_score'][t - 1])))
+    errors = np.array(errors)
+    exact = (errors[:, 0] <= 1e-3) & (errors[:, 1] <= 1e-5)
+    # Every step exact but at most the two near-ties of tii22 (see NEAR_TIE_PX).
+    assert exact.sum() >= len(exact) - (2 if variant == 'tii22' else 0), errors
+    assert errors[:, 0].max() <= NEAR_TIE_PX[variant], errors
+    assert errors[:, 1].max() <= NEAR_TIE_SCORE[variant], errors
 
 
 def test_release_track_params_are_the_presets():
