@@ -112,6 +112,8 @@ def load_cli_backend(args: argparse.Namespace
                         and not (args.checkpoint or args.random_weights))
     loaded = load_inference(model_choice(args), MISSING_MODEL_HINT, graphs_alone)
     _report(loaded, args)
+    if loaded.note:  # what auto chose, the bundled graphs, bf16 on a CPU without it
+        print(f'backend: {loaded.note}', file=sys.stderr)
     return loaded.model, loaded.backend
 
 
