@@ -52,12 +52,18 @@ def openvino_cpu_has_bf16() -> bool:
     return 'BF16' in [str(c).upper() for c in capabilities]
 
 
+# What bf16 costs torch where :func:`torch_cpu_has_bf16` is False (said by the backend note and
+# the trainer's warning).
+TORCH_EMULATED_BF16 = ('this CPU has no bf16 kernels (AVX-512 or AMX): torch emulates bf16, '
+                       'about 4x slower than fp32 (a training step of the bundled recipe: 12.6 '
+                       'against 3.3 s on one thread of an AMD EPYC without AVX-512)')
+
+
 def torch_cpu_has_bf16() -> bool:
     """Whether torch's CPU kernels have a bf16 path here (oneDNN: AVX-512 or AMX).
 
     False without torch, and on CPUs without AVX-512 (e.g. AVX2 only), where bf16 autocast is
-    emulated: a training step of the bundled recipe took 12.6 s instead of 3.3 s at fp32 on
-    one thread of an AMD EPYC (Zen 3) without AVX-512.
+    emulated (:data:`TORCH_EMULATED_BF16`).
     """
     try:
         import torch

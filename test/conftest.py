@@ -16,6 +16,14 @@ SHARED = os.environ.get('SIAMSA_SHARED', os.path.join(os.path.dirname(REPO_ROOT)
 REFERENCE = os.path.join(SHARED, 'reference')
 VAL_DATASET = os.path.join(SHARED, 'datasets', 'val')
 VARIANT_FILES = {'iros22': 'iros', 'tii22': 'tii'}
+# tii22's HW attention has energies in the thousands on real frames, so the float32 summation
+# order of the kernels (CPU, torch or ONNX Runtime) moves two near-ties of the reference clip
+# (frames 1 and 9) by a fraction of a pixel: torch exact (1e-3 px) on the AVX-512 Xeon, 0.002
+# and 0.097 px on an AVX2-only AMD EPYC (Zen 3); ONNX Runtime within 0.25 px on the Xeon, 0.263
+# px on the EPYC. Every other step is exact; iros22 is within 1.4e-4 px on every frame.
+NEAR_TIE_FRAMES = {'iros22': 0, 'tii22': 2}
+NEAR_TIE_PX = {'iros22': 1e-3, 'tii22': 0.35}
+NEAR_TIE_SCORE = {'iros22': 1e-5, 'tii22': 0.02}
 
 
 def _require(path):

@@ -25,7 +25,7 @@ from siamsa_core.deploy.runtimes import OnnxBackend, OpenVinoBackend
 from siamsa_core.errors import ConfigError
 from siamsa_core.runtime import (configure_threads, openvino_available, openvino_cpu_has_bf16,
                                  require_torch, resolve_device, torch_available,
-                                 torch_cpu_has_bf16)
+                                 TORCH_EMULATED_BF16, torch_cpu_has_bf16)
 
 if TYPE_CHECKING:  # annotations only: the graphs path loads no torch
     from siamsa_core.network.model import SiamSA
@@ -168,8 +168,7 @@ def _bf16_caveat(backend: str, device: str) -> str:
                 'at f32, so bf16 gives fp32 speed and figures')
     if (backend == 'torch' and torch_available() and resolve_device(device).type == 'cpu'
             and not torch_cpu_has_bf16()):
-        return ('this CPU has no bf16 kernels (AVX-512 or AMX): torch emulates bf16, slower '
-                'than fp32')
+        return TORCH_EMULATED_BF16
     return ''
 
 

@@ -35,7 +35,7 @@ from siamsa_core.network.checkpoint import (grown_model, load_model, load_state_
                                             save_checkpoint)
 from siamsa_core.network.model import SiamSA
 from siamsa_core.network.random_model import build_random_model
-from siamsa_core.runtime import resolve_device, torch_cpu_has_bf16
+from siamsa_core.runtime import TORCH_EMULATED_BF16, resolve_device, torch_cpu_has_bf16
 from siamsa_core.training.config import UAMT_LAYOUT_KINDS, TrainConfig
 from siamsa_core.training.labels import Grid, build_targets
 from siamsa_core.training.losses import compute_losses
@@ -170,10 +170,8 @@ class Trainer:
         if config.bf16 and self.device.type == 'cuda' and not torch.cuda.is_bf16_supported():
             raise ConfigError('bf16 was requested but this GPU does not support bfloat16')
         if config.bf16 and self.device.type == 'cpu' and not torch_cpu_has_bf16():
-            self.log('warning: bf16 was requested but this CPU has no bf16 kernels (AVX-512 or '
-                     'AMX): torch emulates it, about 4x slower than fp32 (12.6 against 3.3 s '
-                     'per step of the bundled recipe on one thread of an AMD EPYC without '
-                     'AVX-512); set "bf16": false in the config')
+            self.log(f'warning: bf16 was requested but {TORCH_EMULATED_BF16}; set "bf16": '
+                     'false in the config')
         torch.manual_seed(config.seed)
         np.random.seed(config.seed)
 

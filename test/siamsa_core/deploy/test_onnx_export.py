@@ -14,7 +14,8 @@ from siamsa_core import ExportError, SiamSATracker
 from siamsa_core.deploy.graphs import MANIFEST_FILE, TEMPLATE_FILE
 from siamsa_core.deploy.onnx_export import compare_outputs, export_onnx, real_crop_pairs
 from siamsa_core.deploy.runtimes import OnnxBackend
-from test.conftest import VAL_DATASET, reference_file
+from test.conftest import (NEAR_TIE_FRAMES, NEAR_TIE_PX, NEAR_TIE_SCORE, VAL_DATASET,
+                           reference_file)
 
 
 @pytest.fixture(scope='module', params=['iros22', 'tii22'])
@@ -79,13 +80,10 @@ def test_onnx_tracker_on_the_reference_clip(exported):
     if variant == 'iros22':
         assert exact.all(), errors
     else:
-        # tii22's HW attention has energies in the thousands on real frames: ONNX Runtime's
-        # different (equally valid) float32 summation order moves one near-tie of the reference
-        # clip (frames 1 and 9) by a fraction of a pixel, which depends on the CPU's kernels:
-        # within 0.25 px on the AVX-512 Xeon, 0.263 px on an AVX2-only AMD EPYC (Zen 3).
-        # Every other step is exact.
-        assert exact.sum() >= len(exact) - 2, errors
-        assert errors[:, 0].max() <= 0.35 and errors[:, 1].max() <= 0.02, errors
+        # The near-ties of tii22's reference clip (test/conftest.py); every other step exact.
+        assert exact.sum() >= len(exact) - NEAR_TIE_FRAMES[variant], errors
+        assert errors[:, 0].max() <= NEAR_TIE_PX[variant], errors
+        assert errors[:, 1].max() <= NEAR_TIE_SCORE[variant], errors
     if variant == 'iros22':
         tracker.init(clip['frames'][0], clip['init_box'])
         for t in range(1, len(clip['frames'])):

@@ -9,21 +9,14 @@ import torch
 import siamsa_core
 from siamsa_core import (ConfigError, InvalidInputError, NotInitializedError, SiamSATracker,
                          TrackerConfig, TrackStatus)
-from test.conftest import reference_file
+from test.conftest import (NEAR_TIE_FRAMES, NEAR_TIE_PX, NEAR_TIE_SCORE,
+                           reference_file)
 
 
 def _reference(variant):
     model = siamsa_core.load_model(reference_file(variant, '.pth'), variant=variant)
     clip = np.load(reference_file(variant, '_tracker.npz'))
     return model, clip
-
-
-# tii22's HW attention has energies in the thousands on real frames, so the float32 summation
-# order of the CPU's kernels moves two near-ties of the reference clip (frames 1 and 9): exact
-# (1e-3 px) on the AVX-512 Xeon, 0.002 and 0.097 px on an AVX2-only AMD EPYC (Zen 3), the
-# same two frames as ONNX Runtime's. iros22 is within 1.4e-4 px on every frame of both.
-NEAR_TIE_PX = {'iros22': 1e-3, 'tii22': 0.35}
-NEAR_TIE_SCORE = {'iros22': 1e-5, 'tii22': 0.02}
 
 
 @pytest.mark.parametrize('variant', ['iros22', 'tii22'])
@@ -57,8 +50,8 @@ def test_reference_clip_each_step_from_state_before(variant):
                        abs(result.score - clip['best_score'][t - 1])))
     errors = np.array(errors)
     exact = (errors[:, 0] <= 1e-3) & (errors[:, 1] <= 1e-5)
-    # Every step exact but at most the two near-ties of tii22 (see NEAR_TIE_PX).
-    assert exact.sum() >= len(exact) - (2 if variant == 'tii22' else 0), errors
+    # Every step exact but at most the near-ties of tii22 (test/conftest.py).
+    assert exact.sum() >= len(exact) - NEAR_TIE_FRAMES[variant], errors
     assert errors[:, 0].max() <= NEAR_TIE_PX[variant], errors
     assert errors[:, 1].max() <= NEAR_TIE_SCORE[variant], errors
 
