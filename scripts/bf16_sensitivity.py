@@ -6,13 +6,16 @@ the truth of every n-th later frame (the tracker's context, a small offset). Eac
 part (or all) under torch's bf16 autocast and the rest in fp32, and prints the mean over the
 crops of ``max |out - out_fp32| / max |out_fp32|`` per network output. ``datasets/val`` is not
 read. Parts: ``stem`` (EfficientNet's first conv), ``block0`` .. ``blockN``, ``neck``, ``apn``,
-``psan``, ``prior``, ``template_heads`` (the template kernels), ``all``.
+``skip`` (the stage-2 skip conv, where the backbone has one), ``psan``, ``prior``,
+``template_heads`` (the template kernels), ``all``. The model's own forward runs; each part's
+modules are wrapped for the row, so the figures follow whatever the backbone computes.
 
     .venv/bin/python scripts/bf16_sensitivity.py --checkpoint siamsa_core/weights/default.pt \
         --video ../shared/datasets/train/data_seq/UAV123_10fps_car10
 """
 
 import argparse
+import contextlib
 import glob
 import os
 import sys
@@ -50,58 +53,74 @@ def _crops(video_dir, every):
     return template, searches
 
 
+def _part_calls(model):
+    """Part name -> ``(object, method name)`` pairs whose calls that part covers.
+
+    The model's own forward runs (whatever its backbone computes, the stage-2 skip included);
+    a part's methods run under bf16 autocast and hand fp32 back, as the rest runs in fp32.
+    """
+    net = model.backbone
+    features = net.features
+    conv, norm, relu = net.neck4
+    parts = {'stem': [(features.stem_conv, 'forward'), (features.stem_bn, 'forward')]}
+    parts.update({f'block{i}': [(block, 'forward')] for i, block in enumerate(features.blocks)})
+    parts['neck'] = [(m, 'forward') for m in (conv, norm, relu, net.neck5)]
+    if getattr(net, 'skip', None) is not None:
+        parts['skip'] = [(net.skip, 'forward')]
+    parts['template_heads'] = [(model.apn, 'template_kernel'), (model.psan, 'template_kernel')]
+    parts['apn'] = [(model.apn, 'forward')]
+    parts['psan'] = [(model.psan, 'forward')]
+    if model.prior is not None:
+        parts['prior'] = [(model.prior, 'forward')]
+    return parts
+
+
+def _as_fp32(value):
+    """``value`` with every tensor in it (tuples, lists, dicts) cast to float32."""
+    import torch
+
+    if isinstance(value, torch.Tensor):
+        return value.float()
+    if isinstance(value, (tuple, list)):
+        return type(value)(_as_fp32(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _as_fp32(v) for k, v in value.items()}
+    return value
+
+
+@contextlib.contextmanager
+def _in_bf16(calls):
+    """While inside, each ``(object, method)`` of ``calls`` runs under bf16 autocast."""
+    import torch
+
+    def wrapped(method):
+        def call(*args, **kwargs):
+            with torch.autocast('cpu', dtype=torch.bfloat16):
+                return _as_fp32(method(*args, **kwargs))
+        return call
+
+    for owner, name in calls:
+        setattr(owner, name, wrapped(getattr(owner, name)))
+    try:
+        yield
+    finally:
+        for owner, name in calls:
+            delattr(owner, name)  # the class's method again
+
+
 def _run(model, template, searches, parts):
     """Outputs per search crop with ``parts`` under bf16 autocast, the rest in fp32."""
     import torch
-    import torch.nn.functional as F
-    from siamsa_core.network.efficientnet import INPUT_MEAN, INPUT_STD
-    from siamsa_core.network.model import TemplateFeatures, _add_foreground
 
-    def bf16(part):
-        return torch.autocast('cpu', dtype=torch.bfloat16,
-                              enabled=part in parts or 'all' in parts)
-
-    def backbone(crop, cells):
-        net, features = model.backbone, model.backbone.features
-        with bf16('stem'):
-            x = (crop - INPUT_MEAN) / INPUT_STD
-            x = F.relu6(features.stem_bn(features.stem_conv(x, features.stem_conv.weight.flip(1))))
-        for index, block in enumerate(features.blocks):
-            with bf16(f'block{index}'):
-                x = block(x.float())
-        conv, norm, relu = net.neck4
-        with bf16('neck'):
-            x = norm(conv(x.float()))
-            if net.upsample > 1:
-                x = F.interpolate(x, scale_factor=float(net.upsample), mode='bilinear',
-                                  align_corners=False)
-            start = (int(x.shape[-1]) - cells) // 2
-            f4 = relu(x[:, :, start:start + cells, start:start + cells])
-            f5 = net.neck5(f4)
-        return f4.float(), f5.float()
-
+    table = _part_calls(model)
+    calls = [call for part in parts if part != 'all' for call in table[part]]
     outputs = []
-    with torch.no_grad():
-        z4, z5 = backbone(torch.from_numpy(template), model.template_cells)
-        with bf16('template_heads'):
-            kernels = model.apn.template_kernel(z5), model.psan.template_kernel(z5)
-        features = TemplateFeatures(z4, *(k.float() for k in kernels))
+    with torch.no_grad(), _in_bf16(calls), torch.autocast('cpu', dtype=torch.bfloat16,
+                                                          enabled='all' in parts):
+        features = model.template(torch.from_numpy(template))
         for crop in searches:
-            x4, x5 = backbone(torch.from_numpy(crop), model.search_cells)
-            with bf16('apn'):
-                shape, apn = model.apn(x4, x5, features.z4, features.apn_kernel)
-            with bf16('psan'):
-                out = model.psan(x5, features.psan_kernel, apn.float())
-            out = {k: v.float() for k, v in out.items()}
-            out['shape'] = shape.float()
-            if model.prior is not None:
-                with bf16('prior'):
-                    prior = model.prior(x4, features.z4).float()
-                weight = model.config.head_logit_weight
-                out['cls1'] = _add_foreground(out['cls1'], prior, weight)
-                out['cls2'] = _add_foreground(out['cls2'], prior, weight)
-                out['cls3'] = out['cls3'] * weight
-            outputs.append({k: out[k].numpy() for k in OUTPUTS})
+            out = model.track(torch.from_numpy(crop), features)
+            outputs.append({k: out[k].float().numpy() for k in OUTPUTS})
     return outputs
 
 
@@ -123,8 +142,10 @@ def main() -> int:
     template, searches = _crops(args.video, args.every)
     reference = _run(model, template, searches, ())
     blocks = [f'block{i}' for i in range(len(model.backbone.features.blocks))]
-    rows = [('all',), ('stem',), *[(b,) for b in blocks], ('neck',), ('template_heads',),
-            ('apn',), ('psan',), ('prior',), ('stem', 'block0'), tuple(blocks[1:])]
+    known = _part_calls(model)
+    rows = [('all',), ('stem',), *[(b,) for b in blocks],
+            *[(p,) for p in ('neck', 'skip', 'template_heads', 'apn', 'psan', 'prior')
+              if p in known], ('stem', 'block0'), tuple(blocks[1:])]
     print(f'{len(searches)} search crops; mean over crops of max |bf16 - fp32| / max |fp32|')
     print(f'{"bf16 part":24s} ' + ' '.join(f'{o:>7s}' for o in OUTPUTS))
     for parts in rows:

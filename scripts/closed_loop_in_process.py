@@ -46,6 +46,11 @@ def _config(cls, items, base):
     return dataclasses.replace(base, **dataclass_overrides(cls, items, f'{cls.__name__} field'))
 
 
+def _bias_key(scale_bias: float) -> str:
+    """The key of a ``scale_bias`` in ``target_inside_95_by_bias`` and its summary."""
+    return f'{scale_bias:g}'
+
+
 def fly(config, tracker, estimator_config, controller_config, coverage_biases=()):
     """One episode; returns the figures of ``score_episode`` plus the ``~/target`` coverage.
 
@@ -64,9 +69,12 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
     cam = config.camera
     pinhole = PinholeCamera(cam.fx, cam.fy, cam.cx, cam.cy)
     law_state, filt = controller.ControllerState(), None
-    times, truth, statuses, inside = [], [], [], []
-    reporting = [dataclasses.replace(estimator_config, scale_bias=b) for b in coverage_biases]
-    inside_by_bias = [0] * len(reporting)
+    times, truth, statuses, target_frames = [], [], [], 0
+    # Coverage of the filter as set (key None) and as each further scale_bias would report it.
+    reporting = {None: estimator_config}
+    reporting.update({_bias_key(b): dataclasses.replace(estimator_config, scale_bias=b)
+                      for b in coverage_biases})
+    inside = dict.fromkeys(reporting, 0)
     for index in range(config.frames):
         stamp_ns = round(index * 1e9 / config.rate_hz)
         position = vehicle.position_m.copy()
@@ -92,11 +100,10 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
                                              result.score, stamp_ns, estimator_config)
                 filt, _ = estimator.step(filt, meas, estimator_config)
                 target = estimator.estimate(filt, estimator_config)
-                inside.append(estimator.mahalanobis_sq(target, position)
-                              <= estimator.CHI2_3DOF_95)
-                for k, other in enumerate(reporting):
-                    inside_by_bias[k] += estimator.mahalanobis_sq(
-                        estimator.estimate(filt, other), position) <= estimator.CHI2_3DOF_95
+                target_frames += 1
+                for key, reported in reporting.items():
+                    inside[key] += int(estimator.mahalanobis_sq(
+                        estimator.estimate(filt, reported), position) <= estimator.CHI2_3DOF_95)
                 law_state, command = controller.command(law_state, controller_config,
                                                         target.position_m, status, stamp_ns,
                                                         stamp_ns)
@@ -106,9 +113,8 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
         vehicle.command(index / config.rate_hz, command.velocity_mps)
         vehicle.advance(1.0 / config.rate_hz)
     figures = score_episode(config, times, np.array(truth), statuses)
-    figures['target_frames'], figures['target_inside_95'] = len(inside), int(sum(inside))
-    figures['target_inside_95_by_bias'] = {f'{b:g}': int(n)
-                                           for b, n in zip(coverage_biases, inside_by_bias)}
+    figures['target_frames'], figures['target_inside_95'] = target_frames, inside.pop(None)
+    figures['target_inside_95_by_bias'] = inside
     return figures
 
 
@@ -161,8 +167,8 @@ def main(argv=None) -> int:
     summary['target_coverage_95'] = (sum(e['target_inside_95'] for e in episodes) / frames
                                      if frames else None)
     summary['target_coverage_95_by_bias'] = {
-        f'{b:g}': sum(e['target_inside_95_by_bias'][f'{b:g}'] for e in episodes) / frames
-        for b in biases} if frames else {}
+        key: sum(e['target_inside_95_by_bias'][key] for e in episodes) / frames
+        for key in map(_bias_key, biases)} if frames else {}
     summary.update({'profile': args.profile, 'seeds': args.seeds, 'in_process': True,
                     'tracker_set': args.tracker_set, 'controller': args.controller,
                     'estimator': args.estimator})

@@ -191,6 +191,7 @@ def main() -> int:
                          f'{bench["ms_p99"]:.1f}', f'{bench["fps"]:.0f}',
                          f'{bench["frame_size"][0]}x{bench["frame_size"][1]}',
                          bench.get('torch_threads', '-'),
+                         # Reports before 2026-12-19 named only the architecture ('cpu').
                          bench.get('cpu_model', bench.get('cpu', '-'))))
         out += [_table(rows, ['path', 'p50 ms', 'p90 ms', 'p99 ms', 'FPS', 'frames',
                               'threads', 'CPU']), '']

@@ -114,9 +114,9 @@ def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box: Sequence[fl
         'steps': steps,
         'warmup_s': warmup_s,
         'torch_threads': torch.get_num_threads(),
-        'cpu': platform.processor() or platform.machine(),
         # Figures differ a lot by CPU (an AMX Xeon runs bf16 natively, an AVX2 EPYC does not).
         'cpu_model': cpu_model(),
+        'machine': platform.machine(),
         'cpu_bf16_native': {'openvino': openvino_cpu_has_bf16(), 'torch': torch_cpu_has_bf16()},
     }
     report.update(summarize(time_tracker(SiamSATracker(backend, config), frames, init_box,

@@ -106,14 +106,14 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
 
     - backend ``'auto'``: ``'torch'`` on a GPU device; else ``'openvino'`` where OpenVINO is
       installed, else ``'onnx'`` (ONNX Runtime, a base dependency). Measured on the node end
-      to end with the bundled model (docs/ros_node.md): OpenVINO fp32 21.9 ms p50, ONNX
-      Runtime fp32 29.2, torch fp32 57.3, all at val AUC 0.529;
+      to end with the bundled model (docs/ros_node.md, 2-core AMD EPYC): OpenVINO fp32 27.3 ms
+      p50, ONNX Runtime fp32 31.8, torch fp32 67.2, all at val AUC 0.553;
     - precision ``'auto'``: ``'fp32'`` on every backend. bf16 is offered, not chosen: a
       model's bf16 accuracy must be measured (the bundled model loses 0.005 val AUC, OpenVINO
-      bf16 0.548 against fp32 0.553, for a tracker step of 7.5 instead of 11.3 ms; the
-      previous default lost 0.06); the note says where OpenVINO's CPU plugin has native bf16
-      (AMX or AVX-512-BF16), and it states the bundled model's figures when bf16 is asked for
-      it;
+      bf16 0.548 against fp32 0.553, for a tracker step of 7.5 instead of 11.3 ms on an AMX
+      CPU; the previous default lost 0.06); the note says where OpenVINO's CPU plugin has
+      native bf16 (AMX or AVX-512-BF16), and it states the bundled model's figures for the
+      bundled model only;
     - backend ``'torch'`` without torch: :class:`ConfigError` saying how to install it;
     - onnx / openvino without ``onnx_dir``, checkpoint or random weights, with the bundled
       default model (``$SIAMSA_DEFAULT_WEIGHTS`` unset): the bundled graphs, run alone;
@@ -129,19 +129,22 @@ def resolve_choice(choice: ModelChoice, missing_hint: str = '') -> Tuple[ModelCh
     if backend not in BACKEND_PRECISIONS:
         raise ConfigError(f'backend must be one of {(AUTO_BACKEND,) + tuple(BACKEND_PRECISIONS)}'
                           f', got {choice.backend!r}')
+    own_model = bool(choice.checkpoint or choice.random_weights)
+    bundled = not own_model and not default_overridden()
+    # Whose bf16 figures are known: the bundled model's, not those of the user's own graphs.
+    bundled_figures = bundled and not choice.onnx_dir
     if precision == AUTO_PRECISION:
         precision = 'fp32'
         note = ((note + '; ') if note else '') + 'precision auto runs fp32'
         if backend == 'openvino' and openvino_cpu_has_bf16():
             note += (' (this CPU runs bf16 natively: precision bf16 is faster but changes '
-                     f'the accuracy, measure it; {BUNDLED_BF16_NOTE})')
+                     'the accuracy, measure it'
+                     + (f'; {BUNDLED_BF16_NOTE})' if bundled_figures else ')'))
     if precision not in BACKEND_PRECISIONS[backend]:
         raise ConfigError(f'the {backend} backend runs {BACKEND_PRECISIONS[backend]}, not '
                           f'{precision!r}' + (f' ({note})' if note else ''))
     resolved = dataclasses.replace(choice, backend=backend, precision=precision)
-    own_model = bool(choice.checkpoint or choice.random_weights)
-    bundled = not own_model and not default_overridden()
-    if precision == 'bf16' and bundled and not choice.onnx_dir:
+    if precision == 'bf16' and bundled_figures:
         note = ((note + '; ') if note else '') + BUNDLED_BF16_NOTE
     if precision == 'bf16':
         slow = _bf16_caveat(backend, choice.device)

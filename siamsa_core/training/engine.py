@@ -245,10 +245,11 @@ class Trainer:
             model = load_model(cfg.init_checkpoint, variant=cfg.variant)
             # box_anchor and head_logit_weight own no parameters: the recipe's values apply.
             wanted = cfg.model_config()
-            if backbone_spec(wanted.backbone).extends == model.config.backbone:
-                model = grown_model(model, wanted.backbone)
-                self.log(f'init: {cfg.init_checkpoint} ({backbone_spec(wanted.backbone).extends}'
-                         f') grown to {wanted.backbone}, the new skip conv at zero')
+            stored = model.config.backbone
+            if stored != wanted.backbone and backbone_spec(wanted.backbone).extends == stored:
+                model = grown_model(model, wanted.backbone)  # raises where it cannot grow
+                self.log(f'init: {cfg.init_checkpoint} ({stored}) grown to {wanted.backbone}, '
+                         'the new skip conv at zero')
             if dataclasses.replace(model.config, box_anchor=wanted.box_anchor,
                                    head_logit_weight=wanted.head_logit_weight) != wanted:
                 raise ConfigError(f'init_checkpoint {cfg.init_checkpoint} holds another '

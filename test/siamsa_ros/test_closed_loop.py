@@ -8,6 +8,9 @@ import sys
 import pytest
 
 from siamsa_ros.bag import read_bag
+from siamsa_ros.closed_loop import APPROACH_PARAMS
+
+SCALE_BIAS = APPROACH_PARAMS['target_scale_bias']
 
 
 def test_a_short_closed_loop_episode_records_everything_and_reports(tmp_path):
@@ -48,7 +51,8 @@ def test_a_short_closed_loop_episode_records_everything_and_reports(tmp_path):
                           'closed_loop_in_process.py')
     in_process = tmp_path / 'in_process.json'
     proc = subprocess.run([sys.executable, script, '--seeds', '4', '--duration', '1.0',
-                           '--json', str(in_process)], capture_output=True, text=True,
+                           '--coverage-bias', f'0,{SCALE_BIAS:g}', '--json', str(in_process)],
+                          capture_output=True, text=True,
                           timeout=300, env=env)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert 'in process: success 0 % of 1 episodes' in proc.stdout
@@ -56,3 +60,7 @@ def test_a_short_closed_loop_episode_records_everything_and_reports(tmp_path):
     assert alone['frames'] == 11 and alone['seed'] == 4
     for key in ('final_range_m', 'final_lateral_m', 'min_range_m'):
         assert alone[key] == pytest.approx(episode[key], abs=0.01), key
+    # The node's scale_bias counts as the filter as set; a smaller one only narrows the ellipsoid.
+    inside = alone['target_inside_95_by_bias']
+    assert set(inside) == {'0', f'{SCALE_BIAS:g}'} and 0 < alone['target_frames'] <= 11
+    assert inside[f'{SCALE_BIAS:g}'] == alone['target_inside_95'] >= inside['0']

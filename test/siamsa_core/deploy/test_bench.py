@@ -39,6 +39,7 @@ def test_bench_report_keys():
     assert report['ms_p50'] <= report['ms_p99']
     # Figures depend on the CPU: the report names it and its native bf16 paths.
     assert isinstance(report['cpu_model'], str) and report['cpu_model']
+    assert report['machine'] and 'cpu' not in report
     assert set(report['cpu_bf16_native']) == {'openvino', 'torch'}
     assert all(isinstance(v, bool) for v in report['cpu_bf16_native'].values())
 

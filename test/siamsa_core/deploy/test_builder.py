@@ -22,12 +22,18 @@ def test_auto_runs_openvino_fp32_where_installed_and_names_native_bf16(monkeypat
     # never chosen by auto.
     from siamsa_core.deploy import builder
 
+    monkeypatch.delenv('SIAMSA_DEFAULT_WEIGHTS', raising=False)
     monkeypatch.setattr(builder, 'openvino_available', lambda: True)
     monkeypatch.setattr(builder, 'openvino_cpu_has_bf16', lambda: True)
     resolved, alone, note = _resolve(backend='auto', precision='auto')
     assert (resolved.backend, resolved.precision, alone) == ('openvino', 'fp32', True)
     assert 'backend auto runs OpenVINO' in note and 'precision auto runs fp32' in note
     assert 'runs bf16 natively' in note
+    assert builder.BUNDLED_BF16_NOTE in note
+    # The bundled model's bf16 figures are not quoted for someone else's model.
+    for own in ({'checkpoint': 'model.pt'}, {'onnx_dir': 'graphs'}):
+        note = _resolve(backend='auto', precision='auto', **own)[2]
+        assert 'runs bf16 natively' in note and builder.BUNDLED_BF16_NOTE not in note, own
     monkeypatch.setattr(builder, 'openvino_cpu_has_bf16', lambda: False)
     resolved, _, note = _resolve(backend='auto', precision='auto')
     assert resolved.precision == 'fp32' and 'bf16' not in note
