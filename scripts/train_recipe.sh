@@ -10,13 +10,15 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 SIAMSA=${SIAMSA:-.venv/bin/siamsa}
 config=${1:?usage: scripts/train_recipe.sh CONFIG.json}
-run=$(.venv/bin/python -c "import json, os, sys; c = json.load(open(sys.argv[1])); \
-print(os.path.normpath(os.path.join(os.path.dirname(sys.argv[1]), c['output_dir'])))" "$config")
+# Read through the trainer's loader, so a config with a "base" file resolves like training does.
+run=$(.venv/bin/python -c "import os, sys; from siamsa_core.training.config import load_config; \
+print(os.path.relpath(load_config(sys.argv[1]).output_dir))" "$config")
 # Simulated approaches the config reads: runs/data/sim_photo (12 clips) or sim_photoN (N clips),
 # seeds from 1100.
-for sims in $(.venv/bin/python -c "import json, os, re, sys; c = json.load(open(sys.argv[1])); \
-print(' '.join(os.path.basename(s['root']) for s in c['sources'] \
-if re.fullmatch(r'sim_photo\d*', os.path.basename(os.path.normpath(s['root'])))))" "$config"); do
+for sims in $(.venv/bin/python -c "import os, re, sys; \
+from siamsa_core.training.config import load_config; c = load_config(sys.argv[1]); \
+print(' '.join(os.path.basename(s.root) for s in c.sources \
+if re.fullmatch(r'sim_photo\d*', os.path.basename(os.path.normpath(s.root)))))" "$config"); do
   count=${sims#sim_photo}
   scripts/render_approaches.sh "runs/data/$sims" 1100 "${count:-12}" photo
 done

@@ -82,7 +82,8 @@ class EfficientNetBackbone(nn.Module):
         from siamsa_core.network.efficientnet import LITE0_STAGES
 
         c4, c5 = channels
-        taps = () if spec.skip_stage is None else (spec.skip_stage,)
+        taps = tuple(stage for stage in (spec.fine_skip_stage, spec.skip_stage)
+                     if stage is not None)
         self.features = EfficientNetLiteFeatures(spec.last_stage, spec.dilate_from, taps)
         self.upsample = spec.upsample
         self.neck4 = nn.Sequential(nn.Conv2d(self.features.out_channels, c4, 1, bias=False),
@@ -96,12 +97,24 @@ class EfficientNetBackbone(nn.Module):
             self.skip = nn.Conv2d(LITE0_STAGES[spec.skip_stage].out_channels, c4, 2)
             nn.init.zeros_(self.skip.weight)
             nn.init.zeros_(self.skip.bias)
+        self.fine_skip_stage = spec.fine_skip_stage
+        if spec.fine_skip_stage is not None:
+            if spec.skip_stage is None:
+                raise ValueError('a fine skip stage needs a skip stage')
+            # Zero at the start, like the skip conv.
+            self.fine_skip = nn.Conv2d(LITE0_STAGES[spec.fine_skip_stage].out_channels, c4, 3,
+                                       stride=2)
+            nn.init.zeros_(self.fine_skip.weight)
+            nn.init.zeros_(self.fine_skip.bias)
 
     def forward(self, x: torch.Tensor, cells: int) -> Tuple[torch.Tensor, torch.Tensor]:
+        fine_tap = None
         if self.skip_stage is None:
             feat = self.features(x)
-        else:
+        elif self.fine_skip_stage is None:
             tap, feat = self.features(x)
+        else:
+            fine_tap, tap, feat = self.features(x)
         conv, norm, relu = self.neck4
         if self.upsample > 1:
             # The neck's 1x1 conv and batch norm are linear per pixel and bilinear weights sum
@@ -121,6 +134,13 @@ class EfficientNetBackbone(nn.Module):
             # 8 k + 10 (16 i + 14 at stride 16, half-pixel bilinear): the 2x2 valid conv's
             # output k covers cells k and k + 1, centred on 8 k + 10 like the upsampled map.
             skip = self.skip(tap)
+            if fine_tap is not None:
+                # Stride-4 cell m is centred on crop pixel 4 m + 2: the 3x3 stride-2 conv from
+                # cell 1 covers cells 2 k + 1 .. 2 k + 3 for output k, centred on 8 k + 10 too.
+                fine = self.fine_skip(fine_tap[:, :, 1:, 1:])
+                size_common = min(int(skip.shape[-1]), int(fine.shape[-1]))
+                skip = skip[:, :, :size_common, :size_common] + fine[:, :, :size_common,
+                                                                     :size_common]
             if int(skip.shape[-1]) < start + cells:
                 raise ValueError(f'skip map of {int(skip.shape[-1])} cells is smaller than the '
                                  f'{start + cells} needed')
@@ -143,6 +163,8 @@ class BackboneSpec:
         skip_stage: (EfficientNet, with ``upsample`` 2) a stride-8 stage whose features a 2x2
             conv adds to the upsampled neck before its ReLU (finer detail for the boxes); the
             conv starts at zero.
+        fine_skip_stage: (with ``skip_stage``) a stride-4 stage added the same way through a
+            3x3 stride-2 conv (starting at zero).
         extends: the backbone whose checkpoints can initialise this one (every parameter but
             the skip conv's, which keeps its zero start); '' for none.
         description: one line for ``siamsa info`` and model cards.
@@ -155,6 +177,7 @@ class BackboneSpec:
     dilate_from: Optional[int] = None
     upsample: int = 1
     skip_stage: Optional[int] = None
+    fine_skip_stage: Optional[int] = None
     extends: str = ''
     description: str = ''
 
@@ -185,4 +208,10 @@ BACKBONES: Dict[str, BackboneSpec] = {spec.name: spec for spec in (
                  description='EfficientNet-Lite0 stages 0-4 (112 ch, plain stride 16, '
                              'ImageNet) upsampled 2x to stride 8, plus stage 2 (40 ch, stride 8) '
                              'through a 2x2 conv, + neck'),
+    BackboneSpec('efficientnet_lite0_s4s16_skip21', ('neck_f4', 'neck_f5'),
+                 pretrained='efficientnet_lite0', last_stage=4, dilate_from=None, upsample=2,
+                 skip_stage=2, fine_skip_stage=1, extends='efficientnet_lite0_s4s16_skip2',
+                 description='EfficientNet-Lite0 stages 0-4 upsampled 2x to stride 8, plus '
+                             'stage 2 (40 ch, stride 8) through a 2x2 conv and stage 1 (24 ch, '
+                             'stride 4) through a 3x3 stride-2 conv, + neck'),
 )}

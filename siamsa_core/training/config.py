@@ -312,7 +312,38 @@ def config_from_dict(data: Mapping[str, Any], base_dir: str = '') -> TrainConfig
 
 
 def load_config(path: str, overrides: Optional[Mapping[str, Any]] = None) -> TrainConfig:
-    """Read a training config file (``.json``; ``.yaml``/``.yml`` needs PyYAML)."""
+    """Read a training config file (``.json``; ``.yaml``/``.yml`` needs PyYAML).
+
+    A ``base`` key names another config file in the same folder whose values this one changes
+    (merged key by key, nested sections too), so a recipe that differs in a few values is not a
+    copy of the file it differs from.
+    """
+    data = _read_config(path, ())
+    data = _merge(data, overrides or {})
+    return config_from_dict(data, os.path.dirname(os.path.abspath(path)))
+
+
+def _read_config(path: str, seen: Tuple[str, ...]) -> Dict[str, Any]:
+    """The mapping of config file ``path`` with its ``base`` chain merged in."""
+    data = _read_config_file(path)
+    base = data.pop('base', None)
+    if base is None:
+        return data
+    if not isinstance(base, str) or os.path.dirname(base):
+        raise ConfigError(f'{path}: base must name a config file in the same folder, got '
+                          f'{base!r}')
+    base_path = os.path.join(os.path.dirname(os.path.abspath(path)), base)
+    chain = seen + (os.path.abspath(path),)
+    if os.path.abspath(base_path) in chain:
+        raise ConfigError(f'{path}: base configs form a loop: '
+                          + ' -> '.join(os.path.basename(p) for p in chain + (base_path,)))
+    # Comments of the base describe the base, not this recipe.
+    inherited = {k: v for k, v in _read_config(base_path, chain).items()
+                 if not str(k).startswith('_')}
+    return _merge(inherited, data)
+
+
+def _read_config_file(path: str) -> Dict[str, Any]:
     if not os.path.isfile(path):
         raise ConfigError(f'training config not found: {path}')
     with open(path, encoding='utf-8') as handle:
@@ -331,5 +362,4 @@ def load_config(path: str, overrides: Optional[Mapping[str, Any]] = None) -> Tra
             raise ConfigError(f'{path}: invalid JSON: {exc}') from None
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: a training config is a mapping')
-    data = _merge(data, overrides or {})
-    return config_from_dict(data, os.path.dirname(os.path.abspath(path)))
+    return data

@@ -234,6 +234,32 @@ def test_skip_stage_is_centred_on_the_upsampled_cells():
         assert skip == pytest.approx((7.0, 7.0), abs=0.1), size
 
 
+def test_fine_skip_stage_is_centred_like_the_skip_stage():
+    # Stage 1 (stride 4) through the 3x3 stride-2 conv from cell 1 must land on the same crop
+    # position per f4 cell as stage 2 through the 2x2 conv (7 px right / below the centre of
+    # the 2x2 centre cells, see the test above).
+    backbone = BACKBONES['efficientnet_lite0_s4s16_skip21'].build((32, 32)).eval()
+    with torch.no_grad():
+        for module in backbone.modules():
+            if isinstance(module, torch.nn.Conv2d):
+                module.weight.fill_(0.02)
+        backbone.neck4[0].weight.zero_()
+    for size, cells in ((287, 28), (511, 60)):
+        with torch.no_grad():
+            fine_weight = backbone.fine_skip.weight.clone()
+            backbone.fine_skip.weight.zero_()
+        skip = _f4_centroid(backbone, size, cells)
+        with torch.no_grad():
+            backbone.fine_skip.weight.copy_(fine_weight)
+            skip_weight = backbone.skip.weight.clone()
+            backbone.skip.weight.zero_()
+        fine = _f4_centroid(backbone, size, cells)
+        with torch.no_grad():
+            backbone.skip.weight.copy_(skip_weight)
+        assert fine == pytest.approx(skip, abs=0.1), size
+        assert fine == pytest.approx((7.0, 7.0), abs=0.1), size
+
+
 def test_a_grown_model_computes_what_it_grew_from():
     from siamsa_core.network.checkpoint import grown_model
 
@@ -250,3 +276,10 @@ def test_a_grown_model_computes_what_it_grew_from():
         assert torch.equal(expected[key], got[key]), key
     with pytest.raises(ModelLoadError, match='does not extend'):
         grown_model(base, 'efficientnet_lite0_s4')
+    again = grown_model(grown, 'efficientnet_lite0_s4s16_skip21')
+    assert {k for k in again.state_dict() if k not in grown.state_dict()} == {
+        'backbone.fine_skip.weight', 'backbone.fine_skip.bias'}
+    with torch.no_grad():
+        got = again(z, x)
+    for key in expected:
+        assert torch.equal(expected[key], got[key]), key

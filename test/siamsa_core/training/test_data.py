@@ -155,6 +155,26 @@ def test_config_presets_overrides_and_errors(tmp_path):
         config_from_dict({'sources': []})
 
 
+def test_a_base_config_is_merged_key_by_key(tmp_path):
+    (tmp_path / 'a.json').write_text(json.dumps({
+        '_comment': 'the base', 'sources': [{'kind': 'uamt', 'root': 'd'}], 'seed': 3,
+        'epochs': 4, 'optim': {'base_lr': 0.005, 'end_lr': 0.0001}}))
+    (tmp_path / 'b.json').write_text(json.dumps({'base': 'a.json', 'seed': 4,
+                                                 'optim': {'base_lr': 0.002}}))
+    cfg = load_config(str(tmp_path / 'b.json'), {'epochs': 6})
+    assert (cfg.seed, cfg.epochs, cfg.optim.base_lr, cfg.optim.end_lr) == (4, 6, 0.002, 0.0001)
+    assert cfg.sources[0].root == str(tmp_path / 'd')
+    (tmp_path / 'a.json').write_text(json.dumps({'base': 'b.json'}))
+    with pytest.raises(ConfigError, match='loop: b.json -> a.json -> b.json'):
+        load_config(str(tmp_path / 'b.json'))
+    (tmp_path / 'c.json').write_text(json.dumps({'base': '../a.json'}))
+    with pytest.raises(ConfigError, match='same folder'):
+        load_config(str(tmp_path / 'c.json'))
+    (tmp_path / 'd.json').write_text(json.dumps({'base': 'missing.json'}))
+    with pytest.raises(ConfigError, match='not found'):
+        load_config(str(tmp_path / 'd.json'))
+
+
 @pytest.mark.parametrize('name', sorted(os.listdir(os.path.join(REPO, 'configs'))))
 def test_shipped_configs_parse(name):
     cfg = load_config(os.path.join(REPO, 'configs', name))
