@@ -120,7 +120,8 @@ def test_the_max_over_scales_reduces_a_4d_view(exported):
 
 
 @pytest.mark.parametrize('backbone', ['efficientnet_lite0_s4s16',
-                                      'efficientnet_lite0_s4s16_skip2'])
+                                      'efficientnet_lite0_s4s16_skip2',
+                                      'efficientnet_lite0_s4s16_skip21'])
 def test_correlation_prior_model_exports_with_parity(tmp_path, backbone):
     # The stride-16 EfficientNet cut with the correlation prior: the graphs keep the five
     # outputs (the prior is folded into cls1 / cls2) and match torch on real crops.
@@ -130,8 +131,9 @@ def test_correlation_prior_model_exports_with_parity(tmp_path, backbone):
     config = dataclasses.replace(ModelConfig.preset('iros22', 0.125, backbone=backbone),
                                  correlation_prior=True)
     model = build_random_model(config)
-    if backbone.endswith('skip2'):
-        torch.nn.init.normal_(model.backbone.skip.weight, std=0.05)  # not the zero start
+    for name in ('skip', 'fine_skip'):
+        if hasattr(model.backbone, name):  # not the zero start
+            torch.nn.init.normal_(getattr(model.backbone, name).weight, std=0.05)
     out = str(tmp_path / 'prior')
     export_onnx(model, out)
     diffs = compare_outputs(model, OnnxBackend(out), real_crop_pairs(VAL_DATASET, 'VOT_ball1', 2))
