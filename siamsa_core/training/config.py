@@ -149,7 +149,9 @@ class OptimConfig:
 
     ``frozen_layers`` are backbone submodule names (``layer1`` for AlexNet; ``features``,
     ``features.blocks.3`` for EfficientNet) whose parameters are not trained and whose batch
-    norms stay in eval mode. ``freeze_backbone_bn`` keeps every batch norm of a pretrained
+    norms stay in eval mode; ``frozen_modules`` the same for modules of the whole model
+    (``apn``, ``psan``, ``prior``, ``backbone.neck4``: train one new part alone).
+    ``freeze_backbone_bn`` keeps every batch norm of a pretrained
     backbone's ``features`` in eval mode (pysot's practice). From epoch ``unfreeze_epoch``
     (1-based; 0 never) the ``unfreeze_layers`` train, at ``unfreeze_lr_scale`` times the LR.
     """
@@ -162,6 +164,7 @@ class OptimConfig:
     weight_decay: float = 1e-4
     grad_clip: float = 10.0
     frozen_layers: Tuple[str, ...] = ('layer1', 'layer2')
+    frozen_modules: Tuple[str, ...] = ()
     freeze_backbone_bn: bool = False
     unfreeze_epoch: int = 0
     unfreeze_layers: Tuple[str, ...] = ()
@@ -169,6 +172,7 @@ class OptimConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'frozen_layers', tuple(self.frozen_layers))
+        object.__setattr__(self, 'frozen_modules', tuple(self.frozen_modules))
         object.__setattr__(self, 'unfreeze_layers', tuple(self.unfreeze_layers))
         if self.unfreeze_epoch < 0 or self.unfreeze_lr_scale <= 0:
             raise ConfigError('unfreeze_epoch must be >= 0 and unfreeze_lr_scale > 0')

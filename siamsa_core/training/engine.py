@@ -75,10 +75,12 @@ def in_layers(name: str, layers: Sequence[str]) -> bool:
     return any(name.startswith(f'backbone.{layer}.') for layer in layers)
 
 
-def frozen_parameter(name: str, model: SiamSA, frozen_layers: Sequence[str]) -> bool:
-    """True for parameters that are not trained: the frozen backbone layers, and those that
-    never receive a gradient (``*_unused`` ones; the HW attention of an iros22 model)."""
-    if in_layers(name, frozen_layers):
+def frozen_parameter(name: str, model: SiamSA, frozen_layers: Sequence[str],
+                     frozen_modules: Sequence[str] = ()) -> bool:
+    """True for parameters that are not trained: the frozen backbone layers and model modules,
+    and those that never receive a gradient (``*_unused`` ones; the HW attention of an iros22
+    model)."""
+    if in_layers(name, frozen_layers) or any(name.startswith(f'{m}.') for m in frozen_modules):
         return True
     if '_unused' in name:
         return True
@@ -86,11 +88,17 @@ def frozen_parameter(name: str, model: SiamSA, frozen_layers: Sequence[str]) -> 
 
 
 def set_train_mode(model: SiamSA, frozen_layers: Sequence[str],
-                   freeze_backbone_bn: bool = False) -> None:
-    """Train mode, but frozen backbone layers keep their batch-norm statistics (eval), and so
-    does every batch norm of a pretrained backbone's ``features`` with ``freeze_backbone_bn``.
+                   freeze_backbone_bn: bool = False, frozen_modules: Sequence[str] = ()) -> None:
+    """Train mode, but frozen backbone layers and model modules keep their batch-norm
+    statistics (eval), and so does every batch norm of a pretrained backbone's ``features`` with
+    ``freeze_backbone_bn``.
     """
     model.train()
+    for name in frozen_modules:
+        try:
+            model.get_submodule(name).eval()
+        except AttributeError:
+            raise ConfigError(f'frozen module {name!r} is not a submodule of the model') from None
     for layer in frozen_layers:
         try:
             model.backbone.get_submodule(layer).eval()
@@ -179,7 +187,7 @@ class Trainer:
         opt = config.optim
         self.trainable, self.unfreezable = [], []
         for name, param in self.model.named_parameters():
-            frozen = frozen_parameter(name, self.model, opt.frozen_layers)
+            frozen = frozen_parameter(name, self.model, opt.frozen_layers, opt.frozen_modules)
             param.requires_grad_(not frozen)
             if not frozen:
                 self.trainable.append(param)
@@ -405,7 +413,8 @@ class Trainer:
         cfg = self.config
         epoch_index = self.epoch
         self._apply_unfreeze()
-        set_train_mode(self.model, self.frozen_now, cfg.optim.freeze_backbone_bn)
+        set_train_mode(self.model, self.frozen_now, cfg.optim.freeze_backbone_bn,
+                       cfg.optim.frozen_modules)
         loader = self._loader(epoch_index)
         if cfg.progress and self.rank == 0:
             from tqdm import tqdm
@@ -475,7 +484,8 @@ class Trainer:
             runs = run_ope(lambda: SiamSATracker(self.model), dataset, out_dir,
                            progress=False, log=None)
         finally:
-            set_train_mode(self.model, self.frozen_now, self.config.optim.freeze_backbone_bn)
+            set_train_mode(self.model, self.frozen_now, self.config.optim.freeze_backbone_bn,
+                           self.config.optim.frozen_modules)
         per_video = {}
         for name, run in runs.items():
             pred = np.loadtxt(run.result_file, delimiter=',', ndmin=2)

@@ -1,6 +1,7 @@
 """End-to-end training runs, kept tiny: smoke run, overfitting, resume, 2-process torchrun."""
 
 import csv
+import dataclasses
 import importlib.util
 import json
 import os
@@ -268,3 +269,35 @@ def test_bf16_on_a_cpu_without_bf16_kernels_is_a_logged_warning(tmp_path, monkey
     warned = [line for line in lines if 'bf16 was requested' in line]
     assert bool(warned) is not native
     assert all('"bf16": false' in line for line in warned)
+
+
+def test_frozen_modules_train_one_new_part_alone(tmp_path):
+    # skip2 grown to skip21 with every module but the new fine skip frozen: after an epoch
+    # only the fine skip's tensors differ from the start (batch-norm statistics included).
+    import siamsa_core
+    from siamsa_core.config import ModelConfig
+    from siamsa_core.errors import ConfigError
+    from siamsa_core.network.random_model import build_random_model
+
+    base = build_random_model(dataclasses.replace(
+        ModelConfig.preset('iros22', 0.125, backbone='efficientnet_lite0_s4s16_skip2'),
+        correlation_prior=True))
+    torch.nn.init.normal_(base.backbone.skip.weight, std=0.05)
+    path = str(tmp_path / 'base.pt')
+    siamsa_core.save_checkpoint(base, path)
+    frozen = ['apn', 'psan', 'prior', 'backbone.neck4', 'backbone.neck5', 'backbone.skip']
+    config = _config(tmp_path / 'run', backbone='efficientnet_lite0_s4s16_skip21', width=0.125,
+                     correlation_prior=True, init_checkpoint=path, pairs_per_epoch=4,
+                     optim={'frozen_layers': ['features'], 'freeze_backbone_bn': True,
+                            'frozen_modules': frozen, 'warmup_epochs': 0})
+    Trainer(config, log=lambda m: None).run()
+    trained = load_model(str(tmp_path / 'run' / 'epoch_001.pt')).state_dict()
+    start = base.state_dict()
+    changed = {k for k in trained if k not in start or not torch.equal(trained[k], start[k])}
+    assert changed == {'backbone.fine_skip.weight', 'backbone.fine_skip.bias'}
+    with pytest.raises(ConfigError, match="frozen module 'heads'"):
+        Trainer(_config(tmp_path / 'bad', backbone='efficientnet_lite0_s4s16_skip21',
+                        width=0.125, correlation_prior=True, init_checkpoint=path,
+                        pairs_per_epoch=4,
+                        optim={'frozen_modules': ['heads'], 'warmup_epochs': 0}),
+                log=lambda m: None).run()
