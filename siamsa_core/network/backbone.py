@@ -138,9 +138,9 @@ class EfficientNetBackbone(nn.Module):
                 # Stride-4 cell m is centred on crop pixel 4 m + 2: the 3x3 stride-2 conv from
                 # cell 1 covers cells 2 k + 1 .. 2 k + 3 for output k, centred on 8 k + 10 too.
                 fine = self.fine_skip(fine_tap[:, :, 1:, 1:])
-                size_common = min(int(skip.shape[-1]), int(fine.shape[-1]))
-                skip = skip[:, :, :size_common, :size_common] + fine[:, :, :size_common,
-                                                                     :size_common]
+                # (an odd stride-4 size leaves the fine map one cell short at the far end)
+                n = min(int(skip.shape[-1]), int(fine.shape[-1]))
+                skip = skip[..., :n, :n] + fine[..., :n, :n]
             if int(skip.shape[-1]) < start + cells:
                 raise ValueError(f'skip map of {int(skip.shape[-1])} cells is smaller than the '
                                  f'{start + cells} needed')
@@ -166,7 +166,7 @@ class BackboneSpec:
         fine_skip_stage: (with ``skip_stage``) a stride-4 stage added the same way through a
             3x3 stride-2 conv (starting at zero).
         extends: the backbone whose checkpoints can initialise this one (every parameter but
-            the skip conv's, which keeps its zero start); '' for none.
+            the skip conv it adds, which keeps its zero start); '' for none.
         description: one line for ``siamsa info`` and model cards.
     """
 

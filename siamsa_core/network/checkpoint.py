@@ -381,7 +381,7 @@ def grown_model(model: SiamSA, backbone: str) -> SiamSA:
     """A copy of ``model`` with backbone ``backbone``, which extends ``model``'s backbone.
 
     Every tensor of ``model`` loads strictly into the new network (an unexpected or mis-shaped
-    one is an error); the tensors the new backbone adds (its ``skip`` conv) keep their zero
+    one is an error); the tensors the new backbone adds (its new skip conv) keep their zero
     start, so the grown model computes exactly what ``model`` does until it is trained.
 
     Raises:
