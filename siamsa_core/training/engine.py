@@ -185,6 +185,8 @@ class Trainer:
 
         self.model = self._build_model()
         opt = config.optim
+        # A misspelt name is one error now, not an epoch-start surprise or a module trained.
+        set_train_mode(self.model, opt.frozen_layers, opt.freeze_backbone_bn, opt.frozen_modules)
         self.trainable, self.unfreezable = [], []
         for name, param in self.model.named_parameters():
             frozen = frozen_parameter(name, self.model, opt.frozen_layers, opt.frozen_modules)
