@@ -208,28 +208,40 @@ def _f4_centroid(backbone, size, cells):
             float((weight.sum(0) * coords).sum() / weight.sum()) - (size - 1) / 2)
 
 
+def _constant_backbone(name):
+    """Backbone ``name`` in eval mode with every conv weight 0.02 (positive, so centroids mean
+    something)."""
+    backbone = BACKBONES[name].build((32, 32)).eval()
+    with torch.no_grad():
+        for module in backbone.modules():
+            if isinstance(module, torch.nn.Conv2d):
+                module.weight.fill_(0.02)
+    return backbone
+
+
+def _f4_centroid_without(backbone, silenced, size, cells):
+    """:func:`_f4_centroid` with the weights of the convs ``silenced`` zeroed meanwhile."""
+    kept = [conv.weight.detach().clone() for conv in silenced]
+    with torch.no_grad():
+        for conv in silenced:
+            conv.weight.zero_()
+    try:
+        return _f4_centroid(backbone, size, cells)
+    finally:
+        with torch.no_grad():
+            for conv, weight in zip(silenced, kept):
+                conv.weight.copy_(weight)
+
+
 def test_skip_stage_is_centred_on_the_upsampled_cells():
     # The stride-8 skip (stage 2 through the 2x2 conv) and the upsampled stride-16 map must
     # describe the same crop position per f4 cell (8 k + 10 of the uncropped map). Measured on
     # the search crop and a larger one: on the 127 px template the stride-16 receptive field
     # reaches past the crop, so its gradient centroid is pulled inwards (4.8 px against 7).
-    backbone = BACKBONES['efficientnet_lite0_s4s16_skip2'].build((32, 32)).eval()
-    with torch.no_grad():
-        for module in backbone.modules():
-            if isinstance(module, torch.nn.Conv2d):
-                module.weight.fill_(0.02)
+    backbone = _constant_backbone('efficientnet_lite0_s4s16_skip2')
     for size, cells in ((287, 28), (511, 60)):
-        with torch.no_grad():
-            skip_weight = backbone.skip.weight.clone()
-            backbone.skip.weight.zero_()
-        upsampled = _f4_centroid(backbone, size, cells)
-        with torch.no_grad():
-            backbone.skip.weight.copy_(skip_weight)
-            neck_weight = backbone.neck4[0].weight.clone()
-            backbone.neck4[0].weight.zero_()
-        skip = _f4_centroid(backbone, size, cells)
-        with torch.no_grad():
-            backbone.neck4[0].weight.copy_(neck_weight)
+        upsampled = _f4_centroid_without(backbone, [backbone.skip], size, cells)
+        skip = _f4_centroid_without(backbone, [backbone.neck4[0]], size, cells)
         assert skip == pytest.approx(upsampled, abs=0.1), size
         assert skip == pytest.approx((7.0, 7.0), abs=0.1), size
 
@@ -238,24 +250,11 @@ def test_fine_skip_stage_is_centred_like_the_skip_stage():
     # Stage 1 (stride 4) through the 3x3 stride-2 conv from cell 1 must land on the same crop
     # position per f4 cell as stage 2 through the 2x2 conv (7 px right / below the centre of
     # the 2x2 centre cells, see the test above).
-    backbone = BACKBONES['efficientnet_lite0_s4s16_skip21'].build((32, 32)).eval()
-    with torch.no_grad():
-        for module in backbone.modules():
-            if isinstance(module, torch.nn.Conv2d):
-                module.weight.fill_(0.02)
-        backbone.neck4[0].weight.zero_()
+    backbone = _constant_backbone('efficientnet_lite0_s4s16_skip21')
+    neck = backbone.neck4[0]
     for size, cells in ((287, 28), (511, 60)):
-        with torch.no_grad():
-            fine_weight = backbone.fine_skip.weight.clone()
-            backbone.fine_skip.weight.zero_()
-        skip = _f4_centroid(backbone, size, cells)
-        with torch.no_grad():
-            backbone.fine_skip.weight.copy_(fine_weight)
-            skip_weight = backbone.skip.weight.clone()
-            backbone.skip.weight.zero_()
-        fine = _f4_centroid(backbone, size, cells)
-        with torch.no_grad():
-            backbone.skip.weight.copy_(skip_weight)
+        skip = _f4_centroid_without(backbone, [neck, backbone.fine_skip], size, cells)
+        fine = _f4_centroid_without(backbone, [neck, backbone.skip], size, cells)
         assert fine == pytest.approx(skip, abs=0.1), size
         assert fine == pytest.approx((7.0, 7.0), abs=0.1), size
 
