@@ -297,6 +297,18 @@ class TrackerConfig:
             the init box's aspect ratio is kept and only the scale ``sqrt(w h)`` follows the
             regression). For rigid objects whose aspect barely changes, a regression head
             that learned the training set's shapes then cannot reshape the box.
+        size_calibration: share of the network's own size bias on this target that is taken
+            out of every later box (not in the release; 0 = off, the release bit for bit). At
+            init the tracker runs one search step on the init frame around the init box, where
+            the true size is known, and keeps ``log(regressed / true)`` of ``w`` and ``h``
+            (``TrackerState.size_bias_log``); each step divides the regressed sizes by ``exp``
+            of this share of it, before the penalty and the size update. A regression that
+            reads a target too tall every frame otherwise compounds that error through the
+            size update until the box holds the background. Costs one search step at init.
+        size_calibration_fade: the correction falls off as the box's scale ``sqrt(w h)``
+            leaves the init scale: it is multiplied by ``exp(-|ln(scale / init scale)| /
+            fade)`` (0.7: half at 1.6x, a fifth at 3x), since the bias measured on the init
+            view says less about a much nearer or farther one. Positive.
     """
 
     exemplar_size: int = geometry.EXEMPLAR_SIZE
@@ -316,6 +328,8 @@ class TrackerConfig:
     max_size_rate: float = 0.2
     aspect_rate: float = 1.0
     size_source: str = 'network'
+    size_calibration: float = 0.0
+    size_calibration_fade: float = 0.7
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))
@@ -325,11 +339,14 @@ class TrackerConfig:
             raise ConfigError('instance_size must exceed exemplar_size, both positive')
         if self.stride < 1 or (self.instance_size - self.exemplar_size) % self.stride:
             raise ConfigError('instance_size - exemplar_size must be a multiple of stride')
-        for name in ('size_rate_gain', 'aspect_rate'):
+        for name in ('size_rate_gain', 'aspect_rate', 'size_calibration'):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f'{name} must be in [0, 1], got {getattr(self, name)}')
         require_finite_non_negative(self, ('context_amount', 'penalty_k', 'lr', 'min_size_px',
                                            'max_size_rate'))
+        if not self.size_calibration_fade > 0:
+            raise ConfigError(f'size_calibration_fade must be positive, got '
+                              f'{self.size_calibration_fade}')
         if not 0.0 <= self.window_influence <= 1.0:
             raise ConfigError(f'window_influence must be in [0, 1], got {self.window_influence}')
         if self.lost_score > self.low_confidence_score:

@@ -104,6 +104,13 @@ PARAMETERS = (
               'aspect ratio (not in the release): 1 = the release\'s independent w / h update, '
               '0 = keep the init box\'s aspect ratio (rigid objects), only the scale follows',
               minimum=0.0, maximum=1.0),
+    ParamSpec('size_calibration', 0.0, 'share of the network\'s own size bias on this target, '
+              'measured by one search on the init frame around the init box, that is taken '
+              'out of every later box (not in the release): 0 = off (the release), 1 = all '
+              'of it; one extra search step at init', minimum=0.0, maximum=1.0),
+    ParamSpec('size_calibration_fade', 0.7, 'how fast that correction fades as the box\'s '
+              'scale leaves the init scale: it is multiplied by exp(-|ln(scale / init '
+              'scale)| / fade)', 'ln scale', minimum=0.01, maximum=100.0),
     ParamSpec('target_child_frame_id', 'target', 'child_frame_id of ~/target (the target\'s '
               'frame; header.frame_id is the image\'s)'),
     ParamSpec('target_accel_noise_mps2', 1.0, '~/target filter: standard deviation of the '
@@ -165,6 +172,8 @@ class NodeSettings:
     size_rate_gain: float = DEFAULTS['size_rate_gain']
     size_source: str = DEFAULTS['size_source']
     aspect_rate: float = DEFAULTS['aspect_rate']
+    size_calibration: float = DEFAULTS['size_calibration']
+    size_calibration_fade: float = DEFAULTS['size_calibration_fade']
     target_child_frame_id: str = DEFAULTS['target_child_frame_id']
     target_accel_noise_mps2: float = DEFAULTS['target_accel_noise_mps2']
     target_range_noise: float = DEFAULTS['target_range_noise']
@@ -263,7 +272,9 @@ def tracker_config(settings: NodeSettings, variant: str) -> TrackerConfig:
                                 lost_patience=settings.lost_patience,
                                 size_rate_gain=settings.size_rate_gain,
                                 aspect_rate=settings.aspect_rate,
-                                size_source=settings.size_source)
+                                size_source=settings.size_source,
+                                size_calibration=settings.size_calibration,
+                                size_calibration_fade=settings.size_calibration_fade)
 
 
 def estimator_config(settings: NodeSettings) -> 'EstimatorConfig':

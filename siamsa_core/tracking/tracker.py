@@ -43,6 +43,10 @@ class TrackerState:
         gray: the last frame in 8-bit grey ``(H, W)``, kept only for
             ``TrackerConfig.size_source == 'flow'`` (``None`` otherwise; read-only).
         flow_frames: steps whose scale came from the flow since init (``'flow'`` only).
+        size_bias_log: the network's size bias on this target, ``log(regressed / true)`` of
+            ``(w, h)`` measured at init, float64 ``(2,)``; only
+            ``TrackerConfig.size_calibration > 0`` measures and uses it (zero otherwise).
+        init_scale: the init box's scale ``sqrt(w h)``, image px.
     """
 
     center_xy: np.ndarray
@@ -55,6 +59,8 @@ class TrackerState:
     size_rate: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
     gray: Optional[np.ndarray] = None
     flow_frames: int = 0
+    size_bias_log: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
+    init_scale: float = 0.0
 
     def copy(self) -> 'TrackerState':
         """Return an independent copy (the template features and the grey frame are shared:
@@ -62,7 +68,8 @@ class TrackerState:
         return dataclasses.replace(self, center_xy=self.center_xy.copy(),
                                    size_wh=self.size_wh.copy(),
                                    pad_color_bgr=self.pad_color_bgr.copy(),
-                                   size_rate=self.size_rate.copy())
+                                   size_rate=self.size_rate.copy(),
+                                   size_bias_log=self.size_bias_log.copy())
 
     @property
     def box_xywh(self) -> Tuple[float, float, float, float]:
@@ -154,7 +161,11 @@ class SiamSATracker:
         z_crop = crop_in_format(image, center, self.config.exemplar_size, crop_size, pad_color,
                                 self.crop_format)
         features = self.backend.template(z_crop)
-        return TrackerState(center, size, pad_color, features, gray=self._gray(image))
+        state = TrackerState(center, size, pad_color, features, gray=self._gray(image),
+                             init_scale=float(np.sqrt(w * h)))
+        if self.config.size_calibration > 0:
+            state.size_bias_log = self._size_bias_log(state, image)
+        return state
 
     def step(self, state: TrackerState, image_bgr: np.ndarray) -> Tuple[TrackerState,
                                                                         TrackResult]:
@@ -169,40 +180,13 @@ class SiamSATracker:
         if cfg.size_rate_gain > 0:
             # Approach-aware: search at the size the growth rate predicts for this frame.
             size_wh = size_wh * np.exp(state.size_rate)
-        s_z = self._context_size(size_wh)
-        scale_z = cfg.exemplar_size / s_z
-        s_x = s_z * (cfg.instance_size / cfg.exemplar_size)
-        x_crop = crop_in_format(image, state.center_xy, cfg.instance_size, max(1, round(s_x)),
-                                state.pad_color_bgr, self.crop_format)
-        outputs = self.backend.track(x_crop, state.features)
-        self._check_outputs(outputs)
-
         # An untrained or diverging network can give negative anchor sizes or NaN outputs; a
         # NaN wins np.argmax as in the release, and the step is then "lost" (below), without a
         # warning per frame.
         with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
-            if self.box_anchor == 'previous':
-                anchors = self._previous_anchors(size_wh * scale_z)
-            else:
-                anchors = self._anchors(outputs['shape'][0])
-            boxes = self._decode(outputs['loc'][0], anchors)
-            w1, w2, w3 = cfg.score_weights
-            # cls3 enters raw (a logit, no sigmoid), as released.
-            score = (_softmax_foreground(outputs['cls1'][0]) * np.float32(w1)
-                     + _softmax_foreground(outputs['cls2'][0]) * np.float32(w2)
-                     + outputs['cls3'][0].reshape(-1) * np.float32(w3)) / 3
-
+            box, score, penalty, pscore, best = self._search(
+                state, image, size_wh, self._size_correction_log(state, size_wh))
             width, height = size_wh
-            # The release's scale penalty uses context 0.5 whatever context_amount is.
-            scale_change = _change(context_size(boxes[2], boxes[3], CONTEXT_AMOUNT)
-                                   / context_size(width * scale_z, height * scale_z,
-                                                  CONTEXT_AMOUNT))
-            ratio_change = _change((width / (height + 1e-5)) / (boxes[2] / (boxes[3] + 1e-5)))
-            penalty = np.exp(-(ratio_change * scale_change - 1) * cfg.penalty_k)
-            pscore = (penalty * score * (1 - cfg.window_influence)
-                      + self._window * cfg.window_influence)
-            best = int(np.argmax(pscore))
-            box = boxes[:, best] / scale_z
             lr = penalty[best] * score[best] * cfg.lr
         if not (np.all(np.isfinite(box)) and np.isfinite(lr) and np.isfinite(pscore[best])):
             return self._lost_on_non_finite(state, float(score[best]), gray)
@@ -303,6 +287,70 @@ class SiamSATracker:
                                         frame_index=state.frame_index + 1, gray=gray)
         return new_state, TrackResult(new_state.box_xywh, score, TrackStatus.LOST,
                                       new_state.frame_index)
+
+    def _search(self, state: TrackerState, image: np.ndarray, size_wh: np.ndarray,
+                size_correction_log: Optional[np.ndarray] = None
+                ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """One search around ``state.center_xy`` at the target size ``size_wh`` (image px).
+
+        Returns the chosen box ``(dx, dy, w, h)`` relative to the centre in image px, the
+        score, penalty and penalised score of every cell ``(K,)`` and the chosen cell's index.
+        ``size_correction_log`` ``(2,)`` divides every regressed ``(w, h)`` by its ``exp``
+        (``size_calibration``; ``None``: the release). Call inside ``np.errstate`` (the
+        network may give NaN).
+        """
+        cfg = self.config
+        s_z = self._context_size(size_wh)
+        scale_z = cfg.exemplar_size / s_z
+        s_x = s_z * (cfg.instance_size / cfg.exemplar_size)
+        x_crop = crop_in_format(image, state.center_xy, cfg.instance_size, max(1, round(s_x)),
+                                state.pad_color_bgr, self.crop_format)
+        outputs = self.backend.track(x_crop, state.features)
+        self._check_outputs(outputs)
+        if self.box_anchor == 'previous':
+            anchors = self._previous_anchors(size_wh * scale_z)
+        else:
+            anchors = self._anchors(outputs['shape'][0])
+        boxes = self._decode(outputs['loc'][0], anchors)
+        if size_correction_log is not None:
+            boxes[2:] *= np.exp(-size_correction_log).astype(boxes.dtype)[:, None]
+        w1, w2, w3 = cfg.score_weights
+        # cls3 enters raw (a logit, no sigmoid), as released.
+        score = (_softmax_foreground(outputs['cls1'][0]) * np.float32(w1)
+                 + _softmax_foreground(outputs['cls2'][0]) * np.float32(w2)
+                 + outputs['cls3'][0].reshape(-1) * np.float32(w3)) / 3
+
+        width, height = size_wh
+        # The release's scale penalty uses context 0.5 whatever context_amount is.
+        scale_change = _change(context_size(boxes[2], boxes[3], CONTEXT_AMOUNT)
+                               / context_size(width * scale_z, height * scale_z,
+                                              CONTEXT_AMOUNT))
+        ratio_change = _change((width / (height + 1e-5)) / (boxes[2] / (boxes[3] + 1e-5)))
+        penalty = np.exp(-(ratio_change * scale_change - 1) * cfg.penalty_k)
+        pscore = (penalty * score * (1 - cfg.window_influence)
+                  + self._window * cfg.window_influence)
+        best = int(np.argmax(pscore))
+        return boxes[:, best] / scale_z, score, penalty, pscore, best
+
+    def _size_bias_log(self, state: TrackerState, image: np.ndarray) -> np.ndarray:
+        """``size_calibration``'s measurement: ``log(regressed / true)`` of ``(w, h)`` of one
+        search on the init frame around the init box, whose size is the truth; zero where the
+        network's box there is not finite and positive."""
+        with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
+            box = self._search(state, image, state.size_wh)[0]
+            bias = np.log(box[2:].astype(np.float64) / state.size_wh)
+        return bias if np.all(np.isfinite(bias)) else np.zeros(2)
+
+    def _size_correction_log(self, state: TrackerState, size_wh: np.ndarray
+                             ) -> Optional[np.ndarray]:
+        """What divides this step's regressed sizes (log): ``size_calibration`` times the
+        init bias, faded with the scale's distance from the init scale; ``None`` when off."""
+        cfg = self.config
+        if not cfg.size_calibration > 0 or state.init_scale <= 0:
+            return None
+        distance = abs(np.log(np.sqrt(size_wh[0] * size_wh[1]) / state.init_scale))
+        return (cfg.size_calibration * np.exp(-distance / cfg.size_calibration_fade)
+                * state.size_bias_log)
 
     # -- stateful convenience -------------------------------------------------------------
     def init(self, image_bgr: np.ndarray, box_xywh: Sequence[float]) -> None:

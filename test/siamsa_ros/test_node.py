@@ -3,6 +3,7 @@
 import math
 
 import cv2
+import numpy as np
 import pytest
 import torch
 import rclpy
@@ -96,6 +97,19 @@ def test_tracks_over_dds_and_every_output_carries_the_image_header(env):
     assert all(s['status'] in ('tracking', 'low_confidence', 'lost') for s in statuses[1:])
     assert rec.received['scale'][0].vector.x == 1.0
     assert float(statuses[2]['step_ms']) > 0
+
+
+def test_size_calibration_reaches_the_tracker_and_measures_at_init(env):
+    harness = env(size_calibration=0.5, size_calibration_fade=1.5)
+    images = frames(3)
+    start_tracking(harness, images)
+    feed(harness, images[1:], start=1)
+    wait_outputs(harness, 3, 'status')
+    config = harness.node.tracker.config
+    assert (config.size_calibration, config.size_calibration_fade) == (0.5, 1.5)
+    state = harness.node._state
+    assert state is not None and np.all(np.isfinite(state.size_bias_log))
+    assert np.any(state.size_bias_log != 0)
 
 
 def test_flow_size_source_reports_its_frames_in_status(env):
@@ -326,6 +340,7 @@ def test_a_missing_default_model_fails_to_start_with_a_clear_message(monkeypatch
     ({'object_width_m': -1.0}, 'object_width_m'),
     ({'image_transport': 'theora'}, 'image_transport'),
     ({'size_source': 'depth'}, 'size_source'),
+    ({'size_calibration': 1.5}, 'size_calibration'),
     ({'lost_patience': 'many'}, 'lost_patience'),
     ({'device': 'cuda:7'}, 'cuda'),
     ({'backend': 'onnx', 'precision': 'bf16'}, 'not available with backend'),
