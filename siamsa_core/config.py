@@ -119,6 +119,12 @@ class ModelConfig:
             but not used for boxes. Regressing a change of the previous box instead of an
             absolute shape keeps the training set's shape prior (mostly tall people) out of the
             boxes. Written to checkpoints only when not ``'apn'``.
+        template_context_dim: how far the template crop's pixels outside the target box are
+            moved to the crop's mean colour before the network sees them (not in the release;
+            0 = off; 0 <= value < 1), in training and by the tracker alike
+            (:func:`siamsa_core.tracking.crop.dim_outside_box`): the template then shows which
+            part of its context square is the target, which it otherwise shows only through
+            the crop's geometry. Owns no parameters. Written to checkpoints only when not 0.
     """
 
     variant: str = 'iros22'
@@ -132,12 +138,18 @@ class ModelConfig:
     correlation_prior: bool = False
     head_logit_weight: float = 1.0
     box_anchor: str = 'apn'
+    template_context_dim: float = 0.0
 
     def __post_init__(self) -> None:
         _check_variant(self.variant)
         if self.box_anchor not in BOX_ANCHORS:
             raise ConfigError(f'box_anchor must be one of {BOX_ANCHORS}, got '
                               f'{self.box_anchor!r}')
+        if not (isinstance(self.template_context_dim, (int, float))
+                and 0.0 <= self.template_context_dim < 1.0):
+            raise ConfigError(f'template_context_dim must be in [0, 1), got '
+                              f'{self.template_context_dim!r}')
+        object.__setattr__(self, 'template_context_dim', float(self.template_context_dim))
         spec = backbone_spec(self.backbone)
         channels = tuple(int(c) for c in self.backbone_channels)
         object.__setattr__(self, 'backbone_channels', channels)
@@ -231,6 +243,8 @@ class ModelConfig:
             del data['head_logit_weight']
         if self.box_anchor == 'apn':
             del data['box_anchor']
+        if not self.template_context_dim:
+            del data['template_context_dim']
         return data
 
     @classmethod

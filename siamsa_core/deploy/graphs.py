@@ -99,6 +99,12 @@ def box_anchor_of(metadata: Dict[str, str]) -> str:
     return str(model_config_of(metadata).get('box_anchor', 'apn'))
 
 
+def template_context_dim_of(metadata: Dict[str, str]) -> float:
+    """The ``template_context_dim`` of the model a graph was exported from (0 when its
+    ``siamsa.model_config`` does not name one: the release, and every graph before the field)."""
+    return float(model_config_of(metadata).get('template_context_dim', 0.0))
+
+
 def graph_pair_paths(export_dir: str, precision: str = 'fp32') -> Dict[str, str]:
     """``{'template': path, 'track': path}`` of a runtime backend's graphs in ``export_dir``.
 

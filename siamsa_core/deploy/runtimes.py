@@ -15,7 +15,7 @@ import numpy as np
 
 from siamsa_core.config import BACKEND_PRECISIONS
 from siamsa_core.deploy.graphs import (box_anchor_of, graph_pair_contract, graph_pair_paths,
-                                       require_onnxruntime)
+                                       require_onnxruntime, template_context_dim_of)
 from siamsa_core.errors import ExportError
 from siamsa_core.network_io import OUTPUT_NAMES
 from siamsa_core.tracking.crop import CROP_NHWC_UINT8
@@ -69,6 +69,7 @@ class OnnxBackend:
         (self.metadata, self.variant, self.template_size,
          self.search_size) = graph_pair_contract(export_dir, graphs)
         self.box_anchor = box_anchor_of(self.metadata)
+        self.template_context_dim = template_context_dim_of(self.metadata)
         self.providers = self._track.get_providers()
         self._feature_names = [i.name for i in self._track.get_inputs()][1:]
 
@@ -134,6 +135,7 @@ class OpenVinoBackend:
         (self.metadata, self.variant, self.template_size,
          self.search_size) = graph_pair_contract(export_dir, graphs)
         self.box_anchor = box_anchor_of(self.metadata)
+        self.template_context_dim = template_context_dim_of(self.metadata)
         self.precision = precision
         self._core, self._config = core, config
         self._paths = {kind: path for kind, (path, _) in graphs.items()}

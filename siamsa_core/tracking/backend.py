@@ -33,7 +33,9 @@ class InferenceBackend(Protocol):
     A backend may also name ``crop_format`` (one of
     :data:`siamsa_core.tracking.crop.CROP_FORMATS`): the tracker then passes its crops as
     ``(1, S, S, 3)`` uint8 instead of the default ``(1, 3, S, S)`` float32. A backend that names
-    it still takes the float32 layout too (tests and parity checks pass that).
+    it still takes the float32 layout too (tests and parity checks pass that). It may name
+    ``box_anchor`` and ``template_context_dim`` (:class:`siamsa_core.config.ModelConfig`);
+    without them the tracker uses the release's ``'apn'`` and 0.
     """
 
     variant: str
@@ -68,6 +70,7 @@ class TorchBackend:
         self.precision = precision
         self.variant = model.config.variant
         self.box_anchor = model.config.box_anchor
+        self.template_context_dim = model.config.template_context_dim
         self.template_size = model.template_size
         self.search_size = model.search_size
 

@@ -44,19 +44,46 @@ def to_network_input(patch_bgr: np.ndarray) -> np.ndarray:
 def crop_in_format(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: int,
                    crop_size: float, pad_color_bgr: np.ndarray,
                    crop_format: str = CROP_NCHW_FLOAT32,
-                   max_canvas_px: int = MAX_CANVAS_PX) -> np.ndarray:
+                   max_canvas_px: int = MAX_CANVAS_PX,
+                   context_dim: float = 0.0, box_wh_out: Sequence[float] = (0.0, 0.0)
+                   ) -> np.ndarray:
     """The crop of :func:`crop_patch_bgr` in ``crop_format``, one of :data:`CROP_FORMATS`.
 
-    Returns ``(1, 3, S, S)`` float32 (the network's input, the default) or ``(1, S, S, 3)``
-    uint8 (contiguous): the same values.
+    With ``context_dim > 0`` the pixels outside a ``box_wh_out`` (output px) box at the crop
+    centre are dimmed first (:func:`dim_outside_box`). Returns ``(1, 3, S, S)`` float32 (the
+    network's input, the default) or ``(1, S, S, 3)`` uint8 (contiguous): the same values.
     """
     if crop_format not in CROP_FORMATS:
         raise ValueError(f'crop_format must be one of {CROP_FORMATS}, got {crop_format!r}')
     patch = crop_patch_bgr(image_bgr, center_xy, out_size, crop_size, pad_color_bgr,
                            max_canvas_px)
+    if context_dim > 0:
+        patch = dim_outside_box(patch, (0.0, 0.0, box_wh_out[0], box_wh_out[1]), context_dim)
     if crop_format == CROP_NHWC_UINT8:
         return np.ascontiguousarray(patch[np.newaxis])
     return to_network_input(patch)
+
+
+def dim_outside_box(patch_bgr: np.ndarray, box_cxcywh: Sequence[float],
+                    amount: float) -> np.ndarray:
+    """A copy of the ``(S, S, 3)`` uint8 patch whose pixels outside the box are moved
+    ``amount`` (0..1) of the way to the patch's mean colour (``ModelConfig.
+    template_context_dim``: the template then shows which part of its crop is the target).
+
+    ``box_cxcywh`` is the box's centre relative to the patch centre ``((S - 1) / 2, (S - 1) /
+    2)`` and its size, patch px (the frame of :func:`siamsa_core.training.pairs.crop_around`'s
+    target); a pixel is inside when its centre is within half the box's size of the box's
+    centre. Rounded to the nearest integer, so training crops and the tracker's agree.
+    """
+    size = patch_bgr.shape[0]
+    cx, cy, w, h = (float(v) for v in box_cxcywh)
+    offsets = np.arange(size) - (size - 1) / 2
+    inside = ((np.abs(offsets - cy) <= h / 2)[:, None]
+              & (np.abs(offsets - cx) <= w / 2)[None, :])
+    mean = patch_bgr.reshape(-1, 3).mean(axis=0)
+    out = patch_bgr.astype(np.float32)
+    out[~inside] += np.float32(amount) * (mean.astype(np.float32) - out[~inside])
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
 
 
 def crop_patch_bgr(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: int,

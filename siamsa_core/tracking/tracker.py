@@ -146,6 +146,11 @@ class SiamSATracker:
         if self.crop_format not in CROP_FORMATS:
             raise ConfigError(f'the backend\'s crop_format {self.crop_format!r} is not one of '
                               f'{CROP_FORMATS}')
+        # What the template crop's context is dimmed by (ModelConfig.template_context_dim).
+        self.template_context_dim = float(getattr(self.backend, 'template_context_dim', 0.0))
+        if not 0.0 <= self.template_context_dim < 1.0:
+            raise ConfigError(f'the backend\'s template_context_dim '
+                              f'{self.template_context_dim} is not in [0, 1)')
         self.state: Optional[TrackerState] = None
 
     # -- functional interface -------------------------------------------------------------
@@ -158,8 +163,11 @@ class SiamSATracker:
         pad_color = np.mean(image, axis=(0, 1))
         # max(1, .) only matters for sub-pixel boxes, where the release would crash.
         crop_size = max(1, round(self._context_size(size)))
+        # ModelConfig.template_context_dim: the target box in the template crop's px.
+        box_wh_out = size * (self.config.exemplar_size / self._context_size(size))
         z_crop = crop_in_format(image, center, self.config.exemplar_size, crop_size, pad_color,
-                                self.crop_format)
+                                self.crop_format, context_dim=self.template_context_dim,
+                                box_wh_out=box_wh_out)
         features = self.backend.template(z_crop)
         state = TrackerState(center, size, pad_color, features, gray=self._gray(image),
                              init_scale=float(np.sqrt(w * h)))

@@ -202,6 +202,7 @@ class TrainConfig:
     backbone: str = 'alexnet'
     correlation_prior: bool = False
     box_anchor: str = 'apn'
+    template_context_dim: float = 0.0
     pretrained_backbone: bool = False
     init_checkpoint: str = ''
     sources: Tuple[SourceConfig, ...] = ()
@@ -229,12 +230,13 @@ class TrainConfig:
 
     def model_config(self) -> ModelConfig:
         """The network architecture: the variant's preset at ``width`` on ``backbone``, with
-        the correlation prior when ``correlation_prior`` and ``box_anchor``
-        (:attr:`siamsa_core.config.ModelConfig.box_anchor`)."""
+        the correlation prior when ``correlation_prior``, ``box_anchor`` and
+        ``template_context_dim`` (:class:`siamsa_core.config.ModelConfig`)."""
         config = ModelConfig.preset(self.variant, self.width, self.backbone)
         if self.correlation_prior:
             config = dataclasses.replace(config, correlation_prior=True)
-        return dataclasses.replace(config, box_anchor=self.box_anchor)
+        return dataclasses.replace(config, box_anchor=self.box_anchor,
+                                   template_context_dim=self.template_context_dim)
 
     @property
     def steps_per_epoch(self) -> int:

@@ -211,7 +211,8 @@ class Trainer:
         self.network = self.model
         self._wrap()
         self.grid = Grid.from_config(device=self.device)
-        self.dataset = PairDataset(self._sampler(), config.augment, config.pairs_per_epoch)
+        self.dataset = PairDataset(self._sampler(), config.augment, config.pairs_per_epoch,
+                                   self.model.config.template_context_dim)
 
     # -- setup ----------------------------------------------------------------------------
     def _wrap(self) -> None:
@@ -253,7 +254,8 @@ class Trainer:
         cfg = self.config
         if cfg.init_checkpoint:
             model = load_model(cfg.init_checkpoint, variant=cfg.variant)
-            # box_anchor and head_logit_weight own no parameters: the recipe's values apply.
+            # box_anchor, head_logit_weight and template_context_dim own no parameters: the
+            # recipe's values apply.
             wanted = cfg.model_config()
             stored = model.config.backbone
             if stored != wanted.backbone and backbone_spec(wanted.backbone).extends == stored:
@@ -261,7 +263,8 @@ class Trainer:
                 self.log(f'init: {cfg.init_checkpoint} ({stored}) grown to {wanted.backbone}, '
                          'the new skip conv at zero')
             if dataclasses.replace(model.config, box_anchor=wanted.box_anchor,
-                                   head_logit_weight=wanted.head_logit_weight) != wanted:
+                                   head_logit_weight=wanted.head_logit_weight,
+                                   template_context_dim=wanted.template_context_dim) != wanted:
                 raise ConfigError(f'init_checkpoint {cfg.init_checkpoint} holds another '
                                   f'architecture than {cfg.variant} width {cfg.width} '
                                   f'backbone {cfg.backbone}')

@@ -20,6 +20,7 @@ from siamsa_core.datasets import read_image_bgr
 from siamsa_core.errors import ConfigError
 from siamsa_core.training.config import AugmentConfig
 from siamsa_core.training.sources import Track
+from siamsa_core.tracking.crop import dim_outside_box
 
 MIN_PASTE_PX = 4
 TEMPLATE_SIZE = geometry.EXEMPLAR_SIZE
@@ -248,14 +249,18 @@ class PairDataset(torch.utils.data.Dataset):
     ``target (4,)`` float32 ``(cx, cy, w, h)`` relative to the search-crop centre, px, and
     ``negative`` (bool; its target is that of the other video's object and carries no label)
     and ``anchor_wh (2,)`` float32, the previous-box anchor of :func:`previous_anchor_wh`.
-    A mirrored pair (``augment.flip``) has both crops flipped and ``cx`` negated.
+    A mirrored pair (``augment.flip``) has both crops flipped and ``cx`` negated. With
+    ``template_context_dim`` (the model's :attr:`siamsa_core.config.ModelConfig.
+    template_context_dim`) the template's pixels outside its target box are dimmed as the
+    tracker dims them.
     """
 
     def __init__(self, sampler: PairSampler, augment: AugmentConfig,
-                 pairs_per_epoch: int) -> None:
+                 pairs_per_epoch: int, template_context_dim: float = 0.0) -> None:
         self.sampler = sampler
         self.augment = augment
         self.pairs_per_epoch = int(pairs_per_epoch)
+        self.template_context_dim = float(template_context_dim)
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -275,10 +280,12 @@ class PairDataset(torch.utils.data.Dataset):
         s_image = read_image_bgr(s_track.image_paths[spec.search_entry])
         stretch = (float(np.exp(rng.uniform(-aug.pair_aspect, aug.pair_aspect)))
                    if aug.pair_aspect > 0 else 1.0)
-        template, _ = augmented_crop(t_image, t_track.boxes_xywh[spec.template_entry],
-                                     TEMPLATE_SIZE, aug.template_shift, aug.template_scale,
-                                     aug.template_color, aug.template_blur, aug.gray, rng,
-                                     stretch)
+        template, t_target = augmented_crop(t_image, t_track.boxes_xywh[spec.template_entry],
+                                            TEMPLATE_SIZE, aug.template_shift,
+                                            aug.template_scale, aug.template_color,
+                                            aug.template_blur, aug.gray, rng, stretch)
+        if self.template_context_dim > 0:
+            template = dim_outside_box(template, t_target, self.template_context_dim)
         s_box = s_track.boxes_xywh[spec.search_entry]
         anchor_wh = previous_anchor_wh(s_box[2:], stretch)
         search, target = augmented_crop(s_image, s_box,

@@ -164,3 +164,16 @@ def test_box_anchor_travels_in_the_graph_metadata(tmp_path):
     assert SiamSATracker(backend).box_anchor == 'previous'
     from siamsa_core.bundled import bundled_graphs
     assert OnnxBackend(bundled_graphs()).box_anchor == 'apn'
+
+
+def test_template_context_dim_travels_in_the_graph_metadata(tmp_path):
+    from siamsa_core.bundled import bundled_graphs
+    from siamsa_core.config import ModelConfig
+    from siamsa_core.network.random_model import build_random_model
+    from siamsa_core.tracking.tracker import SiamSATracker
+
+    config = dataclasses.replace(ModelConfig.preset('iros22', 0.125), template_context_dim=0.4)
+    out = str(tmp_path / 'dimmed')
+    export_onnx(build_random_model(config), out)
+    assert SiamSATracker(OnnxBackend(out)).template_context_dim == 0.4
+    assert OnnxBackend(bundled_graphs()).template_context_dim == 0.0

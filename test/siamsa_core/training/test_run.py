@@ -301,3 +301,13 @@ def test_frozen_modules_train_one_new_part_alone(tmp_path):
                         pairs_per_epoch=4,
                         optim={'frozen_modules': ['heads'], 'warmup_epochs': 0}),
                 log=lambda m: None).run()
+
+
+def test_template_context_dim_reaches_the_pairs_and_the_checkpoint(tmp_path):
+    # ModelConfig.template_context_dim owns no parameters: the recipe sets it, the training
+    # templates are dimmed like the tracker's, and the written model carries it.
+    trainer = Trainer(_config(tmp_path, template_context_dim=0.5, pairs_per_epoch=4),
+                      log=lambda m: None)
+    assert trainer.dataset.template_context_dim == 0.5
+    trainer.run()
+    assert load_model(str(tmp_path / 'epoch_001.pt')).config.template_context_dim == 0.5
