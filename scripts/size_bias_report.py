@@ -36,9 +36,9 @@ def regressed_size_log(tracker, state, image, center_xy, size_wh) -> np.ndarray:
     """``ln(regressed / size_wh)`` ``(2,)`` of one search at ``center_xy`` and ``size_wh``."""
     probe = state.copy()
     probe.center_xy = np.asarray(center_xy, float)
-    with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
-        box = tracker._search(probe, image, np.asarray(size_wh, float))[0]
-        return np.log(box[2:].astype(np.float64) / size_wh)
+    box = tracker.search_box(probe, image, size_wh)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        return np.log(box[2:] / size_wh)
 
 
 def video_report(tracker, clip):

@@ -340,13 +340,27 @@ class SiamSATracker:
         best = int(np.argmax(pscore))
         return boxes[:, best] / scale_z, score, penalty, pscore, best
 
+    def search_box(self, state: TrackerState, image_bgr: np.ndarray,
+                   size_wh: Optional[Sequence[float]] = None) -> np.ndarray:
+        """The box one search would choose, without a size update or a new state.
+
+        Searches around ``state.center_xy`` at ``size_wh`` (``(w, h)``, image px; default
+        ``state.size_wh``) as a step does, and returns the chosen cell's box ``(dx, dy, w, h)``
+        float64: the centre's offset from ``state.center_xy`` and the regressed size, image
+        px (NaN where the network gives NaN). For measuring the regression alone (teacher
+        forcing: ``scripts/size_bias_report.py``) and for ``size_calibration``.
+        """
+        image = check_image_bgr(image_bgr)
+        size = np.asarray(state.size_wh if size_wh is None else size_wh, np.float64)
+        with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
+            return self._search(state, image, size)[0].astype(np.float64)
+
     def _size_bias_log(self, state: TrackerState, image: np.ndarray) -> np.ndarray:
         """``size_calibration``'s measurement: ``log(regressed / true)`` of ``(w, h)`` of one
         search on the init frame around the init box, whose size is the truth; zero where the
         network's box there is not finite and positive."""
-        with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
-            box = self._search(state, image, state.size_wh)[0]
-            bias = np.log(box[2:].astype(np.float64) / state.size_wh)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            bias = np.log(self.search_box(state, image)[2:] / state.size_wh)
         return bias if np.all(np.isfinite(bias)) else np.zeros(2)
 
     def _size_correction_log(self, state: TrackerState, size_wh: np.ndarray

@@ -41,6 +41,17 @@ def test_the_bias_measured_at_init_is_taken_out_of_every_step():
     assert 40 < half[-1, 0] < release[-1, 0] and release[-1, 1] < half[-1, 1] < 30
 
 
+def test_search_box_is_one_search_without_a_state_change():
+    tracker = SiamSATracker(PreviousAnchorBackend(loc=BIASED))
+    state = tracker.start(_frame(), BOX)
+    before = state.copy()
+    box = tracker.search_box(state, _frame(), (20.0, 60.0))
+    np.testing.assert_allclose(box, [0.0, 0.0, 20.0 * 1.3, 60.0 * 0.8], atol=1e-4)
+    np.testing.assert_allclose(tracker.search_box(state, _frame())[2:], [40 * 1.3, 30 * 0.8],
+                               rtol=1e-5)
+    assert np.array_equal(state.size_wh, before.size_wh) and state.frame_index == 0
+
+
 def test_the_correction_fades_with_the_distance_from_the_init_scale():
     config = TrackerConfig.preset('iros22', size_calibration=0.5, size_calibration_fade=0.7)
     tracker = SiamSATracker(PreviousAnchorBackend(loc=BIASED), config)
