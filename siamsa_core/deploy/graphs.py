@@ -7,6 +7,7 @@ Nothing here imports torch: the runtime backends read graphs where torch is not 
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import json
@@ -14,6 +15,7 @@ from typing import TYPE_CHECKING, Any, Dict, Tuple
 
 import numpy as np
 
+from siamsa_core.config import ModelConfig
 from siamsa_core.errors import ExportError
 from siamsa_core.network_io import TemplateFeatures
 
@@ -93,16 +95,15 @@ def model_config_of(metadata: Dict[str, str]) -> Dict[str, object]:
         raise ExportError('graph metadata siamsa.model_config is not JSON') from None
 
 
-def box_anchor_of(metadata: Dict[str, str]) -> str:
-    """The ``box_anchor`` of the model a graph was exported from (``'apn'`` when its
-    ``siamsa.model_config`` does not name one: every graph written before the field existed)."""
-    return str(model_config_of(metadata).get('box_anchor', 'apn'))
-
-
-def template_context_dim_of(metadata: Dict[str, str]) -> float:
-    """The ``template_context_dim`` of the model a graph was exported from (0 when its
-    ``siamsa.model_config`` does not name one: the release, and every graph before the field)."""
-    return float(model_config_of(metadata).get('template_context_dim', 0.0))
+def model_option(metadata: Dict[str, str], name: str) -> Any:
+    """Field ``name`` of the :class:`~siamsa_core.config.ModelConfig` a graph was exported
+    from, or that field's default where its ``siamsa.model_config`` does not name it (every
+    graph written before the field existed, and the fields ``to_dict`` leaves out at their
+    release values, e.g. ``box_anchor`` 'apn', ``template_context_dim`` 0)."""
+    defaults = {f.name: f.default for f in dataclasses.fields(ModelConfig)}
+    if name not in defaults:
+        raise KeyError(f'ModelConfig has no field {name!r}')
+    return model_config_of(metadata).get(name, defaults[name])
 
 
 def graph_pair_paths(export_dir: str, precision: str = 'fp32') -> Dict[str, str]:

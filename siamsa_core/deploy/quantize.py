@@ -23,7 +23,7 @@ import numpy as np
 
 from siamsa_core.config import RELEASE_BACKBONE
 from siamsa_core.deploy.graphs import (FEATURE_NAMES, MANIFEST_FILE, TEMPLATE_FILE, TRACK_FILE,
-                                       TRACK_INT8_FILE, CropPair, model_config_of,
+                                       TRACK_INT8_FILE, CropPair, model_option,
                                        require_onnx)
 from siamsa_core.deploy.onnx_export import real_crop_pairs
 from siamsa_core.errors import ExportError
@@ -102,7 +102,7 @@ def quantize_track_graph(export_dir: str, pairs: Sequence[CropPair],
         quant_pre_process(track_path, prepared)
         keep_fp32 = [node.name for node in onnx.load(prepared).graph.node
                      if node.name.startswith(FP32_NODE_PREFIXES)]
-        backbone = str(model_config_of(metadata).get('backbone', RELEASE_BACKBONE))
+        backbone = str(model_option(metadata, 'backbone'))
         if backbone != RELEASE_BACKBONE and not keep_fp32:
             # The prefixes are module paths: a renamed module would quantise the pretrained
             # features silently (and cost the accuracy measured above).

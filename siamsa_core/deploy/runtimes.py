@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING, Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from siamsa_core.config import BACKEND_PRECISIONS
-from siamsa_core.deploy.graphs import (box_anchor_of, graph_pair_contract, graph_pair_paths,
-                                       require_onnxruntime, template_context_dim_of)
+from siamsa_core.deploy.graphs import (graph_pair_contract, graph_pair_paths, model_option,
+                                       require_onnxruntime)
 from siamsa_core.errors import ExportError
 from siamsa_core.network_io import OUTPUT_NAMES
 from siamsa_core.tracking.crop import CROP_NHWC_UINT8
@@ -68,8 +68,8 @@ class OnnxBackend:
         self.precision = precision
         (self.metadata, self.variant, self.template_size,
          self.search_size) = graph_pair_contract(export_dir, graphs)
-        self.box_anchor = box_anchor_of(self.metadata)
-        self.template_context_dim = template_context_dim_of(self.metadata)
+        self.box_anchor = str(model_option(self.metadata, 'box_anchor'))
+        self.template_context_dim = float(model_option(self.metadata, 'template_context_dim'))
         self.providers = self._track.get_providers()
         self._feature_names = [i.name for i in self._track.get_inputs()][1:]
 
@@ -134,8 +134,8 @@ class OpenVinoBackend:
                   for kind, path in graph_pair_paths(export_dir, precision).items()}
         (self.metadata, self.variant, self.template_size,
          self.search_size) = graph_pair_contract(export_dir, graphs)
-        self.box_anchor = box_anchor_of(self.metadata)
-        self.template_context_dim = template_context_dim_of(self.metadata)
+        self.box_anchor = str(model_option(self.metadata, 'box_anchor'))
+        self.template_context_dim = float(model_option(self.metadata, 'template_context_dim'))
         self.precision = precision
         self._core, self._config = core, config
         self._paths = {kind: path for kind, (path, _) in graphs.items()}

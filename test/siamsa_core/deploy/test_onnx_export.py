@@ -177,3 +177,8 @@ def test_template_context_dim_travels_in_the_graph_metadata(tmp_path):
     export_onnx(build_random_model(config), out)
     assert SiamSATracker(OnnxBackend(out)).template_context_dim == 0.4
     assert OnnxBackend(bundled_graphs()).template_context_dim == 0.0
+    from siamsa_core.deploy.graphs import model_option
+    assert model_option({}, 'box_anchor') == 'apn'  # ModelConfig's defaults for older graphs
+    assert model_option({}, 'template_context_dim') == 0.0
+    with pytest.raises(KeyError, match='no field'):
+        model_option({}, 'box_anchors')
