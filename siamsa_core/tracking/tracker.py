@@ -161,10 +161,11 @@ class SiamSATracker:
         center = np.array([x + (w - 1) / 2, y + (h - 1) / 2])
         size = np.array([w, h])
         pad_color = np.mean(image, axis=(0, 1))
+        s_z = self._context_size(size)
         # max(1, .) only matters for sub-pixel boxes, where the release would crash.
-        crop_size = max(1, round(self._context_size(size)))
+        crop_size = max(1, round(s_z))
         # ModelConfig.template_context_dim: the target box in the template crop's px.
-        box_wh_out = size * (self.config.exemplar_size / self._context_size(size))
+        box_wh_out = size * (self.config.exemplar_size / s_z)
         z_crop = crop_in_format(image, center, self.config.exemplar_size, crop_size, pad_color,
                                 self.crop_format, context_dim=self.template_context_dim,
                                 box_wh_out=box_wh_out)
