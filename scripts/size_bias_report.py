@@ -58,6 +58,13 @@ def video_report(tracker, clip):
     return init, {k: np.array(v).reshape(-1, 2) for k, v in per_k.items()}
 
 
+def kept_share(medians) -> np.ndarray:
+    """Slope of the median ``ln(regressed / true)`` ``(2,)`` over ``ln k`` between the
+    smallest and the largest search-size factor: the share of a wrong size the output keeps."""
+    low, high = SIZE_FACTORS[0], SIZE_FACTORS[-1]
+    return (medians[high] - medians[low]) / np.log(high / low)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--onnx-dir', default=os.path.join('siamsa_core', 'weights',
@@ -84,16 +91,14 @@ def main() -> int:
             continue
         for k, v in per_k.items():
             pooled[k].append(v)
-        keeps = (med[SIZE_FACTORS[-1]] - med[SIZE_FACTORS[0]]) / np.log(
-            SIZE_FACTORS[-1] / SIZE_FACTORS[0])
+        keeps = kept_share(med)
         inits.append(init)
         medians.append(med[1.0])
         cells = '  '.join(f'{med[k][0]:+.3f} / {med[k][1]:+.3f}' for k in SIZE_FACTORS)
         print(f'{name[:28]:28s} {cells}   {keeps[0]:.2f} / {keeps[1]:.2f}    '
               f'{init[0]:+.3f} / {init[1]:+.3f}', flush=True)
     med = {k: np.median(np.concatenate(v), axis=0) for k, v in pooled.items()}
-    keeps = (med[SIZE_FACTORS[-1]] - med[SIZE_FACTORS[0]]) / np.log(
-        SIZE_FACTORS[-1] / SIZE_FACTORS[0])
+    keeps = kept_share(med)
     cells = '  '.join(f'{med[k][0]:+.3f} / {med[k][1]:+.3f}' for k in SIZE_FACTORS)
     print(f'{"all frames":28s} {cells}   {keeps[0]:.2f} / {keeps[1]:.2f}')
     if len(inits) >= 3:
