@@ -149,7 +149,7 @@ def main(argv=None) -> int:
 
     configure_threads(1)
     model = siamsa_core.load_model(args.checkpoint or default_checkpoint('no bundled model'))
-    tracking = tracker_config(model.config.variant, list(TRACKER_SETTINGS) + args.tracker_set)
+    tracking = tracker_config(model, list(TRACKER_SETTINGS) + args.tracker_set)
     estimating = _config(EstimatorConfig, args.estimator, EstimatorConfig(scale_bias=SCALE_BIAS))
     law = _config(ControllerConfig, args.controller, ControllerConfig())
     biases = [float(b) for b in args.coverage_bias.split(',') if b]

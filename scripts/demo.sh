@@ -18,6 +18,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 100) + 120 ))}
 export FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-$PWD/config/fastdds_large_images.xml}
 MODEL_PARAMS=()
+# More node parameters, e.g. DEMO_PARAMS="-p size_calibration:=0" (split on spaces).
+read -r -a EXTRA_PARAMS <<< "${DEMO_PARAMS:-}"
 if [ -z "${SIAMSA_DEFAULT_WEIGHTS:-}" ] && [ ! -f siamsa_core/weights/default.pt ]; then
   echo "[demo] no bundled default weights yet: the node runs an UNTRAINED model (pipeline check)"
   MODEL_PARAMS=(-p random_weights:=true)
@@ -28,7 +30,7 @@ fi
 # and the ~/target covariance's range term sized for the flow (target_scale_bias:=0.05).
 .venv/bin/siamsa node --ros-args -p image_transport:=compressed -p object_width_m:=0.30 \
   -p object_height_m:=0.20 -p size_rate_gain:=0.5 -p size_source:=flow \
-  -p target_scale_bias:=0.05 "${MODEL_PARAMS[@]}" \
+  -p target_scale_bias:=0.05 "${MODEL_PARAMS[@]}" "${EXTRA_PARAMS[@]}" \
   > "$OUT/node.log" 2>&1 &
 NODE_PID=$!
 trap 'kill -INT $NODE_PID 2>/dev/null || true; wait $NODE_PID 2>/dev/null || true' EXIT

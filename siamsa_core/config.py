@@ -11,7 +11,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any, Mapping, Tuple
+from typing import Any, Dict, Mapping, Optional, Tuple
 
 from siamsa_core.errors import ConfigError
 from siamsa_core import geometry
@@ -387,11 +387,15 @@ class TrackerConfig:
         return self.exemplar_size // 2 - self.instance_size // 2
 
     @classmethod
-    def preset(cls, variant: str, **overrides: Any) -> 'TrackerConfig':
-        """Return the released tracker settings of ``variant``, with optional overrides."""
+    def preset(cls, variant: str, model_defaults: Optional[Mapping[str, Any]] = None,
+               **overrides: Any) -> 'TrackerConfig':
+        """Return the released tracker settings of ``variant``, then the settings recorded
+        with the model (``model_defaults``: a checkpoint's or graph's ``tracker_defaults``,
+        :func:`check_tracker_defaults`), then ``overrides``, each replacing the one before."""
         _check_variant(variant)
         try:
-            return cls(**{'score_weights': _SCORE_WEIGHTS[variant], **overrides})
+            return cls(**{'score_weights': _SCORE_WEIGHTS[variant], **(model_defaults or {}),
+                          **overrides})
         except TypeError as exc:
             raise ConfigError(f'bad tracker config override: {exc}') from None
 
@@ -400,3 +404,39 @@ class TrackerConfig:
         data = dataclasses.asdict(self)
         data['score_weights'] = list(self.score_weights)
         return data
+
+
+# Key of the tracker settings a model records: in a checkpoint (top level) and, as
+# ``siamsa.tracker_defaults`` (JSON), in the metadata of its exported graphs.
+TRACKER_DEFAULTS_KEY = 'tracker_defaults'
+
+
+def check_tracker_defaults(data: Any, source: str) -> Dict[str, Any]:
+    """Check the tracker settings a model records (``tracker_defaults`` of a checkpoint or of
+    exported graphs): the settings it was validated with, which the tracker uses unless the
+    caller sets them (:meth:`TrackerConfig.preset`). Empty for the release's checkpoints.
+
+    Args:
+        data: ``{field of TrackerConfig: value}`` as read (JSON-compatible).
+        source: what it was read from, for the error.
+
+    Returns:
+        A copy (``score_weights`` as a tuple).
+
+    Raises:
+        ConfigError: not a mapping, an unknown field, or a value :class:`TrackerConfig`
+            refuses.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(f'{source}: tracker_defaults must be a mapping of tracker settings, '
+                          f'got {type(data).__name__}')
+    names = {f.name for f in dataclasses.fields(TrackerConfig)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(f'{source}: tracker_defaults has unknown tracker settings {unknown}')
+    values = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
+    try:
+        TrackerConfig(**values)
+    except (ConfigError, TypeError) as exc:
+        raise ConfigError(f'{source}: bad tracker_defaults: {exc}') from None
+    return values

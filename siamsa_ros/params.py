@@ -32,6 +32,13 @@ IMAGE_TRANSPORTS = ('raw', 'compressed')
 IMAGE_QOS_PROFILES = ('sensor_data', 'reliable')
 # The status thresholds are the tracker's own defaults (TrackerConfig), not a second copy.
 _TRACKER_DEFAULTS = TrackerConfig()
+# Default of the tracker parameters whose value a model may record (its checkpoint's or
+# graphs' tracker_defaults): -1 takes the model's value (TrackerConfig's default where it
+# records none); any other value replaces it. The other tracker parameters always apply.
+FROM_MODEL = -1.0
+FROM_MODEL_PARAMETERS = ('size_calibration', 'size_calibration_fade')
+# Smallest value of those two when set (below it only FROM_MODEL is allowed).
+_FROM_MODEL_MINIMUM = {'size_calibration': 0.0, 'size_calibration_fade': 0.01}
 
 
 @dataclass(frozen=True)
@@ -104,13 +111,16 @@ PARAMETERS = (
               'aspect ratio (not in the release): 1 = the release\'s independent w / h update, '
               '0 = keep the init box\'s aspect ratio (rigid objects), only the scale follows',
               minimum=0.0, maximum=1.0),
-    ParamSpec('size_calibration', 0.0, 'share of the network\'s own size bias on this target, '
-              'measured by one search on the init frame around the init box, that is taken '
-              'out of every later box (not in the release): 0 = off (the release), 1 = all '
-              'of it; one extra search step at init', minimum=0.0, maximum=1.0),
-    ParamSpec('size_calibration_fade', 0.7, 'how fast that correction fades as the box\'s '
-              'scale leaves the init scale: it is multiplied by exp(-|ln(scale / init '
-              'scale)| / fade)', 'ln scale', minimum=0.01, maximum=100.0),
+    ParamSpec('size_calibration', FROM_MODEL, 'share of the network\'s own size bias on this '
+              'target, measured by one search on the init frame around the init box, that is '
+              'taken out of every later box (not in the release): 0 = off (the release), 1 = '
+              'all of it; one extra search step at init; -1 = the value the model records '
+              '(the bundled model: 0.5; 0 where it records none, e.g. the authors\' files)',
+              minimum=FROM_MODEL, maximum=1.0),
+    ParamSpec('size_calibration_fade', FROM_MODEL, 'how fast that correction fades as the '
+              'box\'s scale leaves the init scale: it is multiplied by exp(-|ln(scale / init '
+              'scale)| / fade), 0.01 to 100; -1 = the value the model records (0.7 where it '
+              'records none)', 'ln scale', minimum=FROM_MODEL, maximum=100.0),
     ParamSpec('target_child_frame_id', 'target', 'child_frame_id of ~/target (the target\'s '
               'frame; header.frame_id is the image\'s)'),
     ParamSpec('target_accel_noise_mps2', 1.0, '~/target filter: standard deviation of the '
@@ -196,6 +206,11 @@ class NodeSettings:
             if spec.minimum is not None and not spec.minimum <= value <= spec.maximum:
                 raise ConfigError(f'parameter {spec.name}={value!r} must be in '
                                   f'[{spec.minimum}, {spec.maximum}] {spec.unit}'.rstrip())
+        for name, minimum in _FROM_MODEL_MINIMUM.items():
+            value = getattr(self, name)
+            if value != FROM_MODEL and value < minimum:
+                raise ConfigError(f'parameter {name}={value!r} must be {FROM_MODEL:g} (the '
+                                  f'model\'s value) or at least {minimum}')
         if self.object_width_m > 0 and self.initial_range_m > 0:
             raise ConfigError('set only one of object_width_m and initial_range_m (both give '
                               'the range Z)')
@@ -263,18 +278,25 @@ def declare_and_read(node: Node) -> NodeSettings:
     return NodeSettings(**values)
 
 
-def tracker_config(settings: NodeSettings, variant: str) -> TrackerConfig:
-    """The :class:`~siamsa_core.TrackerConfig` of ``variant`` with the node's thresholds."""
-    from siamsa_core import TrackerConfig
+def tracker_config(settings: NodeSettings, backend: Any) -> TrackerConfig:
+    """Return the :class:`~siamsa_core.TrackerConfig` for ``backend``'s model.
 
-    return TrackerConfig.preset(variant, low_confidence_score=settings.low_confidence_score,
+    Its variant's release settings, then the settings the model records
+    (``tracker_defaults``), then the node's parameters (those of
+    :data:`FROM_MODEL_PARAMETERS` only where not :data:`FROM_MODEL`).
+    """
+    from siamsa_core import TrackerConfig
+    from siamsa_core.tracking.backend import tracker_defaults_of
+
+    overrides = {name: getattr(settings, name) for name in FROM_MODEL_PARAMETERS
+                 if getattr(settings, name) != FROM_MODEL}
+    return TrackerConfig.preset(backend.variant, tracker_defaults_of(backend),
+                                low_confidence_score=settings.low_confidence_score,
                                 lost_score=settings.lost_score,
                                 lost_patience=settings.lost_patience,
                                 size_rate_gain=settings.size_rate_gain,
                                 aspect_rate=settings.aspect_rate,
-                                size_source=settings.size_source,
-                                size_calibration=settings.size_calibration,
-                                size_calibration_fade=settings.size_calibration_fade)
+                                size_source=settings.size_source, **overrides)
 
 
 def estimator_config(settings: NodeSettings) -> 'EstimatorConfig':
@@ -315,6 +337,7 @@ def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] =
     """
     import siamsa_core
     from siamsa_core.deploy.builder import load_inference
+    from siamsa_core.tracking.backend import tracker_defaults_of
 
     loaded = load_inference(model_choice(settings), MISSING_MODEL_HINT)
     backend = loaded.backend
@@ -335,8 +358,12 @@ def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] =
         description += f', torch {precision}'
     if loaded.note:
         description += f' [{loaded.note}]'
-    tracker = siamsa_core.SiamSATracker(backend, tracker_config(settings, backend.variant))
-    return tracker, description
+    config = tracker_config(settings, backend)
+    recorded = {name: getattr(config, name) for name in tracker_defaults_of(backend)}
+    if recorded:
+        description += ('; tracker settings recorded with the model, as applied: '
+                        + ', '.join(f'{k}={v}' for k, v in sorted(recorded.items())))
+    return siamsa_core.SiamSATracker(backend, config), description
 
 
 def settings_with(**changes: Any) -> NodeSettings:

@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f'{video.name} needs at least 2 frames')
     report = run_bench(model, frames, release_init_box(video.gt_xywh[0]), args.steps, backend,
                        baseline=not args.no_baseline, label=label, warmup_s=args.warmup_s,
-                       config=tracker_config(model.config.variant, args.tracker_set))
+                       config=tracker_config(model, args.tracker_set))
     report['video'] = video.name
     report['tracker_overrides'] = parse_overrides(args.tracker_set)
     print(f'{label} {report["variant"]} {report["backbone"]} widths '

@@ -177,13 +177,22 @@ def dataclass_overrides(cls: type, items: Optional[Sequence[str]], what: str
     return overrides
 
 
-def tracker_config(variant: str, items: Optional[Sequence[str]] = None) -> 'TrackerConfig':
-    """The release's tracker settings of ``variant`` with the ``--set`` overrides ``items``.
+def tracker_config(model: Any, items: Optional[Sequence[str]] = None) -> 'TrackerConfig':
+    """The tracker settings for ``model`` (a :class:`siamsa_core.SiamSA` or an inference
+    backend): its variant's release settings, then those its checkpoint or graphs record
+    (``tracker_defaults``, named on standard error), then the ``--set`` overrides ``items``.
 
     Raises:
         ConfigError: an unknown setting, a value of the wrong type, or one out of its range.
     """
     from siamsa_core.config import TrackerConfig
+    from siamsa_core.tracking.backend import as_backend, tracker_defaults_of
 
-    return TrackerConfig.preset(variant,
-                                **dataclass_overrides(TrackerConfig, items, 'tracker setting'))
+    backend = as_backend(model)
+    overrides = dataclass_overrides(TrackerConfig, items, 'tracker setting')
+    recorded = {k: v for k, v in tracker_defaults_of(backend).items() if k not in overrides}
+    if recorded:
+        print('tracker settings recorded with the model (--set KEY=VALUE replaces them): '
+              + ', '.join(f'{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}'
+                          for k, v in sorted(recorded.items())), file=sys.stderr)
+    return TrackerConfig.preset(backend.variant, recorded, **overrides)

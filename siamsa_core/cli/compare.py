@@ -47,7 +47,7 @@ def _siamsa_factory(args):
     from siamsa_core.cli.common import load_cli_model
 
     model = load_cli_model(args)
-    config = tracker_config(model.config.variant, args.tracker_set)
+    config = tracker_config(model, args.tracker_set)
     label = 'siamsa-untrained' if args.random_weights else 'siamsa'
     return label, lambda: siamsa_core.SiamSATracker(model, config)
 

@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)
     _, backend = load_cli_backend(args)
-    config = tracker_config(backend.variant, args.tracker_set)
+    config = tracker_config(backend, args.tracker_set)
     print(f'OPE on {dataset.root}: {len(dataset)} videos -> {args.out}', file=sys.stderr)
     run_ope(lambda: siamsa_core.SiamSATracker(backend, config), dataset, args.out,
             progress=not args.no_progress, log=print)

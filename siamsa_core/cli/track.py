@@ -62,8 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from siamsa_core.runs.ope import format_box_line
 
     _, backend = load_cli_backend(args)
-    tracker = siamsa_core.SiamSATracker(backend, tracker_config(backend.variant,
-                                                                args.tracker_set))
+    tracker = siamsa_core.SiamSATracker(backend, tracker_config(backend, args.tracker_set))
     writer = None
     lines, step_s = [], []
     colors = {'tracking': (0, 255, 0), 'low_confidence': (0, 200, 255), 'lost': (0, 0, 255)}

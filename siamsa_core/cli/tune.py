@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)
     _, backend = load_cli_backend(args)
-    base = tracker_config(backend.variant, args.tracker_set)
+    base = tracker_config(backend, args.tracker_set)
     clips = load_clips(dataset, args.max_frames)
     grid = {'penalty_k': args.penalty_k, 'window_influence': args.window_influence,
             'lr': args.lr}

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING, Any, Dict, Tuple
 
 import numpy as np
 
-from siamsa_core.config import ModelConfig
-from siamsa_core.errors import ExportError
+from siamsa_core.config import TRACKER_DEFAULTS_KEY, ModelConfig, check_tracker_defaults
+from siamsa_core.errors import ConfigError, ExportError
 from siamsa_core.network_io import TemplateFeatures
 
 if TYPE_CHECKING:  # annotations only
@@ -27,6 +27,7 @@ TEMPLATE_FILE = 'template.onnx'
 TRACK_FILE = 'track.onnx'
 TRACK_INT8_FILE = 'track_int8.onnx'
 MANIFEST_FILE = 'manifest.json'
+TRACKER_DEFAULTS_METADATA = f'siamsa.{TRACKER_DEFAULTS_KEY}'
 FEATURE_NAMES = TemplateFeatures._fields
 
 # A template crop (1, 3, 127, 127) and a search crop (1, 3, 287, 287), float32 BGR 0..255.
@@ -104,6 +105,26 @@ def model_option(metadata: Dict[str, str], name: str) -> Any:
     if name not in defaults:
         raise KeyError(f'ModelConfig has no field {name!r}')
     return model_config_of(metadata).get(name, defaults[name])
+
+
+def tracker_defaults_of(metadata: Dict[str, str]) -> Dict[str, Any]:
+    """The tracker settings a graph's model records (``siamsa.tracker_defaults``; empty when
+    absent), checked (:func:`siamsa_core.config.check_tracker_defaults`).
+
+    Raises:
+        ExportError: not JSON, or not valid tracker settings.
+    """
+    text = metadata.get(TRACKER_DEFAULTS_METADATA)
+    if text is None:
+        return {}
+    try:
+        data = json.loads(text)
+    except ValueError:
+        raise ExportError(f'graph metadata {TRACKER_DEFAULTS_METADATA} is not JSON') from None
+    try:
+        return check_tracker_defaults(data, 'graph metadata')
+    except ConfigError as exc:
+        raise ExportError(str(exc)) from None
 
 
 def graph_pair_paths(export_dir: str, precision: str = 'fp32') -> Dict[str, str]:

@@ -24,8 +24,10 @@ from torch import nn
 
 from siamsa_core import geometry
 from siamsa_core.datasets import UAMTDataset, read_image_bgr
+from siamsa_core.config import TRACKER_DEFAULTS_KEY
 from siamsa_core.deploy.graphs import (FEATURE_NAMES, MANIFEST_FILE, OPSET, TEMPLATE_FILE,
-                                       TRACK_FILE, CropPair, require_onnx, weights_sha256)
+                                       TRACK_FILE, TRACKER_DEFAULTS_METADATA, CropPair,
+                                       require_onnx, weights_sha256)
 from siamsa_core.errors import ExportError
 from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
 from siamsa_core.tracking.backend import InferenceBackend, TorchBackend
@@ -76,7 +78,11 @@ def _contract(model: SiamSA, features: TemplateFeatures) -> Dict[str, object]:
 
 def export_onnx(model: SiamSA, out_dir: str, provenance: Optional[Dict[str, str]] = None
                 ) -> ExportedModel:
-    """Export ``model`` to ``out_dir/template.onnx`` and ``out_dir/track.onnx`` and check them."""
+    """Export ``model`` to ``out_dir/template.onnx`` and ``out_dir/track.onnx`` and check them.
+
+    The metadata carries the model's config, input contract, weights' SHA-256, ``provenance``
+    and the tracker settings its checkpoint records (``siamsa.tracker_defaults``, JSON).
+    """
     onnx, _ = require_onnx()
     from siamsa_core._version import __version__
 
@@ -94,6 +100,10 @@ def export_onnx(model: SiamSA, out_dir: str, provenance: Optional[Dict[str, str]
         'siamsa.weights_sha256': weights_sha256(model),
         'siamsa.opset': str(OPSET),
     }
+    tracker_defaults = getattr(model, 'checkpoint_metadata', {}).get(TRACKER_DEFAULTS_KEY)
+    if tracker_defaults:
+        metadata[TRACKER_DEFAULTS_METADATA] = json.dumps(
+            {k: (list(v) if isinstance(v, tuple) else v) for k, v in tracker_defaults.items()})
     for key, value in (provenance or {}).items():
         metadata[f'siamsa.provenance.{key}'] = str(value)
     paths = {'template': os.path.join(out_dir, TEMPLATE_FILE),

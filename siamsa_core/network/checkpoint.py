@@ -6,7 +6,8 @@ module names in one place, so the rest of the code never sees them.
 
 The project's own format is a ``torch.save`` of plain data (loadable with
 ``weights_only=True``, so no pickled code): the state dict in readable names plus the model
-config and provenance as metadata.
+config and provenance as metadata, and optionally the tracker settings the model was validated
+with (``tracker_defaults``).
 """
 
 from __future__ import annotations
@@ -16,14 +17,15 @@ import datetime
 import hashlib
 import os
 from dataclasses import dataclass, field
-from typing import Dict, List, Mapping, Optional, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 import torch
 
 # The bundled default model (weights/MODEL_CARD.md) and the variable that replaces it live in a
 # torch-free module (the exported-graph path needs them too); re-exported here.
 from siamsa_core.bundled import BUNDLED_WEIGHTS, DEFAULT_WEIGHTS_ENV, default_checkpoint  # noqa
-from siamsa_core.config import ModelConfig, default_group_norm_groups
+from siamsa_core.config import (TRACKER_DEFAULTS_KEY, ModelConfig, check_tracker_defaults,
+                                default_group_norm_groups)
 from siamsa_core.errors import ConfigError, ModelLoadError
 from siamsa_core.network.model import SiamSA
 from siamsa_core.runtime import resolve_device
@@ -179,6 +181,12 @@ def read_checkpoint(path: str) -> CheckpointContents:
             raise ModelLoadError(f'checkpoint {path} has an invalid model_config: {exc}') from None
         state = raw.get('state_dict')
         metadata = {k: v for k, v in raw.items() if k not in ('state_dict', 'model_config')}
+        if TRACKER_DEFAULTS_KEY in metadata:
+            try:
+                metadata[TRACKER_DEFAULTS_KEY] = check_tracker_defaults(
+                    metadata[TRACKER_DEFAULTS_KEY], f'checkpoint {path}')
+            except ConfigError as exc:
+                raise ModelLoadError(str(exc)) from None
         layout = 'siamsa'
     else:
         state = raw.get('state_dict', raw)
@@ -311,8 +319,15 @@ def load_model(path: str, variant: Optional[str] = None,
     return model.to(target).eval()
 
 
-def save_checkpoint(model: SiamSA, path: str, provenance: Optional[Mapping] = None) -> None:
-    """Write ``model`` in the project's format, with its config and provenance as metadata."""
+def save_checkpoint(model: SiamSA, path: str, provenance: Optional[Mapping] = None,
+                    tracker_defaults: Optional[Mapping[str, Any]] = None) -> None:
+    """Write ``model`` in the project's format, with its config and provenance as metadata.
+
+    Args:
+        tracker_defaults: tracker settings the model was validated with
+            (:func:`siamsa_core.config.check_tracker_defaults`; every tracker that runs the
+            file uses them unless its caller sets them); None / empty: none recorded.
+    """
     from siamsa_core._version import __version__
 
     info = {'siamsa_core_version': __version__,
@@ -326,12 +341,17 @@ def save_checkpoint(model: SiamSA, path: str, provenance: Optional[Mapping] = No
         'provenance': info,
         'state_dict': {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
     }
+    if tracker_defaults:
+        payload[TRACKER_DEFAULTS_KEY] = {
+            k: (list(v) if isinstance(v, tuple) else v)
+            for k, v in check_tracker_defaults(tracker_defaults, path).items()}
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
     torch.save(payload, path)
 
 
 def save_derived_checkpoint(model: SiamSA, path: str, note_key: str, note: str,
+                            tracker_defaults: Optional[Mapping[str, Any]] = None,
                             **config_changes) -> SiamSA:
     """Write ``model`` with some of its config's parameter-free fields changed.
 
@@ -345,6 +365,8 @@ def save_derived_checkpoint(model: SiamSA, path: str, note_key: str, note: str,
         path: output file.
         note_key: provenance key saying what was derived (e.g. ``'averaged_from'``).
         note: its value.
+        tracker_defaults: tracker settings to record instead of the loaded file's (which
+            are kept when None; ``{}`` records none).
         config_changes: :class:`ModelConfig` fields to replace.
 
     Returns:
@@ -358,7 +380,8 @@ def save_derived_checkpoint(model: SiamSA, path: str, note_key: str, note: str,
     model.config = dataclasses.replace(model.config, **config_changes)
     provenance = dict(model.checkpoint_metadata.get('provenance', {}))
     provenance[note_key] = note
-    save_checkpoint(model, path, provenance)
+    save_checkpoint(model, path, provenance, tracker_defaults if tracker_defaults is not None
+                    else model.checkpoint_metadata.get(TRACKER_DEFAULTS_KEY))
     return model
 
 

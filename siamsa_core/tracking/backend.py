@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, Dict, Protocol
 
 import numpy as np
 
-from siamsa_core.config import BACKEND_PRECISIONS
+from siamsa_core.config import BACKEND_PRECISIONS, TRACKER_DEFAULTS_KEY
 from siamsa_core.errors import ConfigError
 from siamsa_core.network_io import OUTPUT_NAMES, TemplateFeatures
 from siamsa_core.runtime import require_torch
@@ -35,7 +35,9 @@ class InferenceBackend(Protocol):
     ``(1, S, S, 3)`` uint8 instead of the default ``(1, 3, S, S)`` float32. A backend that names
     it still takes the float32 layout too (tests and parity checks pass that). It may name
     ``box_anchor`` and ``template_context_dim`` (:class:`siamsa_core.config.ModelConfig`);
-    without them the tracker uses the release's ``'apn'`` and 0.
+    without them the tracker uses the release's ``'apn'`` and 0. It may name
+    ``tracker_defaults``, the tracker settings its model records
+    (:func:`siamsa_core.config.check_tracker_defaults`; :func:`tracker_defaults_of`).
     """
 
     variant: str
@@ -71,6 +73,7 @@ class TorchBackend:
         self.variant = model.config.variant
         self.box_anchor = model.config.box_anchor
         self.template_context_dim = model.config.template_context_dim
+        self.tracker_defaults = dict(model.checkpoint_metadata.get(TRACKER_DEFAULTS_KEY, {}))
         self.template_size = model.template_size
         self.search_size = model.search_size
 
@@ -97,6 +100,11 @@ class TorchBackend:
         with self._torch.no_grad(), self._context():
             outputs = self.model.track(self._tensor(x_crop), features)
         return {name: outputs[name].float().cpu().numpy() for name in OUTPUT_NAMES}
+
+
+def tracker_defaults_of(backend: Any) -> Dict[str, Any]:
+    """The tracker settings ``backend``'s model records (empty: none, the release's)."""
+    return dict(getattr(backend, 'tracker_defaults', None) or {})
 
 
 def as_backend(model_or_backend: Any) -> InferenceBackend:

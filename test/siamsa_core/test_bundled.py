@@ -44,6 +44,8 @@ def test_bundled_graphs_link_to_the_bundled_checkpoint():
         meta = graph_metadata(os.path.join(folder, name))
         assert {k: v for k, v in meta.items() if k != 'siamsa.graph'} == {
             k: v for k, v in manifest.items() if k != 'files'}, name
+    assert OnnxBackend(folder).tracker_defaults == load_model(
+        bundled.BUNDLED_WEIGHTS).checkpoint_metadata['tracker_defaults'], REGENERATE
 
 
 def test_bundled_graphs_are_what_export_writes(fresh_export):

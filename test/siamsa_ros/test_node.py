@@ -112,6 +112,36 @@ def test_size_calibration_reaches_the_tracker_and_measures_at_init(env):
     assert np.any(state.size_bias_log != 0)
 
 
+@pytest.fixture(scope='module')
+def calibrated_checkpoint(ros_checkpoint, tmp_path_factory):
+    """``ros_checkpoint`` recording size_calibration 0.5 / fade 0.7 (as the bundled model)."""
+    import siamsa_core
+    from siamsa_core.network.checkpoint import save_derived_checkpoint
+
+    path = str(tmp_path_factory.mktemp('calibrated') / 'model.pt')
+    save_derived_checkpoint(siamsa_core.load_model(ros_checkpoint), path, 'note', 'test',
+                            tracker_defaults={'size_calibration': 0.5,
+                                              'size_calibration_fade': 0.7})
+    return path
+
+
+@pytest.mark.parametrize('overrides,expected', [
+    ({}, (0.5, 0.7)),  # -1 (the default): the model's values
+    ({'size_calibration': 0.0}, (0.0, 0.7)),  # a set value replaces the model's
+    ({'size_calibration': 0.25, 'size_calibration_fade': 2.0}, (0.25, 2.0)),
+])
+def test_size_calibration_defaults_to_the_models_recorded_value(env, calibrated_checkpoint,
+                                                                overrides, expected):
+    harness = env(checkpoint=calibrated_checkpoint, **overrides)
+    config = harness.node.tracker.config
+    assert (config.size_calibration, config.size_calibration_fade) == expected
+
+
+def test_a_model_that_records_no_settings_runs_the_release_settings(env):
+    config = env().node.tracker.config
+    assert (config.size_calibration, config.size_calibration_fade) == (0.0, 0.7)
+
+
 def test_flow_size_source_reports_its_frames_in_status(env):
     harness = env(size_source='flow')
     images = frames(5)
@@ -341,6 +371,8 @@ def test_a_missing_default_model_fails_to_start_with_a_clear_message(monkeypatch
     ({'image_transport': 'theora'}, 'image_transport'),
     ({'size_source': 'depth'}, 'size_source'),
     ({'size_calibration': 1.5}, 'size_calibration'),
+    ({'size_calibration': -0.5}, 'the model\'s value'),
+    ({'size_calibration_fade': 0.0}, 'size_calibration_fade'),
     ({'lost_patience': 'many'}, 'lost_patience'),
     ({'device': 'cuda:7'}, 'cuda'),
     ({'backend': 'onnx', 'precision': 'bf16'}, 'not available with backend'),

@@ -142,3 +142,16 @@ def test_build_backend_and_errors(exported, tmp_path, monkeypatch):
     monkeypatch.setattr(builtins, '__import__', no_openvino)
     with pytest.raises(ExportError, match='pip install'):
         OpenVinoBackend(out)
+
+
+def test_recorded_tracker_settings_reach_the_openvino_tracker(tmp_path):
+    from siamsa_core.config import ModelConfig
+    from siamsa_core.network.checkpoint import save_checkpoint
+    from siamsa_core.network.random_model import build_random_model
+
+    path = str(tmp_path / 'calibrated.pt')
+    save_checkpoint(build_random_model(ModelConfig.preset('iros22', 0.125)), path,
+                    tracker_defaults={'size_calibration': 0.25})
+    out = str(tmp_path / 'graphs')
+    export_onnx(siamsa_core.load_model(path), out)
+    assert SiamSATracker(OpenVinoBackend(out)).config.size_calibration == 0.25

@@ -165,3 +165,55 @@ def test_non_finite_weights_are_refused_at_load(tmp_path, value):
     save_checkpoint(model, path)
     with pytest.raises(ModelLoadError, match=r'non-finite .*psan\.cls1_out\.weight'):
         siamsa_core.load_model(path)
+
+
+def test_tracker_defaults_round_trip_and_reach_the_tracker(tmp_path):
+    from siamsa_core.network.checkpoint import save_checkpoint, save_derived_checkpoint
+
+    model = build_random_model(ModelConfig.preset('iros22', 0.125), seed=2)
+    path = str(tmp_path / 'calibrated.pt')
+    save_checkpoint(model, path, tracker_defaults={'size_calibration': 0.5,
+                                                   'score_weights': (1.0, 2.0, 3.0)})
+    loaded = siamsa_core.load_model(path)
+    assert loaded.checkpoint_metadata['tracker_defaults'] == {
+        'size_calibration': 0.5, 'score_weights': (1.0, 2.0, 3.0)}
+    config = siamsa_core.SiamSATracker(loaded).config
+    assert config.size_calibration == 0.5 and config.score_weights == (1.0, 2.0, 3.0)
+    # the caller's config replaces them; a derived file keeps them unless told otherwise
+    explicit = siamsa_core.TrackerConfig.preset('iros22')
+    assert siamsa_core.SiamSATracker(loaded, explicit).config.size_calibration == 0.0
+    kept = str(tmp_path / 'kept.pt')
+    save_derived_checkpoint(loaded, kept, 'note', 'test')
+    assert siamsa_core.load_model(kept).checkpoint_metadata['tracker_defaults'][
+        'size_calibration'] == 0.5
+    cleared = str(tmp_path / 'cleared.pt')
+    save_derived_checkpoint(siamsa_core.load_model(path), cleared, 'note', 'test',
+                            tracker_defaults={})
+    assert 'tracker_defaults' not in siamsa_core.load_model(cleared).checkpoint_metadata
+    assert siamsa_core.SiamSATracker(siamsa_core.load_model(cleared)).config == explicit
+
+
+def test_release_checkpoints_record_no_tracker_settings():
+    model = siamsa_core.load_model(reference_file('iros22', '.pth'), 'iros22')
+    assert 'tracker_defaults' not in model.checkpoint_metadata
+    assert siamsa_core.SiamSATracker(model).config == siamsa_core.TrackerConfig.preset('iros22')
+
+
+@pytest.mark.parametrize('recorded,message', [
+    ({'size_calibrate': 0.5}, 'unknown tracker settings'),
+    ({'size_calibration': 2.0}, 'size_calibration'),
+    ([0.5], 'must be a mapping'),
+])
+def test_bad_tracker_defaults_are_refused_at_load(tmp_path, recorded, message):
+    from siamsa_core.network.checkpoint import save_checkpoint
+
+    model = build_random_model(ModelConfig.preset('iros22', 0.125), seed=2)
+    path = str(tmp_path / 'bad.pt')
+    save_checkpoint(model, path)
+    raw = torch.load(path, weights_only=True)
+    raw['tracker_defaults'] = recorded
+    torch.save(raw, path)
+    with pytest.raises(ModelLoadError, match=message):
+        siamsa_core.load_model(path)
+    with pytest.raises(ConfigError, match=message):
+        save_checkpoint(model, str(tmp_path / 'refused.pt'), tracker_defaults=recorded)

@@ -26,6 +26,10 @@ def test_default_weights_are_bundled_small_and_documented():
         siamsa_core.ModelConfig.preset('iros22', 0.125,
                                        backbone='efficientnet_lite0_s4s16_skip2'),
         correlation_prior=True, head_logit_weight=0.7)
+    # The tracker settings chosen on held-back training videos and checked once on val
+    # (docs/training.md), recorded so every tracker of the file starts from them.
+    assert model.checkpoint_metadata['tracker_defaults'] == {'size_calibration': 0.5,
+                                                             'size_calibration_fade': 0.7}
     provenance = model.checkpoint_metadata['provenance']
     assert provenance['source_layout'] == 'trained'
     assert provenance['pretrained']['backbone_licence'].startswith('Apache-2.0')
