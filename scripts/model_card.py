@@ -93,6 +93,16 @@ def main() -> int:
     epochs = [dict(e, stage=names[n]) for n, log in enumerate(logs) for e in log['epochs']]
     wall_h = sum(e['seconds'] for e in epochs) / 3600
     params = sum(p.numel() for p in model.parameters())
+    recorded = model.checkpoint_metadata.get('tracker_defaults') or {}
+    tracker_text = f'the released `{model.config.variant}` preset'
+    val_use = 'is never read in training or model selection.'
+    if recorded:
+        tracker_text += (', with ' + ', '.join(f'`{k}` {v}' for k, v in sorted(recorded.items()))
+                         + ' recorded in the file (`tracker_defaults`: every tracker of it '
+                         'starts from them)')
+        val_use = ('is never read in training or in choosing the weights; the recorded tracker '
+                   'settings were chosen on held-back data and then admitted by a val run under '
+                   'a rule written before it ran (`docs/training.md`).')
     size_mb = os.path.getsize(args.checkpoint) / 2 ** 20
 
     out = ['# Model card: the bundled default SiamSA model', '',
@@ -104,8 +114,7 @@ def main() -> int:
            f'- Architecture: SiamSA `{model.config.variant}` at width {config["width"]}: '
            f'{spec.description} (`{spec.name}`, channels {list(model.config.backbone_channels)}'
            f'), SE convolutions at scales {list(model.config.scales)}, SA-APN and PSAN heads '
-           f'with {model.config.head_channels} channels. Tracker settings: the released '
-           f'`{model.config.variant}` preset.',
+           f'with {model.config.head_channels} channels. Tracker settings: {tracker_text}.',
            (f'- Backbone initialised from {pretrained["backbone_origin"]}: '
             f'`{pretrained["backbone_weights"]}` (SHA-256 '
             f'`{pretrained["backbone_weights_sha256"][:16]}...`), licence '
@@ -124,8 +133,8 @@ def main() -> int:
             extra += '; shrinking tracks also played backwards (approach data)'
         out.append(f'- `{source["kind"]}` `{os.path.relpath(source["root"], REPO)}` '
                    f'(weight {source["weight"]}, frame range {source["frame_range"]}{extra})')
-    out += ['', f'{args.data_note} `datasets/val` is never read in training or model '
-            'selection.', '', '## Recipe', '', '```bash', args.recipe, '```', '']
+    out += ['', f'{args.data_note} `datasets/val` {val_use}', '', '## Recipe', '', '```bash',
+            args.recipe, '```', '']
     for n, log in zip(names, logs):
         stage = log['config']
         start = os.path.relpath(stage['init_checkpoint'], REPO) if stage.get(

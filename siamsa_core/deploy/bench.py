@@ -18,7 +18,7 @@ import torch
 
 from siamsa_core.config import TrackerConfig
 from siamsa_core.runtime import openvino_cpu_has_bf16, torch_cpu_has_bf16
-from siamsa_core.tracking.backend import InferenceBackend, TorchBackend
+from siamsa_core.tracking.backend import InferenceBackend, TorchBackend, tracker_defaults_of
 from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
 from siamsa_core.network.se_conv import kernel_cache
 from siamsa_core.tracking.tracker import SiamSATracker
@@ -102,9 +102,12 @@ def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box: Sequence[fl
     """Benchmark ``backend`` (default: torch fp32) and, if asked, the release-style baseline.
 
     Each is timed after ``warmup`` steps and at least ``warmup_s`` seconds of warm-up steps;
-    both run the tracker settings ``config`` (default: the release's of the model's variant).
+    both run the tracker settings ``config`` (default: the model's variant preset with the
+    settings ``backend``'s model records, ``tracker_defaults``).
     """
     backend = backend or TorchBackend(model)
+    if config is None:
+        config = TrackerConfig.preset(backend.variant, tracker_defaults_of(backend))
     report: Dict[str, object] = {
         'backend': label or type(backend).__name__,
         'variant': model.config.variant,
