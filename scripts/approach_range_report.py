@@ -55,11 +55,13 @@ def track_sequence(frames, camera, gain, model, rows, object_size_m=(0.30, 0.20)
     from siamsa_core import SiamSATracker, TrackerConfig
     from siamsa_core.control import estimator
     from siamsa_core.runs.ope import release_init_box
+    from siamsa_core.tracking.backend import as_backend, tracker_defaults_of
     from siamsa_ros.geometry import PinholeCamera, position_m
 
-    tracker = SiamSATracker(model, TrackerConfig.preset(model.config.variant,
-                                                        size_rate_gain=gain,
-                                                        size_source=size_source))
+    # The model's recorded settings (as the node applies them), then this report's two.
+    tracker = SiamSATracker(model, TrackerConfig.preset(
+        model.config.variant, tracker_defaults_of(as_backend(model)), size_rate_gain=gain,
+        size_source=size_source))
     config = estimator.EstimatorConfig()
     cam = PinholeCamera(camera.fx, camera.fy, camera.cx, camera.cy)
     init = release_init_box(frames[0].box_xywh)

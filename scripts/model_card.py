@@ -4,16 +4,22 @@
 Inputs: the training run folder (``log.json``: per-epoch loss, wall time, held-back validation),
 the ``siamsa compare --json`` of ``datasets/val`` (SiamSA next to the peers) and any number of
 ``siamsa bench --json`` files (``scripts/speed_report.sh`` writes them). How the bundled card
-was made (round 11, 2026-12-18; ``--data-note`` is the paragraph under *Training data*)::
+was made (round 11 with its recorded tracker settings, 2026-12-22; ``--data-note`` is the
+paragraph under *Training data*; the inputs are kept in ``archive/effnet_skip2/card/``)::
 
     .venv/bin/siamsa compare --dataset ../shared/datasets/val --trackers siamsa,nano,vit,mil \
-        --peers ../shared/peers --threads 1 --json results/final_r11/val_compare.json
-    # siamsa bench --steps 200 --threads 2 --dataset ../shared/datasets/val \
-    #     --video UAV123_10fps_building4 per path, into results/speed_r11/default_*.json
+        --peers ../shared/peers --threads 1 --json runs/card/val_compare.json
+    .venv/bin/siamsa export --out runs/card/onnx --int8 \
+        --calibration-dataset ../shared/datasets/train --calibration-pairs 4 \
+        --calibration-videos UAV123_10fps_bike1 UAVDT_S1606 other_Biker OTB_MotorRolling
+    # per backend B and precision P (openvino fp32 / int8 / bf16, onnx fp32 / int8):
+    .venv/bin/siamsa bench --steps 200 --threads 2 --dataset ../shared/datasets/val \
+        --video UAV123_10fps_building4 --no-baseline --backend B --precision P \
+        --onnx-dir runs/card/onnx --json runs/card/default_B_P.json
     .venv/bin/python scripts/model_card.py \
-        --run runs/effnet_prior runs/effnet_shapes runs/effnet_skip2 \
+        --run archive/effnet_prior archive/effnet_shapes archive/effnet_skip2 \
         --checkpoint siamsa_core/weights/default.pt \
-        --compare results/final_r11/val_compare.json --bench results/speed_r11/default_*.json \
+        --compare runs/card/val_compare.json --bench runs/card/default_*.json \
         --notes siamsa_core/weights/MODEL_CARD_NOTES.md \
         --recipe 'scripts/train_bundled.sh   # stage 3 ...' --data-note '...' \
         --out siamsa_core/weights/MODEL_CARD.md

@@ -3,9 +3,12 @@
 Never imports ROS. The public API::
 
     model = siamsa_core.load_model('model.pth', variant='iros22')
-    tracker = siamsa_core.SiamSATracker(model, siamsa_core.TrackerConfig.preset('iros22'))
+    tracker = siamsa_core.SiamSATracker(model)  # the variant's preset + what the file records
     tracker.init(frame_bgr, (x, y, w, h))
     result = tracker.update(frame_bgr)
+
+``SiamSATracker(model, TrackerConfig.preset('iros22', size_calibration=0.0))`` chooses the
+settings instead (``TrackerConfig.preset(variant)`` alone is the release's).
 
 The torch parts (``load_model``, ``SiamSA``, the checkpoint functions) load torch when first
 used; the tracker, the configs and the ONNX Runtime / OpenVINO backends need no torch.
