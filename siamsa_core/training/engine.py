@@ -30,7 +30,7 @@ from torch import nn
 
 from siamsa_core.datasets import UAMTDataset, Video
 from siamsa_core.errors import ConfigError, ModelLoadError
-from siamsa_core.config import backbone_spec
+from siamsa_core.config import TRACKER_DEFAULTS_KEY, backbone_spec
 from siamsa_core.network.checkpoint import (grown_model, load_model, load_state_strict,
                                             save_checkpoint)
 from siamsa_core.network.model import SiamSA
@@ -269,6 +269,12 @@ class Trainer:
                                   f'architecture than {cfg.variant} width {cfg.width} '
                                   f'backbone {cfg.backbone}')
             model.config = wanted
+            # Tracker settings a file records were validated for its weights, not for the ones
+            # this run trains: its held-back validation runs without them, as its files record
+            # none (scripts/set_tracker_defaults.py records settings after a check).
+            if model.checkpoint_metadata.pop(TRACKER_DEFAULTS_KEY, None):
+                self.log(f'init: {cfg.init_checkpoint} records tracker settings; this run '
+                         'validates and saves without them (the release\'s)')
             # Keep the backbone's origin in the provenance of what this run writes.
             pretrained = model.checkpoint_metadata.get('provenance', {}).get('pretrained')
             if pretrained:

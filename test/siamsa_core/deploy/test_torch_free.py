@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from siamsa_core import SiamSATracker, TrackerConfig, load_model
+from siamsa_core import SiamSATracker, load_model
 from siamsa_core.bundled import BUNDLED_WEIGHTS
 from test.conftest import REPO_ROOT
 
@@ -96,12 +96,16 @@ def test_node_path_runs_the_bundled_graphs_without_torch(val_dataset_root):
     assert 'ONNX Runtime fp32' in out['description']  # precision auto
     assert 'bundled default model as exported graphs' in out['description']
 
-    # The same steps on the torch backend and the bundled checkpoint: within the ONNX
-    # tolerance of test_onnx_export (boxes 1e-3 px, scores 1e-5 on the reference clip; here
-    # 1e-4, the exporter's output tolerance, for the score).
+    assert 'size_calibration=0.5' in out['description']  # the settings the graphs record
+
+    # The same steps on the torch backend and the bundled checkpoint, with the settings the
+    # checkpoint records (the same as the graphs'): within the ONNX tolerance of
+    # test_onnx_export (boxes 1e-3 px, scores 1e-5 on the reference clip; here 1e-4, the
+    # exporter's output tolerance, for the score).
     from siamsa_core.datasets import UAMTDataset
 
-    tracker = SiamSATracker(load_model(BUNDLED_WEIGHTS), TrackerConfig.preset('iros22'))
+    tracker = SiamSATracker(load_model(BUNDLED_WEIGHTS))
+    assert tracker.config.size_calibration == 0.5
     video = UAMTDataset(val_dataset_root, [VIDEO]).video(VIDEO)
     frames = video.frames()
     state = tracker.start(next(frames), video.gt_xywh[0])

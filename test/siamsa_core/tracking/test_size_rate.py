@@ -10,7 +10,9 @@ from test.siamsa_core.tracking.conftest import size_log_errors
 
 def test_predicted_size_keeps_up_with_an_approach(calm_approach, bundled_model):
     model = bundled_model
-    release, release_state = size_log_errors(SiamSATracker(model), calm_approach)
+    # The release's settings, not the bundled file's recorded ones (its size calibration).
+    release, release_state = size_log_errors(
+        SiamSATracker(model, TrackerConfig.preset('iros22')), calm_approach)
     rated, rated_state = size_log_errors(
         SiamSATracker(model, TrackerConfig.preset('iros22', size_rate_gain=0.5)),
         calm_approach)

@@ -303,6 +303,27 @@ def test_frozen_modules_train_one_new_part_alone(tmp_path):
                 log=lambda m: None).run()
 
 
+def test_recorded_tracker_settings_are_not_inherited_by_a_run_from_them(tmp_path):
+    # A file's tracker_defaults were validated for its weights: a run initialised from it
+    # validates and saves with the release's settings (a real size_calibration would change
+    # the held-back AUC the run logs).
+    from siamsa_core.network.checkpoint import save_derived_checkpoint
+
+    Trainer(_config(tmp_path / 'base', pairs_per_epoch=4), log=lambda m: None).run()
+    init = str(tmp_path / 'init.pt')
+    save_derived_checkpoint(load_model(str(tmp_path / 'base' / 'epoch_001.pt')), init,
+                            'note', 'test', tracker_defaults={'size_calibration': 0.5})
+    assert load_model(init).checkpoint_metadata['tracker_defaults'] == {'size_calibration': 0.5}
+    lines = []
+    trainer = Trainer(_config(tmp_path / 'run', pairs_per_epoch=4, init_checkpoint=init),
+                      log=lines.append)
+    assert 'tracker_defaults' not in trainer.model.checkpoint_metadata
+    assert any('records tracker settings' in line for line in lines)
+    trainer.run()
+    assert 'tracker_defaults' not in load_model(
+        str(tmp_path / 'run' / 'epoch_001.pt')).checkpoint_metadata
+
+
 def test_template_context_dim_reaches_the_pairs_and_the_checkpoint(tmp_path):
     # ModelConfig.template_context_dim owns no parameters: the recipe sets it, the training
     # templates are dimmed like the tracker's, and the written model carries it.
