@@ -359,10 +359,16 @@ def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] =
     if loaded.note:
         description += f' [{loaded.note}]'
     config = tracker_config(settings, backend)
-    recorded = {name: getattr(config, name) for name in tracker_defaults_of(backend)}
+    recorded = tracker_defaults_of(backend)
     if recorded:
         description += ('; tracker settings recorded with the model, as applied: '
-                        + ', '.join(f'{k}={v}' for k, v in sorted(recorded.items())))
+                        + ', '.join(f'{k}={getattr(config, k)}' for k in sorted(recorded)))
+        # Node parameters other than FROM_MODEL_PARAMETERS always apply: say which recorded
+        # value one of them replaced, so that the choice is visible in the first log line.
+        replaced = [f'{k} {recorded[k]} -> {getattr(config, k)}' for k in sorted(recorded)
+                    if getattr(config, k) != recorded[k]]
+        if replaced:
+            description += ' (node parameters replaced the recorded ' + ', '.join(replaced) + ')'
     return siamsa_core.SiamSATracker(backend, config), description
 
 

@@ -137,6 +137,25 @@ def test_size_calibration_defaults_to_the_models_recorded_value(env, calibrated_
     assert (config.size_calibration, config.size_calibration_fade) == expected
 
 
+def test_a_recorded_setting_that_a_node_parameter_replaces_is_named(ros_checkpoint, tmp_path):
+    # size_rate_gain is a node parameter (default 0, the release): it replaces the recorded
+    # 0.5, and the first log line (build_tracker's description) says so.
+    import siamsa_core
+    from siamsa_core.network.checkpoint import save_derived_checkpoint
+    from siamsa_ros.params import build_tracker, settings_with
+
+    path = str(tmp_path / 'model.pt')
+    save_derived_checkpoint(siamsa_core.load_model(ros_checkpoint), path, 'note', 'test',
+                            tracker_defaults={'size_rate_gain': 0.5, 'size_calibration': 0.25})
+    tracker, description = build_tracker(settings_with(checkpoint=path, backend='torch'))
+    assert (tracker.config.size_rate_gain, tracker.config.size_calibration) == (0.0, 0.25)
+    assert 'as applied: size_calibration=0.25, size_rate_gain=0.0' in description
+    assert 'replaced the recorded size_rate_gain 0.5 -> 0.0' in description
+    tracker, description = build_tracker(settings_with(checkpoint=path, backend='torch',
+                                                       size_rate_gain=0.5))
+    assert tracker.config.size_rate_gain == 0.5 and 'replaced' not in description
+
+
 def test_a_model_that_records_no_settings_runs_the_release_settings(env):
     config = env().node.tracker.config
     assert (config.size_calibration, config.size_calibration_fade) == (0.0, 0.7)
