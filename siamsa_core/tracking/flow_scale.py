@@ -5,10 +5,11 @@ model's boxes settle 3 to 15 % too small on a close target, docs/closing_the_loo
 image of a rigid target, though, says by how much it grew: corners inside the previous box are
 followed into the new frame with pyramidal Lucas-Kanade optical flow, kept where the flow back
 from the new frame returns within ``fb_error_px`` of the start (forward-backward check), and an
-affine map is fitted to the kept pairs by least median of squares. Its area scale
-``sqrt(|det A|)`` is the ratio of the target's size in the new frame to the previous one, the
-same quantity as ``sqrt(w h)`` of the box; it has no learnt prior, so integrated from an exact
-init box it carries no size bias, only a random drift (about 0.2 % per frame on the demo clip).
+affine map (or a similarity, ``FlowScaleConfig.motion_model``) is fitted to the kept pairs by
+least median of squares. Its area scale ``sqrt(|det A|)`` is the ratio of the target's size in
+the new frame to the previous one, the same quantity as ``sqrt(w h)`` of the box; it has no
+learnt prior, so integrated from an exact init box it carries no size bias, only a random drift
+(about 0.2 % per frame on the demo clip).
 
 Everything here is in image px, ``(x, y, w, h)`` boxes with the top-left corner, and 8-bit
 grey images ``(H, W)``. Large targets are measured on a copy of their region scaled down to
@@ -18,6 +19,7 @@ the demo clip, one thread of this CPU).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
@@ -27,6 +29,9 @@ import numpy as np
 
 from siamsa_core.config import require_finite_non_negative
 from siamsa_core.errors import ConfigError
+
+
+MOTION_MODELS = ('affine', 'similarity')
 
 
 @dataclass(frozen=True)
@@ -43,9 +48,21 @@ class FlowScaleConfig:
             a window), so that the corners and their windows lie on the target and not on its
             border or the background behind it.
         fb_error_px: largest forward-backward error of a kept point, px of the working image.
-        min_points: fewest kept points (and affine inliers) for a measurement.
+        min_points: fewest kept points (and inliers of the fit) for a measurement.
         max_log_scale: largest ``|ln scale|`` of one frame taken as a measurement (0.3: 35 %
             per frame); a larger one is treated as a failure.
+        motion_model: the map fitted to the point pairs: ``'affine'`` (six parameters; the
+            area scale ``sqrt(|det A|)``, which follows a target that turns) or
+            ``'similarity'`` (scale, rotation, translation: one scale for both axes). A target
+            whose texture inside the box is mostly lines (a mast, an edge) gives points that
+            slide along them (the aperture problem), and the affine map then under-reads the
+            growth along the lines: summed over the closed-loop camera's 2.5 to 0.5 m approach
+            along the truth boxes (``scripts/flow_scale_drift.py``) the similarity's scale
+            error was 1.9 % in the median and 6.7 % at worst over seeds 200-219, the affine
+            map's 2.9 % and 8.1 % (on seed 124's night photo 9.5 % against 22.7 %). The
+            tracker keeps the affine map: with the similarity the demo's turning card read
+            Z 10.4 % off at the p90 instead of 7.7 %, and the closed loop's stress profile
+            got no better (docs/closing_the_loop.md).
     """
 
     max_points: int = 64
@@ -56,9 +73,14 @@ class FlowScaleConfig:
     fb_error_px: float = 1.0
     min_points: int = 8
     max_log_scale: float = 0.3
+    motion_model: str = 'affine'
 
     def __post_init__(self) -> None:
-        require_finite_non_negative(self)
+        if self.motion_model not in MOTION_MODELS:
+            raise ConfigError(f'motion_model must be one of {", ".join(MOTION_MODELS)}, got '
+                              f'{self.motion_model!r}')
+        require_finite_non_negative(self, tuple(f.name for f in dataclasses.fields(self)
+                                                if f.name != 'motion_model'))
         for name in ('max_points', 'window_px', 'min_points'):
             if getattr(self, name) < 3:
                 raise ConfigError(f'{name} must be >= 3, got {getattr(self, name)}')
@@ -74,10 +96,10 @@ class FlowScale:
     """One measurement of :func:`measure_scale`.
 
     Attributes:
-        scale: size in the new frame over size in the previous one (area scale of the fitted
-            affine map, so comparable with ``sqrt(w h)`` of a box).
+        scale: size in the new frame over size in the previous one (scale of the fitted map,
+            ``sqrt(|det A|)``, so comparable with ``sqrt(w h)`` of a box).
         points: corners that passed the forward-backward check.
-        inliers: of those, the inliers of the affine fit.
+        inliers: of those, the inliers of the fitted map.
     """
 
     scale: float
@@ -161,10 +183,12 @@ def measure_scale(prev_gray: np.ndarray, gray: np.ndarray, box_xywh: Sequence[fl
     if int(kept.sum()) < config.min_points:
         return None
     start, end = points.reshape(-1, 2)[kept], moved.reshape(-1, 2)[kept]
-    affine, inliers = cv2.estimateAffine2D(start, end, method=cv2.LMEDS)
-    if affine is None or int(inliers.sum()) < config.min_points:
+    fit = (cv2.estimateAffinePartial2D if config.motion_model == 'similarity'
+           else cv2.estimateAffine2D)
+    matrix, inliers = fit(start, end, method=cv2.LMEDS)
+    if matrix is None or int(inliers.sum()) < config.min_points:
         return None
-    area_scale = abs(float(np.linalg.det(affine[:, :2])))
+    area_scale = abs(float(np.linalg.det(matrix[:, :2])))
     if not (math.isfinite(area_scale) and area_scale > 0):
         return None
     scale = math.sqrt(area_scale)
@@ -173,4 +197,4 @@ def measure_scale(prev_gray: np.ndarray, gray: np.ndarray, box_xywh: Sequence[fl
     return FlowScale(scale, int(kept.sum()), int(inliers.sum()))
 
 
-__all__ = ['FlowScale', 'FlowScaleConfig', 'measure_scale', 'to_gray']
+__all__ = ['FlowScale', 'FlowScaleConfig', 'MOTION_MODELS', 'measure_scale', 'to_gray']

@@ -1,13 +1,20 @@
 """Scale from the target's own image motion (``flow_scale``, ``TrackerConfig.size_source``)."""
 
+import importlib.util
+import os
+
 import cv2
 import numpy as np
 import pytest
 
 from siamsa_core import SiamSATracker, TrackerConfig
 from siamsa_core.errors import ConfigError
-from siamsa_core.tracking.flow_scale import FlowScaleConfig, measure_scale, to_gray
+from siamsa_core.tracking.flow_scale import (MOTION_MODELS, FlowScaleConfig, measure_scale,
+                                             to_gray)
 from test.siamsa_core.tracking.conftest import size_log_errors
+
+DRIFT_SCRIPT = os.path.join(os.path.dirname(__file__), '..', '..', '..', 'scripts',
+                            'flow_scale_drift.py')
 
 
 def _textured(size=(480, 640), seed=0):
@@ -33,13 +40,14 @@ def _zoomed(image, scale, center_xy, shift_xy):
 
 @pytest.mark.parametrize('scale,box', [(1.05, (280, 200, 60, 40)), (0.96, (250, 150, 140, 110)),
                                        (1.0, (300, 220, 48, 40)), (1.08, (100, 60, 400, 300))])
-def test_scale_of_a_known_zoom(scale, box):
+@pytest.mark.parametrize('motion_model', MOTION_MODELS)
+def test_scale_of_a_known_zoom(scale, box, motion_model):
     prev = _textured()
     x, y, w, h = box
     center = (x + w / 2, y + h / 2)
     shift = (7.0, -4.0)
     cur = _zoomed(prev, scale, center, shift)
-    measured = measure_scale(prev, cur, box, shift)
+    measured = measure_scale(prev, cur, box, shift, FlowScaleConfig(motion_model=motion_model))
     assert measured is not None and measured.inliers >= 8
     assert abs(np.log(measured.scale / scale)) < 0.003
 
@@ -80,10 +88,29 @@ def test_to_gray_accepts_float_images():
 
 @pytest.mark.parametrize('changes', [{'max_points': 2}, {'inner_margin': 0.5},
                                      {'fb_error_px': 0.0}, {'pyramid_levels': -1},
-                                     {'work_size_px': float('inf')}])
+                                     {'work_size_px': float('inf')},
+                                     {'motion_model': 'homography'}])
 def test_bad_flow_settings(changes):
     with pytest.raises(ConfigError):
         FlowScaleConfig(**changes)
+
+
+def _drift_script():
+    """``scripts/flow_scale_drift.py`` as a module."""
+    spec = importlib.util.spec_from_file_location('flow_scale_drift', DRIFT_SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize('seed,bound', [(124, 0.12), (127, 0.08)])
+def test_similarity_keeps_weak_textures_on_scale(seed, bound):
+    """Seed 124's and 127's cards are night photos, mostly plain with thin masts (lines) whose
+    points slide along them: summed over the closed-loop camera's approach
+    (``scripts/flow_scale_drift.py``) the affine map reads the scale 22.7 % and 10.9 % off
+    (measured), the similarity (opt-in) 9.5 % and 4.3 %."""
+    similarity = FlowScaleConfig(motion_model='similarity')
+    assert abs(_drift_script().summed_log_error(seed, similarity)) < bound
 
 
 def test_unknown_size_source():
