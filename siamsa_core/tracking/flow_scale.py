@@ -60,8 +60,9 @@ class FlowScaleConfig:
             along the truth boxes (``scripts/flow_scale_drift.py``) the similarity's scale
             error was 1.9 % in the median and 6.7 % at worst over seeds 200-219, the affine
             map's 2.9 % and 8.1 % (on seed 124's night photo 9.5 % against 22.7 %). The
-            tracker keeps the affine map: with the similarity the demo's turning card read
-            Z 10.4 % off at the p90 instead of 7.7 %, and the closed loop's stress profile
+            tracker keeps the affine map: with the similarity, cards that turn during the
+            approach read Z worse (20 open-loop approaches: p90 16.6 % of range instead of
+            12.7 %; the demo 10.4 % instead of 7.7 %), and the closed loop's stress profile
             got no better (docs/closing_the_loop.md).
     """
 
