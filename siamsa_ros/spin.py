@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import faulthandler
+import signal
 import sys
 from typing import Callable, List, Optional
 
@@ -36,10 +38,17 @@ def spin_node(name: str, make_node: Callable[[], Node],
     that does not load) exits 2 with one line ``name: error: ...`` on stderr. ``on_exit(node)``
     runs before the node is destroyed (the context may already be shut down: print, do not log).
     Installs :func:`ignore_rclpy_teardown_artefact` as the process's unraisable hook where the
-    default one is in place.
+    default one is in place, and (POSIX) makes ``SIGUSR1`` print every thread's Python stack
+    to stderr without stopping the node (``kill -USR1 <pid>``: where a node that seems stuck,
+    or slow to stop, is).
     """
     if sys.unraisablehook is sys.__unraisablehook__:  # not where a host (pytest) set its own
         sys.unraisablehook = ignore_rclpy_teardown_artefact
+    if hasattr(signal, 'SIGUSR1') and sys.stderr is not None:
+        try:
+            faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True)
+        except (RuntimeError, ValueError, OSError, AttributeError):
+            pass  # no usable stderr file descriptor (e.g. a host that replaced it)
     rclpy.init(args=args)
     node: Optional[Node] = None
     code = 0

@@ -13,6 +13,22 @@ def siamsa_command(*args):
     return [os.path.join(VENV_BIN, 'siamsa'), *args]
 
 
+def stop(proc, timeout_s=30.0):
+    """SIGINT to the node ``proc`` and its exit code; if it is still running after
+    ``timeout_s``, SIGUSR1 first (the node prints every thread's stack into its log,
+    ``siamsa_ros.spin``), then SIGKILL, and the code is then -9."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGUSR1)
+        try:
+            return proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            return proc.wait(timeout=30)
+
+
 class NodeProcess:
     """A node process whose output goes to ``log_path``; use as a context manager."""
 
@@ -30,9 +46,9 @@ class NodeProcess:
             return handle.read()
 
     def interrupt(self, timeout_s=30.0):
-        """Send SIGINT (Ctrl-C) and return the exit code."""
-        self.proc.send_signal(signal.SIGINT)
-        return self.proc.wait(timeout=timeout_s)
+        """Send SIGINT (Ctrl-C) and return the exit code; a node still running after
+        ``timeout_s`` gets its thread stacks printed into the log (``stop``)."""
+        return stop(self.proc, timeout_s)
 
     def __enter__(self):
         return self

@@ -27,6 +27,7 @@ import torch
 
 from test.conftest import REPO_ROOT
 from test.siamsa_ros.conftest import installed_env
+from test.siamsa_ros.processes import stop
 from test.siamsa_ros.ros2_run import executable_path
 
 REQUIREMENTS = os.path.join(REPO_ROOT, 'requirements-jazzy.txt')
@@ -108,12 +109,7 @@ def _start_and_probe(command, env, probe_python, log_path, timeout_s=180.0):
                 probe.kill()
             probe_out, probe_err = probe.communicate(timeout=60)
         finally:
-            node.send_signal(2)  # SIGINT: the node exits 0
-            try:
-                code = node.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                node.kill()
-                code = node.wait(timeout=30)
+            code = stop(node)  # SIGINT: the node exits 0 (else its stacks go into the log)
     with open(log_path, encoding='utf-8') as handle:
         text = handle.read()
     lines = [line for line in probe_out.splitlines() if line.startswith('{')]

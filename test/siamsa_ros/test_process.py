@@ -1,5 +1,6 @@
 """The installed node as a real process over DDS on localhost (started the ros2 run way)."""
 
+import signal
 import time
 
 import numpy as np
@@ -73,6 +74,12 @@ def test_node_process_tracks_large_raw_images_and_exits_0_on_ctrl_c(
             assert (first.x, first.y, first.z) == ((329.5 - 399.5) * z / 700.0,
                                                    (229.5 - 299.5) * z / 700.0, z)
             assert all(np.isfinite([p.point.z for p in recorder.received['position']]))
+            # SIGUSR1 prints every thread's stack (for a node that seems stuck) and no more
+            node.proc.send_signal(signal.SIGUSR1)
+            deadline = time.monotonic() + 10
+            while 'most recent call first' not in node.log() and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert 'most recent call first' in node.log() and node.proc.poll() is None
             code = node.interrupt()
             log = node.log()
         assert code == 0, log
@@ -85,7 +92,6 @@ def test_node_process_tracks_large_raw_images_and_exits_0_on_ctrl_c(
 
 
 def test_siamsa_node_with_the_init_box_command_and_sigterm(ros_checkpoint, tmp_path):
-    import signal
     import subprocess
 
     from rclpy.executors import SingleThreadedExecutor
