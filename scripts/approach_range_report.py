@@ -52,16 +52,15 @@ def track_sequence(frames, camera, gain, model, rows, object_size_m=(0.30, 0.20)
                    size_source='network'):
     """Track one rendered approach with ``size_rate_gain=gain`` and ``size_source``; append
     per-frame figures."""
-    from siamsa_core import SiamSATracker, TrackerConfig
+    from siamsa_core import SiamSATracker
     from siamsa_core.control import estimator
     from siamsa_core.runs.ope import release_init_box
-    from siamsa_core.tracking.backend import as_backend, tracker_defaults_of
+    from siamsa_core.tracking.backend import model_tracker_config
     from siamsa_ros.geometry import PinholeCamera, position_m
 
     # The model's recorded settings (as the node applies them), then this report's two.
-    tracker = SiamSATracker(model, TrackerConfig.preset(
-        model.config.variant, tracker_defaults_of(as_backend(model)), size_rate_gain=gain,
-        size_source=size_source))
+    tracker = SiamSATracker(model, model_tracker_config(model, size_rate_gain=gain,
+                                                        size_source=size_source))
     config = estimator.EstimatorConfig()
     cam = PinholeCamera(camera.fx, camera.fy, camera.cx, camera.cy)
     init = release_init_box(frames[0].box_xywh)

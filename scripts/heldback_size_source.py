@@ -41,19 +41,18 @@ def main() -> int:
     args = parser.parse_args()
 
     import siamsa_core
-    from siamsa_core import SiamSATracker, TrackerConfig
+    from siamsa_core import SiamSATracker
     from siamsa_core.datasets import UAMTDataset
     from siamsa_core.network.checkpoint import default_checkpoint
     from siamsa_core.runs.ope import video_aucs
     from siamsa_core.runtime import configure_threads
-    from siamsa_core.tracking.backend import as_backend, tracker_defaults_of
+    from siamsa_core.tracking.backend import model_tracker_config
 
     configure_threads(1)
     model = siamsa_core.load_model(args.checkpoint or default_checkpoint('no bundled model'))
     dataset = UAMTDataset(args.dataset)
     for source in args.sources.split(','):
-        config = TrackerConfig.preset(model.config.variant,
-                                      tracker_defaults_of(as_backend(model)), size_source=source)
+        config = model_tracker_config(model, size_source=source)
         aucs = video_aucs(lambda: SiamSATracker(model, config), dataset,
                           args.videos.split(','))
         per_video = ', '.join(f'{name} {auc:.3f}' for name, auc in aucs.items())

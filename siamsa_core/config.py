@@ -411,6 +411,12 @@ class TrackerConfig:
 TRACKER_DEFAULTS_KEY = 'tracker_defaults'
 
 
+def tracker_defaults_as_json(values: Mapping[str, Any]) -> Dict[str, Any]:
+    """Recorded tracker settings in JSON-compatible form (tuples as lists), as checkpoints
+    and graph metadata store them; :func:`check_tracker_defaults` reads them back."""
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in values.items()}
+
+
 def check_tracker_defaults(data: Any, source: str) -> Dict[str, Any]:
     """Check the tracker settings a model records (``tracker_defaults`` of a checkpoint or of
     exported graphs): the settings it was validated with, which the tracker uses unless the

@@ -285,13 +285,11 @@ def tracker_config(settings: NodeSettings, backend: Any) -> TrackerConfig:
     (``tracker_defaults``), then the node's parameters (those of
     :data:`FROM_MODEL_PARAMETERS` only where not :data:`FROM_MODEL`).
     """
-    from siamsa_core import TrackerConfig
-    from siamsa_core.tracking.backend import tracker_defaults_of
+    from siamsa_core.tracking.backend import model_tracker_config
 
     overrides = {name: getattr(settings, name) for name in FROM_MODEL_PARAMETERS
                  if getattr(settings, name) != FROM_MODEL}
-    return TrackerConfig.preset(backend.variant, tracker_defaults_of(backend),
-                                low_confidence_score=settings.low_confidence_score,
+    return model_tracker_config(backend, low_confidence_score=settings.low_confidence_score,
                                 lost_score=settings.lost_score,
                                 lost_patience=settings.lost_patience,
                                 size_rate_gain=settings.size_rate_gain,

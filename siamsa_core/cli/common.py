@@ -185,14 +185,15 @@ def tracker_config(model: Any, items: Optional[Sequence[str]] = None) -> 'Tracke
     Raises:
         ConfigError: an unknown setting, a value of the wrong type, or one out of its range.
     """
-    from siamsa_core.config import TrackerConfig
-    from siamsa_core.tracking.backend import as_backend, tracker_defaults_of
+    from siamsa_core.config import TrackerConfig, tracker_defaults_as_json
+    from siamsa_core.tracking.backend import as_backend, model_tracker_config, tracker_defaults_of
 
     backend = as_backend(model)
     overrides = dataclass_overrides(TrackerConfig, items, 'tracker setting')
-    recorded = {k: v for k, v in tracker_defaults_of(backend).items() if k not in overrides}
+    recorded = tracker_defaults_as_json({k: v for k, v in tracker_defaults_of(backend).items()
+                                         if k not in overrides})
     if recorded:
         print('tracker settings recorded with the model (--set KEY=VALUE replaces them): '
-              + ', '.join(f'{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}'
-                          for k, v in sorted(recorded.items())), file=sys.stderr)
-    return TrackerConfig.preset(backend.variant, recorded, **overrides)
+              + ', '.join(f'{k}={json.dumps(v)}' for k, v in sorted(recorded.items())),
+              file=sys.stderr)
+    return model_tracker_config(backend, **overrides)

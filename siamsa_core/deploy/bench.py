@@ -18,7 +18,7 @@ import torch
 
 from siamsa_core.config import TrackerConfig
 from siamsa_core.runtime import openvino_cpu_has_bf16, torch_cpu_has_bf16
-from siamsa_core.tracking.backend import InferenceBackend, TorchBackend, tracker_defaults_of
+from siamsa_core.tracking.backend import InferenceBackend, TorchBackend, model_tracker_config
 from siamsa_core.network.model import OUTPUT_NAMES, SiamSA, TemplateFeatures
 from siamsa_core.network.se_conv import kernel_cache
 from siamsa_core.tracking.tracker import SiamSATracker
@@ -107,7 +107,7 @@ def run_bench(model: SiamSA, frames: Sequence[np.ndarray], init_box: Sequence[fl
     """
     backend = backend or TorchBackend(model)
     if config is None:
-        config = TrackerConfig.preset(backend.variant, tracker_defaults_of(backend))
+        config = model_tracker_config(backend)
     report: Dict[str, object] = {
         'backend': label or type(backend).__name__,
         'variant': model.config.variant,

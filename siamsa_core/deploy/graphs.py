@@ -107,7 +107,7 @@ def model_option(metadata: Dict[str, str], name: str) -> Any:
     return model_config_of(metadata).get(name, defaults[name])
 
 
-def tracker_defaults_of(metadata: Dict[str, str]) -> Dict[str, Any]:
+def graph_tracker_defaults(metadata: Dict[str, str]) -> Dict[str, Any]:
     """The tracker settings a graph's model records (``siamsa.tracker_defaults``; empty when
     absent), checked (:func:`siamsa_core.config.check_tracker_defaults`).
 

@@ -24,7 +24,7 @@ from torch import nn
 
 from siamsa_core import geometry
 from siamsa_core.datasets import UAMTDataset, read_image_bgr
-from siamsa_core.config import TRACKER_DEFAULTS_KEY
+from siamsa_core.config import TRACKER_DEFAULTS_KEY, tracker_defaults_as_json
 from siamsa_core.deploy.graphs import (FEATURE_NAMES, MANIFEST_FILE, OPSET, TEMPLATE_FILE,
                                        TRACK_FILE, TRACKER_DEFAULTS_METADATA, CropPair,
                                        require_onnx, weights_sha256)
@@ -103,7 +103,7 @@ def export_onnx(model: SiamSA, out_dir: str, provenance: Optional[Dict[str, str]
     tracker_defaults = getattr(model, 'checkpoint_metadata', {}).get(TRACKER_DEFAULTS_KEY)
     if tracker_defaults:
         metadata[TRACKER_DEFAULTS_METADATA] = json.dumps(
-            {k: (list(v) if isinstance(v, tuple) else v) for k, v in tracker_defaults.items()})
+            tracker_defaults_as_json(tracker_defaults))
     for key, value in (provenance or {}).items():
         metadata[f'siamsa.provenance.{key}'] = str(value)
     paths = {'template': os.path.join(out_dir, TEMPLATE_FILE),

@@ -15,7 +15,7 @@ import numpy as np
 
 from siamsa_core.config import BACKEND_PRECISIONS
 from siamsa_core.deploy.graphs import (graph_pair_contract, graph_pair_paths, model_option,
-                                       require_onnxruntime, tracker_defaults_of)
+                                       require_onnxruntime, graph_tracker_defaults)
 from siamsa_core.errors import ExportError
 from siamsa_core.network_io import OUTPUT_NAMES
 from siamsa_core.tracking.crop import CROP_NHWC_UINT8
@@ -70,7 +70,7 @@ class OnnxBackend:
          self.search_size) = graph_pair_contract(export_dir, graphs)
         self.box_anchor = str(model_option(self.metadata, 'box_anchor'))
         self.template_context_dim = float(model_option(self.metadata, 'template_context_dim'))
-        self.tracker_defaults = tracker_defaults_of(self.metadata)
+        self.tracker_defaults = graph_tracker_defaults(self.metadata)
         self.providers = self._track.get_providers()
         self._feature_names = [i.name for i in self._track.get_inputs()][1:]
 
@@ -137,7 +137,7 @@ class OpenVinoBackend:
          self.search_size) = graph_pair_contract(export_dir, graphs)
         self.box_anchor = str(model_option(self.metadata, 'box_anchor'))
         self.template_context_dim = float(model_option(self.metadata, 'template_context_dim'))
-        self.tracker_defaults = tracker_defaults_of(self.metadata)
+        self.tracker_defaults = graph_tracker_defaults(self.metadata)
         self.precision = precision
         self._core, self._config = core, config
         self._paths = {kind: path for kind, (path, _) in graphs.items()}

@@ -25,7 +25,7 @@ import torch
 # torch-free module (the exported-graph path needs them too); re-exported here.
 from siamsa_core.bundled import BUNDLED_WEIGHTS, DEFAULT_WEIGHTS_ENV, default_checkpoint  # noqa
 from siamsa_core.config import (TRACKER_DEFAULTS_KEY, ModelConfig, check_tracker_defaults,
-                                default_group_norm_groups)
+                                default_group_norm_groups, tracker_defaults_as_json)
 from siamsa_core.errors import ConfigError, ModelLoadError
 from siamsa_core.network.model import SiamSA
 from siamsa_core.runtime import resolve_device
@@ -342,9 +342,8 @@ def save_checkpoint(model: SiamSA, path: str, provenance: Optional[Mapping] = No
         'state_dict': {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
     }
     if tracker_defaults:
-        payload[TRACKER_DEFAULTS_KEY] = {
-            k: (list(v) if isinstance(v, tuple) else v)
-            for k, v in check_tracker_defaults(tracker_defaults, path).items()}
+        payload[TRACKER_DEFAULTS_KEY] = tracker_defaults_as_json(
+            check_tracker_defaults(tracker_defaults, path))
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
     torch.save(payload, path)

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, Dict, Protocol
 
 import numpy as np
 
-from siamsa_core.config import BACKEND_PRECISIONS, TRACKER_DEFAULTS_KEY
+from siamsa_core.config import BACKEND_PRECISIONS, TRACKER_DEFAULTS_KEY, TrackerConfig
 from siamsa_core.errors import ConfigError
 from siamsa_core.network_io import OUTPUT_NAMES, TemplateFeatures
 from siamsa_core.runtime import require_torch
@@ -105,6 +105,14 @@ class TorchBackend:
 def tracker_defaults_of(backend: Any) -> Dict[str, Any]:
     """The tracker settings ``backend``'s model records (empty: none, the release's)."""
     return dict(getattr(backend, 'tracker_defaults', None) or {})
+
+
+def model_tracker_config(model_or_backend: Any, **overrides: Any) -> TrackerConfig:
+    """The tracker settings for a model (a :class:`SiamSA` or an inference backend): its
+    variant's release preset, then the settings it records (:func:`tracker_defaults_of`), then
+    ``overrides`` (:meth:`TrackerConfig.preset`)."""
+    backend = as_backend(model_or_backend)
+    return TrackerConfig.preset(backend.variant, tracker_defaults_of(backend), **overrides)
 
 
 def as_backend(model_or_backend: Any) -> InferenceBackend:

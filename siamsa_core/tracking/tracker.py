@@ -16,7 +16,7 @@ from typing import Any, Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from siamsa_core.tracking.anchors import anchors_from_shape, decode_boxes, grid_xy_px
-from siamsa_core.tracking.backend import InferenceBackend, as_backend, tracker_defaults_of
+from siamsa_core.tracking.backend import InferenceBackend, as_backend, model_tracker_config
 from siamsa_core.config import BOX_ANCHORS, TrackerConfig, TrackStatus
 from siamsa_core.tracking import flow_scale
 from siamsa_core.geometry import CONTEXT_AMOUNT, context_size
@@ -123,8 +123,7 @@ class SiamSATracker:
 
     def __init__(self, model: Any, config: Optional[TrackerConfig] = None) -> None:
         self.backend: InferenceBackend = as_backend(model)
-        self.config = config if config is not None else TrackerConfig.preset(
-            self.backend.variant, tracker_defaults_of(self.backend))
+        self.config = config if config is not None else model_tracker_config(self.backend)
         cfg = self.config
         if (cfg.exemplar_size, cfg.instance_size) != (self.backend.template_size,
                                                       self.backend.search_size):

@@ -186,7 +186,7 @@ def test_template_context_dim_travels_in_the_graph_metadata(tmp_path):
 
 def test_recorded_tracker_settings_travel_in_the_graph_metadata(tmp_path):
     from siamsa_core.config import ModelConfig
-    from siamsa_core.deploy.graphs import tracker_defaults_of
+    from siamsa_core.deploy.graphs import graph_tracker_defaults
     from siamsa_core.network.checkpoint import save_checkpoint
     from siamsa_core.network.random_model import build_random_model
 
@@ -199,8 +199,8 @@ def test_recorded_tracker_settings_travel_in_the_graph_metadata(tmp_path):
     assert backend.tracker_defaults == {'size_calibration': 0.5, 'size_calibration_fade': 0.7}
     config = SiamSATracker(backend).config
     assert (config.size_calibration, config.size_calibration_fade) == (0.5, 0.7)
-    assert tracker_defaults_of({}) == {}  # graphs of a model that records none, older graphs
+    assert graph_tracker_defaults({}) == {}  # graphs of a model that records none, older graphs
     with pytest.raises(ExportError, match='not JSON'):
-        tracker_defaults_of({'siamsa.tracker_defaults': '{size'})
+        graph_tracker_defaults({'siamsa.tracker_defaults': '{size'})
     with pytest.raises(ExportError, match='unknown tracker settings'):
-        tracker_defaults_of({'siamsa.tracker_defaults': '{"size": 1}'})
+        graph_tracker_defaults({'siamsa.tracker_defaults': '{"size": 1}'})
