@@ -306,6 +306,19 @@ class TrackerConfig:
             otherwise, and for the aspect ratio always. For rigid targets on an approach: the
             flow has no learnt size prior, so the range from the box does not inherit the
             model's size bias; it costs about 2-4 ms per frame.
+        flow_turn_frames: memory of the target's foreshortening, frames (``'flow'`` only; 0 =
+            off: the box's scale is the flow's area scale). A card that turns away by ``t``
+            shrinks along one axis only (its area by ``cos t``), so from its area alone the
+            range reads ``1 / sqrt(cos t)`` too far (10 % at 35 degrees). The tracker composes
+            the flow's maps since init (``TrackerState.flow_shape``) and scales the box by the
+            growth of their larger singular value, the scale of the unforeshortened side. A
+            map whose own anisotropy ``ln(s1 / s2)`` exceeds 0.1 (a turn of more than about
+            8 degrees in one frame at 35 degrees) changes the scale but not the shape; the
+            shape's anisotropy is bounded by ``max_flow_turn`` and decays by ``exp(-1 /
+            flow_turn_frames)`` per frame, so that the noise of the composed maps cannot
+            build up over a long hold.
+        max_flow_turn: bound of that anisotropy ``ln(s1 / s2)`` of the shape (0.3: a turn of
+            42 degrees; the box then at most ``exp(0.15) = 1.16`` times the area's).
         aspect_rate: share of each size update that may change the box's aspect ratio (not in
             the release; 1 = the release's independent ``w`` / ``h`` update, bit for bit; 0 =
             the init box's aspect ratio is kept and only the scale ``sqrt(w h)`` follows the
@@ -342,6 +355,8 @@ class TrackerConfig:
     max_size_rate: float = 0.2
     aspect_rate: float = 1.0
     size_source: str = 'network'
+    flow_turn_frames: float = 100.0
+    max_flow_turn: float = 0.3
     size_calibration: float = 0.0
     size_calibration_fade: float = 0.7
 
@@ -357,7 +372,8 @@ class TrackerConfig:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f'{name} must be in [0, 1], got {getattr(self, name)}')
         require_finite_non_negative(self, ('context_amount', 'penalty_k', 'lr', 'min_size_px',
-                                           'max_size_rate'))
+                                           'max_size_rate', 'flow_turn_frames',
+                                           'max_flow_turn'))
         if not self.size_calibration_fade > 0:
             raise ConfigError(f'size_calibration_fade must be positive, got '
                               f'{self.size_calibration_fade}')

@@ -4,7 +4,8 @@ The network's size regression is learnt and inherits the training set's biases (
 model's boxes settle 3 to 15 % too small on a close target, docs/closing_the_loop.md). The
 image of a rigid target, though, says by how much it grew: corners inside the previous box are
 followed into the new frame with pyramidal Lucas-Kanade optical flow, kept where the flow back
-from the new frame returns within ``fb_error_px`` of the start (forward-backward check), and an
+from the new frame returns within ``fb_error_px`` of the start (forward-backward check), moved
+to where inside its window each point's motion was measured (``window_centroid``), and an
 affine map (or a similarity, ``FlowScaleConfig.motion_model``) is fitted to the kept pairs by
 least median of squares. Its area scale ``sqrt(|det A|)`` is the ratio of the target's size in
 the new frame to the previous one, the same quantity as ``sqrt(w h)`` of the box; it has no
@@ -32,6 +33,7 @@ from siamsa_core.errors import ConfigError
 
 
 MOTION_MODELS = ('affine', 'similarity')
+_NOT_NUMERIC = ('motion_model', 'window_centroid')
 
 
 @dataclass(frozen=True)
@@ -63,7 +65,15 @@ class FlowScaleConfig:
             tracker keeps the affine map: with the similarity, cards that turn during the
             approach read Z worse (20 open-loop approaches: p90 16.6 % of range instead of
             12.7 %; the demo 10.4 % instead of 7.7 %), and the closed loop's stress profile
-            got no better (docs/closing_the_loop.md).
+            got no better (docs/closing_the_loop.md; these figures without the window
+            centroid, and the tracker's box then from the area scale alone).
+        window_centroid: move each point pair to where its window's motion was measured
+            (:func:`window_centroid_offsets`) before the fit. Without it, windows at a
+            picture frame's inner corners follow the frame's edges, which move more than the
+            corner as the target grows, and the scale reads too much growth: summed over the
+            closed-loop camera's 2.5 to 0.5 m approaches along the truth boxes
+            (``scripts/flow_scale_drift.py``, seeds 200-219) +0.9 % in the median and up to
+            +8.1 % without, within 2.9 % with it (median of ``|drift|`` 0.8 %).
     """
 
     max_points: int = 64
@@ -75,13 +85,17 @@ class FlowScaleConfig:
     min_points: int = 8
     max_log_scale: float = 0.3
     motion_model: str = 'affine'
+    window_centroid: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.window_centroid, bool):
+            raise ConfigError(f'window_centroid must be True or False, got '
+                              f'{self.window_centroid!r}')
         if self.motion_model not in MOTION_MODELS:
             raise ConfigError(f'motion_model must be one of {", ".join(MOTION_MODELS)}, got '
                               f'{self.motion_model!r}')
         require_finite_non_negative(self, tuple(f.name for f in dataclasses.fields(self)
-                                                if f.name != 'motion_model'))
+                                                if f.name not in _NOT_NUMERIC))
         for name in ('max_points', 'window_px', 'min_points'):
             if getattr(self, name) < 3:
                 raise ConfigError(f'{name} must be >= 3, got {getattr(self, name)}')
@@ -101,11 +115,14 @@ class FlowScale:
             ``sqrt(|det A|)``, so comparable with ``sqrt(w h)`` of a box).
         points: corners that passed the forward-backward check.
         inliers: of those, the inliers of the fitted map.
+        linear: the fitted map's linear part, float64 ``(2, 2)`` (px to px, so the same in
+            the working image and the frame); its determinant is positive.
     """
 
     scale: float
     points: int
     inliers: int
+    linear: np.ndarray
 
 
 def to_gray(image_bgr: np.ndarray) -> np.ndarray:
@@ -184,18 +201,76 @@ def measure_scale(prev_gray: np.ndarray, gray: np.ndarray, box_xywh: Sequence[fl
     if int(kept.sum()) < config.min_points:
         return None
     start, end = points.reshape(-1, 2)[kept], moved.reshape(-1, 2)[kept]
+    if config.window_centroid:
+        offsets = window_centroid_offsets(prev_roi, start, config.window_px)
+        start, end = start + offsets, end + offsets
     fit = (cv2.estimateAffinePartial2D if config.motion_model == 'similarity'
            else cv2.estimateAffine2D)
     matrix, inliers = fit(start, end, method=cv2.LMEDS)
     if matrix is None or int(inliers.sum()) < config.min_points:
         return None
-    area_scale = abs(float(np.linalg.det(matrix[:, :2])))
+    linear = np.asarray(matrix[:, :2], np.float64)
+    # A map that mirrors the target (negative determinant) is no motion of it.
+    area_scale = float(np.linalg.det(linear))
     if not (math.isfinite(area_scale) and area_scale > 0):
         return None
     scale = math.sqrt(area_scale)
     if abs(math.log(scale)) > config.max_log_scale:
         return None
-    return FlowScale(scale, int(kept.sum()), int(inliers.sum()))
+    return FlowScale(scale, int(kept.sum()), int(inliers.sum()), linear)
 
 
-__all__ = ['FlowScale', 'FlowScaleConfig', 'MOTION_MODELS', 'measure_scale', 'to_gray']
+def window_centroid_offsets(gray: np.ndarray, points_xy: np.ndarray,
+                            window_px: int) -> np.ndarray:
+    """Where inside its window each point's Lucas-Kanade motion was measured, ``(N, 2)`` px.
+
+    Lucas-Kanade finds one translation ``d`` for the whole window: ``G d = sum_x T(x) u(x)``,
+    with ``T(x)`` the outer product of the image gradient at ``x``, ``G = sum_x T(x)`` and
+    ``u(x)`` the true motion at ``x``. Under a motion that is affine over the window, ``d``
+    is the motion at ``c = G^-1 sum_x T(x) x``, not at the window's centre ``p``: a corner
+    whose strong edges lie on one side of it (the inner corner of a picture's frame) reads
+    the motion of a point on that side. Adding ``c - p`` to the start and the end of a pair
+    puts it where its motion belongs. Points whose window leaves the image, or whose ``G`` is
+    singular, get no offset; offsets are bounded to half a window.
+
+    Args:
+        gray: the image the points were found in, uint8 ``(H, W)``.
+        points_xy: the points, px, ``(N, 2)``.
+        window_px: side of the Lucas-Kanade window, px.
+    """
+    points = np.asarray(points_xy, np.float64).reshape(-1, 2)
+    offsets = np.zeros((len(points), 2), np.float32)
+    half = (window_px - 1) // 2
+    cols, rows = np.rint(points[:, 0]).astype(int), np.rint(points[:, 1]).astype(int)
+    inside = ((cols - half >= 0) & (rows - half >= 0) & (cols + half < gray.shape[1])
+              & (rows + half < gray.shape[0]))
+    if not inside.any():
+        return offsets
+    image = gray.astype(np.float32)
+    grad_x = cv2.Scharr(image, cv2.CV_32F, 1, 0).astype(np.float64)
+    grad_y = cv2.Scharr(image, cv2.CV_32F, 0, 1).astype(np.float64)
+    steps = np.arange(-half, half + 1)
+    # Every inside point's window, (N, side, side).
+    window_rows = rows[inside, None, None] + steps[None, :, None]
+    window_cols = cols[inside, None, None] + steps[None, None, :]
+    gx, gy = grad_x[window_rows, window_cols], grad_y[window_rows, window_cols]
+    xx, xy, yy = gx * gx, gx * gy, gy * gy
+    # Window positions relative to the (sub-pixel) point, px.
+    rel_x = window_cols - points[inside, 0, None, None]
+    rel_y = window_rows - points[inside, 1, None, None]
+    tensor = np.stack([np.stack([xx.sum((1, 2)), xy.sum((1, 2))], -1),
+                       np.stack([xy.sum((1, 2)), yy.sum((1, 2))], -1)], -2)
+    moment = np.stack([(xx * rel_x + xy * rel_y).sum((1, 2)),
+                       (xy * rel_x + yy * rel_y).sum((1, 2))], -1)
+    trace = tensor[:, 0, 0] + tensor[:, 1, 1]
+    regular = np.linalg.det(tensor) > 1e-9 * np.maximum(trace, 1.0) ** 2
+    solved = np.zeros_like(moment)
+    if regular.any():
+        solved[regular] = np.linalg.solve(tensor[regular], moment[regular][..., None])[..., 0]
+    solved = np.where(np.isfinite(solved), np.clip(solved, -half, half), 0.0)
+    offsets[inside] = solved
+    return offsets
+
+
+__all__ = ['FlowScale', 'FlowScaleConfig', 'MOTION_MODELS', 'measure_scale', 'to_gray',
+           'window_centroid_offsets']

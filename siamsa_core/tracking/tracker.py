@@ -43,6 +43,10 @@ class TrackerState:
         gray: the last frame in 8-bit grey ``(H, W)``, kept only for
             ``TrackerConfig.size_source == 'flow'`` (``None`` otherwise; read-only).
         flow_frames: steps whose scale came from the flow since init (``'flow'`` only).
+        flow_shape: the product of the flow's maps since init (their linear parts), divided by
+            the square root of its determinant: the target's in-plane rotation and
+            foreshortening (a target that turns away shrinks along one axis), float64
+            ``(2, 2)``, identity at init (``'flow'`` only).
         size_bias_log: the network's size bias on this target, ``log(regressed / true)`` of
             ``(w, h)`` measured at init, float64 ``(2,)``; only
             ``TrackerConfig.size_calibration > 0`` measures and uses it (zero otherwise).
@@ -59,6 +63,7 @@ class TrackerState:
     size_rate: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
     gray: Optional[np.ndarray] = None
     flow_frames: int = 0
+    flow_shape: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(2))
     size_bias_log: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
     init_scale: float = 0.0
 
@@ -69,6 +74,7 @@ class TrackerState:
                                    size_wh=self.size_wh.copy(),
                                    pad_color_bgr=self.pad_color_bgr.copy(),
                                    size_rate=self.size_rate.copy(),
+                                   flow_shape=self.flow_shape.copy(),
                                    size_bias_log=self.size_bias_log.copy())
 
     @property
@@ -106,6 +112,10 @@ def _softmax_foreground(logits: np.ndarray) -> np.ndarray:
     flat = logits.reshape(2, -1)
     shifted = np.exp(flat - flat.max(axis=0, keepdims=True))
     return shifted[1] / shifted.sum(axis=0)
+
+
+# Largest anisotropy ln(s1 / s2) of one frame's flow map that enters the target's shape.
+_FLOW_TURN_STEP_MAX = 0.1
 
 
 def _change(ratio: np.ndarray) -> np.ndarray:
@@ -211,11 +221,12 @@ class SiamSATracker:
         new_w, new_h = self._clipped_size(new_w, new_h, img_w, img_h)
 
         best_score = float(score[best])
-        flow_frames = state.flow_frames
+        flow_frames, flow_shape = state.flow_frames, state.flow_shape
         if gray is not None:
-            flow_size = self._flow_size(state, gray, (cx, cy), (new_w, new_h), best_score)
-            if flow_size is not None:
-                new_w, new_h = self._clipped_size(*flow_size, img_w, img_h)
+            flow = self._flow_size(state, gray, (cx, cy), (new_w, new_h), best_score)
+            if flow is not None:
+                (flow_w, flow_h), flow_shape = flow
+                new_w, new_h = self._clipped_size(flow_w, flow_h, img_w, img_h)
                 flow_frames += 1
         below = state.frames_below_lost + 1 if best_score < cfg.lost_score else 0
         new_size = np.array([new_w, new_h])
@@ -226,7 +237,8 @@ class SiamSATracker:
                                         size_wh=new_size, score=best_score,
                                         frames_below_lost=below,
                                         frame_index=state.frame_index + 1, size_rate=size_rate,
-                                        gray=gray, flow_frames=flow_frames)
+                                        gray=gray, flow_frames=flow_frames,
+                                        flow_shape=flow_shape)
         result = TrackResult(new_state.box_xywh, best_score,
                              self.status_for(best_score, below), new_state.frame_index)
         return new_state, result
@@ -252,10 +264,16 @@ class SiamSATracker:
 
     def _flow_size(self, state: TrackerState, gray: np.ndarray, center_xy: Tuple[float, float],
                    network_wh: Tuple[float, float], score: float
-                   ) -> Optional[Tuple[float, float]]:
-        """``(w, h)`` of ``size_source='flow'``: the previous scale times the flow's scale
-        change, with the aspect ratio of the network's update; ``None`` (keep the network's
-        size) when the score is below ``low_confidence_score`` or the flow fails."""
+                   ) -> Optional[Tuple[Tuple[float, float], np.ndarray]]:
+        """``((w, h), flow_shape)`` of ``size_source='flow'``; ``None`` (keep the network's
+        size and the shape) when the score is below ``low_confidence_score`` or the flow fails.
+
+        The scale is the previous one times the flow's area scale times the change of the
+        shape's larger singular value: the box follows the target's range, not its projected
+        area, so a card that turns by 35 degrees (area ``cos 35 = 0.82``) keeps the box of its
+        unforeshortened side instead of shrinking by ``sqrt(0.82)``. The aspect ratio is the
+        network's update's.
+        """
         if state.gray is None or state.gray.shape != gray.shape or not (
                 score >= self.config.low_confidence_score
                 and network_wh[0] > 0 and network_wh[1] > 0):
@@ -264,9 +282,25 @@ class SiamSATracker:
         measured = flow_scale.measure_scale(state.gray, gray, state.box_xywh, shift)
         if measured is None:
             return None
-        scale = float(np.sqrt(state.size_wh[0] * state.size_wh[1])) * measured.scale
+        shape = self._next_flow_shape(state.flow_shape, measured.linear)
+        stretch = np.linalg.norm(shape, ord=2) / np.linalg.norm(state.flow_shape, ord=2)
+        scale = float(np.sqrt(state.size_wh[0] * state.size_wh[1]) * measured.scale * stretch)
         root_aspect = float(np.sqrt(network_wh[0] / network_wh[1]))
-        return scale * root_aspect, scale / root_aspect
+        return (scale * root_aspect, scale / root_aspect), shape
+
+    def _next_flow_shape(self, shape: np.ndarray, linear: np.ndarray) -> np.ndarray:
+        """``TrackerState.flow_shape`` after one flow map ``linear`` ``(2, 2)`` (see
+        ``TrackerConfig.flow_turn_frames``): composed, normalised to determinant 1, its
+        anisotropy decayed and bounded; a map that is itself too anisotropic is left out."""
+        cfg = self.config
+        step = np.linalg.svd(linear, compute_uv=False)
+        if not np.log(step[0] / step[1]) <= _FLOW_TURN_STEP_MAX:
+            return shape
+        composed = linear @ shape
+        u, singular, vt = np.linalg.svd(composed)
+        keep = np.exp(-1.0 / cfg.flow_turn_frames) if cfg.flow_turn_frames > 0 else 0.0
+        half = min(keep * np.log(singular[0] / singular[1]), cfg.max_flow_turn) / 2
+        return u @ np.diag([np.exp(half), np.exp(-half)]) @ vt
 
     def _updated_size_rate(self, state: TrackerState, new_size: np.ndarray,
                            score: float) -> np.ndarray:
