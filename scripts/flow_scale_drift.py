@@ -7,10 +7,11 @@ The closed-loop simulator's camera (``siamsa_core.sim.closed_loop.ClosedLoopCame
 the truth boxes (no tracker: the box and its motion are exact) the flow's scale change of each
 frame pair is summed in ``ln`` against the true range ratio; at the end the card has turned and
 turned back, so the sum is the flow's drift alone. Printed per seed and model, then the median
-and largest ``|drift|`` per model.
+and largest ``|drift|`` per model; ``--without-centroid`` adds each model without
+``FlowScaleConfig.window_centroid``.
 
     python scripts/flow_scale_drift.py --seeds 0-5,101-103,115,124,127 \\
-        [--motion-models similarity,affine]
+        [--motion-models similarity,affine] [--without-centroid]
 """
 
 from __future__ import annotations
@@ -54,6 +55,8 @@ def main(argv=None) -> int:
     parser.add_argument('--seeds', default='0-5,101-103,115,124,127',
                         help='e.g. 0-5,124 (ranges and single seeds)')
     parser.add_argument('--motion-models', default='similarity,affine')
+    parser.add_argument('--without-centroid', action='store_true',
+                        help='also run each model with window_centroid=False')
     args = parser.parse_args(argv)
 
     import cv2
@@ -63,13 +66,18 @@ def main(argv=None) -> int:
 
     cv2.setNumThreads(1)
     seeds = parse_seeds(args.seeds)
-    models = [m for m in args.motion_models.split(',') if m]
-    drifts = {m: [] for m in models}
+    configs = {}
+    for model in (m for m in args.motion_models.split(',') if m):
+        configs[model] = FlowScaleConfig(motion_model=model)
+        if args.without_centroid:
+            configs[f'{model} without centroid'] = FlowScaleConfig(motion_model=model,
+                                                                   window_centroid=False)
+    drifts = {name: [] for name in configs}
     for seed in seeds:
         row = []
-        for model in models:
-            drifts[model].append(summed_log_error(seed, FlowScaleConfig(motion_model=model)))
-            row.append(f'{model} {100 * drifts[model][-1]:+.1f} %')
+        for name, config in configs.items():
+            drifts[name].append(summed_log_error(seed, config))
+            row.append(f'{name} {100 * drifts[name][-1]:+.1f} %')
         print(f'seed {seed:3d}: ' + ', '.join(row), flush=True)
     for model, values in drifts.items():
         magnitude = 100 * np.abs(values)

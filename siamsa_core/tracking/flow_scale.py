@@ -72,8 +72,9 @@ class FlowScaleConfig:
             picture frame's inner corners follow the frame's edges, which move more than the
             corner as the target grows, and the scale reads too much growth: summed over the
             closed-loop camera's 2.5 to 0.5 m approaches along the truth boxes
-            (``scripts/flow_scale_drift.py``, seeds 200-219) +0.9 % in the median and up to
-            +8.1 % without, within 2.9 % with it (median of ``|drift|`` 0.8 %).
+            (``scripts/flow_scale_drift.py``, seeds 200-219) +2.9 % in the median and up to
+            +8.1 % without, -0.2 % in the mean and within 2.9 % with it (median of
+            ``|drift|`` 1.0 %).
     """
 
     max_points: int = 64
