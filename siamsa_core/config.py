@@ -305,7 +305,7 @@ class TrackerConfig:
             succeeds and the score is at least ``low_confidence_score``; the network's update
             otherwise, and for the aspect ratio always. For rigid targets on an approach: the
             flow has no learnt size prior, so the range from the box does not inherit the
-            model's size bias; it costs about 2-4 ms per frame.
+            model's size bias; it costs about 2-5 ms per frame.
         flow_turn_frames: memory of the target's foreshortening, frames (``'flow'`` only; 0 =
             off: the box's scale is the flow's area scale). A card that turns away by ``t``
             shrinks along one axis only (its area by ``cos t``), so from its area alone the

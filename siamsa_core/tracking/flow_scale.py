@@ -14,8 +14,9 @@ learnt prior, so integrated from an exact init box it carries no size bias, only
 
 Everything here is in image px, ``(x, y, w, h)`` boxes with the top-left corner, and 8-bit
 grey images ``(H, W)``. Large targets are measured on a copy of their region scaled down to
-``work_size_px``, so that the cost stays near constant (2.1 ms p50, 3.7 ms p90 per frame on
-the demo clip, one thread of this CPU).
+``work_size_px``, so that the cost stays near constant (2.4 ms p50, 4.6 ms p90 per frame on
+the demo clip, one thread of this CPU with another job on the second core; 1.9 / 3.9 ms
+without the window centroid in the same conditions).
 """
 
 from __future__ import annotations
