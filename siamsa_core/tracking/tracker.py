@@ -44,9 +44,10 @@ class TrackerState:
             ``TrackerConfig.size_source == 'flow'`` (``None`` otherwise; read-only).
         flow_frames: steps whose scale came from the flow since init (``'flow'`` only).
         flow_shape: the product of the flow's maps since init (their linear parts), divided by
-            the square root of its determinant: the target's in-plane rotation and
-            foreshortening (a target that turns away shrinks along one axis), float64
-            ``(2, 2)``, identity at init (``'flow'`` only).
+            the square root of its determinant, its anisotropy decayed and bounded
+            (``TrackerConfig.flow_turn_frames``, ``max_flow_turn``): the target's in-plane
+            rotation and foreshortening (a target that turns away shrinks along one axis),
+            float64 ``(2, 2)``, identity at init (``'flow'`` only).
         size_bias_log: the network's size bias on this target, ``log(regressed / true)`` of
             ``(w, h)`` measured at init, float64 ``(2,)``; only
             ``TrackerConfig.size_calibration > 0`` measures and uses it (zero otherwise).
