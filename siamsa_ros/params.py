@@ -105,8 +105,16 @@ PARAMETERS = (
               'release): network = the release\'s size update; flow = the previous scale times '
               'the target\'s image expansion measured by optical flow in the box (no learnt '
               'size prior, so Z does not inherit the model\'s size bias; rigid targets; about '
-              '2-4 ms per frame), the network\'s when the flow fails or the score is low',
+              '2-5 ms per frame), the network\'s when the flow fails or the score is low',
               choices=SIZE_SOURCES),
+    ParamSpec('flow_turn_frames', _TRACKER_DEFAULTS.flow_turn_frames, 'size_source flow: '
+              'memory of the target\'s foreshortening (the anisotropy of the flow maps composed '
+              'since init decays by exp(-1 / this) per frame); the box follows the scale of the '
+              'target\'s unforeshortened side, so a target that turns away keeps its Z; 0 = the '
+              'flow\'s area scale alone', 'frames', minimum=0.0, maximum=1e6),
+    ParamSpec('max_flow_turn', _TRACKER_DEFAULTS.max_flow_turn, 'size_source flow: bound of '
+              'that anisotropy ln(s1 / s2) (0.3: a 42 deg turn; the box at most exp(0.15) = 1.16 '
+              'times the area\'s)', 'ln', minimum=0.0, maximum=2.0),
     ParamSpec('aspect_rate', 1.0, 'share of each size update that may change the box\'s '
               'aspect ratio (not in the release): 1 = the release\'s independent w / h update, '
               '0 = keep the init box\'s aspect ratio (rigid objects), only the scale follows',
@@ -181,6 +189,8 @@ class NodeSettings:
     object_height_m: float = DEFAULTS['object_height_m']
     size_rate_gain: float = DEFAULTS['size_rate_gain']
     size_source: str = DEFAULTS['size_source']
+    flow_turn_frames: float = DEFAULTS['flow_turn_frames']
+    max_flow_turn: float = DEFAULTS['max_flow_turn']
     aspect_rate: float = DEFAULTS['aspect_rate']
     size_calibration: float = DEFAULTS['size_calibration']
     size_calibration_fade: float = DEFAULTS['size_calibration_fade']
@@ -294,7 +304,9 @@ def tracker_config(settings: NodeSettings, backend: Any) -> TrackerConfig:
                                 lost_patience=settings.lost_patience,
                                 size_rate_gain=settings.size_rate_gain,
                                 aspect_rate=settings.aspect_rate,
-                                size_source=settings.size_source, **overrides)
+                                size_source=settings.size_source,
+                                flow_turn_frames=settings.flow_turn_frames,
+                                max_flow_turn=settings.max_flow_turn, **overrides)
 
 
 def estimator_config(settings: NodeSettings) -> 'EstimatorConfig':

@@ -161,6 +161,11 @@ def test_a_model_that_records_no_settings_runs_the_release_settings(env):
     assert (config.size_calibration, config.size_calibration_fade) == (0.0, 0.7)
 
 
+def test_flow_turn_parameters_reach_the_tracker(env):
+    config = env(size_source='flow', flow_turn_frames=0.0, max_flow_turn=0.1).node.tracker.config
+    assert (config.flow_turn_frames, config.max_flow_turn) == (0.0, 0.1)
+
+
 def test_flow_size_source_reports_its_frames_in_status(env):
     harness = env(size_source='flow')
     images = frames(5)
@@ -173,6 +178,8 @@ def test_flow_size_source_reports_its_frames_in_status(env):
     counts = [int(s['flow_frames']) for s in statuses[-5:]]
     assert counts[0] == 0 and counts == sorted(counts) and counts[-1] <= 4
     assert harness.node.tracker.config.size_source == 'flow'
+    assert (harness.node.tracker.config.flow_turn_frames,
+            harness.node.tracker.config.max_flow_turn) == (100.0, 0.3)
     plain = env()
     start_tracking(plain, images)
     wait_outputs(plain, 1, 'status')
@@ -389,6 +396,8 @@ def test_a_missing_default_model_fails_to_start_with_a_clear_message(monkeypatch
     ({'object_width_m': -1.0}, 'object_width_m'),
     ({'image_transport': 'theora'}, 'image_transport'),
     ({'size_source': 'depth'}, 'size_source'),
+    ({'flow_turn_frames': -1.0}, 'flow_turn_frames'),
+    ({'max_flow_turn': 3.0}, 'max_flow_turn'),
     ({'size_calibration': 1.5}, 'size_calibration'),
     ({'size_calibration': -0.5}, 'the model\'s value'),
     ({'size_calibration_fade': 0.0}, 'size_calibration_fade'),
