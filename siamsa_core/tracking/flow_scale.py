@@ -34,7 +34,7 @@ from siamsa_core.errors import ConfigError
 
 
 MOTION_MODELS = ('affine', 'similarity')
-_NOT_NUMERIC = ('motion_model', 'window_centroid')
+_NOT_NUMERIC = ('motion_model', 'window_centroid', 'exposure_compensation')
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,13 @@ class FlowScaleConfig:
             (``scripts/flow_scale_drift.py``, seeds 200-219) +2.9 % in the median and up to
             +8.1 % without, -0.2 % in the mean and within 2.9 % with it (median of
             ``|drift|`` 1.0 %).
+        exposure_compensation: multiply the new frame's region by the ratio of the two
+            regions' mean grey levels before the flow, so that a global change of brightness
+            (auto-exposure, a light) is not read as motion: on a textured 60 x 40 box a 5 %
+            darker frame with no motion read a scale of +0.55 % without it (-0.44 % for 5 %
+            brighter), within 0.03 % with it; on the closed-loop camera's cards, whose light
+            swings between 0.55 and 1.05, a hover at 0.5 m drifted -0.042 % per frame along
+            the truth boxes without it, -0.028 % with it (seed 0).
     """
 
     max_points: int = 64
@@ -88,11 +95,13 @@ class FlowScaleConfig:
     max_log_scale: float = 0.3
     motion_model: str = 'affine'
     window_centroid: bool = True
+    exposure_compensation: bool = True
 
     def __post_init__(self) -> None:
-        if not isinstance(self.window_centroid, bool):
-            raise ConfigError(f'window_centroid must be True or False, got '
-                              f'{self.window_centroid!r}')
+        for name in ('window_centroid', 'exposure_compensation'):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f'{name} must be True or False, got '
+                                  f'{getattr(self, name)!r}')
         if self.motion_model not in MOTION_MODELS:
             raise ConfigError(f'motion_model must be one of {", ".join(MOTION_MODELS)}, got '
                               f'{self.motion_model!r}')
@@ -174,6 +183,11 @@ def measure_scale(prev_gray: np.ndarray, gray: np.ndarray, box_xywh: Sequence[fl
         size = (max(8, round((x1 - x0) / factor)), max(8, round((y1 - y0) / factor)))
         prev_roi = cv2.resize(prev_roi, size, interpolation=cv2.INTER_AREA)
         roi = cv2.resize(roi, size, interpolation=cv2.INTER_AREA)
+    if config.exposure_compensation:
+        # A camera's auto-exposure or a change of light multiplies the whole image; the flow
+        # assumes constant brightness, so the new region is brought to the old one's mean.
+        ratio = float(prev_roi.mean()) / max(1e-3, float(roi.mean()))
+        roi = np.clip(roi.astype(np.float32) * ratio + 0.5, 0, 255).astype(np.uint8)
     # Box in working-image px.
     bx, by, bw, bh = (x - x0) / factor, (y - y0) / factor, w / factor, h / factor
     mask = np.zeros(prev_roi.shape, np.uint8)

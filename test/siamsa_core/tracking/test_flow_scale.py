@@ -113,6 +113,20 @@ def test_window_centroid_takes_out_the_frame_bias(box):
     assert np.mean(np.abs(errors[True])) < 0.5 * np.mean(errors[False])
 
 
+@pytest.mark.parametrize('gain', [0.95, 1.05])
+def test_a_change_of_brightness_is_no_growth(gain):
+    """The same image 5 % darker / brighter, no motion: without the exposure compensation the
+    flow reads +0.55 % / -0.44 % of scale (measured), with it within 0.03 %."""
+    prev = _textured()
+    cur = np.clip(prev.astype(np.float32) * gain, 0, 255).astype(np.uint8)
+    box = (280, 200, 60, 40)
+    plain = measure_scale(prev, cur, box, config=FlowScaleConfig(exposure_compensation=False))
+    compensated = measure_scale(prev, cur, box)
+    assert plain is not None and compensated is not None
+    assert abs(np.log(plain.scale)) > 0.003
+    assert abs(np.log(compensated.scale)) < 0.0005
+
+
 def test_large_motion_needs_the_seed_shift():
     prev = _textured()
     box = (280, 200, 60, 40)
@@ -151,7 +165,8 @@ def test_to_gray_accepts_float_images():
                                      {'fb_error_px': 0.0}, {'pyramid_levels': -1},
                                      {'work_size_px': float('inf')},
                                      {'motion_model': 'homography'},
-                                     {'window_centroid': 'yes'}])
+                                     {'window_centroid': 'yes'},
+                                     {'exposure_compensation': 1}])
 def test_bad_flow_settings(changes):
     with pytest.raises(ConfigError):
         FlowScaleConfig(**changes)
