@@ -75,7 +75,7 @@ class FlowScaleConfig:
             closed-loop camera's 2.5 to 0.5 m approaches along the truth boxes
             (``scripts/flow_scale_drift.py``, seeds 200-219) +2.9 % in the median and up to
             +8.1 % without, -0.2 % in the mean and within 2.9 % with it (median of
-            ``|drift|`` 1.0 %).
+            ``|drift|`` 1.0 %; both without the exposure compensation).
         exposure_compensation: multiply the new frame's region by the ratio of the two
             regions' mean grey levels before the flow, so that a global change of brightness
             (auto-exposure, a light) is not read as motion: on a textured 60 x 40 box a 5 %

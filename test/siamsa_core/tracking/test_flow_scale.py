@@ -184,9 +184,11 @@ def _drift_script():
 def test_similarity_keeps_weak_textures_on_scale(seed, bound):
     """Seed 124's and 127's cards are night photos, mostly plain with thin masts (lines) whose
     points slide along them: summed over the closed-loop camera's approach
-    (``scripts/flow_scale_drift.py``, without the window centroid) the affine map reads the
-    scale 22.7 % and 10.9 % off (measured), the similarity (opt-in) 9.5 % and 4.3 %."""
-    similarity = FlowScaleConfig(motion_model='similarity', window_centroid=False)
+    (``scripts/flow_scale_drift.py``, without the window centroid and the exposure
+    compensation) the affine map reads the scale 22.7 % and 10.9 % off (measured), the
+    similarity (opt-in) 9.5 % and 4.3 %."""
+    similarity = FlowScaleConfig(motion_model='similarity', window_centroid=False,
+                                 exposure_compensation=False)
     assert abs(_drift_script().summed_log_error(seed, similarity)) < bound
 
 
