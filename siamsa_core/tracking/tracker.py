@@ -283,25 +283,26 @@ class SiamSATracker:
         measured = flow_scale.measure_scale(state.gray, gray, state.box_xywh, shift)
         if measured is None:
             return None
-        shape = self._next_flow_shape(state.flow_shape, measured.linear)
-        stretch = np.linalg.norm(shape, ord=2) / np.linalg.norm(state.flow_shape, ord=2)
+        shape, stretch = self._next_flow_shape(state.flow_shape, measured.linear)
         scale = float(np.sqrt(state.size_wh[0] * state.size_wh[1]) * measured.scale * stretch)
         root_aspect = float(np.sqrt(network_wh[0] / network_wh[1]))
         return (scale * root_aspect, scale / root_aspect), shape
 
-    def _next_flow_shape(self, shape: np.ndarray, linear: np.ndarray) -> np.ndarray:
+    def _next_flow_shape(self, shape: np.ndarray, linear: np.ndarray
+                         ) -> Tuple[np.ndarray, float]:
         """``TrackerState.flow_shape`` after one flow map ``linear`` ``(2, 2)`` (see
         ``TrackerConfig.flow_turn_frames``): composed, normalised to determinant 1, its
-        anisotropy decayed and bounded; a map that is itself too anisotropic is left out."""
+        anisotropy decayed and bounded; a map that is itself too anisotropic is left out.
+        Also returns the growth of its larger singular value (1 when left out)."""
         cfg = self.config
         step = np.linalg.svd(linear, compute_uv=False)
         if not np.log(step[0] / step[1]) <= _FLOW_TURN_STEP_MAX:
-            return shape
-        composed = linear @ shape
-        u, singular, vt = np.linalg.svd(composed)
+            return shape, 1.0
+        u, singular, vt = np.linalg.svd(linear @ shape)
         keep = np.exp(-1.0 / cfg.flow_turn_frames) if cfg.flow_turn_frames > 0 else 0.0
         half = min(keep * np.log(singular[0] / singular[1]), cfg.max_flow_turn) / 2
-        return u @ np.diag([np.exp(half), np.exp(-half)]) @ vt
+        stretch = float(np.exp(half) / np.linalg.norm(shape, ord=2))
+        return u @ np.diag([np.exp(half), np.exp(-half)]) @ vt, stretch
 
     def _updated_size_rate(self, state: TrackerState, new_size: np.ndarray,
                            score: float) -> np.ndarray:

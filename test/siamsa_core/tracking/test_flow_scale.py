@@ -256,7 +256,7 @@ def test_flow_box_keeps_the_range_of_a_turning_card(turning_approach, bundled_mo
 def _shape_after(tracker, maps):
     shape = np.eye(2)
     for linear in maps:
-        shape = tracker._next_flow_shape(shape, np.asarray(linear, np.float64))
+        shape, _ = tracker._next_flow_shape(shape, np.asarray(linear, np.float64))
     return shape
 
 
