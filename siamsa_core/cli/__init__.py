@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     'siamsa_core.cli.prepare',
     'siamsa_core.cli.eval',
     'siamsa_core.cli.compare',
+    'siamsa_core.cli.cv',
     'siamsa_core.cli.tune',
 )
 

@@ -74,8 +74,9 @@ def _box_of(result) -> List[float]:
 
 
 def track_frames(tracker: Tracker, frames_bgr: Iterable[np.ndarray],
-                 first_gt_xywh: Sequence[float],
-                 name: str = '') -> Tuple[List[List[float]], List[float], float]:
+                 first_gt_xywh: Sequence[float], name: str = '',
+                 init_box_xywh: Optional[Sequence[float]] = None
+                 ) -> Tuple[List[List[float]], List[float], float]:
     """OPE on a frame sequence: init on frame 0 from its ground truth, then one update a frame.
 
     Args:
@@ -83,16 +84,25 @@ def track_frames(tracker: Tracker, frames_bgr: Iterable[np.ndarray],
         frames_bgr: BGR uint8 images ``(H, W, 3)`` in order (a list or a lazy iterator).
         first_gt_xywh: ground truth of frame 0, ``x, y, w, h`` px.
         name: the sequence's name, for the error message.
+        init_box_xywh: the box to start from, ``x, y, w, h`` px (the cross-validation
+            protocol's perturbed inits); None: the release's init box of ``first_gt_xywh``.
 
     Returns:
-        ``boxes`` (``x, y, w, h`` px a frame; row 0 = the release's init box), the seconds of
-        every update, and the seconds of the init.
+        ``boxes`` (``x, y, w, h`` px a frame; row 0 = the init box), the seconds of every
+        update, and the seconds of the init.
     """
     first_gt = np.asarray(first_gt_xywh, dtype=np.float64)
     if not np.all(np.isfinite(first_gt)) or first_gt[2] <= 0 or first_gt[3] <= 0:
         raise DatasetError(f'video {name}: the first ground-truth box {first_gt} cannot '
                            'initialise a tracker')
-    init_box = release_init_box(first_gt)
+    if init_box_xywh is None:
+        init_box = release_init_box(first_gt)
+    else:
+        init_box = [float(v) for v in init_box_xywh]
+        if (len(init_box) != 4 or not np.all(np.isfinite(init_box)) or init_box[2] <= 0
+                or init_box[3] <= 0):
+            raise DatasetError(f'video {name}: init box {init_box_xywh} is not a box of '
+                               'positive size')
     boxes, step_s, init_s = [], [], 0.0
     for index, image in enumerate(frames_bgr):
         start = time.perf_counter()

@@ -1,0 +1,359 @@
+"""``siamsa cv``: the cross-validation protocol that every choice is made on.
+
+Leave-sequences-out folds over every labelled track (``train``, ``train_extra``, ``val``),
+grouped by source; every tracker (SiamSA checkpoints and OpenCV peers) started from every init
+perturbation; per-fold and mean AUC / P@20 with their spread, per-track wins against a
+reference, and a model's figures on the tracks it never trained or was selected on.
+docs/evaluation.md, *Cross-validation*, has the rules.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from typing import Any, Dict, List, Optional
+
+from siamsa_core.cli.common import add_tracker_arguments, parse_overrides
+from siamsa_core.config import BACKEND_PRECISIONS, RUNTIME_PRECISIONS
+from siamsa_core.errors import ConfigError
+
+SIAMSA_PREFIX = 'siamsa'
+
+
+def _default_datasets() -> str:
+    shared = os.environ.get('SIAMSA_SHARED') or os.path.join('..', 'shared')
+    return os.path.join(shared, 'datasets')
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add the ``cv`` subcommand."""
+    parser = commands.add_parser(
+        'cv', help='cross-validation folds over all labelled tracks, with perturbed inits',
+        description='Score trackers on leave-sequences-out folds of every labelled track '
+        '(source groups never split), each started from several perturbed init boxes; the '
+        'fold mean over the inits is the figure that decides. Result files go under --out so '
+        'an interrupted run resumes. Rules: docs/evaluation.md, Cross-validation.')
+    parser.add_argument('--datasets', default=_default_datasets(),
+                        help='folder holding the track collections (default: '
+                        '$SIAMSA_SHARED/datasets or ../shared/datasets)')
+    parser.add_argument('--collections', default='train,train_extra,val',
+                        help='comma-separated collections (default train,train_extra,val)')
+    parser.add_argument('--folds', type=int, default=5, help='number of folds (default 5)')
+    parser.add_argument('--fold-seed', type=int, default=0,
+                        help='tie-break seed of the fold assignment (default 0)')
+    parser.add_argument('--trackers', default='siamsa,nano',
+                        help='comma-separated: siamsa (the bundled model, or --checkpoint), '
+                        'siamsa@PATH (another checkpoint; label: the file name), '
+                        'siamsa@PATH=LABEL, and peers nano, vit, mil, csrt, kcf '
+                        '(default siamsa,nano)')
+    parser.add_argument('--reference', default='nano',
+                        help='tracker that wins are counted against (default nano; "" none)')
+    parser.add_argument('--inits', default='all',
+                        help='comma-separated init perturbations, or all (default); '
+                        'release alone is the released protocol')
+    parser.add_argument('--tracks', help='comma-separated collection/name subset (tests, '
+                        'quick looks; the figures are then not the protocol\'s)')
+    parser.add_argument('--checkpoint', help='checkpoint of the plain "siamsa" entry '
+                        '(default: the bundled model)')
+    parser.add_argument('--backend', choices=('auto',) + tuple(BACKEND_PRECISIONS),
+                        default='auto', help='SiamSA inference backend (default auto: '
+                        'OpenVINO where installed, else ONNX Runtime)')
+    parser.add_argument('--precision', choices=RUNTIME_PRECISIONS, default='fp32',
+                        help='SiamSA precision (default fp32)')
+    parser.add_argument('--threads', type=int, default=2,
+                        help='threads of every tracker\'s network (default 2)')
+    parser.add_argument('--peers', default=os.environ.get('SIAMSA_PEERS'),
+                        help='folder with the peer model files (default $SIAMSA_PEERS)')
+    parser.add_argument('--out', default=os.path.join('runs', 'cv'),
+                        help='folder of result files, one sub-folder per tracker (default '
+                        'runs/cv)')
+    parser.add_argument('--json', help='write the figures here')
+    parser.add_argument('--plot', help='write a PNG of per-fold AUC here')
+    parser.add_argument('--recipe', action='append', default=[], metavar='CONFIG[=LABEL]',
+                        help='a training recipe (siamsa train config): one model per fold, '
+                        'trained without that fold\'s tracks, scored on it (repeatable; '
+                        'label: the file name)')
+    parser.add_argument('--train', action='store_true',
+                        help='train (or resume) the recipes\' missing fold models first; '
+                        'without it only finished folds are scored')
+    parser.add_argument('--train-folds', help='comma-separated fold indices to train '
+                        '(default: all)')
+    parser.add_argument('--stop-after-epoch', type=int, metavar='N',
+                        help='with --train: stop each fold run after epoch N (resume later)')
+    parser.add_argument('--train-root', default=os.path.join('runs', 'cv_train'),
+                        help='folder of the fold runs (default runs/cv_train)')
+    parser.add_argument('--list-folds', action='store_true',
+                        help='print the folds and exit (runs nothing)')
+    add_tracker_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def _tracker_specs(text: str, checkpoint: Optional[str]) -> List[Dict[str, Any]]:
+    specs = []
+    for item in (t.strip() for t in text.split(',')):
+        if not item:
+            continue
+        if item == SIAMSA_PREFIX:
+            specs.append({'kind': 'siamsa', 'label': 'siamsa', 'checkpoint': checkpoint})
+        elif item.startswith(SIAMSA_PREFIX + '@'):
+            path, _, label = item[len(SIAMSA_PREFIX) + 1:].partition('=')
+            if not path:
+                raise ConfigError(f'--trackers {item!r}: siamsa@ needs a checkpoint path')
+            label = label or os.path.splitext(os.path.basename(path))[0]
+            specs.append({'kind': 'siamsa', 'label': label, 'checkpoint': path})
+        else:
+            specs.append({'kind': 'peer', 'label': item})
+    if not specs:
+        raise ConfigError('--trackers lists no tracker')
+    return specs
+
+
+def _siamsa_entry(spec: Dict[str, Any], args: argparse.Namespace, tracks):
+    import siamsa_core
+    from siamsa_core.bundled import default_checkpoint
+    from siamsa_core.cli.common import MISSING_MODEL_HINT, tracker_config
+    from siamsa_core.deploy.builder import ModelChoice, load_inference
+    from siamsa_core.network.checkpoint import file_sha256, read_checkpoint
+    from siamsa_core.runs.cv import ProtocolTracker, seen_tracks
+
+    path = spec['checkpoint'] or default_checkpoint(MISSING_MODEL_HINT)
+    if not os.path.isfile(path):
+        raise ConfigError(f'{spec["label"]}: checkpoint not found: {path}')
+    loaded = load_inference(ModelChoice(checkpoint=spec['checkpoint'], backend=args.backend,
+                                        precision=args.precision, threads=args.threads),
+                            MISSING_MODEL_HINT)
+    config = tracker_config(loaded.backend, args.tracker_set)
+    contents = read_checkpoint(path)
+    provenance = contents.metadata.get('provenance') or {}
+    seen, notes = seen_tracks(provenance.get('training_config')
+                              if isinstance(provenance, dict) else None, tracks)
+    for note in notes:
+        print(f'{spec["label"]}: {note}', file=sys.stderr)
+    print(f'{spec["label"]}: {path}, backend {loaded.choice.backend} {loaded.choice.precision}; '
+          f'trained or selected on {len(seen)} of the {len(tracks)} tracks', file=sys.stderr)
+    fingerprint = {'checkpoint_sha256': file_sha256(path), 'backend': loaded.choice.backend,
+                   'precision': loaded.choice.precision,
+                   'tracker': json.loads(json.dumps(config.__dict__, default=str))}
+    backend = loaded.backend
+    return ProtocolTracker(spec['label'], lambda: siamsa_core.SiamSATracker(backend, config),
+                           False, fingerprint, seen)
+
+
+def _peer_entry(spec: Dict[str, Any], args: argparse.Namespace):
+    import cv2
+
+    from siamsa_core.evaluation.peers import NANO_FILES, VIT_FILE, peer_factory
+    from siamsa_core.network.checkpoint import file_sha256
+    from siamsa_core.runs.cv import ProtocolTracker
+
+    name = spec['label']
+    factory = peer_factory(name, args.peers)
+    files = {'nano': NANO_FILES, 'vit': (VIT_FILE,)}.get(name, ())
+    fingerprint = {'peer': name, 'opencv': cv2.__version__,
+                   'files': {f: file_sha256(os.path.join(args.peers, f)) for f in files}}
+    return ProtocolTracker(name, factory, True, fingerprint, set())
+
+
+def _recipe_specs(items: List[str]) -> List[Dict[str, str]]:
+    specs = []
+    for item in items:
+        path, _, label = item.partition('=')
+        if not os.path.isfile(path):
+            raise ConfigError(f'--recipe {path}: no such file')
+        specs.append({'config': path,
+                      'label': label or os.path.splitext(os.path.basename(path))[0]})
+    return specs
+
+
+def _train_recipes(recipes, folds, tracks, args) -> None:
+    from siamsa_core.runs.cv_train import fold_output_dir, fold_training_config, train_fold
+    from siamsa_core.training.config import load_config
+
+    wanted = ({int(v) for v in args.train_folds.split(',') if v} if args.train_folds
+              else {f.index for f in folds})
+    unknown = wanted - {f.index for f in folds}
+    if unknown:
+        raise ConfigError(f'--train-folds: no fold {sorted(unknown)}')
+    for recipe in recipes:
+        config = load_config(recipe['config'])
+        for fold in folds:
+            if fold.index not in wanted:
+                continue
+            fold_config = fold_training_config(
+                config, fold, fold_output_dir(args.train_root, recipe['label'], fold), tracks)
+            print(f'== {recipe["label"]} fold {fold.index}: training without its '
+                  f'{len(fold.tracks)} tracks -> {fold_config.output_dir}', file=sys.stderr)
+            train_fold(fold_config, log=lambda text: print(text, file=sys.stderr),
+                       stop_after_epoch=args.stop_after_epoch)
+
+
+def _recipe_entries(recipe, folds, args):
+    import siamsa_core
+    from siamsa_core.cli.common import MISSING_MODEL_HINT, tracker_config
+    from siamsa_core.deploy.builder import ModelChoice, load_inference
+    from siamsa_core.network.checkpoint import file_sha256
+    from siamsa_core.runs.cv import ProtocolTracker
+    from siamsa_core.runs.cv_train import fold_output_dir, last_checkpoint
+    from siamsa_core.training.config import load_config
+
+    config = load_config(recipe['config'])
+    entries = []
+    for fold in folds:
+        folder = fold_output_dir(args.train_root, recipe['label'], fold)
+        path = last_checkpoint(folder, config.epochs)
+        if path is None:
+            print(f'{recipe["label"]} fold {fold.index}: not trained yet ({folder}); its '
+                  'tracks are left out of this recipe\'s figures', file=sys.stderr)
+            continue
+        loaded = load_inference(ModelChoice(checkpoint=path, backend=args.backend,
+                                            precision=args.precision, threads=args.threads),
+                                MISSING_MODEL_HINT)
+        tracker = tracker_config(loaded.backend, args.tracker_set)
+        backend = loaded.backend
+        fingerprint = {'checkpoint_sha256': file_sha256(path), 'backend': loaded.choice.backend,
+                       'precision': loaded.choice.precision,
+                       'tracker': json.loads(json.dumps(tracker.__dict__, default=str))}
+        entries.append(ProtocolTracker(
+            f'{recipe["label"]}@fold{fold.index}',
+            (lambda b=backend, c=tracker: siamsa_core.SiamSATracker(b, c)), False, fingerprint,
+            set(), tracks=set(fold.keys), folder=os.path.join(folder, 'cv')))
+    return entries
+
+
+def _select_tracks(tracks, wanted: Optional[str]):
+    if not wanted:
+        return list(tracks)
+    names = [w for w in wanted.split(',') if w]
+    table = {t.key: t for t in tracks}
+    unknown = [n for n in names if n not in table]
+    if unknown:
+        raise ConfigError(f'--tracks: unknown {unknown}; use collection/name, e.g. '
+                          f'{next(iter(table))}')
+    return [table[n] for n in names]
+
+
+def _fmt(summary: Optional[Dict[str, Any]]) -> str:
+    if not summary or summary.get('mean') is None:
+        return '   n/a        '
+    return f'{summary["mean"]:.3f} +- {summary["std"]:.3f}'
+
+
+def _num(value: Optional[float]) -> str:
+    return 'n/a' if value is None else f'{value:.3f}'
+
+
+def _print_report(summary: Dict[str, Any], folds, reference: Optional[str]) -> None:
+    header = f'{"tracker":<20} {"CV AUC (mean+-sd)":>18} {"CV P@20":>16} {"release-init":>14}'
+    header += ' ' + ' '.join(f'{"fold" + str(f.index):>6}' for f in folds)
+    header += f' {"val AUC":>8} {"wins/losses":>12}'
+    print(header)
+    for label, figures in summary.items():
+        per_fold = ' '.join(f'{v:6.3f}' if v is not None else '   n/a'
+                            for v in figures['auc']['folds'])
+        val = figures['val']['auc'] if figures['val'] else None
+        wins = (f'{figures["wins"]}/{figures["losses"]}' if 'wins' in figures else '-')
+        print(f'{label:<20} {_fmt(figures["auc"]):>18} {_fmt(figures["p20"]):>16} '
+              f'{_num(figures["init_release_auc"]["mean"]):>14} {per_fold} '
+              f'{_num(val):>8} {wins:>12}')
+    for label, figures in summary.items():
+        unseen = figures.get('unseen')
+        if not unseen:
+            continue
+        line = (f'{label}: trained or selected on {len(figures["seen"])} tracks; on the '
+                f'{unseen["tracks"]} it never saw: AUC {_fmt(unseen["auc"])}')
+        if 'reference_auc' in unseen:
+            line += (f' against {reference} {_fmt(unseen["reference_auc"])} on the same tracks '
+                     f'(wins {unseen["wins"]}, losses {unseen["losses"]})')
+        line += f'; on the tracks it saw: {_fmt(unseen["seen_auc"])}'
+        print(line)
+
+
+def _plot(path: str, summary: Dict[str, Any], folds) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    labels = list(summary)
+    width = 0.8 / max(len(labels), 1)
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(folds), 3.6))
+    for i, label in enumerate(labels):
+        values = [v if v is not None else np.nan for v in summary[label]['auc']['folds']]
+        ax.bar(np.arange(len(folds)) + i * width - 0.4 + width / 2, values, width,
+               label=f'{label} ({summary[label]["auc"]["mean"]:.3f})')
+    ax.set_xticks(np.arange(len(folds)), [f'fold {f.index}\n{len(f.tracks)} tracks'
+                                          for f in folds])
+    ax.set_ylabel('success AUC (mean over inits)')
+    ax.set_title('Cross-validation folds: every labelled track, perturbed inits')
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the command."""
+    import cv2
+
+    from siamsa_core.evaluation.folds import check_folds, list_tracks, make_folds, \
+        perturbations_by_name
+    from siamsa_core.runs.cv import merge_fold_entries, run_protocol, summarize_protocol
+    from siamsa_core.runtime import configure_threads
+
+    parse_overrides(args.tracker_set)  # a malformed --set fails before any work
+    collections = [c for c in args.collections.split(',') if c]
+    all_tracks = list_tracks(args.datasets, collections)
+    folds = make_folds(all_tracks, args.folds, args.fold_seed)
+    check_folds(folds)
+    for fold in folds:
+        print(f'fold {fold.index}: {len(fold.tracks)} tracks, {fold.frames} frames: '
+              + ', '.join(fold.keys), file=sys.stderr if not args.list_folds else sys.stdout)
+    if args.list_folds:
+        return 0
+    tracks = _select_tracks(all_tracks, args.tracks)
+    perturbations = perturbations_by_name(None if args.inits == 'all'
+                                          else [n for n in args.inits.split(',') if n])
+    specs = _tracker_specs(args.trackers, args.checkpoint) if args.trackers else []
+    recipes = _recipe_specs(args.recipe)
+    labels = [s['label'] for s in specs] + [r['label'] for r in recipes]
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f'two trackers or recipes with one label: {labels}')
+    reference = args.reference or None
+    if reference is not None and reference not in labels:
+        raise ConfigError(f'--reference {reference!r} is not among --trackers')
+    if args.train and not recipes:
+        raise ConfigError('--train needs a --recipe')
+    if args.train:
+        _train_recipes(recipes, folds, all_tracks, args)
+    threads = configure_threads(args.threads)
+    cv2.setNumThreads(threads)
+    entries = [(_siamsa_entry(s, args, all_tracks) if s['kind'] == 'siamsa'
+                else _peer_entry(s, args)) for s in specs]
+    for recipe in recipes:
+        entries.extend(_recipe_entries(recipe, folds, args))
+    print(f'{len(tracks)} tracks, {len(perturbations)} inits '
+          f'({", ".join(p.name for p in perturbations)}), {len(entries)} trackers, '
+          f'OpenCV {cv2.__version__}, {threads} threads', file=sys.stderr)
+    figures = run_protocol(entries, tracks, perturbations, args.out,
+                           log=lambda text: print(text, file=sys.stderr))
+    for recipe in recipes:
+        if any(e.label.startswith(recipe['label'] + '@fold') for e in entries):
+            figures, entries = merge_fold_entries(figures, entries, recipe['label'])
+    summary = summarize_protocol(figures, entries, folds, reference)
+    print(f'cross-validation: {len(folds)} folds, {len(tracks)} tracks, {len(perturbations)} '
+          f'inits, OpenCV {cv2.__version__}')
+    _print_report(summary, folds, reference)
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, 'w', encoding='utf-8') as handle:
+            json.dump({'folds': [{'index': f.index, 'tracks': f.keys, 'frames': f.frames}
+                                 for f in folds],
+                       'inits': [p.name for p in perturbations], 'opencv': cv2.__version__,
+                       'threads': threads, 'trackers': summary, 'runs': figures}, handle,
+                      indent=1)
+    if args.plot:
+        _plot(args.plot, summary, folds)
+        print(f'plot written to {args.plot}', file=sys.stderr)
+    return 0
