@@ -195,7 +195,12 @@ class ValidationConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Everything ``siamsa train`` needs; see ``configs/train_uamt.json``."""
+    """Everything ``siamsa train`` needs; see ``configs/train_uamt.json``.
+
+    ``pair_pool`` > 0 draws every epoch's pairs from one fixed pool of that many pairs (in a new
+    seeded order each epoch); ``feature_cache`` keeps the frozen backbone's outputs of the pool
+    in memory after the first epoch (:mod:`siamsa_core.training.feature_cache`).
+    """
 
     variant: str = 'iros22'
     width: float = 1.0
@@ -220,10 +225,20 @@ class TrainConfig:
     threads: int = 0
     output_dir: str = 'runs/train'
     progress: bool = True
+    pair_pool: int = 0
+    feature_cache: bool = False
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.pairs_per_epoch < 1 or self.batch_size < 1:
             raise ConfigError('epochs, pairs_per_epoch and batch_size must be >= 1')
+        if self.pair_pool < 0:
+            raise ConfigError(f'pair_pool must be >= 0, got {self.pair_pool}')
+        if self.feature_cache and not (self.pair_pool and self.pair_pool == self.pairs_per_epoch
+                                       and self.pair_pool % self.batch_size == 0):
+            raise ConfigError('feature_cache needs pair_pool = pairs_per_epoch, a multiple of '
+                              f'batch_size (got pair_pool {self.pair_pool}, pairs_per_epoch '
+                              f'{self.pairs_per_epoch}, batch_size {self.batch_size}), so that '
+                              'every epoch visits the whole pool')
         if not self.sources:
             raise ConfigError('a training config needs at least one source')
         self.model_config()

@@ -37,6 +37,7 @@ from siamsa_core.network.model import SiamSA
 from siamsa_core.network.random_model import build_random_model
 from siamsa_core.runtime import TORCH_EMULATED_BF16, resolve_device, torch_cpu_has_bf16
 from siamsa_core.training.config import UAMT_LAYOUT_KINDS, TrainConfig
+from siamsa_core.training.feature_cache import FeatureCache, PoolIndexSampler, pool_order
 from siamsa_core.training.labels import Grid, build_targets
 from siamsa_core.training.losses import compute_losses
 from siamsa_core.training.pairs import PairDataset, PairSampler
@@ -128,6 +129,20 @@ class StepIndexSampler(torch.utils.data.Sampler):
         return self.steps * len(range(self.rank, self.batch_size, self.world))
 
 
+class _CachedLoader:
+    """An epoch of a pool whose features are all cached: the batches, no image read."""
+
+    def __init__(self, cache: FeatureCache, sampler: PoolIndexSampler) -> None:
+        self.cache, self.sampler = cache, sampler
+
+    def __len__(self) -> int:
+        return self.sampler.steps
+
+    def __iter__(self):
+        for step in range(self.sampler.steps):
+            yield self.cache.batch(self.sampler.step_indices(step))
+
+
 class _TruncatedDataset(UAMTDataset):
     """A UAMT dataset whose videos stop after ``max_frames`` frames (0: whole videos)."""
 
@@ -212,7 +227,13 @@ class Trainer:
         self._wrap()
         self.grid = Grid.from_config(device=self.device)
         self.dataset = PairDataset(self._sampler(), config.augment, config.pairs_per_epoch,
-                                   self.model.config.template_context_dim)
+                                   self.model.config.template_context_dim, config.pair_pool)
+        self.cache: Optional[FeatureCache] = None
+        if config.feature_cache:
+            if self.unfreezable:
+                raise ConfigError('feature_cache needs the backbone features frozen in every '
+                                  'epoch: drop the unfreeze schedule')
+            self.cache = FeatureCache(self.model)
 
     # -- setup ----------------------------------------------------------------------------
     def _wrap(self) -> None:
@@ -372,8 +393,12 @@ class Trainer:
         for group in self.optimizer.param_groups:
             group['lr'] = lr * group.get('lr_scale', 1.0)
         batch = {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
-        with self._autocast():
+        cached = (self.cache.expecting(batch['pair_index'].tolist()) if self.cache is not None
+                  else contextlib.nullcontext())
+        with self._autocast(), cached:
             outputs = self.network(batch['template'], batch['search'])
+        if self.cache is not None:
+            self.cache.remember(batch)
         generator = torch.Generator().manual_seed(
             (cfg.seed * 1_000_003 + self.step) * 64 + self.rank)
         anchor_wh = batch['anchor_wh'] if self.model.config.box_anchor == 'previous' else None
@@ -400,8 +425,15 @@ class Trainer:
         cfg = self.config
         self.dataset.set_epoch(epoch_index)
         first = epoch_index * cfg.steps_per_epoch
-        sampler = StepIndexSampler(first, cfg.steps_per_epoch, cfg.batch_size, self.rank,
-                                   self.world)
+        if cfg.pair_pool:
+            sampler = PoolIndexSampler(pool_order(cfg.seed, epoch_index, cfg.pair_pool),
+                                       cfg.steps_per_epoch, cfg.batch_size, self.rank,
+                                       self.world)
+            if self.cache is not None and self.cache.has(list(sampler)):
+                return _CachedLoader(self.cache, sampler)
+        else:
+            sampler = StepIndexSampler(first, cfg.steps_per_epoch, cfg.batch_size, self.rank,
+                                       self.world)
         return torch.utils.data.DataLoader(
             self.dataset, batch_size=cfg.batch_size // self.world, sampler=sampler,
             num_workers=cfg.num_workers, pin_memory=self.device.type == 'cuda',
@@ -505,6 +537,8 @@ class Trainer:
                 'fps': float(np.mean([r.fps for r in runs.values()]))}
 
     def close(self) -> None:
-        """Leave the process group (distributed runs)."""
+        """Leave the process group (distributed runs) and give back the cached module."""
+        if self.cache is not None:
+            self.cache.close()
         if self.world > 1 and dist.is_initialized():
             dist.destroy_process_group()

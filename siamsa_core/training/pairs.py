@@ -252,15 +252,19 @@ class PairDataset(torch.utils.data.Dataset):
     A mirrored pair (``augment.flip``) has both crops flipped and ``cx`` negated. With
     ``template_context_dim`` (the model's :attr:`siamsa_core.config.ModelConfig.
     template_context_dim`) the template's pixels outside its target box are dimmed as the
-    tracker dims them.
+    tracker dims them. With ``pool`` > 0 (``TrainConfig.pair_pool``) an index is a pool index:
+    pair ``i`` is epoch 0's pair ``i`` whatever the epoch (the pool's sampler orders them), and
+    items also carry ``pair_index`` (int64).
     """
 
     def __init__(self, sampler: PairSampler, augment: AugmentConfig,
-                 pairs_per_epoch: int, template_context_dim: float = 0.0) -> None:
+                 pairs_per_epoch: int, template_context_dim: float = 0.0,
+                 pool: int = 0) -> None:
         self.sampler = sampler
         self.augment = augment
         self.pairs_per_epoch = int(pairs_per_epoch)
         self.template_context_dim = float(template_context_dim)
+        self.pool = int(pool)
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -271,8 +275,9 @@ class PairDataset(torch.utils.data.Dataset):
         return self.pairs_per_epoch
 
     def __getitem__(self, index: int) -> Dict[str, torch.Tensor]:
-        rng = self.sampler.rng(self.epoch, index)
-        spec = self.sampler.sample(self.epoch, index, rng)
+        epoch = 0 if self.pool else self.epoch
+        rng = self.sampler.rng(epoch, index)
+        spec = self.sampler.sample(epoch, index, rng)
         aug = self.augment
         t_track = self.sampler.tracks[spec.template_track]
         s_track = self.sampler.tracks[spec.search_track]
@@ -302,8 +307,11 @@ class PairDataset(torch.utils.data.Dataset):
             search = paste_distractor(np.ascontiguousarray(search),
                                       target, read_image_bgr(other.image_paths[d_entry]),
                                       other.boxes_xywh[d_entry], rng)
-        return {'template': torch.from_numpy(template.transpose(2, 0, 1).astype(np.float32)),
+        item = {'template': torch.from_numpy(template.transpose(2, 0, 1).astype(np.float32)),
                 'search': torch.from_numpy(search.transpose(2, 0, 1).astype(np.float32)),
                 'target': torch.from_numpy(target.astype(np.float32)),
                 'negative': torch.tensor(spec.negative),
                 'anchor_wh': torch.from_numpy(anchor_wh.astype(np.float32))}
+        if self.pool:
+            item['pair_index'] = torch.tensor(int(index))
+        return item
