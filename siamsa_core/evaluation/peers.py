@@ -28,10 +28,12 @@ class PeerUnavailableError(ConfigError):
 
 @dataclass
 class PeerResult:
-    """One frame of a peer tracker: ``box_xywh`` px and OpenCV's success flag."""
+    """One frame of a peer tracker: ``box_xywh`` px, OpenCV's success flag and, for trackers
+    that report one (NanoTrack, VitTrack: ``getTrackingScore()``), the score (else None)."""
 
     box_xywh: Tuple[float, float, float, float]
     ok: bool
+    score: Optional[float] = None
 
 
 def _to_rect(box_xywh: Sequence[float]) -> Tuple[int, int, int, int]:
@@ -68,7 +70,8 @@ class OpenCVTracker:
         box = tuple(float(v) for v in rect)
         if box[2] > 0 and box[3] > 0:
             self._last = box
-        return PeerResult(self._last, bool(ok))
+        score = getattr(self._tracker, 'getTrackingScore', None)
+        return PeerResult(self._last, bool(ok), float(score()) if score is not None else None)
 
 
 def _model_path(peers_dir: Optional[str], name: str, tracker: str) -> str:

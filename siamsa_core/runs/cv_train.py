@@ -3,7 +3,10 @@
 For fold ``f``, :func:`fold_training_config` takes the recipe and removes fold ``f``'s tracks
 from every source that reads a track collection (``uamt``, ``crop511``, ``patches`` sources
 whose root is named ``train``, ``train_extra`` or ``val``), so the model trained for fold ``f``
-never saw the tracks it is scored on. The epoch is not chosen: the last one is the fold's model
+never saw the tracks it is scored on. Such a source also leaves out every video of its root's
+``anno/`` folder named ``<held-out video>__<anything>``: the teacher's pseudo tracks of a video
+(``runs/teacher/train/anno/<video>__t001.txt``, :mod:`siamsa_core.training.teacher`) go with
+that video. The epoch is not chosen: the last one is the fold's model
 (a choice among epochs would need an inner split; recipes compare by their last epoch), and the
 in-training validation is switched off (it would read tracks of other folds to no purpose).
 
@@ -23,6 +26,9 @@ from siamsa_core.evaluation.folds import TRACK_COLLECTIONS, Fold, Track
 from siamsa_core.runs.cv import seen_tracks
 
 _COLLECTION_KINDS = ('uamt', 'crop511', 'patches')
+# ``<video>__<piece>``: a video made from another (siamsa_core.training.teacher names its
+# pseudo tracks ``<video>__t<NNN>``).
+DERIVED_SEPARATOR = '__'
 
 
 def fold_training_config(config, fold: Fold, output_dir: str, tracks: Sequence[Track],
@@ -57,13 +63,26 @@ def fold_training_config(config, fold: Fold, output_dir: str, tracks: Sequence[T
     for source in config.sources:
         collection = os.path.basename(os.path.normpath(source.root))
         if source.kind in _COLLECTION_KINDS and collection in TRACK_COLLECTIONS:
-            excluded = tuple(sorted(set(source.exclude_videos) | set(held_out.get(collection,
-                                                                                  []))))
+            names = held_out.get(collection, [])
+            excluded = tuple(sorted(set(source.exclude_videos) | set(names)
+                                    | set(derived_videos(source.root, names))))
             source = dataclasses.replace(source, exclude_videos=excluded)
         sources.append(source)
     validation = dataclasses.replace(config.validation, root='', videos=())
     return dataclasses.replace(config, sources=tuple(sources), validation=validation,
                                output_dir=output_dir)
+
+
+def derived_videos(root: str, videos: Sequence[str]) -> List[str]:
+    """Videos of ``root/anno/`` named ``<video>__<anything>`` for one of ``videos`` (pieces
+    made from those videos, such as teacher pseudo tracks); none when ``root`` has no
+    ``anno/`` folder."""
+    anno = os.path.join(root, 'anno')
+    if not videos or not os.path.isdir(anno):
+        return []
+    prefixes = tuple(f'{v}{DERIVED_SEPARATOR}' for v in videos)
+    return sorted(n[:-4] for n in os.listdir(anno)
+                  if n.endswith('.txt') and n.startswith(prefixes))
 
 
 def checkpoint_seen_tracks(path: str, tracks: Sequence[Track]) -> List[str]:

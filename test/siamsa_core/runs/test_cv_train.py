@@ -54,3 +54,23 @@ def test_fold_paths(tmp_path):
     assert last_checkpoint(str(tmp_path), 3) is None
     (tmp_path / 'epoch_003.pt').write_bytes(b'')
     assert last_checkpoint(str(tmp_path), 3) == str(tmp_path / 'epoch_003.pt')
+
+
+def test_pieces_of_a_held_out_video_leave_with_it(tmp_path):
+    """A collection-named root's ``<video>__*`` videos (teacher pseudo tracks) go with the
+    video they were made from."""
+    root = tmp_path / 'teacher' / 'train'
+    (root / 'anno').mkdir(parents=True)
+    for name in ('A__t001', 'A__t002', 'AB__t001', 'K__t001', 'A', 'A_t003'):
+        (root / 'anno' / f'{name}.txt').write_text('1,2,3,4\n')
+    recipe = _recipe(sources=[{'kind': 'uamt', 'root': str(root)},
+                              {'kind': 'uamt', 'root': '/d/train'}])
+    config = fold_training_config(recipe, FOLD, '/o', TRACKS)
+    assert config.sources[0].exclude_videos == ('A', 'A__t001', 'A__t002')
+    assert config.sources[1].exclude_videos == ('A',)
+    other = tmp_path / 'teacher' / 'pseudo'
+    (other / 'anno').mkdir(parents=True)
+    (other / 'anno' / 'A__t001.txt').write_text('1,2,3,4\n')
+    config = fold_training_config(_recipe(sources=[{'kind': 'uamt', 'root': str(other)}]),
+                                  FOLD, '/o', TRACKS)
+    assert config.sources[0].exclude_videos == ()
