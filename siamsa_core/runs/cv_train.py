@@ -24,11 +24,9 @@ from typing import Callable, Dict, List, Optional, Sequence
 from siamsa_core.errors import ConfigError
 from siamsa_core.evaluation.folds import TRACK_COLLECTIONS, Fold, Track
 from siamsa_core.runs.cv import seen_tracks
+from siamsa_core.training.sources import DERIVED_VIDEO_SEPARATOR
 
 _COLLECTION_KINDS = ('uamt', 'crop511', 'patches')
-# ``<video>__<piece>``: a video made from another (siamsa_core.training.teacher names its
-# pseudo tracks ``<video>__t<NNN>``).
-DERIVED_SEPARATOR = '__'
 
 
 def fold_training_config(config, fold: Fold, output_dir: str, tracks: Sequence[Track],
@@ -80,7 +78,7 @@ def derived_videos(root: str, videos: Sequence[str]) -> List[str]:
     anno = os.path.join(root, 'anno')
     if not videos or not os.path.isdir(anno):
         return []
-    prefixes = tuple(f'{v}{DERIVED_SEPARATOR}' for v in videos)
+    prefixes = tuple(f'{v}{DERIVED_VIDEO_SEPARATOR}' for v in videos)
     return sorted(n[:-4] for n in os.listdir(anno)
                   if n.endswith('.txt') and n.startswith(prefixes))
 

@@ -8,6 +8,9 @@ from *different* videos.
 Readers:
 - :func:`uamt_tracks` — the UAMT layout (``data_seq/`` + ``anno/``), e.g. ``datasets/train`` and
   ``datasets/train_extra``; optionally shrinking tracks played backwards as approach tracks.
+  Frames may be symlinks (the teacher's pseudo tracks, :mod:`siamsa_core.training.teacher`,
+  link the original frames); a video named ``<video>__<piece>`` was made from ``<video>`` and
+  shares its ``video_key``, so a negative pair never takes it for another video.
 - :func:`image_tracks` — still images with ``boxes.json`` (``{image: [[x, y, w, h, class]...]}``):
   one single-frame track per box, template and search from the same image (COCO-style).
 - :func:`got10k_tracks` — GOT-10k's raw layout (``<split>/list.txt``, ``<split>/<seq>/
@@ -113,12 +116,22 @@ def _uamt_videos(source: SourceConfig, exclude: Sequence[str]):
             yield dataset.name, name, dataset.video(name)
 
 
+# ``<video>__<piece>``: a video made from another (the teacher's ``<video>__t<NNN>``).
+DERIVED_VIDEO_SEPARATOR = '__'
+
+
+def source_video(name: str) -> str:
+    """The video a ``<video>__<piece>`` video was made from (any other name: itself)."""
+    return name.split(DERIVED_VIDEO_SEPARATOR, 1)[0] or name
+
+
 def uamt_tracks(source: SourceConfig, exclude: Sequence[str] = ()) -> List[Track]:
     """Tracks of a UAMT-layout dataset (one per video), minus the ``exclude`` videos."""
     tracks = []
     for prefix, name, video in _uamt_videos(source, exclude):
         indices = list(range(len(video)))
-        track = _track(f'{prefix}/{name}', f'{prefix}/{name}', indices, video.frame_paths,
+        track = _track(f'{prefix}/{name}', f'{prefix}/{source_video(name)}', indices,
+                       video.frame_paths,
                        list(video.gt_xywh), source.frame_range)
         if track is None:
             continue

@@ -62,7 +62,7 @@ SEED_MIN_SIDE_PX = 8
 # Canny thresholds on the grey frame (0-255): edges of texture and object outlines, not of
 # JPEG noise on a flat region.
 CANNY_LOW, CANNY_HIGH = 50, 150
-TRACK_SEPARATOR = '__t'
+TRACK_SEPARATOR = '__t'  # a DERIVED_VIDEO_SEPARATOR piece (training.sources)
 OUTCOMES = ('kept', 'score', 'round_trip', 'short', 'flat')
 
 

@@ -139,6 +139,7 @@ def test_the_uamt_reader_reads_the_written_tracks(clip, tmp_path):
     out, tracks, _ = _written(tmp_path, root)
     read = uamt_tracks(SourceConfig('uamt', out))
     assert [t.name for t in read] == ['train/square__t001', 'train/square__t002']
+    assert {t.video_key for t in read} == {'train/square'}  # never each other's negatives
     originals = UAMTDataset(root).video('square').frame_paths
     for got, track in zip(read, tracks):
         np.testing.assert_allclose(got.boxes_xywh, track.boxes_xywh)
