@@ -14,7 +14,7 @@ TEACHER_KIND = 'teacher'
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add the ``prepare`` subcommand."""
-    from siamsa_core.training.teacher import TeacherConfig
+    from siamsa_core.training.teacher import PROPOSALS, TeacherConfig
 
     defaults = TeacherConfig()
     prepare = commands.add_parser('prepare', help='pre-crop training data to 511x511 crops '
@@ -51,6 +51,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     teacher.add_argument('--max-label-iou', type=float, default=defaults.max_label_iou,
                          help='highest IoU of a seed box with the labelled box, 1 = no filter '
                          f'(default {defaults.max_label_iou})')
+    teacher.add_argument('--proposals', choices=PROPOSALS, default=defaults.proposals,
+                         help='seed boxes: random (default) or mser (boxes of the frame\'s '
+                         'MSER regions)')
     teacher.add_argument('--seed', type=int, default=defaults.seed,
                          help=f'seed of the seed boxes (default {defaults.seed})')
     teacher.add_argument('--overwrite', action='store_true',
@@ -66,7 +69,8 @@ def teacher_config(args: argparse.Namespace):
                          seed_frame_step=args.seed_frame_step, max_length=args.max_length,
                          min_score=args.min_score, min_fb_iou=args.min_fb_iou,
                          min_edge_density=args.min_edge_density,
-                         max_label_iou=args.max_label_iou, seed=args.seed)
+                         max_label_iou=args.max_label_iou, seed=args.seed,
+                         proposals=args.proposals)
 
 
 def run_teacher(args: argparse.Namespace) -> int:

@@ -18,6 +18,9 @@ Method, per video of the collection:
    track) or when it overlaps the labelled box of that frame by more than ``max_label_iou``
    (the point is the *other* objects and regions; the labelled target has its track already).
    OpenCV's saliency module is contrib-only, so the edge density is the cheap objectness here.
+   ``proposals='mser'`` draws the boxes among the frame's MSER regions (``cv2.MSER``, about
+   50 ms per frame: blobs of stable grey level, often whole objects) that pass the same
+   size, aspect, edge and label rules instead of uniformly.
 2. **Forward.** The teacher starts on the seed and runs forward for up to ``max_length``
    stored frames (the seed frame included), and stops at the first frame whose
    ``getTrackingScore()`` is below ``min_score`` (or whose update fails).
@@ -64,6 +67,7 @@ SEED_MIN_SIDE_PX = 8
 CANNY_LOW, CANNY_HIGH = 50, 150
 TRACK_SEPARATOR = '__t'  # a DERIVED_VIDEO_SEPARATOR piece (training.sources)
 OUTCOMES = ('kept', 'score', 'round_trip', 'short', 'flat')
+PROPOSALS = ('random', 'mser')
 
 
 @dataclass(frozen=True)
@@ -83,6 +87,7 @@ class TeacherConfig:
         min_edge_density: lowest share of Canny edge pixels inside a seed box (0: no filter).
         max_label_iou: highest IoU of a seed box with the frame's labelled box (1: no filter).
         seed_tries: random boxes drawn per seed before it is dropped as flat.
+        proposals: ``'random'`` boxes or ``'mser'`` region boxes (module docstring).
     """
 
     seeds_per_frame: int = 2
@@ -96,8 +101,11 @@ class TeacherConfig:
     min_edge_density: float = 0.04
     max_label_iou: float = 0.5
     seed_tries: int = 20
+    proposals: str = 'random'
 
     def __post_init__(self) -> None:
+        if self.proposals not in PROPOSALS:
+            raise ConfigError(f'proposals must be one of {PROPOSALS}, got {self.proposals!r}')
         for name in ('seeds_per_frame', 'seed_frame_step', 'seed_tries'):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < 1:
@@ -317,13 +325,25 @@ def edge_density(integral: np.ndarray, box_xywh: Sequence[float]) -> float:
     return float(total) / float(max(1, w * h))
 
 
+def _mser_boxes(image_bgr: np.ndarray) -> List[Tuple[float, float, float, float]]:
+    """Distinct bounding boxes of the frame's MSER regions within the seed area range."""
+    import cv2
+
+    grey = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
+    mser = cv2.MSER_create()
+    mser.setMinArea(max(1, int(SEED_AREA_RANGE[0] * grey.size / 4)))
+    mser.setMaxArea(int(SEED_AREA_RANGE[1] * grey.size))
+    _, boxes = mser.detectRegions(grey)
+    return sorted({tuple(float(v) for v in b) for b in np.asarray(boxes).reshape(-1, 4)})
+
+
 def seed_boxes(image_bgr: np.ndarray, count: int, rng: np.random.Generator,
                config: TeacherConfig, label_xywh: Optional[Sequence[float]] = None
                ) -> Tuple[List[Tuple[float, float, float, float]], int]:
     """Up to ``count`` integer seed boxes on one frame (module docstring, step 1).
 
-    Returns ``(boxes, flat)``: the boxes found and how many seeds found none in
-    ``config.seed_tries`` draws.
+    Returns ``(boxes, flat)``: the boxes found and how many seeds found none (in
+    ``config.seed_tries`` random draws, or among the frame's MSER boxes).
     """
     height, width = image_bgr.shape[:2]
     integral = _edge_integral(image_bgr) if config.min_edge_density > 0 else None
@@ -331,6 +351,23 @@ def seed_boxes(image_bgr: np.ndarray, count: int, rng: np.random.Generator,
     if label_xywh is not None and np.all(np.isfinite(label_xywh)) and \
             label_xywh[2] > 0 and label_xywh[3] > 0:
         label = np.asarray(label_xywh, np.float64)
+
+    def sized(box):
+        w, h = box[2], box[3]
+        return (w >= SEED_MIN_SIDE_PX and h >= SEED_MIN_SIDE_PX
+                and SEED_AREA_RANGE[0] <= w * h / (width * height) <= SEED_AREA_RANGE[1]
+                and SEED_ASPECT_RANGE[0] <= w / h <= SEED_ASPECT_RANGE[1])
+
+    def usable(box):
+        if integral is not None and edge_density(integral, box) < config.min_edge_density:
+            return False
+        return not (label is not None and config.max_label_iou < 1.0
+                    and iou_xywh(np.asarray(box), label)[0] > config.max_label_iou)
+
+    if config.proposals == 'mser':
+        candidates = [b for b in _mser_boxes(image_bgr) if sized(b) and usable(b)]
+        order = rng.permutation(len(candidates))[:count]
+        return [candidates[i] for i in order], count - len(order)
     boxes, flat = [], 0
     for _ in range(count):
         for _ in range(config.seed_tries):
@@ -342,13 +379,9 @@ def seed_boxes(image_bgr: np.ndarray, count: int, rng: np.random.Generator,
                 continue
             box = (float(rng.integers(0, width - w + 1)), float(rng.integers(0, height - h + 1)),
                    float(w), float(h))
-            if integral is not None and edge_density(integral, box) < config.min_edge_density:
-                continue
-            if label is not None and config.max_label_iou < 1.0 and \
-                    iou_xywh(np.asarray(box), label)[0] > config.max_label_iou:
-                continue
-            boxes.append(box)
-            break
+            if usable(box):
+                boxes.append(box)
+                break
         else:
             flat += 1
     return boxes, flat

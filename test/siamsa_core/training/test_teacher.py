@@ -93,6 +93,11 @@ def test_seed_boxes_skip_flat_regions_and_the_labelled_box(clip):
         assert not (box[0] >= FLAT_X)  # a box inside the flat band has no edges
     again, _ = teacher.seed_boxes(image, 30, np.random.default_rng(1), config, truth[0])
     assert again == boxes
+    mser = teacher.TeacherConfig(proposals='mser', max_label_iou=1.0)
+    proposed, flat = teacher.seed_boxes(image, 3, np.random.default_rng(1), mser, truth[0])
+    assert len(proposed) + flat == 3 and proposed
+    assert max(teacher.iou_xywh(np.asarray(proposed), np.tile(truth[0], (len(proposed), 1))))\
+        > 0.5  # the square is a stable region
 
 
 def _written(tmp_path, root):
@@ -185,7 +190,8 @@ def test_truth_check_scores_the_labelled_seeds(clip, make_teacher):
 @pytest.mark.parametrize('settings', [
     {'seeds_per_frame': 0}, {'seed_frame_step': 0}, {'max_length': 1}, {'min_length': 1},
     {'min_score': 1.5}, {'min_fb_iou': -0.1}, {'min_score': float('nan')},
-    {'max_label_iou': 2.0}, {'fb_retries': -1}, {'seeds_per_frame': 1.5}])
+    {'max_label_iou': 2.0}, {'fb_retries': -1}, {'seeds_per_frame': 1.5},
+    {'proposals': 'saliency'}])
 def test_bad_settings_raise_config_errors(settings):
     with pytest.raises(ConfigError):
         teacher.TeacherConfig(**settings)
