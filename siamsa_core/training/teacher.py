@@ -79,7 +79,8 @@ class TeacherConfig:
         seed_frame_step: seed on every n-th stored frame (``S``).
         max_length: longest pseudo track in stored frames, the seed frame included (``L``).
         min_length: shortest pseudo track kept (>= 2: a template and a search frame).
-        min_score: lowest teacher score (``getTrackingScore()``, 0..1) of a kept frame.
+        min_score: lowest teacher score (``getTrackingScore()``, 0..1) of a kept frame (the
+            defaults of both thresholds are the setting chosen in docs/training.md).
         min_fb_iou: lowest IoU of the backward run with the seed, and of the backward with the
             forward box on every kept frame.
         fb_retries: how often a failed round trip is retried on the forward part's first half.
@@ -94,8 +95,8 @@ class TeacherConfig:
     seed_frame_step: int = 10
     max_length: int = 20
     min_length: int = 3
-    min_score: float = 0.5
-    min_fb_iou: float = 0.5
+    min_score: float = 0.8
+    min_fb_iou: float = 0.6
     fb_retries: int = 1
     seed: int = 0
     min_edge_density: float = 0.04
