@@ -6,8 +6,12 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from typing import TYPE_CHECKING
 
 from siamsa_core.training.config import PREPARE_KINDS
+
+if TYPE_CHECKING:
+    from siamsa_core.training.teacher import TeacherConfig
 
 TEACHER_KIND = 'teacher'
 
@@ -61,7 +65,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     prepare.set_defaults(func=run)
 
 
-def teacher_config(args: argparse.Namespace):
+def teacher_config(args: argparse.Namespace) -> 'TeacherConfig':
     """The :class:`~siamsa_core.training.teacher.TeacherConfig` of the options (checked)."""
     from siamsa_core.training.teacher import TeacherConfig
 

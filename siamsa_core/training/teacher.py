@@ -48,11 +48,14 @@ import os
 import shutil
 import zlib
 from dataclasses import asdict, dataclass, field
-from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from siamsa_core.errors import ConfigError
+
+if TYPE_CHECKING:
+    from siamsa_core.datasets import Video
 
 LOG = logging.getLogger(__name__)
 
@@ -404,7 +407,7 @@ def _dataset(root: str, videos: Optional[Sequence[str]]):
     return UAMTDataset(root, list(videos) if videos else None)
 
 
-def video_outcomes(make_teacher: Callable[[], object], collection: str, video,
+def video_outcomes(make_teacher: Callable[[], object], collection: str, video: 'Video',
                    config: TeacherConfig) -> Iterator[Tuple[int, List[Outcome]]]:
     """``(seed frame, its seeds' outcomes)`` for each seed frame of one video
     (a :class:`~siamsa_core.datasets.Video`); a seed that found no box is ``'flat'``."""
