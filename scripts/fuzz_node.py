@@ -30,7 +30,7 @@ import time
 import cv2
 import numpy as np
 
-from node_process import node_pid, proc_status_kb  # scripts/node_process.py
+from ros_benchmark import node_pid, proc_status_kb  # scripts/ros_benchmark.py
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VALID_T0 = 1_700_000_000_000_000_000

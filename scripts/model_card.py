@@ -71,7 +71,7 @@ def main() -> int:
                         help='training runs that continued from the shipped model but were not '
                         'shipped (their per-epoch log is listed)')
     parser.add_argument('--notes', default='', help='a markdown file appended as is')
-    parser.add_argument('--recipe', default='scripts/train_default.sh',
+    parser.add_argument('--recipe', default='scripts/train_bundled.sh',
                         help='the command that reproduces the model (shown in the card)')
     parser.add_argument('--data-note', default='',
                         help='a sentence on how the training folders were made')

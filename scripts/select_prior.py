@@ -3,7 +3,7 @@
 
 Each candidate (epoch checkpoint x head weight) tracks the run's held-back training videos (the
 ``validation`` videos of its config, never trained on) and held-back simulated approaches
-(``scripts/render_approaches.sh runs/data/sim_select 3000 6 photo``); one line per candidate
+(``scripts/train_recipe.sh render runs/data/sim_select 3000 6 photo``); one line per candidate
 with both AUCs and their mean, best last. ``datasets/val`` is never read.
 
     .venv/bin/python scripts/select_prior.py runs/effnet_prior --epochs 3-8 \
@@ -81,8 +81,8 @@ def main() -> int:
     parser.add_argument('run', help='training run folder (config.json, epoch_NNN.pt)')
     parser.add_argument('--epochs', type=_epochs, help='e.g. 3-8')
     parser.add_argument('--checkpoints', nargs='+',
-                        help='score these files instead of the run\'s epochs (e.g. averages '
-                        'of scripts/average_checkpoints.py); the run gives the held-back videos')
+                        help='score these files instead of the run\'s epochs (e.g. weight '
+                        'averages); the run gives the held-back videos')
     parser.add_argument('--weights', default='0,0.3,1', help='head_logit_weight values')
     parser.add_argument('--sims', required=True, help='held-back simulated approaches (UAMT)')
     parser.add_argument('--threads', type=int, default=1)

@@ -67,7 +67,3 @@ __all__ = [
 from siamsa_core.tracking.tracker import SiamSATracker, TrackerState, TrackResult  # noqa: E402
 
 __all__ += ['SiamSATracker', 'TrackResult', 'TrackerState']
-
-from siamsa_core import _moved  # noqa: E402
-
-_moved.install()

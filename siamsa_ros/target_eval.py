@@ -3,12 +3,13 @@
 Per frame matched by image stamp: the absolute X / Y / Z errors of the filtered position, and
 whether the true position lies inside the estimate's 95 % ellipsoid (squared Mahalanobis
 distance of the truth under the pose covariance below the chi-square 3-dof quantile 7.81). A
-consistent covariance puts about 95 % of the frames inside.
+consistent covariance puts about 95 % of the frames inside. Pure numpy on messages already read:
+``siamsa_ros.bag.score.target_errors`` reads the bags.
 """
 
 from __future__ import annotations
 
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Tuple
 
 import numpy as np
 
@@ -30,33 +31,3 @@ def coverage_flags(estimates: np.ndarray, covariances: np.ndarray,
         error = true - mean
         flags.append(float(error @ np.linalg.solve(covariance, error)) <= CHI2_3DOF_95)
     return np.array(flags, bool)
-
-
-def target_errors(truth_bag: str, recorded: str, node_name: str = 'siamsa_tracker'
-                  ) -> Optional[dict]:
-    """Errors and 95 % coverage of the recorded ``~/target``; None without truth or target."""
-    from siamsa_ros.bag import GROUND_TRUTH_POSITION_TOPIC, deserialize, output_topic, read_bag
-    from siamsa_ros.bag.score import _points_by_stamp
-    from siamsa_ros.conversions import stamp_to_ns
-
-    truth = _points_by_stamp(truth_bag, GROUND_TRUTH_POSITION_TOPIC)
-    targets: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}
-    for message in read_bag(recorded, [output_topic('target', node_name)]):
-        msg = deserialize(message)
-        targets[stamp_to_ns(msg.header.stamp)] = odometry_position(msg)
-    matched = [s for s in sorted(truth) if s in targets]
-    if not truth or not matched:
-        return None
-    true = np.array([truth[s] for s in matched], np.float64)
-    est = np.array([targets[s][0] for s in matched])
-    cov = np.array([targets[s][1] for s in matched])
-    error = np.abs(est - true)
-    relative = error / true[:, 2:3]
-    summary = {'frames_with_target': len(matched),
-               'coverage_95': float(coverage_flags(est, cov, true).mean())}
-    for axis, name in enumerate('xyz'):
-        summary[f'{name}_median_m'] = float(np.median(error[:, axis]))
-        summary[f'{name}_p90_m'] = float(np.percentile(error[:, axis], 90))
-        summary[f'{name}_median_fraction_of_range'] = float(np.median(relative[:, axis]))
-        summary[f'{name}_p90_fraction_of_range'] = float(np.percentile(relative[:, axis], 90))
-    return {'summary': summary, 'stamps': matched, 'estimate_m': est, 'true_m': true}

@@ -3,15 +3,15 @@
 Rules (README, *Repository layout*): the core never imports ROS; evaluation never imports the
 network, the tracker or the backends (it scores boxes); the network knows no tracker, training,
 deployment or runs; the simulator needs no model; inference (network, tracking, deploy) never
-imports training code; and no module imports another that imports it back, even from inside a
-function (the old backends / export / quantize circle). Imports inside functions count.
+imports training code; and no module of the house (siamsa_core and siamsa_ros) imports another
+that imports it back, even from inside a function or under ``if TYPE_CHECKING:``. Imports inside
+functions count.
 """
 
 import ast
 import os
 import subprocess
 import sys
-import warnings
 
 import pytest
 
@@ -88,14 +88,20 @@ def test_layering_rule(who, forbidden, why):
     assert offenders == [], why
 
 
-def test_no_import_cycles():
+def import_cycles(graph):
+    """The import circles of ``graph`` (module -> the modules it imports), each as a sorted list.
+
+    Tarjan's strongly connected components over the modules of ``graph`` (imports of modules
+    outside it are ignored); a component of more than one module, or a module importing itself,
+    is a circle.
+    """
     index, low, stack, on_stack, cycles = {}, {}, [], set(), []
 
-    def visit(module):  # Tarjan's strongly connected components
+    def visit(module):
         index[module] = low[module] = len(index)
         stack.append(module)
         on_stack.add(module)
-        for other in sorted(GRAPH[module] & set(GRAPH)):
+        for other in sorted(set(graph[module]) & set(graph)):
             if other not in index:
                 visit(other)
                 low[module] = min(low[module], low[other])
@@ -109,13 +115,54 @@ def test_no_import_cycles():
                 component.append(other)
                 if other == module:
                     break
-            if len(component) > 1:
+            if len(component) > 1 or module in graph[module]:
                 cycles.append(sorted(component))
 
-    for module in sorted(GRAPH):
+    for module in sorted(graph):
         if module not in index:
             visit(module)
-    assert cycles == []
+    return sorted(cycles)
+
+
+# The whole house: the core and the ROS package, imports inside functions and under
+# ``if TYPE_CHECKING:`` included (a circle there is one refactoring away from a real one).
+HOUSE_MODULES = {**CORE, **_modules('siamsa_ros')}
+HOUSE = {name: _imports(path, HOUSE_MODULES) for name, path in HOUSE_MODULES.items()}
+
+
+def test_the_house_has_no_import_cycle():
+    assert 'siamsa_ros.bag.replay' in HOUSE and 'siamsa_core.tracking.tracker' in HOUSE
+    assert import_cycles(HOUSE) == []
+
+
+def test_the_cycle_finder_finds_cycles():
+    """A circle of three, a pair and a self-import are found; a diamond and outside names are
+    not circles."""
+    graph = {'a': {'b'}, 'b': {'c', 'numpy'}, 'c': {'a'}, 'd': {'e', 'f'}, 'e': {'g'},
+             'f': {'g'}, 'g': set(), 'h': {'i'}, 'i': {'h'}, 'j': {'j'}}
+    assert import_cycles(graph) == [['a', 'b', 'c'], ['h', 'i'], ['j']]
+    assert import_cycles({k: v for k, v in graph.items() if k in 'defg'}) == []
+
+
+def test_the_cycle_finder_sees_the_old_bag_circles(tmp_path):
+    """The two circles removed in issue 37, written as files and scanned like the house."""
+    files = {
+        'pkg/__init__.py': '',
+        'pkg/bag/__init__.py': 'from pkg.bag.score import evaluate\n',
+        'pkg/bag/record.py': ('from typing import TYPE_CHECKING\n'
+                              'if TYPE_CHECKING:\n    from pkg.bag.replay import ReplayResult\n'),
+        'pkg/bag/replay.py': 'from pkg.bag.record import write_record\n',
+        'pkg/bag/score.py': 'def evaluate():\n    from pkg.target_eval import target_errors\n',
+        'pkg/target_eval.py': 'def target_errors():\n    from pkg.bag import read_bag\n',
+    }
+    for rel, text in files.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(text)
+    modules = {rel[:-3].replace('/', '.').replace('.__init__', ''): str(tmp_path / rel)
+               for rel in files}
+    graph = {name: _imports(path, modules) for name, path in modules.items()}
+    assert import_cycles(graph) == [['pkg.bag', 'pkg.bag.score', 'pkg.target_eval'],
+                                    ['pkg.bag.record', 'pkg.bag.replay']]
 
 
 def test_every_subpackage_says_what_it_is():
@@ -132,26 +179,6 @@ def test_the_scan_sees_the_imports():
     assert 'siamsa_core.evaluation' in GRAPH['siamsa_core.training.engine']
     assert 'torch' in GRAPH['siamsa_core.network.model']
     assert len(CORE) > 50
-
-
-def test_old_module_paths_still_import_with_a_warning():
-    from siamsa_core import _moved
-
-    for old in _moved.MOVED:
-        code = ('import importlib, warnings; import siamsa_core; '
-                'warnings.simplefilter("error", DeprecationWarning); '
-                f'importlib.import_module({old!r})')
-        proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                              cwd=REPO_ROOT)
-        assert proc.returncode != 0 and 'moved to' in proc.stderr, (old, proc.stderr)
-    with warnings.catch_warnings():
-        warnings.simplefilter('ignore', DeprecationWarning)
-        import siamsa_core.tracker
-        import siamsa_core.tracking.tracker
-        from siamsa_core.backends import OnnxBackend, TorchBackend, build_backend  # noqa: F401
-        from siamsa_core.export import TEMPLATE_FILE, _require_onnx  # noqa: F401
-    assert siamsa_core.tracker is siamsa_core.tracking.tracker
-    assert siamsa_core.tracker.__spec__.name == 'siamsa_core.tracking.tracker'
 
 
 def test_importing_siamsa_core_loads_no_ros():

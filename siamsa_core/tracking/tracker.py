@@ -385,7 +385,7 @@ class SiamSATracker:
         ``state.size_wh``) as a step does, and returns the chosen cell's box ``(dx, dy, w, h)``
         float64: the centre's offset from ``state.center_xy`` and the regressed size, image
         px (NaN where the network gives NaN). For measuring the regression alone (teacher
-        forcing: ``scripts/size_bias_report.py``) and for ``size_calibration``.
+        forcing: ``scripts/size_bias_report.py``, docs/probes.md) and for ``size_calibration``.
         """
         image = check_image_bgr(image_bgr)
         size = np.asarray(state.size_wh if size_wh is None else size_wh, np.float64)

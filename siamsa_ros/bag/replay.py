@@ -5,76 +5,16 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional, Tuple
-
-import numpy as np
+from typing import Callable, Optional
 
 from siamsa_ros.bag.io import (DEFAULT_NODE, GROUND_TRUTH_POSITION_TOPIC, GROUND_TRUTH_TOPIC,
                                IMAGE_TYPES, OUTPUT_TYPES, OUTPUTS, BagError, deserialize,
                                init_topic, message_class, output_topic, polygon_box, read_bag,
                                shift_stamp)
-from siamsa_ros.bag.record import write_record, write_results_file
+from siamsa_ros.bag.record import ReplayResult, write_record, write_results_file
 from siamsa_ros.conversions import stamp_to_ns
 
 _LOG = logging.getLogger(__name__)
-
-
-@dataclass
-class ReplayResult:
-    """What a replay observed: per image stamp, send time, answers and node-reported timings."""
-
-    image_stamps: List[int] = field(default_factory=list)
-    init_stamp: Optional[int] = None
-    sent_s: Dict[int, float] = field(default_factory=dict)
-    answered_s: Dict[int, float] = field(default_factory=dict)
-    boxes: Dict[int, Tuple[float, float, float, float]] = field(default_factory=dict)
-    step_ms: Dict[int, float] = field(default_factory=dict)
-    processing_ms: Dict[int, float] = field(default_factory=dict)
-    statuses: Dict[int, str] = field(default_factory=dict)
-    outputs: List[Tuple[str, int, bytes]] = field(default_factory=list)
-
-    def tracked_stamps(self) -> List[int]:
-        """Image stamps at or after the first init (those that must get a box)."""
-        if self.init_stamp is None:
-            return []
-        return [s for s in self.image_stamps if s >= self.init_stamp]
-
-    def latency_ms(self) -> np.ndarray:
-        """End-to-end latency per answered tracked frame after the init frame, ms.
-
-        From publishing the image to receiving the node's ``~/status`` for it.
-        """
-        return np.array([(self.answered_s[s] - self.sent_s[s]) * 1e3
-                         for s in self.tracked_stamps() if s in self.answered_s
-                         and s in self.sent_s and s != self.init_stamp], np.float64)
-
-    def summary(self) -> dict:
-        """Counts and latency / step / overhead distributions (ms: p50, p90, p99, max)."""
-        tracked = self.tracked_stamps()
-        latency = self.latency_ms()
-        step = np.array([self.step_ms[s] for s in tracked if s in self.step_ms
-                         and s in self.answered_s and s != self.init_stamp])
-        overhead = np.array([(self.answered_s[s] - self.sent_s[s]) * 1e3 - self.step_ms[s]
-                             for s in tracked if s in self.step_ms and s in self.answered_s
-                             and s in self.sent_s and s != self.init_stamp])
-        processing = np.array([self.processing_ms[s] - self.step_ms[s] for s in tracked
-                               if s in self.processing_ms and s in self.step_ms
-                               and s != self.init_stamp])
-
-        def dist(values):
-            if values.size == 0:
-                return None
-            return {'p50': float(np.percentile(values, 50)),
-                    'p90': float(np.percentile(values, 90)),
-                    'p99': float(np.percentile(values, 99)), 'max': float(values.max()),
-                    'mean': float(values.mean())}
-
-        return {'images': len(self.image_stamps), 'tracked_frames': len(tracked),
-                'answered': sum(1 for s in tracked if s in self.boxes),
-                'missing': [s for s in tracked if s not in self.boxes],
-                'latency_ms': dist(latency), 'step_ms': dist(step),
-                'node_overhead_ms': dist(overhead), 'node_callback_overhead_ms': dist(processing)}
 
 
 def replay(bag: str, rate: Optional[float] = None, lockstep: bool = False,

@@ -11,6 +11,7 @@ from siamsa_core.evaluation import evaluate_video
 from siamsa_ros.bag.io import (DEFAULT_NODE, GROUND_TRUTH_POSITION_TOPIC, GROUND_TRUTH_TOPIC,
                                BagError, deserialize, output_topic, polygon_box, read_bag)
 from siamsa_ros.conversions import stamp_to_ns
+from siamsa_ros.target_eval import coverage_flags, odometry_position
 
 
 def recorded_boxes(path: str, node_name: str = DEFAULT_NODE
@@ -54,8 +55,6 @@ def evaluate(recorded: str, gt_bag: Optional[str] = None, node_name: str = DEFAU
     positions = position_errors(gt_bag or recorded, recorded, node_name)
     if positions is not None:
         scores['position'] = positions['summary']
-        from siamsa_ros.target_eval import target_errors
-
         target = target_errors(gt_bag or recorded, recorded, node_name)
         if target is not None:
             scores['target'] = target['summary']
@@ -109,3 +108,29 @@ def position_errors(truth_bag: str, recorded: str, node_name: str = DEFAULT_NODE
         summary['scale_median_error'] = float(np.nanmedian(scale_error))
         summary['scale_p90_error'] = float(np.nanpercentile(scale_error, 90))
     return {'summary': summary, 'series': series}
+
+
+def target_errors(truth_bag: str, recorded: str, node_name: str = 'siamsa_tracker'
+                  ) -> Optional[dict]:
+    """Errors and 95 % coverage of the recorded ``~/target``; None without truth or target."""
+    truth = _points_by_stamp(truth_bag, GROUND_TRUTH_POSITION_TOPIC)
+    targets: Dict[int, Tuple[np.ndarray, np.ndarray]] = {}
+    for message in read_bag(recorded, [output_topic('target', node_name)]):
+        msg = deserialize(message)
+        targets[stamp_to_ns(msg.header.stamp)] = odometry_position(msg)
+    matched = [s for s in sorted(truth) if s in targets]
+    if not truth or not matched:
+        return None
+    true = np.array([truth[s] for s in matched], np.float64)
+    est = np.array([targets[s][0] for s in matched])
+    cov = np.array([targets[s][1] for s in matched])
+    error = np.abs(est - true)
+    relative = error / true[:, 2:3]
+    summary = {'frames_with_target': len(matched),
+               'coverage_95': float(coverage_flags(est, cov, true).mean())}
+    for axis, name in enumerate('xyz'):
+        summary[f'{name}_median_m'] = float(np.median(error[:, axis]))
+        summary[f'{name}_p90_m'] = float(np.percentile(error[:, axis], 90))
+        summary[f'{name}_median_fraction_of_range'] = float(np.median(relative[:, axis]))
+        summary[f'{name}_p90_fraction_of_range'] = float(np.percentile(relative[:, axis], 90))
+    return {'summary': summary, 'stamps': matched, 'estimate_m': est, 'true_m': true}

@@ -30,6 +30,15 @@ def test_install_tree_has_what_ros2_run_needs(install_prefix):
         executable_path('siamsa_ros', 'no_such_exe', install_prefix)
 
 
+def test_the_install_holds_nothing_of_archive_scripts_or_tests(install_prefix):
+    """archive/ (the training record), scripts/ and test/ stay in the repository."""
+    installed = [os.path.relpath(os.path.join(folder, name), install_prefix)
+                 for folder, _, names in os.walk(install_prefix) for name in names]
+    assert any(path.endswith('default_onnx/template.onnx') for path in installed)
+    for part in ('archive', 'scripts', 'test'):
+        assert [p for p in installed if part in p.split(os.sep)] == [], part
+
+
 def test_package_xml_is_format_3_ament_python():
     root = ElementTree.parse(os.path.join(REPO_ROOT, 'package.xml')).getroot()
     assert root.get('format') == '3' and root.findtext('name') == 'siamsa_ros'
