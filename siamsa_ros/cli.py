@@ -109,6 +109,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     score.add_argument('--json', help='write the scores to this JSON file')
     score.add_argument('--plot', help='PNG of estimated vs true X, Y, Z and scale over time '
                        '(bags with 3-D truth, e.g. simulated approaches)')
+    score.add_argument('--title', help='the plot\'s title: what ran (default: the recorded '
+                       'bag\'s file name); a second line gives the AUC and X / Y / Z errors')
     score.set_defaults(func=run_eval)
 
 
@@ -240,13 +242,16 @@ def run_eval(args: argparse.Namespace) -> int:
                       allow_missing=args.allow_missing)
     if getattr(args, 'plot', None):
         from siamsa_ros.bag import plot_position_errors, position_errors
+        from siamsa_ros.bag.plot import error_line
 
         errors = position_errors(args.gt or args.recorded, args.recorded, args.node)
         if errors is None:
             from siamsa_ros.bag import BagError
 
             raise BagError('--plot needs 3-D truth (/ground_truth/position) in the bag')
-        plot_position_errors(errors['series'], args.plot, title=os.path.basename(args.recorded))
+        title = getattr(args, 'title', None) or os.path.basename(args.recorded)
+        plot_position_errors(errors['series'], args.plot, title=title,
+                             subtitle=error_line(errors['summary'], scores.get('auc')))
         print(f'wrote {args.plot}', file=sys.stderr)
     text = json.dumps(scores, indent=2, default=float)
     if args.json:

@@ -127,6 +127,7 @@ def export_onnx(model: SiamSA, out_dir: str, provenance: Optional[Dict[str, str]
             raise ExportError(f'exporting the {kind} graph failed: {exc}') from None
         proto = onnx.load(paths[kind])
         fold_odd_sample_convs(proto.graph)
+        drop_unused_constants(proto.graph)
         del proto.metadata_props[:]
         for key, value in {**metadata, 'siamsa.graph': kind}.items():
             entry = proto.metadata_props.add()
@@ -143,6 +144,37 @@ def export_onnx(model: SiamSA, out_dir: str, provenance: Optional[Dict[str, str]
 
 
 _INT64_MAX = 2 ** 63 - 1
+
+
+def drop_unused_constants(graph: Any) -> int:
+    """Remove initializers and ``Constant`` nodes that no node and no graph output reads, in
+    place; return how many were removed.
+
+    The folded slices (:func:`fold_odd_sample_convs`) leave their starts / ends / axes / steps
+    behind; ONNX Runtime would remove them at every session start with one warning each
+    ("Removing initializer ... It is not used by any node"). Graph inputs are left alone.
+    """
+    removed = 0
+    while True:
+        used = {name for node in graph.node for name in node.input}
+        used |= {o.name for o in graph.output}
+        for node in graph.node:  # inputs of subgraphs (If / Loop bodies) count too
+            for attribute in node.attribute:
+                if attribute.g is not None:
+                    used |= {n for sub in attribute.g.node for n in sub.input}
+        unused_nodes = [n for n in graph.node if n.op_type == 'Constant'
+                        and not any(out in used for out in n.output)]
+        unused_inits = [i for i in graph.initializer if i.name not in used]
+        if not unused_nodes and not unused_inits:
+            return removed
+        dropped = {id(n) for n in unused_nodes}
+        kept_nodes = [n for n in graph.node if id(n) not in dropped]
+        kept_inits = [i for i in graph.initializer if i.name in used]
+        del graph.node[:]
+        graph.node.extend(kept_nodes)
+        del graph.initializer[:]
+        graph.initializer.extend(kept_inits)
+        removed += len(unused_nodes) + len(unused_inits)
 
 
 def fold_odd_sample_convs(graph: Any) -> int:

@@ -2,11 +2,32 @@
 
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
 
-def plot_position_errors(series: dict, out_png: str, title: str = '') -> None:
-    """Estimated versus true X, Y, Z and scale over time (the seed paper's real-world figure)."""
+def error_line(summary: dict, auc: Optional[float] = None) -> str:
+    """One line of a replay's errors: AUC, X / Y / Z median (and Z's p90) against the truth.
+
+    ``summary`` is ``position_errors(...)['summary']`` (m and fractions of range).
+    """
+    parts = [f'AUC {auc:.3f}'] if auc is not None else []
+    if 'x_median_m' in summary:
+        parts.append(f"X / Y error median {summary['x_median_m']:.3f} / "
+                     f"{summary['y_median_m']:.3f} m")
+        parts.append(f"Z error median {100 * summary['z_median_fraction_of_range']:.1f} % / "
+                     f"p90 {100 * summary['z_p90_fraction_of_range']:.1f} % of range")
+    return ', '.join(parts)
+
+
+def plot_position_errors(series: dict, out_png: str, title: str = '',
+                         subtitle: str = '') -> None:
+    """Estimated versus true X, Y, Z and scale over time (the seed paper's real-world figure).
+
+    ``title`` says what ran (the approach, the model); ``subtitle`` its errors
+    (:func:`error_line`), on a second line.
+    """
     # An Agg canvas on its own figure: the process's matplotlib backend is left alone.
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -27,7 +48,8 @@ def plot_position_errors(series: dict, out_png: str, title: str = '') -> None:
         axis.grid(True, alpha=0.3)
     axes[0].legend(loc='best')
     axes[-1].set_xlabel('time (s)')
-    if title:
-        axes[0].set_title(title)
+    heading = '\n'.join(line for line in (title, subtitle) if line)
+    if heading:
+        axes[0].set_title(heading, fontsize=9)
     figure.tight_layout()
     figure.savefig(out_png, dpi=110)

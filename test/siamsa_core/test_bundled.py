@@ -80,3 +80,54 @@ def test_missing_bundled_graphs_are_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.setattr(bundled, 'BUNDLED_GRAPHS', str(tmp_path))
     with pytest.raises(ConfigError, match='no default graphs are bundled.*template.onnx'):
         bundled.bundled_graphs()
+
+
+def test_bundled_graphs_hold_no_unused_constants():
+    """Every initializer and ``Constant`` of the bundled graphs is read by a node or is an
+    output (the folded slices' constants are dropped at export)."""
+    import onnx
+
+    from siamsa_core.deploy.onnx_export import drop_unused_constants
+
+    for name in ('template.onnx', 'track.onnx'):
+        graph = onnx.load(os.path.join(bundled.BUNDLED_GRAPHS, name)).graph
+        assert drop_unused_constants(graph) == 0, (name, REGENERATE)
+
+
+def test_drop_unused_constants_removes_only_what_nothing_reads():
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    used = numpy_helper.from_array(np.ones((1, 2), np.float32), 'used')
+    unused = numpy_helper.from_array(np.zeros((3,), np.int64), 'unused')
+    nodes = [helper.make_node('Constant', [], ['dead'], value=numpy_helper.from_array(
+                 np.array([1], np.int64))),
+             helper.make_node('Constant', [], ['dead2_in'], value=numpy_helper.from_array(
+                 np.array([2], np.int64))),
+             helper.make_node('Identity', ['dead2_in'], ['dead2']),
+             helper.make_node('Add', ['x', 'used'], ['y'])]
+    graph = helper.make_graph(nodes, 'g', [helper.make_tensor_value_info(
+        'x', TensorProto.FLOAT, [1, 2])], [helper.make_tensor_value_info(
+            'y', TensorProto.FLOAT, [1, 2])], initializer=[used, unused])
+    from siamsa_core.deploy.onnx_export import drop_unused_constants
+
+    # 'dead' and 'unused' go; the Identity's Constant is read, so it stays (no node pruning).
+    assert drop_unused_constants(graph) == 2
+    assert [i.name for i in graph.initializer] == ['used']
+    assert [n.output[0] for n in graph.node] == ['dead2_in', 'dead2', 'y']
+    onnx.checker.check_model(helper.make_model(graph), full_check=True)
+
+
+def test_a_session_on_the_bundled_graphs_prints_no_onnx_runtime_warning():
+    """A torch-free node start opens both graphs with ONNX Runtime: no "Removing initializer"
+    (or any other) warning at its default log level, in a fresh process (ORT writes to fd 2)."""
+    code = ('import onnxruntime as ort; from siamsa_core import bundled; '
+            'from siamsa_core.deploy.runtimes import OnnxBackend; '
+            'OnnxBackend(bundled.BUNDLED_GRAPHS); '
+            '[ort.InferenceSession(f"{bundled.BUNDLED_GRAPHS}/{n}.onnx", '
+            'providers=["CPUExecutionProvider"]) for n in ("template", "track")]; print("ok")')
+    proc = subprocess.run([sys.executable, '-c', code], cwd=REPO_ROOT, capture_output=True,
+                          text=True, timeout=300, env={**os.environ, 'PYTHONPATH': REPO_ROOT})
+    assert proc.returncode == 0 and proc.stdout.strip() == 'ok', proc.stderr[-2000:]
+    assert 'Removing initializer' not in proc.stderr, proc.stderr[-2000:]
+    assert ':onnxruntime:' not in proc.stderr, proc.stderr[-2000:]
