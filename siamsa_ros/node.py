@@ -113,7 +113,11 @@ class TrackerNode(Node):
         super().__init__(node_name, **kwargs)
         self.settings: NodeSettings = declare_and_read(self)
         self.tracker, description = build_tracker(self.settings)
-        self.get_logger().info(f'tracker: {description}')
+        # INFO: the model, backend and precision; DEBUG: how `auto` resolved, recorded settings.
+        summary, *details = description.split('\n')
+        self.get_logger().info(f'tracker: {summary}')
+        for line in details:
+            self.get_logger().debug(f'tracker: {line}')
         if self.settings.random_weights:
             self.get_logger().warning('random_weights is set: the model is UNTRAINED')
         self._frames = FrameBuffer(self.settings.frame_buffer_size,

@@ -341,20 +341,31 @@ def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] =
                   ) -> Tuple[SiamSATracker, str]:
     """Load the model that ``settings`` select and return ``(SiamSATracker, description)``.
 
+    The description's first line is what a user needs at start-up (the model, the backend and
+    its precision); the lines after it say why (how ``auto`` resolved) and which tracker
+    settings the model records, for the debug log.
+
     Raises:
         ConfigError: no checkpoint and no bundled default, bad device, bad variant.
         ModelLoadError: the checkpoint cannot be loaded.
     """
     import siamsa_core
+    from siamsa_core import bundled
     from siamsa_core.deploy.builder import load_inference
     from siamsa_core.tracking.backend import tracker_defaults_of
 
     loaded = load_inference(model_choice(settings), MISSING_MODEL_HINT)
     backend = loaded.backend
     variant = backend.variant
+    source = loaded.graphs or settings.checkpoint or loaded.checkpoint
+    is_bundled = bool(source) and not bundled.default_overridden() and os.path.realpath(
+        source) in (os.path.realpath(bundled.BUNDLED_GRAPHS),
+                    os.path.realpath(bundled.BUNDLED_WEIGHTS))
     if loaded.untrained:
         description = (f'UNTRAINED {variant} model (width {settings.random_width}, seed '
                        f'{settings.random_seed}): boxes are meaningless, demo / pipeline only')
+    elif is_bundled:
+        description = f'the bundled default model ({variant}, {source})'
     elif loaded.graphs:
         description = f'{variant} model from the graphs in {loaded.graphs}'
     else:
@@ -367,14 +378,14 @@ def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] =
     else:
         description += f', torch {precision}'
     if loaded.note:
-        description += f' [{loaded.note}]'
+        description += f'\n[{loaded.note}]'
     config = tracker_config(settings, backend)
     recorded = tracker_defaults_of(backend)
     if recorded:
-        description += ('; tracker settings recorded with the model, as applied: '
+        description += ('\ntracker settings recorded with the model, as applied: '
                         + ', '.join(f'{k}={getattr(config, k)}' for k in sorted(recorded)))
         # Node parameters other than FROM_MODEL_PARAMETERS always apply: say which recorded
-        # value one of them replaced, so that the choice is visible in the first log line.
+        # value one of them replaced.
         replaced = [f'{k} {recorded[k]} -> {getattr(config, k)}' for k in sorted(recorded)
                     if getattr(config, k) != recorded[k]]
         if replaced:

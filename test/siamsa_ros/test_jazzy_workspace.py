@@ -177,8 +177,12 @@ def test_colcon_workspace_on_python312_runs_the_node_without_torch(jazzy_venv, t
     startup_312, result, log = _start_and_probe([*_clean_env(**dds), 'bash', '-c', script],
                                                 probe_env, python,
                                                 str(tmp_path / 'node312.log'))
-    assert 'backend auto runs ONNX Runtime' in log, log[-3000:]
-    assert 'bundled default model as exported graphs' in log, log[-3000:]
+    # The first line says the model, backend and precision (how `auto` resolved is at DEBUG),
+    # and ONNX Runtime prints nothing: the bundled graphs hold no unused constants.
+    first = log.split('tracker: ')[1].splitlines()[0]
+    assert first.startswith('the bundled default model (iros22, '), log[-3000:]
+    assert 'ONNX Runtime fp32' in first and '[' not in first, first
+    assert ':onnxruntime:' not in log and 'Removing initializer' not in log, log[-3000:]
     assert os.path.join(install, 'siamsa_ros') in log  # the graphs of the install, not the repo
     # Asking for torch where there is none: one line, exit 2, the install hint.
     asked = subprocess.run([*_clean_env(**dds), 'bash', '-c', script + ' -p backend:=torch'],

@@ -14,8 +14,7 @@ from siamsa_core import ExportError, SiamSATracker
 from siamsa_core.deploy.graphs import MANIFEST_FILE, TEMPLATE_FILE
 from siamsa_core.deploy.onnx_export import compare_outputs, export_onnx, real_crop_pairs
 from siamsa_core.deploy.runtimes import OnnxBackend
-from test.conftest import (NEAR_TIE_FRAMES, NEAR_TIE_PX, NEAR_TIE_SCORE, VAL_DATASET,
-                           reference_file)
+from test.conftest import VAL_DATASET, check_reference_steps, reference_file
 
 
 @pytest.fixture(scope='module', params=['iros22', 'tii22'])
@@ -75,15 +74,8 @@ def test_onnx_tracker_on_the_reference_clip(exported):
         _, result = tracker.step(state, clip['frames'][t])
         errors.append((np.abs(np.subtract(result.box_xywh, clip['bbox'][t - 1])).max(),
                        abs(result.score - clip['best_score'][t - 1])))
-    errors = np.array(errors)
-    exact = (errors[:, 0] <= 1e-3) & (errors[:, 1] <= 1e-5)
-    if variant == 'iros22':
-        assert exact.all(), errors
-    else:
-        # The near-ties of tii22's reference clip (test/conftest.py); every other step exact.
-        assert exact.sum() >= len(exact) - NEAR_TIE_FRAMES[variant], errors
-        assert errors[:, 0].max() <= NEAR_TIE_PX[variant], errors
-        assert errors[:, 1].max() <= NEAR_TIE_SCORE[variant], errors
+    # Exact but the named near-ties of tii22's reference clip (test/conftest.py).
+    check_reference_steps(variant, errors)
     if variant == 'iros22':
         tracker.init(clip['frames'][0], clip['init_box'])
         for t in range(1, len(clip['frames'])):

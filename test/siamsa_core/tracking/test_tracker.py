@@ -9,8 +9,8 @@ import torch
 import siamsa_core
 from siamsa_core import (ConfigError, InvalidInputError, NotInitializedError, SiamSATracker,
                          TrackerConfig, TrackStatus)
-from test.conftest import (NEAR_TIE_FRAMES, NEAR_TIE_PX, NEAR_TIE_SCORE,
-                           reference_file)
+from test.conftest import (EXACT_PX, EXACT_SCORE, NEAR_TIE_FRAMES, NEAR_TIE_PX,
+                           NEAR_TIE_SCORE, check_reference_steps, reference_file)
 
 
 def _reference(variant):
@@ -24,14 +24,19 @@ def test_reference_clip_tracked_from_init_box(variant):
     model, clip = _reference(variant)
     tracker = SiamSATracker(model, TrackerConfig.preset(variant))
     tracker.init(clip['frames'][0], clip['init_box'])
-    tol = NEAR_TIE_PX[variant]
+    carried = 0.0  # the largest offset a near-tie frame gave the state so far
     for t in range(1, len(clip['frames'])):
         before = np.r_[tracker.state.center_xy, tracker.state.size_wh]
-        np.testing.assert_allclose(before, clip['state_before'][t - 1], atol=tol, rtol=0)
+        np.testing.assert_allclose(before, clip['state_before'][t - 1],
+                                   atol=carried + EXACT_PX, rtol=0, err_msg=f'frame {t}')
         result = tracker.update(clip['frames'][t])
-        np.testing.assert_allclose(result.box_xywh, clip['bbox'][t - 1], atol=tol, rtol=0,
-                                   err_msg=f'frame {t}')
-        assert abs(result.score - clip['best_score'][t - 1]) <= NEAR_TIE_SCORE[variant], t
+        near = t in NEAR_TIE_FRAMES[variant]
+        error = np.abs(np.subtract(result.box_xywh, clip['bbox'][t - 1])).max()
+        assert error <= (NEAR_TIE_PX if near else carried + EXACT_PX), (t, error)
+        score_error = abs(result.score - clip['best_score'][t - 1])
+        assert score_error <= (NEAR_TIE_SCORE if near else EXACT_SCORE), (t, score_error)
+        if near:
+            carried = max(carried, error)
 
 
 @pytest.mark.parametrize('variant', ['iros22', 'tii22'])
@@ -48,12 +53,8 @@ def test_reference_clip_each_step_from_state_before(variant):
         _, result = tracker.step(state, clip['frames'][t])
         errors.append((np.abs(np.subtract(result.box_xywh, clip['bbox'][t - 1])).max(),
                        abs(result.score - clip['best_score'][t - 1])))
-    errors = np.array(errors)
-    exact = (errors[:, 0] <= 1e-3) & (errors[:, 1] <= 1e-5)
-    # Every step exact but at most the near-ties of tii22 (test/conftest.py).
-    assert exact.sum() >= len(exact) - NEAR_TIE_FRAMES[variant], errors
-    assert errors[:, 0].max() <= NEAR_TIE_PX[variant], errors
-    assert errors[:, 1].max() <= NEAR_TIE_SCORE[variant], errors
+    # Every step exact but the named near-ties of tii22 (test/conftest.py).
+    check_reference_steps(variant, errors)
 
 
 def test_release_track_params_are_the_presets():
