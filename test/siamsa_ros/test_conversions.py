@@ -179,9 +179,17 @@ def test_header_parsing_takes_linear_time_on_hostile_bytes():
 
     from siamsa_ros.conversions import compressed_image_size
 
-    start = time.perf_counter()
-    for data in (b'P6' + b'#' * 250 + b'x', b'P6' + b' #' * 125, b'\xff\xd8' + b'\xff' * 70000,
-                 b'P6\n# c\n 12 # x\n 7\n255\n'):
-        compressed_image_size(data)
-    assert time.perf_counter() - start < 0.5
+    def cost_s(data):  # the fastest of five: a busy machine only ever adds time
+        times = []
+        for _ in range(5):
+            start = time.perf_counter()
+            compressed_image_size(data)
+            times.append(time.perf_counter() - start)
+        return min(times)
+
+    # Linear: eight times the bytes cost about eight times as much (quadratic: 64 times).
+    for pattern in (lambda n: b'P6' + b'#' * n + b'x', lambda n: b'P6' + b' #' * (n // 2),
+                    lambda n: b'\xff\xd8' + b'\xff' * n):
+        small, large = cost_s(pattern(4000)), cost_s(pattern(32000))
+        assert large <= 24 * small, (pattern(8)[:8], small, large)
     assert compressed_image_size(b'P6\n# c\n 12 # x\n 7\n255\n') == (12, 7)

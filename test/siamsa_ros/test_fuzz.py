@@ -65,6 +65,19 @@ class Fuzzed:
         self.node._image_sub.callback(msg)
         return stamp in self.answered
 
+    def init_and_step_s(self):
+        """The same-run baseline: the fastest of three inits + steps of the node's own tracker
+        on the valid frame (s), measured once."""
+        if not hasattr(self, '_init_and_step_s'):
+            tracker, times = self.node.tracker, []
+            for _ in range(3):
+                start = time.perf_counter()
+                state = tracker.start(self.valid, (120.0, 90.0, 40.0, 40.0))
+                tracker.step(state, self.valid)
+                times.append(time.perf_counter() - start)
+            self._init_and_step_s = min(times)
+        return self._init_and_step_s
+
     def close(self):
         self.harness.close()
         torch.set_num_threads(self.threads)
@@ -91,8 +104,9 @@ def _check(fuzzed, callback, msg):
     internal = fuzzed.node.rejected['internal']
     start = time.perf_counter()
     callback(msg)  # the guarded callback: it must not raise
-    # no message costs more than a few frames (a stamped init may catch up 4 buffered ones)
-    assert time.perf_counter() - start < 3.0
+    # no message costs more than a few frames (a stamped init may catch up 4 buffered ones:
+    # an init and five steps), against this run's own init + step (30x: a busy machine)
+    assert time.perf_counter() - start < 30 * fuzzed.init_and_step_s()
     assert fuzzed.valid_frame_is_answered(), fuzzed.node.last_warning
     assert fuzzed.node.rejected['internal'] == internal, fuzzed.node.last_warning['internal']
 

@@ -108,11 +108,20 @@ def test_a_crop_of_any_size_costs_no_more_than_its_output(image):
     import time
 
     pad = np.mean(image, axis=(0, 1))
-    start = time.perf_counter()
-    for crop_size in (10 ** 5, 10 ** 7, 4294967295):  # the release would pad a 10^19 px canvas
-        crop = crop_in_format(image, (80.0, 60.0), 127, crop_size, pad)
+
+    def cost_s(crop_size):  # the fastest of five: a busy machine only ever adds time
+        times = []
+        for _ in range(5):
+            start = time.perf_counter()
+            crop = crop_in_format(image, (80.0, 60.0), 127, crop_size, pad)
+            times.append(time.perf_counter() - start)
         assert crop.shape == (1, 3, 127, 127)
-    assert time.perf_counter() - start < 1.0
+        return min(times), crop
+
+    normal, _ = cost_s(255)  # the same-run baseline: an ordinary crop of the same output size
+    for crop_size in (10 ** 5, 10 ** 7, 4294967295):  # the release would pad a 10^19 px canvas
+        huge, crop = cost_s(crop_size)
+        assert huge <= 50 * normal, (crop_size, huge, normal)
     # nearly all the crop is padding; the image shrinks to a few px in its centre
     assert crop[0, :, 0, 0].tolist() == [float(int(v)) for v in pad]
 
