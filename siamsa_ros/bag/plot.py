@@ -22,11 +22,11 @@ def error_line(summary: dict, auc: Optional[float] = None) -> str:
 
 
 def plot_position_errors(series: dict, out_png: str, title: str = '',
-                         subtitle: str = '') -> None:
+                         subtitle: str = '') -> str:
     """Estimated versus true X, Y, Z and scale over time (the seed paper's real-world figure).
 
     ``title`` says what ran (the approach, the model); ``subtitle`` its errors
-    (:func:`error_line`), on a second line.
+    (:func:`error_line`), on the line after it. Returns the heading written on the figure.
     """
     # An Agg canvas on its own figure: the process's matplotlib backend is left alone.
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -53,3 +53,4 @@ def plot_position_errors(series: dict, out_png: str, title: str = '',
         axes[0].set_title(heading, fontsize=9)
     figure.tight_layout()
     figure.savefig(out_png, dpi=110)
+    return heading
