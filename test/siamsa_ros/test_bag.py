@@ -109,6 +109,43 @@ def test_lockstep_replay_through_the_node_process_equals_run_ope(lockstep_run):
     assert 'tracked frames (67 images played)' in lockstep_run['timed']
 
 
+@pytest.fixture(scope='module')
+def default_backend_run(sequence_bag, val_dataset_root, tmp_path_factory):
+    """``siamsa run-ope`` with the bundled model on torch (the commands' default) and a node
+    process on its defaults (no checkpoint, ``backend:=auto``: the bundled graphs on OpenVINO
+    fp32 where installed, else ONNX Runtime) fed by ``bag replay --lockstep``."""
+    work = tmp_path_factory.mktemp('default_backend')
+    ope = str(work / 'ope')
+    run('run-ope', '--dataset', val_dataset_root, '--videos', VIDEO, '--out', ope,
+        '--threads', '1', '--no-progress')
+    results = str(work / 'replay.txt')
+    node_command = siamsa_command('node', '--ros-args', '-p', 'image_transport:=compressed',
+                                  '-p', 'image_qos:=reliable', '-p', 'threads:=1')
+    with NodeProcess(node_command, str(work / 'node.log')) as node:
+        lockstep = run('bag', 'replay', sequence_bag, '--lockstep', '--results-out', results,
+                       check=False)
+        assert lockstep.returncode == 0, lockstep.stdout + lockstep.stderr + node.log()
+        code = node.interrupt()
+        log = node.log()
+    return {'ope': os.path.join(ope, VIDEO + '.txt'), 'results': results, 'exit_code': code,
+            'log': log}
+
+
+def test_lockstep_replay_on_the_default_backend_equals_torch_offline(default_backend_run):
+    """The node's default path replayed from a bag gives the boxes of ``siamsa run-ope`` (torch
+    fp32 on ``default.pt``, the same recorded tracker settings). Measured (AMD EPYC, OpenVINO
+    fp32, 2026-12-24): within 5e-5 px on every frame in process (test_node.py)."""
+    run_ = default_backend_run
+    assert run_['exit_code'] == 0, run_['log']
+    first = run_['log'].split('tracker: ')[1].splitlines()[0]
+    assert first.startswith('the bundled default model') and ('OpenVINO fp32' in first or
+                                                              'ONNX Runtime fp32' in first), first
+    replayed = read_boxes_xywh(run_['results'])
+    offline = read_boxes_xywh(run_['ope'])
+    assert replayed.shape == offline.shape == (67, 4)
+    np.testing.assert_allclose(replayed, offline, rtol=0, atol=1e-3)
+
+
 def test_recorded_bag_has_outputs_markers_annotated_images_and_truth(lockstep_run):
     counts = {}
     for message in read_bag(lockstep_run['record']):

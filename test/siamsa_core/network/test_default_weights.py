@@ -52,8 +52,10 @@ def test_the_environment_variable_replaces_the_default(monkeypatch, tmp_path):
     assert default_checkpoint() == str(tmp_path / 'other.pt')
 
 
-# Floors well under the AUCs the model card reports: a regression guard, not the benchmark.
-@pytest.mark.parametrize('video,minimum_auc', [('VOT_ball1', 0.45), ('DTB70_MountainBike6', 0.3)])
+# Floors a little under what this test measures, which is what the model card reports for these
+# val videos (torch fp32 with the recorded tracker settings, release mode): VOT_ball1 0.733,
+# DTB70_MountainBike6 0.560 (measured 0.7333 / 0.5597 here at 2 threads, AMD EPYC, 2026-12-24).
+@pytest.mark.parametrize('video,minimum_auc', [('VOT_ball1', 0.70), ('DTB70_MountainBike6', 0.53)])
 def test_default_model_tracks_real_sequences(video, minimum_auc):
     threads = torch.get_num_threads()
     torch.set_num_threads(2)
