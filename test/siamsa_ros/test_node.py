@@ -139,7 +139,7 @@ def test_size_calibration_defaults_to_the_models_recorded_value(env, calibrated_
 
 def test_a_recorded_setting_that_a_node_parameter_replaces_is_named(ros_checkpoint, tmp_path):
     # size_rate_gain is a node parameter (default 0, the release): it replaces the recorded
-    # 0.5, and the first log line (build_tracker's description) says so.
+    # 0.5, and build_tracker's description (the node's debug log at start) says so.
     import siamsa_core
     from siamsa_core.network.checkpoint import save_derived_checkpoint
     from siamsa_ros.params import build_tracker, settings_with
