@@ -9,7 +9,7 @@ from siamsa_core.config import VARIANTS
 
 
 def register(commands: argparse._SubParsersAction) -> None:
-    """Add the ``convert`` and ``info`` subcommands."""
+    """Add the ``convert``, ``info`` and ``set-defaults`` subcommands."""
     convert = commands.add_parser('convert', help='release checkpoint -> project format')
     convert.add_argument('--input', required=True, help='the authors\' model.pth')
     convert.add_argument('--variant', required=True, choices=VARIANTS)
@@ -25,6 +25,21 @@ def register(commands: argparse._SubParsersAction) -> None:
     info.add_argument('checkpoint')
     info.set_defaults(func=run_info)
 
+    defaults = commands.add_parser(
+        'set-defaults', help='copy a checkpoint with the tracker settings it was validated with',
+        description='Write a copy of a checkpoint (this project\'s format) that records tracker '
+        'settings: every tracker that runs the copy (CLI, node, Python API, exported graphs) '
+        'starts from them instead of the release\'s, and a caller\'s own settings still replace '
+        'them. The weights and model config are unchanged. Choose the settings on the '
+        'cross-validation folds, never on datasets/val.')
+    defaults.add_argument('checkpoint', help='a checkpoint in this project\'s format')
+    defaults.add_argument('out', help='the copy to write')
+    defaults.add_argument('--set', dest='items', action='append', default=[],
+                          metavar='KEY=VALUE', help='a TrackerConfig field (repeatable)')
+    defaults.add_argument('--clear', action='store_true',
+                          help='record none (the release\'s settings); excludes --set')
+    defaults.set_defaults(func=run_set_defaults)
+
 
 def run_convert(args: argparse.Namespace) -> int:
     """Run ``siamsa convert``."""
@@ -37,6 +52,29 @@ def run_convert(args: argparse.Namespace) -> int:
     print(f'converted {args.input} -> {args.out}: {config.variant}, backbone '
           f'{list(config.backbone_channels)}, head {config.head_channels}, '
           f'GroupNorm {config.group_norm_groups} groups')
+    return 0
+
+
+def run_set_defaults(args: argparse.Namespace) -> int:
+    """Run ``siamsa set-defaults``."""
+    import os
+
+    from siamsa_core.cli.common import dataclass_overrides
+    from siamsa_core.config import TRACKER_DEFAULTS_KEY, TrackerConfig
+    from siamsa_core.errors import ConfigError
+    from siamsa_core.network.checkpoint import load_model, save_derived_checkpoint
+
+    if args.clear == bool(args.items):
+        raise ConfigError('give --set KEY=VALUE (one or more) or --clear')
+    settings = dataclass_overrides(TrackerConfig, args.items, 'tracker setting')
+    model = load_model(args.checkpoint)
+    before = model.checkpoint_metadata.get(TRACKER_DEFAULTS_KEY, {})
+    text = ', '.join(f'{k}={v}' for k, v in sorted(settings.items())) or 'none'
+    save_derived_checkpoint(model, args.out, 'tracker_defaults_from',
+                            f'{os.path.basename(args.checkpoint)}, tracker settings recorded: '
+                            f'{text}', tracker_defaults=settings)
+    print(f'wrote {args.out}: tracker settings {text} (were: '
+          f'{", ".join(f"{k}={v}" for k, v in sorted(before.items())) or "none"})')
     return 0
 
 

@@ -16,8 +16,17 @@ if TYPE_CHECKING:
 TEACHER_KIND = 'teacher'
 
 
+def _setting(text: str):
+    try:
+        score, fb = (float(v) for v in text.split(':'))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'a setting is MIN_SCORE:MIN_FB_IOU, got {text!r}'
+                                         ) from None
+    return score, fb
+
+
 def register(commands: argparse._SubParsersAction) -> None:
-    """Add the ``prepare`` subcommand."""
+    """Add the ``prepare`` and ``teacher-check`` subcommands."""
     from siamsa_core.training.teacher import PROPOSALS, TeacherConfig
 
     defaults = TeacherConfig()
@@ -63,6 +72,28 @@ def register(commands: argparse._SubParsersAction) -> None:
     teacher.add_argument('--overwrite', action='store_true',
                          help='replace the pseudo tracks of an earlier run in --out')
     prepare.set_defaults(func=run)
+
+    check = commands.add_parser(
+        'teacher-check', help='how good the teacher\'s pseudo labels are where truth exists',
+        description='Seed NanoTrack v2 on the labelled box of every --seed-frame-step-th frame '
+        'of each track of a UAMT-layout collection, run the pseudo-track procedure once per '
+        'seed, and print for each MIN_SCORE:MIN_FB_IOU setting the IoU of the teacher\'s boxes '
+        'with the truth over the frames it keeps and over every frame it ran (median, share '
+        '>= 0.5). Choose settings on train, never on val; write down how many were compared.')
+    check.add_argument('--root', required=True, help='UAMT-layout collection (train only)')
+    check.add_argument('--peers', default=os.environ.get('SIAMSA_PEERS'),
+                       help='folder with NanoTrack v2\'s ONNX files (default $SIAMSA_PEERS)')
+    check.add_argument('--settings', nargs='+', type=_setting,
+                       default=[(0.5, 0.5), (0.8, 0.6), (0.85, 0.75)],
+                       help='MIN_SCORE:MIN_FB_IOU pairs to compare (default 0.5:0.5 0.8:0.6 '
+                       '0.85:0.75)')
+    check.add_argument('--seed-frame-step', type=int, default=15,
+                       help='seed on every N-th stored frame (default 15)')
+    check.add_argument('--max-length', type=int, default=defaults.max_length,
+                       help=f'frames per seed (default {defaults.max_length})')
+    check.add_argument('--videos', help='comma-separated subset of videos')
+    check.add_argument('--json', help='also write the figures here')
+    check.set_defaults(func=run_teacher_check)
 
 
 def teacher_config(args: argparse.Namespace) -> 'TeacherConfig':
@@ -133,4 +164,49 @@ def run(args: argparse.Namespace) -> int:
     print(f'wrote {counts["crops"]} crops of {counts["videos"]} videos and '
           f'{args.out}/train.json; train from it with a source {{"kind": "crop511", "root": '
           f'"{args.out}"}}')
+    return 0
+
+
+def run_teacher_check(args: argparse.Namespace) -> int:
+    """Run ``siamsa teacher-check``."""
+    import dataclasses
+    import json
+    import sys
+
+    import cv2
+    from tqdm import tqdm
+
+    from siamsa_core.errors import ConfigError
+    from siamsa_core.training.teacher import TeacherConfig, truth_check
+
+    if os.path.basename(os.path.normpath(args.root)) == 'val':
+        raise ConfigError('choose the teacher\'s settings on train, never on val')
+    if not args.peers:
+        raise ConfigError('the teacher needs --peers DIR (NanoTrack v2\'s ONNX files) or '
+                          '$SIAMSA_PEERS')
+    cv2.setNumThreads(1)
+    configs = [TeacherConfig(seed_frame_step=args.seed_frame_step, max_length=args.max_length,
+                             min_score=score, min_fb_iou=fb) for score, fb in args.settings]
+    began = time.perf_counter()
+    videos = args.videos.split(',') if args.videos else None
+    with tqdm(desc='labelled seeds', unit='seed frame', file=sys.stderr) as bar:
+        results = truth_check(args.root, args.peers, configs, videos=videos,
+                              progress=bar.update)
+    seconds = time.perf_counter() - began
+    print(f'{args.root}: {results[0]["seeds"]} labelled seeds (every {args.seed_frame_step}th '
+          f'frame), up to {args.max_length} frames each, {len(configs)} settings compared, '
+          f'{seconds:.0f} s')
+    print('min_score min_fb_iou | accepted mean_len | kept: frames median_IoU >=0.5 | '
+          'all: frames median_IoU >=0.5')
+    for config, result in zip(configs, results):
+        print(f'{config.min_score:9.2f} {config.min_fb_iou:10.2f} | '
+              f'{result["kept"]:4d}/{result["seeds"]:<4d} {result["mean_length"]:7.1f} | '
+              f'{result["frames_kept"]:11d} {result["median_kept"]:10.3f} '
+              f'{result["share50_kept"]:5.3f} | {result["frames_all"]:10d} '
+              f'{result["median_all"]:10.3f} {result["share50_all"]:5.3f}')
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as handle:
+            json.dump({'root': args.root, 'seconds': seconds,
+                       'settings': [dataclasses.asdict(c) for c in configs],
+                       'results': results}, handle, indent=1)
     return 0

@@ -292,7 +292,7 @@ class Trainer:
             model.config = wanted
             # Tracker settings a file records were validated for its weights, not for the ones
             # this run trains: its held-back validation runs without them, as its files record
-            # none (scripts/set_tracker_defaults.py records settings after a check).
+            # none (siamsa set-defaults records settings after a check).
             if model.checkpoint_metadata.pop(TRACKER_DEFAULTS_KEY, None):
                 self.log(f'init: {cfg.init_checkpoint} records tracker settings; this run '
                          'validates and saves without them (the release\'s)')
