@@ -31,6 +31,7 @@ from visualization_msgs.msg import ImageMarker
 
 from siamsa_core.control import estimator
 from siamsa_core.errors import SiamSAError
+from siamsa_core.tracking.proposal import propose_box
 from siamsa_ros.conversions import (ImageTooLargeError, MessageError, box_corners_xy,
                                     box_marker, check_image_size, compressed_to_bgr,
                                     image_to_bgr, polygon_to_box_xywh, roi_to_box_xywh,
@@ -102,6 +103,14 @@ class FrameBuffer:
         return self._frames[index]
 
 
+@dataclass(frozen=True)
+class ClickInit:
+    """An init given as a clicked pixel ``(u, v)`` (px): its box is proposed on its image."""
+
+    u: float
+    v: float
+
+
 class TrackerNode(Node):
     """``siamsa_tracker``: images + an init box in; box, position, scale and status out.
 
@@ -145,6 +154,10 @@ class TrackerNode(Node):
             RegionOfInterest, '~/init_roi', self._guarded(self._on_init_roi), INIT_QOS)
         self._box_sub = self.create_subscription(
             PolygonStamped, '~/init_box', self._guarded(self._on_init_box), INIT_QOS)
+        self._point_sub = self.create_subscription(
+            PointStamped, '~/init_point', self._guarded(self._on_init_point), INIT_QOS)
+        self._click_sub = self.create_subscription(
+            Point, '~/init_click', self._guarded(self._on_init_click), INIT_QOS)
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self._bbox_pub = self.create_publisher(PolygonStamped, '~/bbox', OUTPUT_QOS)
         self._position_pub = self.create_publisher(PointStamped, '~/position', OUTPUT_QOS)
@@ -157,7 +170,8 @@ class TrackerNode(Node):
             self.get_logger().warning('neither object_width_m nor initial_range_m is set: '
                                       '~/position is not published')
         self.get_logger().info(f'listening on {self._image_sub.topic_name}; init with '
-                               f'{self._roi_sub.topic_name} or {self._box_sub.topic_name}')
+                               f'{self._roi_sub.topic_name}, {self._box_sub.topic_name}, '
+                               f'{self._point_sub.topic_name} or {self._click_sub.topic_name}')
 
     # -- state seen by tests and tools ---------------------------------------------------
     @property
@@ -227,13 +241,43 @@ class TrackerNode(Node):
         except MessageError as exc:
             self._reject('init', f'init box rejected: {exc}')
             return
-        stamp_ns = stamp_to_ns(msg.header.stamp)
-        if stamp_ns == 0:
-            self._init_on_latest(box, 'init box (zero stamp)')
+        self._init_stamped(box, stamp_to_ns(msg.header.stamp), 'init box')
+
+    def _on_init_point(self, msg) -> None:
+        click = click_of(msg.point)
+        if click is None:
+            self._reject('init', f'init point rejected: ({msg.point.x}, {msg.point.y}) is not '
+                                 'a finite pixel position')
             return
-        source = f'init box (stamp {stamp_ns})'
+        self._init_stamped(click, stamp_to_ns(msg.header.stamp), 'init point',
+                           nearest=True)
+
+    def _on_init_click(self, msg) -> None:
+        click = click_of(msg)
+        if click is None:
+            self._reject('init', f'init click rejected: ({msg.x}, {msg.y}) is not a finite '
+                                 'pixel position')
+            return
+        self._init_on_latest(click, 'init click')
+
+    def _init_stamped(self, box, stamp_ns: int, what: str, nearest: bool = False) -> None:
+        """Start on the buffered image with ``stamp_ns`` (0: the latest), then catch up.
+
+        A stamp newer than every buffered image waits for that image. With ``nearest`` a stamp
+        inside the buffered range that matches no image takes the image nearest in time.
+        """
+        if stamp_ns == 0:
+            self._init_on_latest(box, f'{what} (zero stamp)')
+            return
+        source = f'{what} (stamp {stamp_ns})'
+        chosen = None
+        if nearest and self._frames and stamp_ns <= self._frames[-1].stamp_ns:
+            chosen = min(self._frames, key=lambda f: abs(f.stamp_ns - stamp_ns))
+            if chosen.stamp_ns != stamp_ns:
+                self.get_logger().info(f'{source}: no image with that stamp; using the '
+                                       f'nearest buffered one ({chosen.stamp_ns})')
         for index, frame in enumerate(self._frames):
-            if frame.stamp_ns == stamp_ns:
+            if frame.stamp_ns == stamp_ns or frame is chosen:
                 if self._start(frame, box, source, time.perf_counter()):
                     for later in list(self._frames)[index + 1:]:
                         self._step(later, time.perf_counter())
@@ -258,13 +302,22 @@ class TrackerNode(Node):
     # -- tracking ------------------------------------------------------------------------
     def _init_on_latest(self, box: Sequence[float], source: str) -> None:
         if not self._frames:
-            self._pending = (tuple(box), None, source)
+            self._pending = (box if isinstance(box, ClickInit) else tuple(box), None, source)
             self._reject('init_before_image', f'{source} received before any image on '
                          f'{self._image_sub.topic_name}: it will start on the next image')
             return
         self._start(self._frames[-1], box, source, time.perf_counter())
 
-    def _start(self, frame: Frame, box: Sequence[float], source: str, received_s: float) -> bool:
+    def _start(self, frame: Frame, box, source: str, received_s: float) -> bool:
+        if isinstance(box, ClickInit):
+            try:
+                proposed = propose_box(frame.image, (box.u, box.v), self.tracker)
+            except SiamSAError as exc:
+                self._reject('init', f'{source} ({box.u}, {box.v}) rejected: {exc}')
+                return False
+            self.get_logger().info(f'{source}: box {tuple(round(v, 1) for v in proposed)} '
+                                   f'proposed around the click ({box.u}, {box.v})')
+            box = proposed
         try:
             check_image_size(frame.image, box)
             state = self.tracker.start(frame.image, box)
@@ -403,6 +456,15 @@ class TrackerNode(Node):
         """``skipped inputs: kind=count, ...``: how many inputs of each kind were skipped."""
         counts = ', '.join(f'{kind}={count}' for kind, count in sorted(self.rejected.items()))
         return f'skipped inputs: {counts or "none"}'
+
+
+def click_of(point) -> Optional[ClickInit]:
+    """The :class:`ClickInit` of a ``geometry_msgs/Point`` (``x, y`` px; ``z`` ignored), or
+    None when ``x`` or ``y`` is not finite (the image bounds are checked on the image)."""
+    u, v = float(point.x), float(point.y)
+    if not (np.isfinite(u) and np.isfinite(v)):
+        return None
+    return ClickInit(u, v)
 
 
 def target_odometry(target: estimator.TargetEstimate, header: Any, child_frame_id: str
