@@ -1,4 +1,4 @@
-"""``siamsa`` subcommands of the ROS package: ``node``, ``init-box`` and ``bag ...``.
+"""``siamsa`` subcommands of the ROS package: ``node``, ``console``, ``init-box``, ``bag ...``.
 
 Registered through the ``siamsa.commands`` entry point (setup.py), so ``siamsa_core`` never
 imports this module; ROS modules are imported only when a command runs.
@@ -37,6 +37,16 @@ def register(commands: argparse._SubParsersAction) -> None:
     controller.add_argument('--ros-args', dest='ros_args', nargs=argparse.REMAINDER,
                             default=None, help='ROS arguments: --ros-args -p name:=value ...')
     controller.set_defaults(func=run_controller)
+
+    console = commands.add_parser(
+        'console', help='run the browser console (same as ros2 run siamsa_ros console)',
+        add_help=False, description='Run the siamsa_console node: a web page on '
+        'http://127.0.0.1:8080/ that shows the tracker and starts / resets it; '
+        'docs/operator.md.')
+    console.add_argument('-h', '--help', action='help', help='show this help and exit')
+    console.add_argument('--ros-args', dest='ros_args', nargs=argparse.REMAINDER,
+                         default=None, help='ROS arguments: --ros-args -p port:=8080 ...')
+    console.set_defaults(func=run_console)
 
     init = commands.add_parser('init-box', help='send an init box x,y,w,h to a running node')
     init.add_argument('box', type=parse_box, help='x,y,w,h in px of the image')
@@ -157,6 +167,14 @@ def run_controller(args: argparse.Namespace) -> int:
 
     ros_args = [] if args.ros_args is None else ['--ros-args'] + list(args.ros_args)
     return main(['siamsa_controller'] + ros_args)
+
+
+def run_console(args: argparse.Namespace) -> int:
+    """``siamsa console [--ros-args ...]``: the browser console's ``main()``."""
+    from siamsa_ros.console.main import main
+
+    ros_args = [] if args.ros_args is None else ['--ros-args'] + list(args.ros_args)
+    return main(['siamsa_console'] + ros_args)
 
 
 def run_init_box(args: argparse.Namespace) -> int:

@@ -1,0 +1,257 @@
+"""The console's ROS side: a node that watches the tracker's topics and sends it inits / reset.
+
+It subscribes to the camera image (the tracker's own input topic) and to the tracker's
+``~/status``, ``~/bbox`` and ``~/position``; it publishes on the tracker's ``~/init_box`` and
+``~/init_point`` and calls its ``~/reset`` service. Nothing else connects the two
+(docs/operator.md). Callbacks run in the ROS executor's thread; the web side reads snapshots
+under a lock and is woken through :attr:`ConsoleBridge.listeners`.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, List, Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Point, Point32, PointStamped, PolygonStamped
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
+
+from siamsa_core.errors import ConfigError
+from siamsa_ros.conversions import MessageError, image_to_bgr, stamp_to_ns
+from siamsa_ros.node import INIT_QOS, OUTPUT_QOS, image_qos
+from siamsa_ros.params import IMAGE_QOS_PROFILES, NODE_NAME, ParamSpec, _descriptor
+
+CONSOLE_NODE_NAME = 'siamsa_console'
+LOOPBACK_HOSTS = ('127.0.0.1', '::1', 'localhost')
+MIN_TOKEN_CHARS = 16
+TOKEN_ENV = 'SIAMSA_CONSOLE_TOKEN'
+
+CONSOLE_PARAMETERS = (
+    ParamSpec('host', '127.0.0.1', 'address the web server listens on; anything but '
+              '127.0.0.1 / ::1 / localhost requires a token'),
+    ParamSpec('port', 8080, 'TCP port of the web server; 0 = any free port (the URL is '
+              'logged)', 'port', minimum=0, maximum=65535),
+    ParamSpec('token', '', 'access token (at least 16 characters); every request must carry '
+              'it (?token=... on the page URL, then the page sends it); empty: '
+              f'${TOKEN_ENV}, else none (loopback only)'),
+    ParamSpec('tracker', NODE_NAME, 'the tracker node\'s name, relative to this node\'s '
+              'namespace: its topics are <tracker>/status, /bbox, /position, /init_box, '
+              '/init_point and its service <tracker>/reset'),
+    ParamSpec('image_qos', 'sensor_data', 'QoS of the image subscription (as the tracker\'s '
+              'image_qos)', choices=IMAGE_QOS_PROFILES),
+    ParamSpec('max_fps', 15.0, 'most images a second sent to the browser (each is JPEG-'
+              'encoded once for all browsers)', 'Hz', minimum=0.5, maximum=120.0),
+    ParamSpec('jpeg_quality', 80, 'JPEG quality of the images sent to the browser',
+              minimum=10, maximum=100),
+    ParamSpec('history_s', 20.0, 'seconds of score and X / Y / Z the page plots', 's',
+              minimum=1.0, maximum=600.0),
+)
+
+
+@dataclass(frozen=True)
+class ConsoleSettings:
+    """The console's parameters, validated (see :data:`CONSOLE_PARAMETERS`)."""
+
+    host: str = '127.0.0.1'
+    port: int = 8080
+    token: str = ''
+    tracker: str = NODE_NAME
+    image_qos: str = 'sensor_data'
+    max_fps: float = 15.0
+    jpeg_quality: int = 80
+    history_s: float = 20.0
+
+    def __post_init__(self) -> None:
+        if self.token and len(self.token) < MIN_TOKEN_CHARS:
+            raise ConfigError(f'token must have at least {MIN_TOKEN_CHARS} characters')
+        if not is_loopback(self.host) and not self.token:
+            raise ConfigError(f'host {self.host!r} is reachable from other machines: set a '
+                              f'token (-p token:=... or ${TOKEN_ENV}, at least '
+                              f'{MIN_TOKEN_CHARS} characters) or listen on 127.0.0.1')
+        if not self.tracker or self.tracker.startswith('~'):
+            raise ConfigError(f'tracker must name the tracker node, got {self.tracker!r}')
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is a loopback address (only this machine can connect)."""
+    if host in LOOPBACK_HOSTS:
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def read_settings(node: Node) -> ConsoleSettings:
+    """Declare the console's parameters on ``node`` and return them validated."""
+    from rclpy.exceptions import ParameterException
+
+    values = {}
+    for spec in CONSOLE_PARAMETERS:
+        try:
+            parameter = node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+        except ParameterException as exc:
+            raise ConfigError(f'parameter {spec.name}: {exc}') from None
+        values[spec.name] = parameter.value
+    if not values['token']:
+        values['token'] = os.environ.get(TOKEN_ENV, '')
+    if values['image_qos'] not in IMAGE_QOS_PROFILES:
+        raise ConfigError(f'image_qos must be one of {IMAGE_QOS_PROFILES}')
+    return ConsoleSettings(**values)
+
+
+@dataclass
+class Snapshot:
+    """What the page shows: the latest JPEG and the tracker's latest outputs."""
+
+    jpeg: Optional[bytes] = None
+    jpeg_stamp_ns: int = 0
+    image_wh: Optional[Tuple[int, int]] = None
+    frames: int = 0
+    status: Dict[str, Any] = field(default_factory=dict)
+    box: Optional[Dict[str, Any]] = None
+
+
+class ConsoleBridge(Node):
+    """``siamsa_console``: the tracker's topics in, inits and reset out (module docstring).
+
+    ``listeners``: callables ``(kind, payload)`` called from the ROS thread, ``kind`` one of
+    ``frame`` (payload None: read :meth:`snapshot`), ``status``, ``box``, ``position``.
+    """
+
+    def __init__(self, node_name: str = CONSOLE_NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.settings = read_settings(self)
+        tracker = self.settings.tracker
+        self.listeners: List[Callable[[str, Any], None]] = []
+        self.viewers = 0  # browsers connected; no JPEG is encoded without one
+        self._lock = threading.Lock()
+        self._snapshot = Snapshot()
+        self._last_encode_s = 0.0
+        self._image_sub = self.create_subscription(
+            Image, 'image_raw', self._on_image, image_qos(self.settings.image_qos))
+        self._status_sub = self.create_subscription(
+            DiagnosticArray, f'{tracker}/status', self._on_status, OUTPUT_QOS)
+        self._bbox_sub = self.create_subscription(
+            PolygonStamped, f'{tracker}/bbox', self._on_bbox, OUTPUT_QOS)
+        self._position_sub = self.create_subscription(
+            PointStamped, f'{tracker}/position', self._on_position, OUTPUT_QOS)
+        self._box_pub = self.create_publisher(PolygonStamped, f'{tracker}/init_box', INIT_QOS)
+        self._point_pub = self.create_publisher(PointStamped, f'{tracker}/init_point',
+                                                INIT_QOS)
+        self._reset_client = self.create_client(Trigger, f'{tracker}/reset')
+
+    # -- from the tracker ------------------------------------------------------------------
+    def _notify(self, kind: str, payload: Any) -> None:
+        for listener in list(self.listeners):
+            listener(kind, payload)
+
+    def _on_image(self, msg: Image) -> None:
+        now = time.monotonic()
+        with self._lock:
+            self._snapshot.image_wh = (int(msg.width), int(msg.height))
+            self._snapshot.frames += 1
+        if self.viewers == 0 or now - self._last_encode_s < 1.0 / self.settings.max_fps:
+            return
+        import cv2
+
+        try:
+            image = image_to_bgr(msg)
+        except MessageError as exc:
+            self.get_logger().warning(f'image not shown: {exc}', throttle_duration_sec=5.0)
+            return
+        ok, encoded = cv2.imencode('.jpg', image,
+                                   [cv2.IMWRITE_JPEG_QUALITY, self.settings.jpeg_quality])
+        if not ok:
+            return
+        self._last_encode_s = now
+        with self._lock:
+            self._snapshot.jpeg = encoded.tobytes()
+            self._snapshot.jpeg_stamp_ns = stamp_to_ns(msg.header.stamp)
+        self._notify('frame', None)
+
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        if not msg.status:
+            return
+        values = {kv.key: kv.value for kv in msg.status[0].values}
+        try:
+            score = float(values.get('score', 'nan'))
+        except ValueError:
+            score = float('nan')
+        status = {'stamp_ns': str(stamp_to_ns(msg.header.stamp)),
+                  'status': msg.status[0].message, 'score': score if score == score else None,
+                  'step_ms': values.get('step_ms'), 'frame_index': values.get('frame_index')}
+        with self._lock:
+            self._snapshot.status = status
+        self._notify('status', status)
+
+    def _on_bbox(self, msg: PolygonStamped) -> None:
+        xs = [p.x for p in msg.polygon.points]
+        ys = [p.y for p in msg.polygon.points]
+        if not xs:
+            return
+        box = {'stamp_ns': str(stamp_to_ns(msg.header.stamp)),
+               'box': [min(xs), min(ys), max(xs) - min(xs), max(ys) - min(ys)]}
+        with self._lock:
+            self._snapshot.box = box
+        self._notify('box', box)
+
+    def _on_position(self, msg: PointStamped) -> None:
+        position = {'stamp_ns': str(stamp_to_ns(msg.header.stamp)),
+                    'xyz': [msg.point.x, msg.point.y, msg.point.z]}
+        self._notify('position', position)
+
+    # -- to the tracker --------------------------------------------------------------------
+    def snapshot(self) -> Snapshot:
+        """A copy of what the page shows now."""
+        with self._lock:
+            snap = self._snapshot
+            return Snapshot(snap.jpeg, snap.jpeg_stamp_ns, snap.image_wh, snap.frames,
+                            dict(snap.status), snap.box)
+
+    def image_wh(self) -> Optional[Tuple[int, int]]:
+        """``(W, H)`` px of the latest image, or None before the first."""
+        with self._lock:
+            return self._snapshot.image_wh
+
+    def send_box(self, box_xywh, stamp_ns: int) -> None:
+        """Publish an init box (``PolygonStamped``, stamp = the image it was drawn on)."""
+        x, y, w, h = box_xywh
+        msg = PolygonStamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        msg.polygon.points = [Point32(x=float(px), y=float(py), z=0.0)
+                              for px, py in ((x, y), (x + w, y), (x + w, y + h), (x, y + h))]
+        self._box_pub.publish(msg)
+        self.get_logger().info(f'init box {tuple(round(v, 1) for v in box_xywh)} on image '
+                               f'{stamp_ns} sent to {self._box_pub.topic_name}')
+
+    def send_point(self, point_uv, stamp_ns: int) -> None:
+        """Publish an init point (``PointStamped``, px, stamp = the image it was clicked on)."""
+        msg = PointStamped(point=Point(x=float(point_uv[0]), y=float(point_uv[1]), z=0.0))
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        self._point_pub.publish(msg)
+        self.get_logger().info(f'init point {tuple(point_uv)} on image {stamp_ns} sent to '
+                               f'{self._point_pub.topic_name}')
+
+    def request_reset(self, done: Callable[[bool, str], None], timeout_s: float = 5.0) -> None:
+        """Call the tracker's reset service; ``done(success, message)`` when it answers (from
+        the ROS thread) or ``done(False, reason)`` when it is not there."""
+        if not self._reset_client.service_is_ready():
+            done(False, f'the tracker\'s service {self._reset_client.srv_name} is not '
+                        'available')
+            return
+        future = self._reset_client.call_async(Trigger.Request())
+
+        def answered(fut) -> None:
+            result = fut.result()
+            if result is None:
+                done(False, 'the reset call failed')
+            else:
+                done(bool(result.success), str(result.message))
+        future.add_done_callback(answered)
