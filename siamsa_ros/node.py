@@ -264,14 +264,16 @@ class TrackerNode(Node):
         """Start on the buffered image with ``stamp_ns`` (0: the latest), then catch up.
 
         A stamp newer than every buffered image waits for that image. With ``nearest`` a stamp
-        inside the buffered range that matches no image takes the image nearest in time.
+        between the oldest and the newest buffered image that matches none takes the image
+        nearest in time.
         """
         if stamp_ns == 0:
             self._init_on_latest(box, f'{what} (zero stamp)')
             return
         source = f'{what} (stamp {stamp_ns})'
         chosen = None
-        if nearest and self._frames and stamp_ns <= self._frames[-1].stamp_ns:
+        if nearest and self._frames and (self._frames[0].stamp_ns <= stamp_ns
+                                         <= self._frames[-1].stamp_ns):
             chosen = min(self._frames, key=lambda f: abs(f.stamp_ns - stamp_ns))
             if chosen.stamp_ns != stamp_ns:
                 self.get_logger().info(f'{source}: no image with that stamp; using the '

@@ -55,7 +55,10 @@ def _numbers(value: Any, count: int, name: str) -> Tuple[float, ...]:
 
 
 def _stamp(body: Dict[str, Any]) -> int:
+    # A decimal string too: JavaScript numbers lose the last digits of a stamp in ns.
     stamp = body.get('stamp_ns', 0)
+    if isinstance(stamp, str) and stamp.isdigit() and len(stamp) <= 19:
+        stamp = int(stamp)
     if isinstance(stamp, bool) or not isinstance(stamp, int) or not 0 <= stamp <= MAX_STAMP_NS:
         raise RequestError(400, f'stamp_ns must be an integer in [0, 2^63), got {stamp!r}'[:200])
     return stamp
@@ -79,7 +82,7 @@ def box_request(body: Dict[str, Any], image_wh: Optional[Tuple[int, int]]
 
     The box must lie inside the ``image_wh = (W, H)`` image and be at least
     :data:`MIN_BOX_SIDE_PX` on each side; ``stamp_ns`` (optional, 0 = the latest image) names
-    the image it was drawn on.
+    the image it was drawn on (an integer or a decimal string).
     """
     _only(body, ('box', 'stamp_ns'))
     width, height = _image_size(image_wh)

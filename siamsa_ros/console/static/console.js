@@ -36,7 +36,7 @@
 
   canvas.addEventListener('mousedown', (event) => {
     if (!state.w) return;
-    state.drag = {start: toImage(event), end: toImage(event), stamp: state.imageStamp};
+    state.drag = {start: toImage(event), end: toImage(event)};
   });
   canvas.addEventListener('mousemove', (event) => {
     if (state.drag) { state.drag.end = toImage(event); draw(); }
@@ -46,6 +46,8 @@
     if (!drag) return;
     state.drag = null;
     drag.end = toImage(event);
+    // The box or point belongs to the image on screen when the button is released.
+    drag.stamp = state.imageStamp;
     const x0 = clamp(Math.min(drag.start[0], drag.end[0]), 0, state.w);
     const y0 = clamp(Math.min(drag.start[1], drag.end[1]), 0, state.h);
     const x1 = clamp(Math.max(drag.start[0], drag.end[0]), 0, state.w);
@@ -53,9 +55,9 @@
     if (x1 - x0 < 4 && y1 - y0 < 4) {
       post('/api/point', {point: [clamp(drag.start[0], 0, state.w - 0.01),
                                   clamp(drag.start[1], 0, state.h - 0.01)],
-                          stamp_ns: Number(drag.stamp)});
+                          stamp_ns: drag.stamp});
     } else {
-      post('/api/box', {box: [x0, y0, x1 - x0, y1 - y0], stamp_ns: Number(drag.stamp)});
+      post('/api/box', {box: [x0, y0, x1 - x0, y1 - y0], stamp_ns: drag.stamp});
     }
     draw();
   });
