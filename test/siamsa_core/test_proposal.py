@@ -35,8 +35,8 @@ class RegressingTracker:
         self.calls += 1
         if self.nan:
             return np.full(4, np.nan)
-        size = np.exp(np.log(OBJECT_XYWH[2:]) + self.keep * (np.log(state.size_wh)
-                                                              - np.log(OBJECT_XYWH[2:])))
+        error_log = np.log(state.size_wh) - np.log(OBJECT_XYWH[2:])
+        size = np.exp(np.log(OBJECT_XYWH[2:]) + self.keep * error_log)
         centre = OBJECT_XYWH[:2] + OBJECT_XYWH[2:] / 2 - 0.5
         return np.concatenate([centre - state.center_xy, size])
 
