@@ -47,12 +47,12 @@ class ProposalConfig:
     ``none`` or ``grabcut`` (module docstring).
     """
 
-    start_frac: float = 0.1
-    iterations: int = 3
+    start_frac: float = 0.16
+    iterations: int = 4
     gain: float = 1.5
     follow_center: bool = True
     min_size_px: float = 4.0
-    refine: str = 'none'
+    refine: str = 'grabcut'
     grabcut_grow: float = 1.4
     grabcut_iterations: int = 3
     grabcut_min_ratio: float = 0.3

@@ -97,18 +97,32 @@ def test_bad_settings_are_refused(changes):
         ProposalConfig(**changes)
 
 
-def test_bundled_model_proposes_a_synthetic_target():
-    """The real network on a plain square on noise: a box of about its size."""
+def test_bundled_model_proposes_boxes_on_real_first_frames():
+    """The real network on the first frames of six ``train`` sequences (never ``val``): every
+    box holds the click and lies in the image, and most overlap the truth (a regression guard;
+    the measured figures come from scripts/click_proposal_report.py)."""
+    import os
+
     import siamsa_core
     from siamsa_core.bundled import bundled_graphs
+    from siamsa_core.datasets import UAMTDataset, read_image_bgr
     from siamsa_core.deploy.builder import build_backend
+    from test.conftest import SHARED
 
+    root = os.path.join(SHARED, 'datasets', 'train')
+    if not os.path.isdir(root):
+        raise FileNotFoundError(f'test data missing: {root} (set SIAMSA_SHARED)')
     backend = build_backend(None, 'onnx', 'fp32', onnx_dir=bundled_graphs(), num_threads=1)
     tracker = siamsa_core.SiamSATracker(backend)
-    rng = np.random.default_rng(3)
-    image = rng.integers(0, 90, size=(360, 640, 3), dtype=np.uint8)
-    truth = np.array([300.0, 150.0, 60.0, 60.0])
-    image[150:210, 300:360] = (40, 200, 240)
-    for refine in ('none', 'grabcut'):
-        box = propose_box(image, (332.0, 178.0), tracker, ProposalConfig(refine=refine))
-        assert overlap_ratio(np.asarray([box]), truth[None])[0] > 0.5, (refine, box)
+    dataset = UAMTDataset(root)
+    ious = []
+    for name in dataset.video_names[:6]:
+        video = dataset.video(name)
+        truth = np.asarray(video.gt_xywh[0], float)
+        image = read_image_bgr(video.frame_paths[0])
+        click = (truth[0] + truth[2] / 2, truth[1] + truth[3] / 2)
+        x, y, w, h = propose_box(image, click, tracker)
+        assert x <= click[0] <= x + w and y <= click[1] <= y + h, name
+        assert x >= 0 and y >= 0 and x + w <= image.shape[1] and y + h <= image.shape[0]
+        ious.append(float(overlap_ratio(np.asarray([[x, y, w, h]]), truth[None])[0]))
+    assert np.median(ious) > 0.3, ious
