@@ -19,7 +19,6 @@ import argparse
 import os
 import sys
 import tempfile
-import time
 
 import numpy as np
 
@@ -54,6 +53,7 @@ def main() -> int:
         return 2
     from sensor_msgs.msg import RegionOfInterest
 
+    load_before = os.getloadavg()
     work = tempfile.mkdtemp(prefix='console_bench_')
     ros = RosSide(rate_hz=args.rate)
     steps = {'without': [], 'with': []}
@@ -103,7 +103,9 @@ def main() -> int:
     finally:
         ros.close()
     lat = np.asarray(latencies, float)
-    print(f'CPU: {cpu_name()} ({os.cpu_count()} cores visible, shared with other work)')
+    load_after = os.getloadavg()
+    print(f'CPU: {cpu_name()} ({os.cpu_count()} cores visible, shared with other work; load '
+          f'average {load_before[0]:.1f} before, {load_after[0]:.1f} after)')
     print(f'camera: 800x600 bgr8 at {args.rate:g} Hz; {args.rounds} rounds of '
           f'{args.phase_s:g} s per phase (+{args.warmup_s:g} s warm-up dropped)')
     print(f'image published -> drawn in the browser: p50 {percentile(lat, 50):.1f} ms, '
