@@ -19,6 +19,7 @@ import argparse
 import os
 import sys
 import tempfile
+import time
 
 import numpy as np
 
@@ -33,6 +34,35 @@ from scripts.click_proposal_report import cpu_name  # noqa: E402
 from test.siamsa_ros.browser import chromium_page, chromium_problem  # noqa: E402
 from test.siamsa_ros.console_rig import TARGET_SIZE_PX, RosSide, start_console  # noqa: E402
 from test.siamsa_ros.processes import NodeProcess, siamsa_command  # noqa: E402
+
+
+def cpu_s(pid):
+    """User + system CPU seconds of one process (0 when it is gone)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='ascii') as handle:
+            fields = handle.read().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
+def process_tree(pid):
+    """``pid`` and all its descendants (from /proc)."""
+    children = {}
+    for entry in os.listdir('/proc'):
+        if entry.isdigit():
+            try:
+                with open(f'/proc/{entry}/stat', encoding='ascii') as handle:
+                    parent = int(handle.read().rsplit(')', 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(parent, []).append(int(entry))
+    found, todo = [], [pid]
+    while todo:
+        current = todo.pop()
+        found.append(current)
+        todo += children.get(current, [])
+    return found
 
 
 def percentile(values, q):
@@ -58,6 +88,7 @@ def main() -> int:
     ros = RosSide(rate_hz=args.rate)
     steps = {'without': [], 'with': []}
     latencies, drawn, published = [], 0, 0
+    cpu = {'console': 0.0, 'browser': 0.0, 'seconds': 0.0}
     try:
         tracker_cmd = siamsa_command('node', '--ros-args', '-p', 'threads:=1')
         with NodeProcess(tracker_cmd, os.path.join(work, 'tracker.log')) as tracker:
@@ -73,11 +104,21 @@ def main() -> int:
                 print('tracking did not start:\n' + tracker.log(), file=sys.stderr)
                 return 1
 
-            def collect(phase):
+            def collect(phase, console_pid=None):
                 ros.wait_for(lambda: False, args.warmup_s)
                 first = len(ros.recorder.statuses)
+                if console_pid is not None:
+                    mine = process_tree(os.getpid())
+                    consoles = process_tree(console_pid)
+                    browsers = [p for p in mine if p != os.getpid() and p not in consoles]
+                    before = ([cpu_s(p) for p in consoles], [cpu_s(p) for p in browsers])
+                    start = time.monotonic()
                 ros.wait_for(lambda: False, args.phase_s)
                 steps[phase] += [s for _, s in ros.recorder.statuses[first:] if s > 0]
+                if console_pid is not None:
+                    cpu['seconds'] += time.monotonic() - start
+                    cpu['console'] += sum(cpu_s(p) for p in consoles) - sum(before[0])
+                    cpu['browser'] += sum(cpu_s(p) for p in browsers) - sum(before[1])
 
             for _ in range(args.rounds):
                 collect('without')
@@ -92,7 +133,7 @@ def main() -> int:
                         sent_before = ros.camera.sent
                         page.evaluate('window.siamsaConsole.latencies.length = 0; '
                                       'window.siamsaConsole.drawn = 0')
-                        collect('with')
+                        collect('with', console.proc.pid)
                         latencies += page.evaluate('window.siamsaConsole.latencies')
                         drawn += page.evaluate('window.siamsaConsole.drawn')
                         published += ros.camera.sent - sent_before
@@ -116,6 +157,8 @@ def main() -> int:
     print(f'tracker step p50: {without:.2f} ms without the console ({len(steps["without"])} '
           f'steps), {with_:.2f} ms with it ({len(steps["with"])} steps): '
           f'{100 * (with_ - without) / without:+.1f} % (target within 5 %)')
+    print(f'CPU while shown: console process {100 * cpu["console"] / cpu["seconds"]:.0f} % of '
+          f'a core, Chromium + Playwright driver {100 * cpu["browser"] / cpu["seconds"]:.0f} %')
     print(f'statuses seen: tracking {statuses.count("tracking")}, low_confidence '
           f'{statuses.count("low_confidence")}, lost {statuses.count("lost")}')
     return 0
