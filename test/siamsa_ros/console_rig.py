@@ -48,15 +48,26 @@ class Camera(threading.Thread):
         self.info = make_camera_info(700.0, 700.0, (width - 1) / 2, (height - 1) / 2, width,
                                      height)
         self.rate_hz, self.width, self.height = rate_hz, width, height
+        import cv2
+
+        # A smooth, seeded background (blurred noise): scenery, not a texture that the
+        # tracker could prefer to the target.
         rng = np.random.default_rng(0)
-        self.background = rng.integers(0, 90, size=(height, width, 3), dtype=np.uint8)
+        noise = rng.normal(0.0, 1.0, size=(height, width, 3)).astype(np.float32)
+        blurred = cv2.GaussianBlur(noise, (0, 0), 12)
+        self.background = np.clip(60 + blurred * (25 / blurred.std()), 0, 255).astype(np.uint8)
         self.t0 = time.monotonic()
         self.sent = 0
+        self.times_s = {}  # stamp (ns) -> the target's time, for the last frames
         self._halt = threading.Event()
 
     def current_target_xy(self):
         """The target's corner in the frame being published now."""
         return target_xy(time.monotonic() - self.t0, self.width, self.height)
+
+    def target_at(self, stamp_ns):
+        """The target's corner in the frame published with ``stamp_ns``."""
+        return target_xy(self.times_s[int(stamp_ns)], self.width, self.height)
 
     def run(self):
         period = 1.0 / self.rate_hz
@@ -68,6 +79,9 @@ class Camera(threading.Thread):
             self.info.header.stamp.sec, self.info.header.stamp.nanosec = divmod(
                 stamp_ns, 1_000_000_000)
             self.info_pub.publish(self.info)
+            self.times_s[stamp_ns] = t_s
+            if len(self.times_s) > 200:
+                del self.times_s[min(self.times_s)]
             self.pub.publish(make_image(frame, stamp_ns))
             self.sent += 1
             next_s += period

@@ -25,7 +25,9 @@ def test_browser_drag_starts_tracking_and_reset_stops_it(install_prefix, tmp_pat
     env = installed_env(install_prefix)
     prefix = env['AMENT_PREFIX_PATH']
     tracker_cmd = [executable_path('siamsa_ros', 'tracker', prefix), '--ros-args',
-                   '-p', 'threads:=1', '-p', 'object_width_m:=0.3']
+                   '-p', 'threads:=1', '-p', 'object_width_m:=0.3',
+                   # a drag takes seconds on a loaded machine: keep its image (docs/operator.md)
+                   '-p', 'frame_buffer_size:=50']
     console_cmd = [executable_path('siamsa_ros', 'console', prefix), '--ros-args',
                    '-p', 'port:=0']
     ros = RosSide(rate_hz=10.0)
@@ -44,7 +46,8 @@ def test_browser_drag_starts_tracking_and_reset_stops_it(install_prefix, tmp_pat
                         'window.siamsaConsole.drawn') > 2, 30), 'the page drew no image'
                     assert page.evaluate('[window.siamsaConsole.w, window.siamsaConsole.h]') \
                         == [800, 600]
-                    x, y = ros.camera.current_target_xy()
+                    # where the target is in the image on screen (the page lags the camera)
+                    x, y = ros.camera.target_at(page.evaluate('window.siamsaConsole.imageStamp'))
                     drag(page, '#image', (x - 2, y - 2),
                          (x + TARGET_SIZE_PX + 2, y + TARGET_SIZE_PX + 2))
                     _wait_status(ros, page, 'tracking', 30, logs)
@@ -59,7 +62,7 @@ def test_browser_drag_starts_tracking_and_reset_stops_it(install_prefix, tmp_pat
                     _wait_status(ros, page, 'idle', 30, logs)
                     assert ros.wait_for(lambda: page.inner_text('#status') == 'idle', 10)
 
-                    x, y = ros.camera.current_target_xy()
+                    x, y = ros.camera.target_at(page.evaluate('window.siamsaConsole.imageStamp'))
                     centre = (x + TARGET_SIZE_PX / 2, y + TARGET_SIZE_PX / 2)
                     drag(page, '#image', centre, centre, steps=1)  # a click
                     _wait_status(ros, page, 'tracking', 30, logs)

@@ -36,7 +36,10 @@
 
   canvas.addEventListener('mousedown', (event) => {
     if (!state.w) return;
-    state.drag = {start: toImage(event), end: toImage(event)};
+    // The image stays still while the box is drawn: the box belongs to that image (its
+    // stamp), which the tracker finds in its frame buffer (about 1 s at 10 Hz by default).
+    state.drag = {start: toImage(event), end: toImage(event), stamp: state.imageStamp,
+                  image: state.image};
   });
   canvas.addEventListener('mousemove', (event) => {
     if (state.drag) { state.drag.end = toImage(event); draw(); }
@@ -46,12 +49,16 @@
     if (!drag) return;
     state.drag = null;
     drag.end = toImage(event);
-    // The box or point belongs to the image on screen when the button is released.
-    drag.stamp = state.imageStamp;
     const x0 = clamp(Math.min(drag.start[0], drag.end[0]), 0, state.w);
     const y0 = clamp(Math.min(drag.start[1], drag.end[1]), 0, state.h);
     const x1 = clamp(Math.max(drag.start[0], drag.end[0]), 0, state.w);
     const y1 = clamp(Math.max(drag.start[1], drag.end[1]), 0, state.h);
+    setTimeout(() => {  // the tracker says nothing on a rejected init: tell the operator
+      if (!state.status || state.status.status === 'idle') {
+        messageEl.textContent = 'the tracker did not start: drag faster than its frame ' +
+          'buffer (frame_buffer_size images), or see its log';
+      }
+    }, 3000);
     if (x1 - x0 < 4 && y1 - y0 < 4) {
       post('/api/point', {point: [clamp(drag.start[0], 0, state.w - 0.01),
                                   clamp(drag.start[1], 0, state.h - 0.01)],
@@ -64,8 +71,13 @@
   document.getElementById('reset').addEventListener('click', () => post('/api/reset', {}));
 
   function draw() {
-    if (state.image) ctx.drawImage(state.image, 0, 0);
+    const image = state.drag ? state.drag.image : state.image;
+    if (image) ctx.drawImage(image, 0, 0);
     const box = state.box;
+    if (state.boxStamp) {  // the box was computed on an older image than the one shown
+      const lag = Number((BigInt(state.imageStamp) - BigInt(state.boxStamp)) / 1000000n);
+      document.getElementById('lag').textContent = String(lag);
+    }
     if (box && state.status && state.status.status !== 'idle') {
       ctx.lineWidth = 2;
       ctx.strokeStyle = state.status.status === 'tracking' ? '#00e676' :
@@ -125,6 +137,7 @@
       state.series.push({t: now, score: event.score, X: null, Y: null, Z: null});
     } else if (event.type === 'box') {
       state.box = event.box;
+      state.boxStamp = event.stamp_ns;
     } else if (event.type === 'position') {
       const [x, y, z] = event.xyz;
       document.getElementById('xyz').textContent =
@@ -144,7 +157,8 @@
     if (canvas.width !== header.w || canvas.height !== header.h) {
       canvas.width = header.w; canvas.height = header.h;
     }
-    if (state.image && state.image.close) state.image.close();
+    const held = state.drag && state.drag.image === state.image;
+    if (state.image && state.image.close && !held) state.image.close();
     state.image = bitmap; state.imageStamp = header.stamp_ns;
     state.w = header.w; state.h = header.h;
     draw();
