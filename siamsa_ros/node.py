@@ -461,8 +461,11 @@ class TrackerNode(Node):
 
 
 def click_of(point) -> Optional[ClickInit]:
-    """The :class:`ClickInit` of a ``geometry_msgs/Point`` (``x, y`` px; ``z`` ignored), or
-    None when ``x`` or ``y`` is not finite (the image bounds are checked on the image)."""
+    """Return the :class:`ClickInit` of a ``geometry_msgs/Point``, or None.
+
+    ``x, y`` px; ``z`` ignored. None when ``x`` or ``y`` is not finite (the image bounds are
+    checked on the image).
+    """
     u, v = float(point.x), float(point.y)
     if not (np.isfinite(u) and np.isfinite(v)):
         return None

@@ -240,8 +240,11 @@ class ConsoleBridge(Node):
                                f'{self._point_pub.topic_name}')
 
     def request_reset(self, done: Callable[[bool, str], None], timeout_s: float = 5.0) -> None:
-        """Call the tracker's reset service; ``done(success, message)`` when it answers (from
-        the ROS thread) or ``done(False, reason)`` when it is not there."""
+        """Call the tracker's reset service.
+
+        ``done(success, message)`` when it answers (from the ROS thread), or
+        ``done(False, reason)`` at once when the service is not there.
+        """
         if not self._reset_client.service_is_ready():
             done(False, f'the tracker\'s service {self._reset_client.srv_name} is not '
                         'available')

@@ -65,8 +65,11 @@ class Viewer:
 
 
 class ConsoleServer:
-    """The aiohttp application around a bridge (:class:`~siamsa_ros.console.bridge.
-    ConsoleBridge` or a test double with the same methods)."""
+    """The aiohttp application around a bridge.
+
+    The bridge is a :class:`~siamsa_ros.console.bridge.ConsoleBridge` or a test double with the
+    same methods.
+    """
 
     def __init__(self, bridge: Any, token: str = '', history_s: float = 20.0) -> None:
         self.bridge = bridge
