@@ -173,3 +173,22 @@ def test_package_xml_covers_every_runtime_import():
             missing.append(name)
     assert missing == [], f'package.xml has no key (or pip-only note) for {missing}'
     assert {e.text for e in root.iter('test_depend')} >= {'python3-pytest', 'python3-hypothesis'}
+
+
+def test_click_topics_and_console_parameters_are_documented():
+    from siamsa_ros.console.bridge import CONSOLE_PARAMETERS
+
+    with open(os.path.join(REPO_ROOT, 'msg_conventions.md'), encoding='utf-8') as handle:
+        text = handle.read()
+    with open(os.path.join(REPO_ROOT, 'README.md'), encoding='utf-8') as handle:
+        readme = handle.read()
+    for topic in ('~/init_point', '~/init_click'):
+        assert f'`{topic}`' in text and f'`{topic}`' in readme, topic
+    rows = {line.split('|')[1].strip(): line for line in text.splitlines()
+            if line.startswith('| `')}
+    for spec in CONSOLE_PARAMETERS:
+        default = "''" if spec.default == '' else str(spec.default)
+        assert f'`{spec.name}`' in rows and f'`{default}`' in rows[f'`{spec.name}`'], spec.name
+    with open(os.path.join(REPO_ROOT, 'setup.py'), encoding='utf-8') as handle:
+        setup = handle.read()
+    assert "'console = siamsa_ros.console.main:console_main'" in setup
