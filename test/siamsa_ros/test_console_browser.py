@@ -72,3 +72,18 @@ def test_browser_drag_starts_tracking_and_reset_stops_it(install_prefix, tmp_pat
             assert tracker.interrupt() == 0, tracker.log()
     finally:
         ros.close()
+
+
+def test_console_refuses_other_addresses_without_a_token():
+    import subprocess
+
+    from test.siamsa_ros.processes import siamsa_command
+
+    proc = subprocess.run(siamsa_command('console', '--ros-args', '-p', 'host:=0.0.0.0'),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert 'set a token' in proc.stderr and 'Traceback' not in proc.stderr
+    proc = subprocess.run(siamsa_command('console', '--ros-args', '-p', 'host:=0.0.0.0',
+                                         '-p', 'token:=short'),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and 'at least 16' in proc.stderr, proc.stderr
