@@ -76,7 +76,8 @@ def test_the_click_stays_inside_the_box_and_the_box_inside_the_image():
 
 
 def test_a_network_without_an_answer_keeps_the_last_box():
-    box = network_box(RegressingTracker(nan=True), IMAGE, CLICK, ProposalConfig())
+    box = network_box(RegressingTracker(nan=True), IMAGE, CLICK,
+                      ProposalConfig(start_frac=0.1))
     assert np.all(np.isfinite(box))
     assert box[2:] == pytest.approx([30.0, 30.0])
 
