@@ -25,6 +25,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- the browser console (siamsa_ros/console) -->
+  <exec_depend>python3-aiohttp</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- pip-only (no rosdep key on Ubuntu 24.04; install them into the workspace's venv, README
