@@ -94,7 +94,7 @@ class LoadedInference:
     note: str = ''
 
 
-# Measured with scripts/precision_accuracy.sh on datasets/val (docs/figures.md).
+# Measured with scripts/backend_report.sh accuracy on datasets/val (docs/figures.md).
 BUNDLED_BF16_NOTE = ('bf16 on the bundled model: val AUC OpenVINO bf16 0.548, torch bf16 0.551, '
                      'fp32 0.553 (the previous default lost 0.06)')
 

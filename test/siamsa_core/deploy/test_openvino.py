@@ -101,7 +101,7 @@ def test_int8_runs_the_calibrated_graph_close_to_fp32(tmp_path):
     pairs = real_crop_pairs(VAL_DATASET, 'VOT_ball1', 2)
     # Quantised, so not equal to fp32, but close (measured: loc up to 0.27 of its spread, a
     # little more than ONNX Runtime's kernels on the same graph), and the most confident cell
-    # stays put. Tracking accuracy is measured by scripts/precision_accuracy.sh.
+    # stays put. Tracking accuracy is measured by scripts/backend_report.sh accuracy.
     fp32 = TorchBackend(model)
     for z_crop, x_crop in pairs:
         got = int8.track(x_crop, int8.template(z_crop))
