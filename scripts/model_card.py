@@ -4,8 +4,9 @@
 Inputs: the training run folder (``log.json``: per-epoch loss, wall time, held-back validation),
 the ``siamsa compare --json`` of ``datasets/val`` (SiamSA next to the peers) and any number of
 ``siamsa bench --json`` files (``scripts/backend_report.sh speed`` writes them). How the
-bundled card was made (round 11 with its recorded tracker settings, 2026-12-22; ``--data-note`` is the
-paragraph under *Training data*; the inputs are kept in ``archive/effnet_skip2/card/``)::
+bundled card was made (round 11 with its recorded tracker settings, 2026-12-22;
+``--data-note`` is the paragraph under *Training data*; the inputs are kept in
+``archive/effnet_skip2/card/``)::
 
     .venv/bin/siamsa compare --dataset ../shared/datasets/val --trackers siamsa,nano,vit,mil \
         --peers ../shared/peers --threads 1 --json runs/card/val_compare.json
