@@ -67,3 +67,25 @@ def installed_env(prefix):
     env['PYTHONPATH'] = site
     env['PATH'] = os.pathsep.join([os.path.join(VENV, 'bin'), env.get('PATH', '')])
     return env
+
+
+@pytest.fixture
+def env(ros_checkpoint):
+    """``make(**parameters)``: an in-process node harness (closed after the test)."""
+    from test.siamsa_ros.rostest_utils import InProcess
+
+    created = []
+    threads = torch.get_num_threads()
+
+    def make(**overrides):
+        # one torch thread: on a shared 2-core machine two threads can be 30x slower
+        values = {'checkpoint': ros_checkpoint, 'log_throttle_s': 0.0, 'threads': 1}
+        values.update(overrides)
+        harness = InProcess(values)
+        created.append(harness)
+        return harness
+
+    yield make
+    for harness in created:
+        harness.close()
+    torch.set_num_threads(threads)

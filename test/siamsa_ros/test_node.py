@@ -22,25 +22,6 @@ INIT = (120, 90, 40, 40)
 T0 = 1_000_000_000_000
 
 
-@pytest.fixture
-def env(ros_checkpoint):
-    created = []
-    threads = torch.get_num_threads()
-
-    def make(**overrides):
-        # one torch thread: on a shared 2-core machine two threads can be 30x slower
-        values = {'checkpoint': ros_checkpoint, 'log_throttle_s': 0.0, 'threads': 1}
-        values.update(overrides)
-        harness = InProcess(values)
-        created.append(harness)
-        return harness
-
-    yield make
-    for harness in created:
-        harness.close()
-    torch.set_num_threads(threads)
-
-
 def frames(count, step_px=2):
     return [textured_frame(target_xy=(INIT[0] + step_px * i, INIT[1] + i)) for i in range(count)]
 

@@ -3,7 +3,6 @@
 
 import numpy as np
 import pytest
-import torch
 from geometry_msgs.msg import Point, PointStamped
 
 from siamsa_ros.conversions import image_to_bgr
@@ -13,24 +12,6 @@ T0 = 1_000_000_000_000
 STEP_NS = 100_000_000
 TARGET_XY = (120, 90)
 CLICK = (140.0, 110.0)  # the centre of the 40 px target of textured_frame
-
-
-@pytest.fixture
-def env(ros_checkpoint):
-    created = []
-    threads = torch.get_num_threads()
-
-    def make(**overrides):
-        values = {'checkpoint': ros_checkpoint, 'log_throttle_s': 0.0, 'threads': 1}
-        values.update(overrides)
-        harness = InProcess(values)
-        created.append(harness)
-        return harness
-
-    yield make
-    for harness in created:
-        harness.close()
-    torch.set_num_threads(threads)
 
 
 def feed(harness, count, start=0):
