@@ -7,10 +7,8 @@ from std_srvs.srv import Trigger
 from siamsa_core.control import estimator
 from siamsa_ros.params import estimator_config, settings_with
 from test.siamsa_ros.rostest_utils import make_camera_info, make_roi
-from test.siamsa_ros.test_node import (CX, CY, FX, FY, INIT, T0, box_of, env, feed, frames,
+from test.siamsa_ros.test_node import (CX, CY, FX, FY, INIT, T0, box_of, feed, frames,
                                        wait_outputs)
-
-__all__ = ['env']
 
 
 def test_target_is_the_filter_of_the_positions_with_the_image_header(env):
