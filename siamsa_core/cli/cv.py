@@ -84,6 +84,11 @@ def register(commands: argparse._SubParsersAction) -> None:
                         help='with --train: stop each fold run after epoch N (resume later)')
     parser.add_argument('--train-root', default=os.path.join('runs', 'cv_train'),
                         help='folder of the fold runs (default runs/cv_train)')
+    parser.add_argument('--fold-scores', metavar='DIR',
+                        help='folder of the recipes\' finished fold scores (one small JSON '
+                        'per fold: written once a fold model is scored on all its tracks and '
+                        'inits, read when that model is gone, so a cross-validation carries '
+                        'over to another machine without its checkpoints; default: none)')
     parser.add_argument('--list-folds', action='store_true',
                         help='print the folds and exit (runs nothing)')
     add_tracker_arguments(parser)
@@ -189,7 +194,60 @@ def _train_recipes(recipes, folds, tracks, args) -> None:
                        stop_after_epoch=args.stop_after_epoch)
 
 
-def _recipe_entries(recipe, folds, args):
+def _scores_path(args: argparse.Namespace, recipe, fold) -> Optional[str]:
+    if not args.fold_scores:
+        return None
+    return os.path.join(args.fold_scores, recipe['label'], f'fold{fold.index}.json')
+
+
+def _scores_key(args: argparse.Namespace, recipe, fold) -> Dict[str, Any]:
+    """What a stored fold score must agree with to stand in for its (absent) fold model."""
+    from siamsa_core.network.checkpoint import file_sha256
+
+    return {'recipe_sha256': file_sha256(recipe['config']), 'fold_tracks': list(fold.keys),
+            'backend': args.backend, 'precision': args.precision,
+            'tracker_set': list(args.tracker_set or [])}
+
+
+def _stored_fold_scores(args, recipe, fold, perturbations) -> Optional[Dict[str, Any]]:
+    """The stored scores of a fold whose model is gone, if they match this run, else None."""
+    path = _scores_path(args, recipe, fold)
+    if path is None or not os.path.isfile(path):
+        return None
+    with open(path, encoding='utf-8') as handle:
+        record = json.load(handle)
+    key = _scores_key(args, recipe, fold)
+    wanted = [p.name for p in perturbations]
+    if any(record.get(k) != v for k, v in key.items()) or not set(wanted) <= set(
+            record.get('inits', [])):
+        print(f'{recipe["label"]} fold {fold.index}: {path} was made with another recipe, '
+              'fold, backend or init set; not used', file=sys.stderr)
+        return None
+    runs = {track: {name: per_init[name] for name in wanted}
+            for track, per_init in record['runs'].items()}
+    return {'runs': runs, 'fingerprint': record['fingerprint']}
+
+
+def _write_fold_scores(args, recipe, fold, entry, runs, perturbations) -> None:
+    """Store a fold model's scores once it has run on all its tracks from every init."""
+    from siamsa_core.evaluation.folds import perturbations_by_name
+
+    path = _scores_path(args, recipe, fold)
+    every_init = [p.name for p in perturbations_by_name(None)]
+    if path is None or args.tracks or set(runs) != set(fold.keys) or any(
+            set(per_init) != set(every_init) for per_init in runs.values()):
+        return
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    record = dict(_scores_key(args, recipe, fold), inits=every_init,
+                  fingerprint=entry.fingerprint, runs=runs)
+    with open(path, 'w', encoding='utf-8') as handle:
+        json.dump(record, handle, indent=1, sort_keys=True)
+    print(f'{recipe["label"]} fold {fold.index}: scores stored in {path}', file=sys.stderr)
+
+
+def _recipe_entries(recipe, folds, args, perturbations):
+    """The recipe's fold models as trackers, and the stored scores of folds whose model is
+    gone: ``(entries to run, {label: (entry, runs)})``."""
     import siamsa_core
     from siamsa_core.cli.common import MISSING_MODEL_HINT, tracker_config
     from siamsa_core.deploy.builder import ModelChoice, load_inference
@@ -199,11 +257,20 @@ def _recipe_entries(recipe, folds, args):
     from siamsa_core.training.config import load_config
 
     config = load_config(recipe['config'])
-    entries = []
+    entries, stored = [], {}
     for fold in folds:
+        label = f'{recipe["label"]}@fold{fold.index}'
         folder = fold_output_dir(args.train_root, recipe['label'], fold)
         path = last_checkpoint(folder, config.epochs)
         if path is None:
+            record = _stored_fold_scores(args, recipe, fold, perturbations)
+            if record is not None:
+                print(f'{recipe["label"]} fold {fold.index}: no model in {folder}; its stored '
+                      'scores are used', file=sys.stderr)
+                stored[label] = (ProtocolTracker(label, lambda: None, False,
+                                                 record['fingerprint'], set(),
+                                                 tracks=set(fold.keys)), record['runs'])
+                continue
             print(f'{recipe["label"]} fold {fold.index}: not trained yet ({folder}); its '
                   'tracks are left out of this recipe\'s figures', file=sys.stderr)
             continue
@@ -216,10 +283,9 @@ def _recipe_entries(recipe, folds, args):
                        'precision': loaded.choice.precision,
                        'tracker': json.loads(json.dumps(tracker.__dict__, default=str))}
         entries.append(ProtocolTracker(
-            f'{recipe["label"]}@fold{fold.index}',
-            (lambda b=backend, c=tracker: siamsa_core.SiamSATracker(b, c)), False, fingerprint,
-            set(), tracks=set(fold.keys), folder=os.path.join(folder, 'cv')))
-    return entries
+            label, (lambda b=backend, c=tracker: siamsa_core.SiamSATracker(b, c)), False,
+            fingerprint, set(), tracks=set(fold.keys), folder=os.path.join(folder, 'cv')))
+    return entries, stored
 
 
 def _select_tracks(tracks, wanted: Optional[str]):
@@ -331,13 +397,29 @@ def run(args: argparse.Namespace) -> int:
     cv2.setNumThreads(threads)
     entries = [(_siamsa_entry(s, args, all_tracks) if s['kind'] == 'siamsa'
                 else _peer_entry(s, args)) for s in specs]
+    stored: Dict[str, Any] = {}
+    recipe_folds = {}
     for recipe in recipes:
-        entries.extend(_recipe_entries(recipe, folds, args))
+        fold_entries, fold_stored = _recipe_entries(recipe, folds, args, perturbations)
+        entries.extend(fold_entries)
+        stored.update(fold_stored)
+        recipe_folds.update({f'{recipe["label"]}@fold{f.index}': (recipe, f) for f in folds})
+    if not entries and not stored:
+        raise ConfigError('no tracker to run: the recipes have no trained or stored fold')
     print(f'{len(tracks)} tracks, {len(perturbations)} inits '
           f'({", ".join(p.name for p in perturbations)}), {len(entries)} trackers, '
           f'OpenCV {cv2.__version__}, {threads} threads', file=sys.stderr)
-    figures = run_protocol(entries, tracks, perturbations, args.out,
-                           log=lambda text: print(text, file=sys.stderr))
+    figures = (run_protocol(entries, tracks, perturbations, args.out,
+                            log=lambda text: print(text, file=sys.stderr))
+               if entries else {'_step_ms': {}})
+    for entry in entries:
+        if entry.label in recipe_folds:
+            recipe, fold = recipe_folds[entry.label]
+            _write_fold_scores(args, recipe, fold, entry, figures[entry.label], perturbations)
+    wanted_keys = {t.key for t in tracks}
+    for label, (entry, runs) in stored.items():
+        figures[label] = {k: v for k, v in runs.items() if k in wanted_keys}
+        entries.append(entry)
     for recipe in recipes:
         if any(e.label.startswith(recipe['label'] + '@fold') for e in entries):
             figures, entries = merge_fold_entries(figures, entries, recipe['label'])

@@ -57,3 +57,57 @@ def test_bad_arguments_fail_before_any_run(tmp_path):
     assert main(base + ['--trackers', 'nano', '--tracks', 'train/nope']) == 2
     with pytest.raises(SystemExit):
         main(base + ['--folds', 'x'])
+
+
+def _synthetic_collection(root, names, frames=6):
+    """Tracks of moving grey squares on noise (one source group each), 64x80 px."""
+    import cv2
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    os.makedirs(os.path.join(root, 'anno'), exist_ok=True)
+    for name in names:
+        os.makedirs(os.path.join(root, 'data_seq', name))
+        boxes = []
+        for i in range(frames):
+            image = rng.integers(0, 80, (64, 80, 3), dtype=np.uint8)
+            x, y = 20 + 2 * i, 20 + i
+            image[y:y + 16, x:x + 16] = 220
+            cv2.imwrite(os.path.join(root, 'data_seq', name, f'{i + 1:06d}.jpg'), image)
+            boxes.append(f'{x},{y},16,16')
+        with open(os.path.join(root, 'anno', name + '.txt'), 'w') as handle:
+            handle.write('\n'.join(boxes) + '\n')
+
+
+def test_fold_scores_stand_in_for_a_gone_fold_model_only_for_the_same_recipe(tmp_path,
+                                                                             capsys):
+    datasets = tmp_path / 'datasets'
+    _synthetic_collection(str(datasets / 'train'), ['alpha', 'bravo', 'charlie', 'delta'])
+    recipe = tmp_path / 'smoke.json'
+    recipe.write_text(json.dumps({
+        'preset': 'smoke', 'progress': False, 'pairs_per_epoch': 4,
+        'sources': [{'kind': 'uamt', 'root': str(datasets / 'train'), 'frame_range': 3}]}))
+    base = ['cv', '--datasets', str(datasets), '--collections', 'train', '--folds', '2',
+            '--trackers', '', '--reference', '', '--recipe', f'{recipe}=tiny',
+            '--backend', 'torch', '--threads', '1', '--train-root', str(tmp_path / 'runs'),
+            '--fold-scores', str(tmp_path / 'scores')]
+    first = base + ['--train', '--train-folds', '0', '--out', str(tmp_path / 'cv1'),
+                    '--json', str(tmp_path / 'first.json')]
+    assert main(first) == 0
+    stored = tmp_path / 'scores' / 'tiny' / 'fold0.json'
+    record = json.loads(stored.read_text())
+    assert len(record['inits']) == 7 and record['fingerprint']['checkpoint_sha256']
+    assert not (tmp_path / 'scores' / 'tiny' / 'fold1.json').exists()   # never trained
+    # the fold model is gone (another machine): the stored scores give the same figures
+    import shutil
+    shutil.rmtree(tmp_path / 'runs')
+    assert main(base + ['--out', str(tmp_path / 'cv2'), '--json',
+                        str(tmp_path / 'second.json')]) == 0
+    assert 'its stored scores are used' in capsys.readouterr().err
+    one = json.loads((tmp_path / 'first.json').read_text())['trackers']['tiny']
+    two = json.loads((tmp_path / 'second.json').read_text())['trackers']['tiny']
+    assert one['per_track_auc'] == two['per_track_auc'] and len(one['per_track_auc']) == 2
+    # a changed recipe is another model: its stored scores no longer count
+    recipe.write_text(recipe.read_text().replace('"pairs_per_epoch": 4', '"pairs_per_epoch": 5'))
+    assert main(base + ['--out', str(tmp_path / 'cv3')]) == 2
+    assert 'was made with another recipe' in capsys.readouterr().err
