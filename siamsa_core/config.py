@@ -336,6 +336,16 @@ class TrackerConfig:
             leaves the init scale: it is multiplied by ``exp(-|ln(scale / init scale)| /
             fade)`` (0.7: half at 1.6x, a fifth at 3x), since the bias measured on the init
             view says less about a much nearer or farther one. Positive.
+        template_update_rate: online template adaptation (not in the release; 0 = off, the
+            release's fixed template bit for bit). Every ``template_update_every`` frames whose
+            status is ``tracking`` and whose score is at least ``template_update_score``, the
+            tracker encodes the target again at its new box and tracks with
+            ``(1 - rate) * init features + rate * new features`` (each of the network's template
+            outputs blended). The init template keeps the weight ``1 - rate``, so a wrong box can
+            pull the template at most that far from the target the user gave. In [0, 1].
+        template_update_score: the least score of a frame whose box updates the template.
+        template_update_every: frames between template updates (each costs one template
+            forward); >= 1.
     """
 
     exemplar_size: int = geometry.EXEMPLAR_SIZE
@@ -359,6 +369,9 @@ class TrackerConfig:
     max_flow_turn: float = 0.3
     size_calibration: float = 0.0
     size_calibration_fade: float = 0.7
+    template_update_rate: float = 0.0
+    template_update_score: float = 0.8
+    template_update_every: int = 5
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))
@@ -368,7 +381,8 @@ class TrackerConfig:
             raise ConfigError('instance_size must exceed exemplar_size, both positive')
         if self.stride < 1 or (self.instance_size - self.exemplar_size) % self.stride:
             raise ConfigError('instance_size - exemplar_size must be a multiple of stride')
-        for name in ('size_rate_gain', 'aspect_rate', 'size_calibration'):
+        for name in ('size_rate_gain', 'aspect_rate', 'size_calibration',
+                     'template_update_rate'):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f'{name} must be in [0, 1], got {getattr(self, name)}')
         require_finite_non_negative(self, ('context_amount', 'penalty_k', 'lr', 'min_size_px',
@@ -381,6 +395,12 @@ class TrackerConfig:
             raise ConfigError(f'window_influence must be in [0, 1], got {self.window_influence}')
         if self.lost_score > self.low_confidence_score:
             raise ConfigError('lost_score must not exceed low_confidence_score')
+        if self.template_update_every < 1:
+            raise ConfigError(f'template_update_every must be >= 1, got '
+                              f'{self.template_update_every}')
+        if not math.isfinite(self.template_update_score):
+            raise ConfigError(f'template_update_score must be finite, got '
+                              f'{self.template_update_score}')
         if self.lost_patience < 1:
             raise ConfigError(f'lost_patience must be >= 1, got {self.lost_patience}')
         if self.size_source not in SIZE_SOURCES:

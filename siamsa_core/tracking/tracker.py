@@ -34,7 +34,10 @@ class TrackerState:
         size_wh: target size ``(w, h)``, image px, float64 ``(2,)``.
         pad_color_bgr: per-channel mean of the init image, used to fill crops beyond the image,
             float64 ``(3,)``.
-        features: backend template features, computed once at init (read-only).
+        features: backend template features in use (read-only): the init's, or with
+            ``TrackerConfig.template_update_rate > 0`` their blend with a later frame's.
+        init_features: the template features of the init box (read-only; None before
+            :meth:`SiamSATracker.start`).
         score: score of the last step (1.0 right after init).
         frames_below_lost: consecutive frames whose score was below ``lost_score``.
         frame_index: frames processed since init (0 at init).
@@ -52,6 +55,7 @@ class TrackerState:
             ``(w, h)`` measured at init, float64 ``(2,)``; only
             ``TrackerConfig.size_calibration > 0`` measures and uses it (zero otherwise).
         init_scale: the init box's scale ``sqrt(w h)``, image px.
+        template_updates: template updates since init (``template_update_rate > 0`` only).
     """
 
     center_xy: np.ndarray
@@ -67,6 +71,8 @@ class TrackerState:
     flow_shape: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(2))
     size_bias_log: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
     init_scale: float = 0.0
+    init_features: Any = None
+    template_updates: int = 0
 
     def copy(self) -> 'TrackerState':
         """Return an independent copy (the template features and the grey frame are shared:
@@ -106,6 +112,19 @@ class TrackResult:
         """Return the result as plain data (box, score, status string, frame index)."""
         return {'box_xywh': list(self.box_xywh), 'score': self.score,
                 'status': self.status.value, 'frame_index': self.frame_index}
+
+
+def blend_features(first: Any, second: Any, rate: float) -> Any:
+    """``(1 - rate) * first + rate * second`` of two backends' template features of one
+    structure: an array or tensor, or a tuple / named tuple / list / dict of them."""
+    if isinstance(first, dict):
+        return {k: blend_features(first[k], second[k], rate) for k in first}
+    if isinstance(first, (tuple, list)):
+        if len(first) != len(second):
+            raise ValueError(f'template features of {len(first)} and {len(second)} parts')
+        parts = [blend_features(a, b, rate) for a, b in zip(first, second)]
+        return type(first)(*parts) if hasattr(first, '_fields') else type(first)(parts)
+    return first * (1.0 - rate) + second * rate
 
 
 def _softmax_foreground(logits: np.ndarray) -> np.ndarray:
@@ -172,6 +191,17 @@ class SiamSATracker:
         center = np.array([x + (w - 1) / 2, y + (h - 1) / 2])
         size = np.array([w, h])
         pad_color = np.mean(image, axis=(0, 1))
+        features = self._template_features(image, center, size, pad_color)
+        state = TrackerState(center, size, pad_color, features, gray=self._gray(image),
+                             init_scale=float(np.sqrt(w * h)), init_features=features)
+        if self.config.size_calibration > 0:
+            state.size_bias_log = self._size_bias_log(state, image)
+        return state
+
+    def _template_features(self, image: np.ndarray, center: np.ndarray, size: np.ndarray,
+                           pad_color: np.ndarray) -> Any:
+        """The backend's template features of the target at ``center`` ``(cx, cy)`` with
+        ``size`` ``(w, h)`` (image px) in ``image``."""
         s_z = self._context_size(size)
         # max(1, .) only matters for sub-pixel boxes, where the release would crash.
         crop_size = max(1, round(s_z))
@@ -180,12 +210,23 @@ class SiamSATracker:
         z_crop = crop_in_format(image, center, self.config.exemplar_size, crop_size, pad_color,
                                 self.crop_format, context_dim=self.template_context_dim,
                                 box_wh_out=box_wh_out)
-        features = self.backend.template(z_crop)
-        state = TrackerState(center, size, pad_color, features, gray=self._gray(image),
-                             init_scale=float(np.sqrt(w * h)))
-        if self.config.size_calibration > 0:
-            state.size_bias_log = self._size_bias_log(state, image)
-        return state
+        return self.backend.template(z_crop)
+
+    def _updated_template(self, state: TrackerState, image: np.ndarray,
+                          result: 'TrackResult') -> TrackerState:
+        """``state`` with its template blended towards the target's look in ``image``
+        (``TrackerConfig.template_update_rate``), when this frame qualifies."""
+        cfg = self.config
+        if not (cfg.template_update_rate > 0 and result.status is TrackStatus.TRACKING
+                and result.score >= cfg.template_update_score
+                and state.frame_index % cfg.template_update_every == 0
+                and state.init_features is not None):
+            return state
+        latest = self._template_features(image, state.center_xy, state.size_wh,
+                                         state.pad_color_bgr)
+        blended = blend_features(state.init_features, latest, cfg.template_update_rate)
+        return dataclasses.replace(state, features=blended,
+                                   template_updates=state.template_updates + 1)
 
     def step(self, state: TrackerState, image_bgr: np.ndarray) -> Tuple[TrackerState,
                                                                         TrackResult]:
@@ -242,7 +283,7 @@ class SiamSATracker:
                                         flow_shape=flow_shape)
         result = TrackResult(new_state.box_xywh, best_score,
                              self.status_for(best_score, below), new_state.frame_index)
-        return new_state, result
+        return self._updated_template(new_state, image, result), result
 
     def _aspect_limited(self, size_wh: np.ndarray, new_w: float, new_h: float
                         ) -> Tuple[float, float]:
