@@ -10,6 +10,7 @@ docs/evaluation.md, *Cross-validation*, has the rules.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import sys
@@ -195,9 +196,20 @@ def _train_recipes(recipes, folds, tracks, args) -> None:
 
 
 def _scores_path(args: argparse.Namespace, recipe, fold) -> Optional[str]:
+    """``DIR/<recipe>/fold<k>.json``; with ``--set`` options ``fold<k>+<their hash>.json``."""
     if not args.fold_scores:
         return None
-    return os.path.join(args.fold_scores, recipe['label'], f'fold{fold.index}.json')
+    return os.path.join(args.fold_scores, recipe['label'],
+                        f'fold{fold.index}{_settings_suffix(args)}.json')
+
+
+def _settings_suffix(args: argparse.Namespace) -> str:
+    """``''``, or ``+<hash>`` of the ``--set`` options: each tracker setting scored on one fold
+    model keeps its own result files and stored scores."""
+    if not args.tracker_set:
+        return ''
+    text = json.dumps(sorted(args.tracker_set)).encode('utf-8')
+    return '+' + hashlib.sha256(text).hexdigest()[:10]
 
 
 def _scores_key(args: argparse.Namespace, recipe, fold) -> Dict[str, Any]:
@@ -284,7 +296,8 @@ def _recipe_entries(recipe, folds, args, perturbations):
                        'tracker': json.loads(json.dumps(tracker.__dict__, default=str))}
         entries.append(ProtocolTracker(
             label, (lambda b=backend, c=tracker: siamsa_core.SiamSATracker(b, c)), False,
-            fingerprint, set(), tracks=set(fold.keys), folder=os.path.join(folder, 'cv')))
+            fingerprint, set(), tracks=set(fold.keys),
+            folder=os.path.join(folder, 'cv' + _settings_suffix(args))))
     return entries, stored
 
 

@@ -98,6 +98,13 @@ def test_fold_scores_stand_in_for_a_gone_fold_model_only_for_the_same_recipe(tmp
     record = json.loads(stored.read_text())
     assert len(record['inits']) == 7 and record['fingerprint']['checkpoint_sha256']
     assert not (tmp_path / 'scores' / 'tiny' / 'fold1.json').exists()   # never trained
+    # a tracker setting scored on the same fold model keeps its own record
+    assert main(base + ['--out', str(tmp_path / 'cv1'), '--set', 'template_update_rate=0.5',
+                        '--set', 'template_update_score=0']) == 0
+    variants = sorted(p.name for p in (tmp_path / 'scores' / 'tiny').iterdir())
+    assert len(variants) == 2 and 'fold0.json' in variants
+    assert any(v.startswith('fold0+') for v in variants)
+    assert json.loads(stored.read_text()) == record
     # the fold model is gone (another machine): the stored scores give the same figures
     import shutil
     shutil.rmtree(tmp_path / 'runs')
