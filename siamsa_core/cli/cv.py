@@ -86,10 +86,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument('--train-root', default=os.path.join('runs', 'cv_train'),
                         help='folder of the fold runs (default runs/cv_train)')
     parser.add_argument('--fold-scores', metavar='DIR',
-                        help='folder of the recipes\' finished fold scores (one small JSON '
-                        'per fold: written once a fold model is scored on all its tracks and '
-                        'inits, read when that model is gone, so a cross-validation carries '
-                        'over to another machine without its checkpoints; default: none)')
+                        help='folder of finished scores (small JSON: a recipe\'s per fold, '
+                        'written once a fold model is scored on all its tracks and inits and '
+                        'read when that model is gone; a fixed tracker\'s once it ran on every '
+                        'track and init, read while its fingerprint is the same), so a '
+                        'cross-validation carries over to another machine; default: none)')
     parser.add_argument('--list-folds', action='store_true',
                         help='print the folds and exit (runs nothing)')
     add_tracker_arguments(parser)
@@ -257,6 +258,53 @@ def _write_fold_scores(args, recipe, fold, entry, runs, perturbations) -> None:
     print(f'{recipe["label"]} fold {fold.index}: scores stored in {path}', file=sys.stderr)
 
 
+def _fixed_scores_path(args: argparse.Namespace, label: str) -> Optional[str]:
+    """``DIR/fixed/<label>.json``: a fixed tracker's (checkpoint or peer) stored scores."""
+    return os.path.join(args.fold_scores, 'fixed', f'{label}.json') if args.fold_scores else None
+
+
+def _plain(fingerprint: Dict[str, Any]) -> Any:
+    return json.loads(json.dumps(fingerprint, sort_keys=True, default=str))
+
+
+def _stored_fixed_scores(args, entry, tracks, perturbations) -> Optional[Dict[str, Any]]:
+    """A fixed tracker's stored scores on ``tracks`` from ``perturbations``, if a record of the
+    same tracker (its fingerprint: checkpoint hash, settings, OpenCV version) covers them."""
+    path = _fixed_scores_path(args, entry.label)
+    if path is None or not os.path.isfile(path):
+        return None
+    with open(path, encoding='utf-8') as handle:
+        record = json.load(handle)
+    wanted = [p.name for p in perturbations]
+    if record.get('fingerprint') != _plain(entry.fingerprint):
+        print(f'{entry.label}: {path} holds another tracker\'s scores; it is run',
+              file=sys.stderr)
+        return None
+    runs = record.get('runs', {})
+    if not all(t.key in runs and set(wanted) <= set(runs[t.key]) for t in tracks):
+        print(f'{entry.label}: {path} does not cover every track and init; it is run',
+              file=sys.stderr)
+        return None
+    print(f'{entry.label}: its stored scores are used ({path})', file=sys.stderr)
+    return {t.key: {name: runs[t.key][name] for name in wanted} for t in tracks}
+
+
+def _write_fixed_scores(args, entry, runs, tracks) -> None:
+    """Store a fixed tracker's scores once it has run on every track from every init."""
+    from siamsa_core.evaluation.folds import perturbations_by_name
+
+    path = _fixed_scores_path(args, entry.label)
+    every_init = {p.name for p in perturbations_by_name(None)}
+    if path is None or args.tracks or any(set(runs.get(t.key, {})) != every_init
+                                          for t in tracks):
+        return
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, 'w', encoding='utf-8') as handle:
+        json.dump({'fingerprint': _plain(entry.fingerprint), 'inits': sorted(every_init),
+                   'runs': runs}, handle, indent=1, sort_keys=True)
+    print(f'{entry.label}: scores stored in {path}', file=sys.stderr)
+
+
 def _recipe_entries(recipe, folds, args, perturbations):
     """The recipe's fold models as trackers, and the stored scores of folds whose model is
     gone: ``(entries to run, {label: (entry, runs)})``."""
@@ -411,6 +459,11 @@ def run(args: argparse.Namespace) -> int:
     entries = [(_siamsa_entry(s, args, all_tracks) if s['kind'] == 'siamsa'
                 else _peer_entry(s, args)) for s in specs]
     stored: Dict[str, Any] = {}
+    for entry in list(entries):
+        runs = _stored_fixed_scores(args, entry, tracks, perturbations)
+        if runs is not None:
+            stored[entry.label] = (entry, runs)
+            entries.remove(entry)
     recipe_folds = {}
     for recipe in recipes:
         fold_entries, fold_stored = _recipe_entries(recipe, folds, args, perturbations)
@@ -429,6 +482,8 @@ def run(args: argparse.Namespace) -> int:
         if entry.label in recipe_folds:
             recipe, fold = recipe_folds[entry.label]
             _write_fold_scores(args, recipe, fold, entry, figures[entry.label], perturbations)
+        else:
+            _write_fixed_scores(args, entry, figures[entry.label], tracks)
     wanted_keys = {t.key for t in tracks}
     for label, (entry, runs) in stored.items():
         figures[label] = {k: v for k, v in runs.items() if k in wanted_keys}

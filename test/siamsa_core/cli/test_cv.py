@@ -118,3 +118,30 @@ def test_fold_scores_stand_in_for_a_gone_fold_model_only_for_the_same_recipe(tmp
     recipe.write_text(recipe.read_text().replace('"pairs_per_epoch": 4', '"pairs_per_epoch": 5'))
     assert main(base + ['--out', str(tmp_path / 'cv3')]) == 2
     assert 'was made with another recipe' in capsys.readouterr().err
+
+
+def test_a_fixed_trackers_scores_are_stored_and_read_while_it_is_the_same(tmp_path, capsys):
+    datasets = tmp_path / 'datasets'
+    _synthetic_collection(str(datasets / 'train'), ['alpha', 'bravo'], frames=4)
+    base = ['cv', '--datasets', str(datasets), '--collections', 'train', '--folds', '2',
+            '--trackers', 'mil', '--reference', '', '--peers', PEERS,
+            '--fold-scores', str(tmp_path / 'scores')]
+    assert main(base + ['--out', str(tmp_path / 'cv1'), '--json', str(tmp_path / 'a.json')]) == 0
+    record = json.loads((tmp_path / 'scores' / 'fixed' / 'mil.json').read_text())
+    assert set(record['runs']) == {'train/alpha', 'train/bravo'}
+    assert all(len(per_init) == 7 for per_init in record['runs'].values())
+    assert record['fingerprint']['peer'] == 'mil'
+    capsys.readouterr()
+    # another machine: no result files, the same tracker: its scores are read, not run
+    assert main(base + ['--out', str(tmp_path / 'cv2'), '--json', str(tmp_path / 'b.json')]) == 0
+    assert 'its stored scores are used' in capsys.readouterr().err
+    assert not (tmp_path / 'cv2' / 'mil' / 'release').exists()
+    one = json.loads((tmp_path / 'a.json').read_text())['trackers']['mil']['per_track_auc']
+    two = json.loads((tmp_path / 'b.json').read_text())['trackers']['mil']['per_track_auc']
+    assert one == two
+    # a record of another OpenCV (or model) is not this tracker's: it runs again
+    record['fingerprint']['opencv'] = '0.0.0'
+    (tmp_path / 'scores' / 'fixed' / 'mil.json').write_text(json.dumps(record))
+    assert main(base + ['--out', str(tmp_path / 'cv3')]) == 0
+    assert "holds another tracker's scores" in capsys.readouterr().err
+    assert (tmp_path / 'cv3' / 'mil' / 'release').is_dir()
