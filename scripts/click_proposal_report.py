@@ -34,14 +34,29 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from siamsa_core.datasets import UAMTDataset, read_image_bgr  # noqa: E402
 from siamsa_core.evaluation.metrics import overlap_ratio  # noqa: E402
-from siamsa_core.tracking.proposal import ProposalConfig, propose_box  # noqa: E402
+from siamsa_core.tracking.proposal import (ProposalConfig, candidates_for, choose,  # noqa: E402
+                                           finish, propose_box)
 
 SPLITS = ('val', 'train', 'train_extra')
 TUNE_SPLITS = ('train', 'train_extra')
-# The grid --tune compares (chosen on TUNE_SPLITS only).
-GRID = {'start_frac': (0.06, 0.1, 0.16), 'gain': (1.0, 1.5, 2.0), 'iterations': (2, 3, 4),
-        'refine': ('none', 'grabcut')}
-CANDIDATES = [dict(zip(GRID, values)) for values in itertools.product(*GRID.values())]
+# The start sizes --tune settles on every training frame (once; each candidate setting then
+# chooses among a subset of them, exactly as propose_box would).
+START_FRACS = (0.03, 0.05, 0.08, 0.12, 0.16, 0.24, 0.35)
+START_SETS = [s for n in (1, 2, 3) for s in itertools.combinations(START_FRACS, n)] + [
+    START_FRACS]
+# (score_weight, agreement_weight, residual_weight); (0, 0, 0) would always take the first.
+WEIGHTS = [w for w in itertools.product((0.0, 1.0), (0.0, 0.5, 1.0), (0.0, 0.5, 1.0))
+           if any(w)]
+# A single start has nothing to choose among: one weight setting for it.
+CANDIDATES = [dict(start_fracs=fracs, score_weight=w[0], agreement_weight=w[1],
+                   residual_weight=w[2], refine=refine)
+              for fracs in START_SETS for w in (WEIGHTS if len(fracs) > 1 else WEIGHTS[-1:])
+              for refine in ('none', 'grabcut')]
+# The rejection thresholds --tune compares once the setting is chosen.
+MIN_SCORES = (float('-inf'),) + tuple(np.round(np.arange(0.1, 0.95, 0.05), 2))
+# Rule for min_score: the largest that refuses at most this share of the good (IoU >= 0.5)
+# training proposals.
+MAX_GOOD_REFUSED = 0.05
 
 
 def cpu_name() -> str:
@@ -85,27 +100,77 @@ def bundled_tracker(threads: int):
     return siamsa_core.SiamSATracker(backend)
 
 
-def ious(items, tracker, config: ProposalConfig) -> np.ndarray:
-    """IoU ``(N,)`` of the proposal with the truth on each item."""
-    out = []
+def proposals(items, tracker, config: ProposalConfig):
+    """IoU ``(N,)`` of the proposal with the truth on each item, and bool ``(N,)``: whether
+    the proposal refuses the click (its IoU is then that of the box it would have given
+    without ``min_score``). Exactly :func:`propose_box`, split so that both come from one
+    run."""
+    values, refuse = [], []
     for _, _, _, image, truth, click in items:
-        box = np.asarray([propose_box(image, click, tracker, config)])
-        out.append(float(overlap_ratio(box, truth[None])[0]))
-    return np.asarray(out)
+        chosen = choose(candidates_for(image, click, tracker, config), config)
+        box = finish(chosen, (image.shape[1], image.shape[0]),
+                     config.replace(min_score=float('-inf')))
+        values.append(float(overlap_ratio(np.asarray([box]), truth[None])[0]))
+        refuse.append(not chosen.score >= config.min_score)
+    return np.asarray(values), np.asarray(refuse, bool)
 
 
 def tune(root: str, seed: int, noise_px: float, tracker) -> None:
-    """Print the median IoU of every candidate setting on train + train_extra."""
+    """Print the median IoU of every candidate setting on train + train_extra, the choice by
+    the rule of docs/operator.md, then the rejection thresholds for it."""
     items = [i for split in TUNE_SPLITS for i in first_frames(root, split, seed, noise_px)]
     print(f'{len(CANDIDATES)} candidate settings on {len(items)} first frames of '
-          f'{" + ".join(TUNE_SPLITS)} (val not read)')
+          f'{" + ".join(TUNE_SPLITS)} (val not read)', flush=True)
+    base = ProposalConfig()
+    start = time.perf_counter()
+    settled = []
+    for _, name, _, image, truth, click in items:
+        found = candidates_for(image, click, tracker, base.replace(start_fracs=START_FRACS))
+        settled.append({c.start_frac: c for c in found})
+    print(f'settled {len(START_FRACS)} starts on each frame in '
+          f'{time.perf_counter() - start:.0f} s', flush=True)
     results = []
     for changes in CANDIDATES:
-        values = ious(items, tracker, ProposalConfig().replace(**changes))
+        config = base.replace(**changes)
+        values = []
+        for (_, _, _, image, truth, click), by_frac in zip(items, settled):
+            chosen = choose([by_frac[f] for f in config.start_fracs], config)
+            box = finish(chosen, (image.shape[1], image.shape[0]), config)
+            values.append(float(overlap_ratio(np.asarray([box]), truth[None])[0]))
+        values = np.asarray(values)
         results.append((float(np.median(values)), float(np.mean(values)), changes))
-        print(f'median {results[-1][0]:.3f}  mean {results[-1][1]:.3f}  {changes}', flush=True)
-    best = max(results, key=lambda r: (r[0], r[1]))
-    print(f'best: median {best[0]:.3f} mean {best[1]:.3f} {best[2]}')
+    # The rule (docs/operator.md): highest median; within 0.005 of it, highest mean; then
+    # fewest starts.
+    top = max(r[0] for r in results)
+    near = [r for r in results if r[0] >= top - 0.005]
+    best = max(near, key=lambda r: (r[1], -len(r[2]['start_fracs'])))
+    for median, mean, changes in sorted(results, key=lambda r: -r[0])[:25]:
+        print(f'median {median:.3f}  mean {mean:.3f}  {changes}')
+    print(f'... {len(results)} in all; single starts:')
+    for median, mean, changes in results:
+        if len(changes['start_fracs']) == 1 and changes['score_weight'] == 1.0 \
+                and not changes['agreement_weight'] and not changes['residual_weight']:
+            print(f'median {median:.3f}  mean {mean:.3f}  {changes}')
+    print(f'chosen: median {best[0]:.3f} mean {best[1]:.3f} {best[2]}')
+    config = base.replace(**best[2])
+    chosen = [choose([by_frac[f] for f in config.start_fracs], config) for by_frac in settled]
+    scores = np.asarray([c.score for c in chosen])
+    values = np.asarray([float(overlap_ratio(np.asarray([finish(
+        c, (i[3].shape[1], i[3].shape[0]), config)]), i[4][None])[0])
+        for c, i in zip(chosen, items)])
+    good = values >= 0.5
+    allowed = []
+    for threshold in MIN_SCORES:
+        refuse = ~(scores >= threshold)
+        share = refuse[good].mean() if good.any() else 0.0
+        kept = values[~refuse]
+        print(f'min_score {threshold:5}: refuses {refuse[good].sum()} of {good.sum()} good, '
+              f'{refuse[~good].sum()} of {(~good).sum()} bad; median IoU of the rest '
+              f'{np.median(kept) if len(kept) else float("nan"):.3f}')
+        if share <= MAX_GOOD_REFUSED:
+            allowed.append(threshold)
+    print(f'chosen min_score: {max(allowed)} (refuses at most {MAX_GOOD_REFUSED:.0%} of the '
+          'good training proposals)')
 
 
 def ope_auc(tracker, video, init_box) -> float:
@@ -121,28 +186,36 @@ def ope_auc(tracker, video, init_box) -> float:
     return float(evaluate_video(video.gt_xywh, np.asarray(boxes), mode='release')['auc'])
 
 
-def auc_report(root: str, split: str, items, config: ProposalConfig, tracker) -> None:
-    """Print OPE AUC per video and the mean, from the true box and from the click's box."""
+def auc_report(root: str, split: str, items, config: ProposalConfig, tracker,
+               refused_mask) -> None:
+    """Print OPE AUC per video and the mean, from the true box and from the click's box (a
+    refused click is tracked from the box it would have given, and marked)."""
     import siamsa_core
     from siamsa_core.runs.ope import release_init_box
 
     backend = tracker.backend
     dataset = UAMTDataset(os.path.join(root, split))
-    from_box, from_click = [], []
-    for _, name, index, image, truth, click in items:
+    from_box, from_click, kept = [], [], []
+    for (_, name, index, image, truth, click), refuse in zip(items, refused_mask):
         if index != 0:
             print(f'  {name}: frame 0 has no truth box; OPE skipped')
             continue
         video = dataset.video(name)
-        proposal = propose_box(image, click, tracker, config)
+        proposal = propose_box(image, click, tracker, config.replace(min_score=float('-inf')))
         from_box.append(ope_auc(siamsa_core.SiamSATracker(backend), video,
                                 release_init_box(truth)))
         from_click.append(ope_auc(siamsa_core.SiamSATracker(backend), video, proposal))
+        kept.append(not refuse)
         print(f'  {name:32s} AUC from box {from_box[-1]:.3f}  from click '
-              f'{from_click[-1]:.3f}', flush=True)
-    gap = np.mean(from_box) - np.mean(from_click)
-    print(f'{split}: mean AUC from the true box {np.mean(from_box):.3f}, from a click '
-          f'{np.mean(from_click):.3f} ({len(from_box)} videos; gap {gap:+.3f}, target <= 0.03)')
+              f'{from_click[-1]:.3f}{"  (click refused)" if refuse else ""}', flush=True)
+    from_box, from_click, kept = map(np.asarray, (from_box, from_click, kept))
+    gap = from_box.mean() - from_click.mean()
+    print(f'{split}: mean AUC from the true box {from_box.mean():.3f}, from a click '
+          f'{from_click.mean():.3f} ({len(from_box)} videos; gap {gap:+.3f}, target <= 0.03)')
+    if kept.any() and not kept.all():
+        print(f'{split}: on the {kept.sum()} videos whose click is not refused: from the box '
+              f'{from_box[kept].mean():.3f}, from the click {from_click[kept].mean():.3f} '
+              f'(gap {from_box[kept].mean() - from_click[kept].mean():+.3f})')
 
 
 def main() -> int:
@@ -161,22 +234,25 @@ def main() -> int:
     config = ProposalConfig()
     print(f'proposal settings: {config}')
     print(f'click = truth centre + N(0, {args.noise_px} px) per axis (seed {args.seed})')
-    all_values, per_split = [], {}
+    all_values, per_split, per_refused = [], {}, {}
     for split in SPLITS:
         items = first_frames(args.root, split, args.seed, args.noise_px)
         per_split[split] = items
         start = time.perf_counter()
-        values = ious(items, tracker, config)
+        values, refuse = proposals(items, tracker, config)
         ms = (time.perf_counter() - start) * 1e3 / len(items)
+        per_refused[split] = refuse
         all_values.append(values)
         print(f'{split:12s} {len(values):3d} first frames: IoU median {np.median(values):.3f} '
               f'mean {values.mean():.3f}, >= 0.5 in {np.mean(values >= 0.5):.0%} '
-              f'({ms:.0f} ms a proposal on {cpu_name()}, 1 thread)')
+              f'({ms:.0f} ms a proposal on {cpu_name()}, 1 thread); refused '
+              f'{refuse.sum()} (IoU >= 0.5 among them: {(values[refuse] >= 0.5).sum()})')
     values = np.concatenate(all_values)
     print(f'all          {len(values):3d} first frames: IoU median {np.median(values):.3f} '
           f'mean {values.mean():.3f} (target median >= 0.6)')
     for split in filter(None, args.auc_splits.split(',')):
-        auc_report(args.root, split, per_split[split], config, tracker)
+        auc_report(args.root, split, per_split[split], config, tracker,
+                   per_refused[split])
     return 0
 
 

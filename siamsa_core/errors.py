@@ -31,3 +31,7 @@ class ExportError(SiamSAError):
 
 class NotInitializedError(SiamSAError, RuntimeError):
     """A tracker was asked to update before it was initialised on a target."""
+
+
+class NoProposalError(SiamSAError):
+    """A click-to-track proposal found no box it is confident in (click again or drag a box)."""

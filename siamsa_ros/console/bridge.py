@@ -45,8 +45,11 @@ CONSOLE_PARAMETERS = (
               '/init_point and its service <tracker>/reset'),
     ParamSpec('image_qos', 'sensor_data', 'QoS of the image subscription (as the tracker\'s '
               'image_qos)', choices=IMAGE_QOS_PROFILES),
-    ParamSpec('max_fps', 15.0, 'most images a second sent to the browser (each is JPEG-'
+    ParamSpec('max_fps', 10.0, 'most images a second sent to the browser (each is JPEG-'
               'encoded once for all browsers)', 'Hz', minimum=0.5, maximum=120.0),
+    ParamSpec('max_width_px', 640, 'images wider than this are shrunk (area averaging) to '
+              'this width before JPEG encoding, for display only (boxes and clicks stay in '
+              'camera image px); 0 = full size', 'px', minimum=0, maximum=8192),
     ParamSpec('jpeg_quality', 80, 'JPEG quality of the images sent to the browser',
               minimum=10, maximum=100),
     ParamSpec('history_s', 20.0, 'seconds of score and X / Y / Z the page plots', 's',
@@ -63,7 +66,8 @@ class ConsoleSettings:
     token: str = ''
     tracker: str = NODE_NAME
     image_qos: str = 'sensor_data'
-    max_fps: float = 15.0
+    max_fps: float = 10.0
+    max_width_px: int = 640
     jpeg_quality: int = 80
     history_s: float = 20.0
 
@@ -108,7 +112,11 @@ def read_settings(node: Node) -> ConsoleSettings:
 
 @dataclass
 class Snapshot:
-    """What the page shows: the latest JPEG and the tracker's latest outputs."""
+    """What the page shows: the latest JPEG and the tracker's latest outputs.
+
+    ``image_wh``: the camera image's ``(W, H)`` px (the frame of boxes and clicks);
+    ``jpeg_wh``: the JPEG's, smaller when ``max_width_px`` shrank it for display.
+    """
 
     jpeg: Optional[bytes] = None
     jpeg_stamp_ns: int = 0
@@ -116,6 +124,20 @@ class Snapshot:
     frames: int = 0
     status: Dict[str, Any] = field(default_factory=dict)
     box: Optional[Dict[str, Any]] = None
+    jpeg_wh: Optional[Tuple[int, int]] = None
+
+
+def display_image(image_bgr, max_width_px: int):
+    """``image_bgr`` ``(H, W, 3)`` uint8 shrunk to at most ``max_width_px`` wide (aspect kept,
+    area averaging), or itself when it is not wider or ``max_width_px`` is 0: the browser
+    decodes and draws fewer pixels, the JPEG is smaller."""
+    height, width = image_bgr.shape[:2]
+    if max_width_px <= 0 or width <= max_width_px:
+        return image_bgr
+    import cv2
+
+    new_h = max(1, round(height * max_width_px / width))
+    return cv2.resize(image_bgr, (int(max_width_px), int(new_h)), interpolation=cv2.INTER_AREA)
 
 
 class ConsoleBridge(Node):
@@ -166,6 +188,7 @@ class ConsoleBridge(Node):
         except MessageError as exc:
             self.get_logger().warning(f'image not shown: {exc}', throttle_duration_sec=5.0)
             return
+        image = display_image(image, self.settings.max_width_px)
         ok, encoded = cv2.imencode('.jpg', image,
                                    [cv2.IMWRITE_JPEG_QUALITY, self.settings.jpeg_quality])
         if not ok:
@@ -173,6 +196,7 @@ class ConsoleBridge(Node):
         self._last_encode_s = now
         with self._lock:
             self._snapshot.jpeg = encoded.tobytes()
+            self._snapshot.jpeg_wh = (int(image.shape[1]), int(image.shape[0]))
             self._snapshot.jpeg_stamp_ns = stamp_to_ns(msg.header.stamp)
         self._notify('frame', None)
 
@@ -213,7 +237,7 @@ class ConsoleBridge(Node):
         with self._lock:
             snap = self._snapshot
             return Snapshot(snap.jpeg, snap.jpeg_stamp_ns, snap.image_wh, snap.frames,
-                            dict(snap.status), snap.box)
+                            dict(snap.status), snap.box, snap.jpeg_wh)
 
     def image_wh(self) -> Optional[Tuple[int, int]]:
         """``(W, H)`` px of the latest image, or None before the first."""

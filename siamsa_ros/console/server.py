@@ -9,7 +9,11 @@ Routes:
 - ``POST /api/reset`` ``{}``: stop tracking (the tracker's ``~/reset``).
 - ``GET /ws``: WebSocket; text messages are JSON events (``status``, ``box``, ``position``),
   binary ones are images: a 4-byte big-endian header length, a JSON header (``stamp_ns`` as
-  a string, ``w``, ``h``) and the JPEG.
+  a string, ``w``, ``h``: the camera image's size, the frame of boxes and clicks; ``jpeg_w``,
+  ``jpeg_h``: the JPEG's, smaller when the console shrinks images for display) and the JPEG.
+  The page answers every image it has drawn with the text ``{"type": "ack"}``; the next image
+  is sent after the ack (or :data:`ACK_TIMEOUT_S` without one), so a browser that falls
+  behind gets fewer images instead of a queue of stale ones.
 
 Safety: control requests must be ``application/json`` (so another web site's page cannot send
 one without a CORS preflight, which this server never grants), at most
@@ -39,6 +43,10 @@ _LOG = logging.getLogger(__name__)
 STATIC_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'static')
 # Events a slow browser may fall behind by before the oldest are dropped.
 MAX_QUEUED_EVENTS = 256
+# Seconds an image waits for the browser's ack of the previous one before it is sent anyway
+# (a page that never acks still gets an image a second).
+ACK_TIMEOUT_S = 1.0
+ACK_MESSAGE = '{"type": "ack"}'
 
 
 def error_response(status: int, message: str) -> web.Response:
@@ -52,7 +60,13 @@ class Viewer:
     def __init__(self) -> None:
         self.events: list = []
         self.frame_pending = False
+        self.acked = True  # the browser has drawn the last image sent (or none was sent)
+        self.sent_s = 0.0  # loop time of the last image sent
         self.wake = asyncio.Event()
+
+    def may_send_frame(self, now_s: float) -> bool:
+        """Whether an image may go now: acked, or the ack is :data:`ACK_TIMEOUT_S` late."""
+        return self.acked or now_s - self.sent_s >= ACK_TIMEOUT_S
 
     def push(self, kind: str, payload: Any) -> None:
         """Queue an event (event-loop thread only)."""
@@ -182,23 +196,32 @@ class ConsoleServer:
         viewer = Viewer()
         self.viewers.add(viewer)
         self.bridge.viewers += 1
-        reader = asyncio.ensure_future(self._drain(socket))
+        reader = asyncio.ensure_future(self._drain(socket, viewer))
         reader.add_done_callback(lambda _: viewer.wake.set())
+        loop = asyncio.get_running_loop()
         try:
             viewer.push('frame', None)  # the latest image at once, if there is one
             while not socket.closed and not reader.done():
-                await viewer.wake.wait()
+                try:
+                    # An image held back for the ack is sent at the latest after the timeout.
+                    await asyncio.wait_for(viewer.wake.wait(), ACK_TIMEOUT_S
+                                           if viewer.frame_pending else None)
+                except asyncio.TimeoutError:
+                    pass
                 viewer.wake.clear()
                 events, viewer.events = viewer.events, []
                 for event in events:
                     await socket.send_str(json.dumps(event))
-                if viewer.frame_pending:
+                if viewer.frame_pending and viewer.may_send_frame(loop.time()):
                     viewer.frame_pending = False
                     snap = self.bridge.snapshot()
                     if snap.jpeg is not None:
+                        jpeg_wh = snap.jpeg_wh or snap.image_wh
                         header = json.dumps({'stamp_ns': str(snap.jpeg_stamp_ns),
-                                             'w': snap.image_wh[0],
-                                             'h': snap.image_wh[1]}).encode()
+                                             'w': snap.image_wh[0], 'h': snap.image_wh[1],
+                                             'jpeg_w': jpeg_wh[0],
+                                             'jpeg_h': jpeg_wh[1]}).encode()
+                        viewer.acked, viewer.sent_s = False, loop.time()
                         await socket.send_bytes(struct.pack('>I', len(header)) + header
                                                 + snap.jpeg)
         except (ConnectionResetError, RuntimeError):
@@ -210,11 +233,16 @@ class ConsoleServer:
             viewer.wake.set()
         return socket
 
-    async def _drain(self, socket: web.WebSocketResponse) -> None:
-        """Read (and ignore) what the browser sends, so that close frames are seen."""
+    async def _drain(self, socket: web.WebSocketResponse, viewer: Viewer) -> None:
+        """Read what the browser sends (its acks; anything else is ignored), so that close
+        frames are seen."""
         async for message in socket:
             if message.type == WSMsgType.ERROR:
                 break
+            if message.type == WSMsgType.TEXT and message.data == ACK_MESSAGE:
+                viewer.acked = True
+                if viewer.frame_pending:
+                    viewer.wake.set()
 
 
 def run_server(server: ConsoleServer, host: str, port: int, announce=print) -> None:

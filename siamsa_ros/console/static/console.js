@@ -26,10 +26,11 @@
     return response.ok;
   }
 
+  // Camera image px (boxes, clicks) from the mouse; the canvas may hold a shrunk image.
   function toImage(event) {
     const rect = canvas.getBoundingClientRect();
-    return [(event.clientX - rect.left) * canvas.width / rect.width,
-            (event.clientY - rect.top) * canvas.height / rect.height];
+    return [(event.clientX - rect.left) * (state.w || canvas.width) / rect.width,
+            (event.clientY - rect.top) * (state.h || canvas.height) / rect.height];
   }
 
   function clamp(v, lo, hi) { return Math.min(Math.max(v, lo), hi); }
@@ -72,7 +73,8 @@
 
   function draw() {
     const image = state.drag ? state.drag.image : state.image;
-    if (image) ctx.drawImage(image, 0, 0);
+    if (image) ctx.drawImage(image, 0, 0, canvas.width, canvas.height);
+    const k = state.w ? canvas.width / state.w : 1;  // camera px -> canvas px
     const box = state.box;
     if (state.boxStamp) {  // the box was computed on an older image than the one shown
       const lag = Number((BigInt(state.imageStamp) - BigInt(state.boxStamp)) / 1000000n);
@@ -82,12 +84,13 @@
       ctx.lineWidth = 2;
       ctx.strokeStyle = state.status.status === 'tracking' ? '#00e676' :
         (state.status.status === 'lost' ? '#ff1744' : '#ffd600');
-      ctx.strokeRect(box[0], box[1], box[2], box[3]);
+      ctx.strokeRect(box[0] * k, box[1] * k, box[2] * k, box[3] * k);
     }
     if (state.drag) {
       const [ax, ay] = state.drag.start, [bx, by] = state.drag.end;
       ctx.setLineDash([6, 4]); ctx.strokeStyle = '#40c4ff'; ctx.lineWidth = 2;
-      ctx.strokeRect(Math.min(ax, bx), Math.min(ay, by), Math.abs(bx - ax), Math.abs(by - ay));
+      ctx.strokeRect(Math.min(ax, bx) * k, Math.min(ay, by) * k, Math.abs(bx - ax) * k,
+                     Math.abs(by - ay) * k);
       ctx.setLineDash([]);
     }
   }
@@ -149,13 +152,14 @@
     }
   }
 
-  async function onFrame(buffer) {
+  async function onFrame(buffer, socket) {
     const length = new DataView(buffer).getUint32(0, false);
     const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buffer, 4, length)));
     const blob = new Blob([new Uint8Array(buffer, 4 + length)], {type: 'image/jpeg'});
     const bitmap = await createImageBitmap(blob);
-    if (canvas.width !== header.w || canvas.height !== header.h) {
-      canvas.width = header.w; canvas.height = header.h;
+    const jw = header.jpeg_w || header.w, jh = header.jpeg_h || header.h;
+    if (canvas.width !== jw || canvas.height !== jh) {
+      canvas.width = jw; canvas.height = jh;
     }
     const held = state.drag && state.drag.image === state.image;
     if (state.image && state.image.close && !held) state.image.close();
@@ -166,6 +170,8 @@
     state.latencies.push(Date.now() - Number(BigInt(header.stamp_ns) / 1000000n));
     if (state.latencies.length > 5000) state.latencies.shift();
     state.drawn += 1;
+    // Drawn: the server sends the next image only now, so a slow page skips, never queues.
+    if (socket.readyState === WebSocket.OPEN) socket.send('{"type": "ack"}');
   }
 
   function connect() {
@@ -175,7 +181,7 @@
     socket.binaryType = 'arraybuffer';
     socket.onmessage = (message) => {
       if (typeof message.data === 'string') onEvent(JSON.parse(message.data));
-      else onFrame(message.data);
+      else onFrame(message.data, socket);
     };
     socket.onclose = () => { statusEl.textContent = 'disconnected'; setTimeout(connect, 1000); };
   }
