@@ -1,16 +1,27 @@
 #!/usr/bin/env python3
 """The console's cost: image published -> drawn in the browser (p50 / p90), and the tracker's
-step p50 with the console attached (console process + a headless Chromium showing the page)
-against without it (no console process).
+step p50 without the console, with the console server only, and with the console + a headless
+Chromium showing the page, all in one run.
 
 A camera publishes 800x600 bgr8 frames at ``--rate`` Hz (stamps = the wall clock); the
 tracker (``siamsa node``, the bundled model, 1 thread) tracks a target started with an init
-ROI; phases without and with the console alternate (``--rounds`` each, ``--phase-s`` seconds
-each, the first ``--warmup-s`` of every phase dropped). The latency is measured in the page:
-``Date.now()`` after the image is drawn on the canvas minus the image's stamp (one machine,
-one clock). The step is the tracker's own ``step_ms`` on ``~/status``.
+ROI; the three phases alternate (``--rounds`` each, ``--phase-s`` seconds each, the first
+``--warmup-s`` of every phase dropped):
+
+- ``without``: no console process;
+- ``server``: the console with one viewer that is not a browser: a WebSocket client in this
+  script that receives every image and acks it as the page does, without decoding or drawing
+  (what the robot carries when the browser runs on the ground station);
+- ``browser``: the console and headless Chromium showing the page, both on this machine.
+
+The latency is measured in the page: ``Date.now()`` after the image is drawn on the canvas
+minus the image's stamp (one machine, one clock); in the ``server`` phase the client's receive
+time minus the stamp. The step is the tracker's own ``step_ms`` on ``~/status``.
+``--console-args`` passes ``-p`` settings to the console (``max_fps:=15 max_width_px:=0``:
+the settings before issue 36's second round).
 
     .venv/bin/python scripts/console_benchmark.py [--rate 10] [--phase-s 20] [--rounds 2]
+        [--console-args "max_fps:=15 max_width_px:=0"]
 """
 
 from __future__ import annotations
@@ -70,12 +81,65 @@ def percentile(values, q):
     return float(np.percentile(values, q)) if len(values) else float('nan')
 
 
+class SocketViewer:
+    """A WebSocket viewer in a thread: receives the console's images and acks each (no decode,
+    no drawing); ``latencies_ms``: receive time minus the image's stamp."""
+
+    def __init__(self, url: str) -> None:
+        import threading
+
+        self.url = url.rstrip('/') + '/ws'
+        self.latencies_ms, self.received = [], 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True, name='viewer')
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join(timeout=10)
+
+    def _run(self) -> None:
+        import asyncio
+        import json
+        import struct
+
+        import aiohttp
+
+        async def view() -> None:
+            async with aiohttp.ClientSession() as session:
+                async with session.ws_connect(self.url) as socket:
+                    while not self._stop.is_set():
+                        try:
+                            message = await socket.receive(timeout=0.5)
+                        except asyncio.TimeoutError:
+                            continue
+                        if message.type == aiohttp.WSMsgType.BINARY:
+                            length = struct.unpack('>I', message.data[:4])[0]
+                            header = json.loads(message.data[4:4 + length])
+                            self.latencies_ms.append(time.time_ns() / 1e6
+                                                     - int(header['stamp_ns']) / 1e6)
+                            self.received += 1
+                            await socket.send_str('{"type": "ack"}')
+                        elif message.type in (aiohttp.WSMsgType.CLOSED,
+                                              aiohttp.WSMsgType.ERROR):
+                            return
+        asyncio.run(view())
+
+
+PHASES = ('without', 'server', 'browser')
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rate', type=float, default=10.0)
     parser.add_argument('--phase-s', type=float, default=20.0)
     parser.add_argument('--warmup-s', type=float, default=3.0)
     parser.add_argument('--rounds', type=int, default=2)
+    parser.add_argument('--console-args', default='',
+                        help='console parameters, e.g. "max_fps:=15 max_width_px:=0"')
     args = parser.parse_args()
     problem = chromium_problem()
     if problem:
@@ -86,9 +150,13 @@ def main() -> int:
     load_before = os.getloadavg()
     work = tempfile.mkdtemp(prefix='console_bench_')
     ros = RosSide(rate_hz=args.rate)
-    steps = {'without': [], 'with': []}
-    latencies, drawn, published = [], 0, 0
-    cpu = {'console': 0.0, 'browser': 0.0, 'seconds': 0.0}
+    steps = {phase: [] for phase in PHASES}
+    latencies = {'server': [], 'browser': []}
+    shown = {'server': [0, 0], 'browser': [0, 0]}  # images drawn / received, published
+    cpu = {phase: {'console': 0.0, 'browser': 0.0, 'seconds': 0.0} for phase in PHASES[1:]}
+    console_params = []
+    for item in args.console_args.split():
+        console_params += ['-p', item]
     try:
         tracker_cmd = siamsa_command('node', '--ros-args', '-p', 'threads:=1')
         with NodeProcess(tracker_cmd, os.path.join(work, 'tracker.log')) as tracker:
@@ -116,49 +184,73 @@ def main() -> int:
                 ros.wait_for(lambda: False, args.phase_s)
                 steps[phase] += [s for _, s in ros.recorder.statuses[first:] if s > 0]
                 if console_pid is not None:
-                    cpu['seconds'] += time.monotonic() - start
-                    cpu['console'] += sum(cpu_s(p) for p in consoles) - sum(before[0])
-                    cpu['browser'] += sum(cpu_s(p) for p in browsers) - sum(before[1])
+                    cpu[phase]['seconds'] += time.monotonic() - start
+                    cpu[phase]['console'] += sum(cpu_s(p) for p in consoles) - sum(before[0])
+                    cpu[phase]['browser'] += sum(cpu_s(p) for p in browsers) - sum(before[1])
 
             for _ in range(args.rounds):
                 collect('without')
-                console_cmd = siamsa_command('console', '--ros-args', '-p', 'port:=0')
-                console, url = start_console(console_cmd, os.path.join(work, 'console.log'),
-                                             None)
-                with console:
-                    with chromium_page(os.path.join(work, 'profile')) as page:
-                        page.goto(url)
-                        ros.wait_for(lambda: page.evaluate('window.siamsaConsole.drawn') > 0,
-                                     30)
-                        sent_before = ros.camera.sent
-                        page.evaluate('window.siamsaConsole.latencies.length = 0; '
-                                      'window.siamsaConsole.drawn = 0')
-                        collect('with', console.proc.pid)
-                        latencies += page.evaluate('window.siamsaConsole.latencies')
-                        drawn += page.evaluate('window.siamsaConsole.drawn')
-                        published += ros.camera.sent - sent_before
-                    console.interrupt()
+                for phase in PHASES[1:]:
+                    console_cmd = siamsa_command('console', '--ros-args', '-p', 'port:=0',
+                                                 *console_params)
+                    console, url = start_console(console_cmd,
+                                                 os.path.join(work, 'console.log'), None)
+                    with console:
+                        if phase == 'server':
+                            with SocketViewer(url) as viewer:
+                                ros.wait_for(lambda: viewer.received > 0, 30)
+                                sent_before, got_before = ros.camera.sent, viewer.received
+                                del viewer.latencies_ms[:]
+                                collect(phase, console.proc.pid)
+                                latencies[phase] += viewer.latencies_ms
+                                shown[phase][0] += viewer.received - got_before
+                                shown[phase][1] += ros.camera.sent - sent_before
+                        else:
+                            with chromium_page(os.path.join(work, 'profile')) as page:
+                                page.goto(url)
+                                ros.wait_for(
+                                    lambda: page.evaluate('window.siamsaConsole.drawn') > 0, 30)
+                                sent_before = ros.camera.sent
+                                page.evaluate('window.siamsaConsole.latencies.length = 0; '
+                                              'window.siamsaConsole.drawn = 0')
+                                collect(phase, console.proc.pid)
+                                latencies[phase] += page.evaluate(
+                                    'window.siamsaConsole.latencies')
+                                shown[phase][0] += page.evaluate('window.siamsaConsole.drawn')
+                                shown[phase][1] += ros.camera.sent - sent_before
+                        console.interrupt()
             statuses = [s for s, _ in ros.recorder.statuses]
             ros.camera.stop()
             tracker.interrupt()
     finally:
         ros.close()
-    lat = np.asarray(latencies, float)
     load_after = os.getloadavg()
     print(f'CPU: {cpu_name()} ({os.cpu_count()} cores visible, shared with other work; load '
           f'average {load_before[0]:.1f} before, {load_after[0]:.1f} after)')
     print(f'camera: 800x600 bgr8 at {args.rate:g} Hz; {args.rounds} rounds of '
-          f'{args.phase_s:g} s per phase (+{args.warmup_s:g} s warm-up dropped)')
-    print(f'image published -> drawn in the browser: p50 {percentile(lat, 50):.1f} ms, '
-          f'p90 {percentile(lat, 90):.1f} ms, max {percentile(lat, 100):.1f} ms over '
-          f'{len(lat)} frames ({drawn} drawn of {published} published while shown; '
-          'target p90 <= 150 ms)')
-    without, with_ = np.median(steps['without']), np.median(steps['with'])
-    print(f'tracker step p50: {without:.2f} ms without the console ({len(steps["without"])} '
-          f'steps), {with_:.2f} ms with it ({len(steps["with"])} steps): '
-          f'{100 * (with_ - without) / without:+.1f} % (target within 5 %)')
-    print(f'CPU while shown: console process {100 * cpu["console"] / cpu["seconds"]:.0f} % of '
-          f'a core, Chromium + Playwright driver {100 * cpu["browser"] / cpu["seconds"]:.0f} %')
+          f'{args.phase_s:g} s per phase (+{args.warmup_s:g} s warm-up dropped); console '
+          f'parameters: {args.console_args or "defaults"}')
+    for phase, what in (('server', 'received by the socket viewer'),
+                        ('browser', 'drawn in the browser')):
+        lat = np.asarray(latencies[phase], float)
+        print(f'{phase}: image published -> {what}: p50 {percentile(lat, 50):.1f} ms, '
+              f'p90 {percentile(lat, 90):.1f} ms, max {percentile(lat, 100):.1f} ms over '
+              f'{len(lat)} frames ({shown[phase][0]} of {shown[phase][1]} published while '
+              'shown; target p90 <= 150 ms in the browser)')
+    without = np.median(steps['without'])
+    print(f'tracker step p50 without the console: {without:.2f} ms '
+          f'({len(steps["without"])} steps)')
+    for phase in PHASES[1:]:
+        median = np.median(steps[phase])
+        print(f'tracker step p50 with the console, {phase}: {median:.2f} ms '
+              f'({len(steps[phase])} steps): {100 * (median - without) / without:+.1f} % '
+              '(target within 5 %)')
+        seconds = max(cpu[phase]['seconds'], 1e-9)
+        line = (f'  CPU in that phase: console process '
+                f'{100 * cpu[phase]["console"] / seconds:.0f} % of a core')
+        if phase == 'browser':
+            line += f', Chromium + Playwright driver {100 * cpu[phase]["browser"] / seconds:.0f} %'
+        print(line)
     print(f'statuses seen: tracking {statuses.count("tracking")}, low_confidence '
           f'{statuses.count("low_confidence")}, lost {statuses.count("lost")}')
     return 0

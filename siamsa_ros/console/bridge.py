@@ -47,9 +47,10 @@ CONSOLE_PARAMETERS = (
               'image_qos)', choices=IMAGE_QOS_PROFILES),
     ParamSpec('max_fps', 10.0, 'most images a second sent to the browser (each is JPEG-'
               'encoded once for all browsers)', 'Hz', minimum=0.5, maximum=120.0),
-    ParamSpec('max_width_px', 640, 'images wider than this are shrunk (area averaging) to '
-              'this width before JPEG encoding, for display only (boxes and clicks stay in '
-              'camera image px); 0 = full size', 'px', minimum=0, maximum=8192),
+    ParamSpec('max_width_px', 640, 'images wider than this are shrunk by the smallest whole '
+              'factor that makes them at most this wide before JPEG encoding (800 -> 400); '
+              'display only: the page shows them at the camera\'s size, boxes and clicks stay '
+              'in camera image px; 0 = full size', 'px', minimum=0, maximum=8192),
     ParamSpec('jpeg_quality', 80, 'JPEG quality of the images sent to the browser',
               minimum=10, maximum=100),
     ParamSpec('history_s', 20.0, 'seconds of score and X / Y / Z the page plots', 's',
@@ -128,16 +129,19 @@ class Snapshot:
 
 
 def display_image(image_bgr, max_width_px: int):
-    """``image_bgr`` ``(H, W, 3)`` uint8 shrunk to at most ``max_width_px`` wide (aspect kept,
-    area averaging), or itself when it is not wider or ``max_width_px`` is 0: the browser
-    decodes and draws fewer pixels, the JPEG is smaller."""
+    """``image_bgr`` ``(H, W, 3)`` uint8 shrunk by the smallest whole factor that makes it at
+    most ``max_width_px`` wide (area averaging: a whole factor is OpenCV's fast path, about
+    0.5 ms for 800x600 -> 400x300 where 800 -> 640 takes 5 to 15 ms), or itself when it is not
+    wider or ``max_width_px`` is 0. The browser then decodes and draws a quarter of the
+    pixels (it shows the image at the camera's size) and the JPEG is smaller."""
     height, width = image_bgr.shape[:2]
     if max_width_px <= 0 or width <= max_width_px:
         return image_bgr
     import cv2
 
-    new_h = max(1, round(height * max_width_px / width))
-    return cv2.resize(image_bgr, (int(max_width_px), int(new_h)), interpolation=cv2.INTER_AREA)
+    factor = -(-width // int(max_width_px))
+    size = (max(1, width // factor), max(1, height // factor))
+    return cv2.resize(image_bgr, size, interpolation=cv2.INTER_AREA)
 
 
 class ConsoleBridge(Node):

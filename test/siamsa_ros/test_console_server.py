@@ -9,9 +9,9 @@ import pytest
 from aiohttp.test_utils import TestClient, TestServer
 
 from siamsa_core.errors import ConfigError
-from siamsa_ros.console.bridge import ConsoleSettings, Snapshot, is_loopback
+from siamsa_ros.console.bridge import ConsoleSettings, Snapshot, display_image, is_loopback
 from siamsa_ros.console.requests import MAX_BODY_BYTES
-from siamsa_ros.console.server import ConsoleServer
+from siamsa_ros.console.server import ACK_TIMEOUT_S, ConsoleServer
 
 TOKEN = 'a-long-enough-token-0123'
 
@@ -187,10 +187,60 @@ def test_page_and_websocket_stream_frames_and_events():
     assert 'siamsaConsole' in script
     length = struct.unpack('>I', frame[:4])[0]
     header = json.loads(frame[4:4 + length])
-    assert header == {'stamp_ns': '1700000000123456789', 'w': 800, 'h': 600}
+    assert header == {'stamp_ns': '1700000000123456789', 'w': 800, 'h': 600,
+                      'jpeg_w': 800, 'jpeg_h': 600}
     assert frame[4 + length:] == b'\xff\xd8jpeg'
     assert event == {'type': 'status', 'status': 'tracking', 'score': 0.9}
     assert viewers == 1
+
+
+def test_the_next_image_waits_for_the_browsers_ack():
+    bridge = FakeBridge()
+    bridge.snap.jpeg_wh = (400, 300)
+
+    async def scenario(client):
+        socket = await client.ws_connect('/ws')
+        first = await socket.receive_bytes(timeout=5)
+        for listener in bridge.listeners:  # a new image while the first is not acked
+            listener('frame', None)
+        try:
+            early = await socket.receive_bytes(timeout=0.4)
+        except asyncio.TimeoutError:
+            early = None
+        await socket.send_str('{"type": "ack"}')
+        after_ack = await socket.receive_bytes(timeout=5)
+        for listener in bridge.listeners:  # never acked: sent anyway after ACK_TIMEOUT_S
+            listener('frame', None)
+        loop = asyncio.get_running_loop()
+        start = loop.time()
+        late = await socket.receive_bytes(timeout=5)
+        waited = loop.time() - start
+        await socket.close()
+        return first, early, after_ack, late, waited
+    first, early, after_ack, late, waited = run(bridge, scenario)
+    length = struct.unpack('>I', first[:4])[0]
+    header = json.loads(first[4:4 + length])
+    assert (header['w'], header['h'], header['jpeg_w'], header['jpeg_h']) == (800, 600, 400, 300)
+    assert early is None
+    assert after_ack == first and late == first
+    assert ACK_TIMEOUT_S * 0.5 <= waited <= ACK_TIMEOUT_S + 2.0
+
+
+@pytest.mark.parametrize('shape, max_width, expected', [
+    ((600, 800, 3), 640, (300, 400)), ((600, 800, 3), 0, (600, 800)),
+    ((600, 800, 3), 800, (600, 800)), ((1080, 1920, 3), 640, (360, 640)),
+    ((481, 641, 3), 640, (240, 320))])
+def test_display_images_shrink_by_a_whole_factor(shape, max_width, expected):
+    import numpy as np
+
+    image = np.zeros(shape, np.uint8)
+    image[::2] = 200  # rows alternate 200 / 0: an area average of 2x2 is 100
+    shown = display_image(image, max_width)
+    assert shown.shape[:2] == expected
+    if expected != shape[:2]:
+        assert abs(float(shown.mean()) - 100.0) < 1.0
+    else:
+        assert shown is image
 
 
 def test_listening_beyond_loopback_needs_a_long_token():

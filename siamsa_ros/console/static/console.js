@@ -160,6 +160,7 @@
     const jw = header.jpeg_w || header.w, jh = header.jpeg_h || header.h;
     if (canvas.width !== jw || canvas.height !== jh) {
       canvas.width = jw; canvas.height = jh;
+      canvas.style.width = header.w + 'px';  // shown at the camera's size (max-width: 100%)
     }
     const held = state.drag && state.drag.image === state.image;
     if (state.image && state.image.close && !held) state.image.close();
