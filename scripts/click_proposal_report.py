@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import os
+import pickle
 import platform
 import subprocess
 import sys
@@ -52,8 +53,9 @@ CANDIDATES = [dict(start_fracs=fracs, score_weight=w[0], agreement_weight=w[1],
                    residual_weight=w[2], refine=refine)
               for fracs in START_SETS for w in (WEIGHTS if len(fracs) > 1 else WEIGHTS[-1:])
               for refine in ('none', 'grabcut')]
-# The rejection thresholds --tune compares once the setting is chosen.
-MIN_SCORES = (float('-inf'),) + tuple(np.round(np.arange(0.1, 0.95, 0.05), 2))
+# The rejection thresholds --tune compares once the setting is chosen: -inf and every score
+# the chosen candidates have on the training frames (the fused score lies near 1, above it
+# with cls3's raw logit: a fixed 0.1 .. 0.9 grid refused nothing).
 # Rule for min_score: the largest that refuses at most this share of the good (IoU >= 0.5)
 # training proposals.
 MAX_GOOD_REFUSED = 0.05
@@ -115,7 +117,7 @@ def proposals(items, tracker, config: ProposalConfig):
     return np.asarray(values), np.asarray(refuse, bool)
 
 
-def tune(root: str, seed: int, noise_px: float, tracker) -> None:
+def tune(root: str, seed: int, noise_px: float, tracker, cache: str = '') -> None:
     """Print the median IoU of every candidate setting on train + train_extra, the choice by
     the rule of docs/operator.md, then the rejection thresholds for it."""
     items = [i for split in TUNE_SPLITS for i in first_frames(root, split, seed, noise_px)]
@@ -123,12 +125,28 @@ def tune(root: str, seed: int, noise_px: float, tracker) -> None:
           f'{" + ".join(TUNE_SPLITS)} (val not read)', flush=True)
     base = ProposalConfig()
     start = time.perf_counter()
-    settled = []
-    for _, name, _, image, truth, click in items:
-        found = candidates_for(image, click, tracker, base.replace(start_fracs=START_FRACS))
-        settled.append({c.start_frac: c for c in found})
-    print(f'settled {len(START_FRACS)} starts on each frame in '
-          f'{time.perf_counter() - start:.0f} s', flush=True)
+    key = repr((seed, noise_px, START_FRACS, base.iterations, base.gain, base.follow_center,
+                base.min_size_px, base.grabcut_grow, base.grabcut_iterations,
+                [(i[0], i[1], i[5]) for i in items]))
+    settled = None
+    if cache and os.path.isfile(cache):
+        with open(cache, 'rb') as handle:
+            stored = pickle.load(handle)
+        if stored.get('key') == key:
+            settled = stored['settled']
+            print(f'settled starts read from {cache}')
+    if settled is None:
+        settled = []
+        for _, name, _, image, truth, click in items:
+            found = candidates_for(image, click, tracker,
+                                   base.replace(start_fracs=START_FRACS))
+            settled.append({c.start_frac: c for c in found})
+        print(f'settled {len(START_FRACS)} starts on each frame in '
+              f'{time.perf_counter() - start:.0f} s', flush=True)
+        if cache:
+            os.makedirs(os.path.dirname(os.path.abspath(cache)), exist_ok=True)
+            with open(cache, 'wb') as handle:
+                pickle.dump({'key': key, 'settled': settled}, handle)
     results = []
     for changes in CANDIDATES:
         config = base.replace(**changes)
@@ -148,8 +166,7 @@ def tune(root: str, seed: int, noise_px: float, tracker) -> None:
         print(f'median {median:.3f}  mean {mean:.3f}  {changes}')
     print(f'... {len(results)} in all; single starts:')
     for median, mean, changes in results:
-        if len(changes['start_fracs']) == 1 and changes['score_weight'] == 1.0 \
-                and not changes['agreement_weight'] and not changes['residual_weight']:
+        if len(changes['start_fracs']) == 1:
             print(f'median {median:.3f}  mean {mean:.3f}  {changes}')
     print(f'chosen: median {best[0]:.3f} mean {best[1]:.3f} {best[2]}')
     config = base.replace(**best[2])
@@ -160,15 +177,17 @@ def tune(root: str, seed: int, noise_px: float, tracker) -> None:
         for c, i in zip(chosen, items)])
     good = values >= 0.5
     allowed = []
-    for threshold in MIN_SCORES:
+    for threshold in [float('-inf')] + sorted(set(np.round(scores, 4).tolist())):
         refuse = ~(scores >= threshold)
         share = refuse[good].mean() if good.any() else 0.0
         kept = values[~refuse]
-        print(f'min_score {threshold:5}: refuses {refuse[good].sum()} of {good.sum()} good, '
+        print(f'min_score {threshold:7.4f}: refuses {refuse[good].sum()} of {good.sum()} good, '
               f'{refuse[~good].sum()} of {(~good).sum()} bad; median IoU of the rest '
               f'{np.median(kept) if len(kept) else float("nan"):.3f}')
         if share <= MAX_GOOD_REFUSED:
             allowed.append(threshold)
+    print(f'scores of the chosen candidates: good {np.sort(scores[good]).round(3)}, bad '
+          f'{np.sort(scores[~good]).round(3)}')
     print(f'chosen min_score: {max(allowed)} (refuses at most {MAX_GOOD_REFUSED:.0%} of the '
           'good training proposals)')
 
@@ -226,10 +245,12 @@ def main() -> int:
     parser.add_argument('--tune', action='store_true')
     parser.add_argument('--auc-splits', default='val')
     parser.add_argument('--threads', type=int, default=1)
+    parser.add_argument('--cache', default=os.path.join('results', 'click_tune_cache.pkl'),
+                        help='--tune keeps the settled starts here (empty: not kept)')
     args = parser.parse_args()
     tracker = bundled_tracker(args.threads)
     if args.tune:
-        tune(args.root, args.seed, args.noise_px, tracker)
+        tune(args.root, args.seed, args.noise_px, tracker, args.cache)
         return 0
     config = ProposalConfig()
     print(f'proposal settings: {config}')

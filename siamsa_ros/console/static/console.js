@@ -56,8 +56,9 @@
     const y1 = clamp(Math.max(drag.start[1], drag.end[1]), 0, state.h);
     setTimeout(() => {  // the tracker says nothing on a rejected init: tell the operator
       if (!state.status || state.status.status === 'idle') {
-        messageEl.textContent = 'the tracker did not start: drag faster than its frame ' +
-          'buffer (frame_buffer_size images), or see its log';
+        messageEl.textContent = 'the tracker did not start: a click may have found no ' +
+          'confident box (click again or drag a box), a drag may be slower than its frame ' +
+          'buffer (frame_buffer_size images); see its log';
       }
     }, 3000);
     if (x1 - x0 < 4 && y1 - y0 < 4) {
