@@ -66,16 +66,16 @@ class ProposalConfig:
     refused). ``refine``: ``none`` or ``grabcut`` (module docstring).
     """
 
-    start_fracs: Tuple[float, ...] = (0.16,)
+    start_fracs: Tuple[float, ...] = (0.03, 0.16, 0.24)
     iterations: int = 4
     gain: float = 1.5
     follow_center: bool = True
     min_size_px: float = 4.0
     score_weight: float = 1.0
-    agreement_weight: float = 0.0
-    residual_weight: float = 0.0
+    agreement_weight: float = 1.0
+    residual_weight: float = 1.0
     min_score: float = float('-inf')
-    refine: str = 'grabcut'
+    refine: str = 'none'
     grabcut_grow: float = 1.4
     grabcut_iterations: int = 3
     grabcut_min_ratio: float = 0.3

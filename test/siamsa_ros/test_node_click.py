@@ -109,6 +109,28 @@ def test_bad_clicks_are_rejected_and_tracking_goes_on(env, u, v, words):
     assert harness.node.tracking and harness.node._init_box == before
 
 
+def test_a_click_without_a_confident_box_is_refused_and_nothing_else_changes(env, monkeypatch):
+    """A proposal that finds no confident box (NoProposalError, ProposalConfig.min_score) is a
+    rejected init with the proposal's reason, not a track from a bad box."""
+    import siamsa_ros.node
+    from siamsa_core.errors import NoProposalError
+
+    def refuse(image, click, tracker, config=None):
+        raise NoProposalError('no confident box around the click: click again or drag a box')
+
+    harness = env()
+    feed(harness, 2)
+    monkeypatch.setattr(siamsa_ros.node, 'propose_box', refuse)
+    harness.node._on_init_click(Point(x=CLICK[0], y=CLICK[1], z=0.0))
+    harness.node._on_init_point(point_stamped(*CLICK, T0 + STEP_NS))
+    assert not harness.node.tracking
+    assert harness.node.rejected['init'] == 2
+    assert 'no confident box' in harness.node.last_warning['init']
+    feed(harness, 1, start=2)  # the next image is answered as before: idle
+    assert harness.spin_until(lambda: len(harness.recorder.received['status']) >= 3)
+    assert [m.status[0].message for m in harness.recorder.received['status']][-1] == 'idle'
+
+
 def test_init_click_over_dds_with_the_rqt_remap(ros_checkpoint):
     """rqt_image_view publishes geometry_msgs/Point on <image topic>_mouse_left: remapping
     ~/init_click to it starts tracking where the operator clicked."""

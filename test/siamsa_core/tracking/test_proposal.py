@@ -79,12 +79,13 @@ CLICK = (243.0, 118.0)
 
 def test_iterations_walk_the_box_to_the_object():
     tracker = RegressingTracker(keep=0.5)
-    ious = [iou(propose_box(IMAGE, CLICK, tracker, ProposalConfig(iterations=n, gain=1.0)))
+    single = ProposalConfig(start_fracs=(0.16,), refine='none')
+    ious = [iou(propose_box(IMAGE, CLICK, tracker, single.replace(iterations=n, gain=1.0)))
             for n in range(5)]
     assert all(b > a for a, b in zip(ious, ious[1:])), ious
     assert ious[-1] > 0.85
     # with keep 0.5 a gain of 2 undoes the damping: exact after one round
-    assert iou(propose_box(IMAGE, CLICK, tracker, ProposalConfig(iterations=1, gain=2.0))) \
+    assert iou(propose_box(IMAGE, CLICK, tracker, single.replace(iterations=1, gain=2.0))) \
         == pytest.approx(1.0)
     # each proposal: its rounds, then one search and one step at the settled box
     assert tracker.calls == (0 + 1 + 2 + 3 + 4 + 1) + 6
@@ -156,10 +157,13 @@ def _candidate(frac, score, residual=0.0, agreement=0.0, grabcut=None):
 def test_choose_weighs_score_agreement_and_residual():
     a = _candidate(0.05, score=0.9, residual=0.5, agreement=0.1)
     b = _candidate(0.16, score=0.8, residual=0.0, agreement=0.9)
-    assert choose([a, b], ProposalConfig()) is a
-    assert choose([a, b], ProposalConfig(score_weight=0.0, agreement_weight=1.0)) is b
-    assert choose([a, b], ProposalConfig(score_weight=0.0, residual_weight=1.0)) is b
-    assert choose([a, b], ProposalConfig(score_weight=1.0, residual_weight=0.1)) is a
+    score = ProposalConfig(score_weight=1.0, agreement_weight=0.0, residual_weight=0.0)
+    assert choose([a, b], score) is a
+    assert choose([a, b], score.replace(score_weight=0.0, agreement_weight=1.0)) is b
+    assert choose([a, b], score.replace(score_weight=0.0, residual_weight=1.0)) is b
+    assert choose([a, b], score.replace(residual_weight=0.1)) is a
+    # the default weighs all three: 0.9 + 0.1 - 0.5 against 0.8 + 0.9 - 0
+    assert choose([a, b], ProposalConfig()) is b
     # NaN scores lose; equal merits keep the earlier start
     nan = _candidate(0.08, score=float('nan'))
     assert choose([nan, b], ProposalConfig()) is b
@@ -187,10 +191,16 @@ def test_low_scores_are_refused_and_grabcut_replaces_only_plausible_boxes():
         propose_box(IMAGE, CLICK, RegressingTracker(nan=True), config)
 
 
-def test_the_default_has_several_starts_and_every_default_builds():
+def test_the_default_chooses_among_several_starts_and_never_refuses():
     config = ProposalConfig()
-    assert len(config.start_fracs) >= 1
+    assert len(config.start_fracs) > 1 and config.min_score == float('-inf')
     assert config.replace(start_fracs=[0.1, 0.2]).start_fracs == (0.1, 0.2)
+    # the default's starts include one over twice the object (the double's background basin)
+    # and one under it: the choice takes the object's fixed point
+    tracker = TwoBasinTracker(keep=0.3)
+    image = np.zeros((800, 1000, 3), np.uint8)
+    assert max(config.start_fracs) * 800 > 2 * OBJECT_XYWH[2]
+    assert iou(propose_box(image, CLICK, tracker, config)) > 0.85
 
 
 def test_bundled_model_proposes_boxes_on_real_first_frames():
