@@ -9,6 +9,8 @@ ROI; the three phases alternate (``--rounds`` each, ``--phase-s`` seconds each, 
 ``--warmup-s`` of every phase dropped):
 
 - ``without``: no console process;
+- ``idle``: the console running with no viewer (it receives the images over DDS and encodes
+  none): the cost of the subscription alone;
 - ``server``: the console with one viewer that is not a browser: a WebSocket client in this
   script that receives every image and acks it as the page does, without decoding or drawing
   (what the robot carries when the browser runs on the ground station);
@@ -129,7 +131,7 @@ class SocketViewer:
         asyncio.run(view())
 
 
-PHASES = ('without', 'server', 'browser')
+PHASES = ('without', 'idle', 'server', 'browser')
 
 
 def main() -> int:
@@ -196,7 +198,9 @@ def main() -> int:
                     console, url = start_console(console_cmd,
                                                  os.path.join(work, 'console.log'), None)
                     with console:
-                        if phase == 'server':
+                        if phase == 'idle':
+                            collect(phase, console.proc.pid)
+                        elif phase == 'server':
                             with SocketViewer(url) as viewer:
                                 ros.wait_for(lambda: viewer.received > 0, 30)
                                 sent_before, got_before = ros.camera.sent, viewer.received

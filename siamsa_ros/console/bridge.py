@@ -128,6 +128,26 @@ class Snapshot:
     jpeg_wh: Optional[Tuple[int, int]] = None
 
 
+# Share of a period an image may come early and still be sent (a camera at exactly max_fps
+# jitters around the period; a plain "at least one period since the last" drops about a third).
+RATE_TOLERANCE = 0.25
+
+
+def rate_gate(now_s: float, next_s: float, max_fps: float) -> Tuple[bool, float]:
+    """Whether an image arriving at ``now_s`` (s) is sent, and the next due time (s).
+
+    Due from ``next_s - RATE_TOLERANCE / max_fps`` on; each sent image moves the due time one
+    period on from the later of ``next_s`` and that early limit, so over any run at most one
+    image more than ``max_fps`` a second goes, and a camera at ``max_fps`` with jitter under the
+    tolerance has every image sent.
+    """
+    period = 1.0 / max_fps
+    early = now_s + RATE_TOLERANCE * period
+    if early < next_s:
+        return False, next_s
+    return True, max(next_s, now_s - RATE_TOLERANCE * period) + period
+
+
 def display_image(image_bgr, max_width_px: int):
     """``image_bgr`` ``(H, W, 3)`` uint8 shrunk by the smallest whole factor that makes it at
     most ``max_width_px`` wide (area averaging: a whole factor is OpenCV's fast path, about
@@ -159,7 +179,7 @@ class ConsoleBridge(Node):
         self.viewers = 0  # browsers connected; no JPEG is encoded without one
         self._lock = threading.Lock()
         self._snapshot = Snapshot()
-        self._last_encode_s = 0.0
+        self._next_encode_s = 0.0  # monotonic s: when the next image is due (rate_gate)
         self._image_sub = self.create_subscription(
             Image, 'image_raw', self._on_image, image_qos(self.settings.image_qos))
         self._status_sub = self.create_subscription(
@@ -183,7 +203,10 @@ class ConsoleBridge(Node):
         with self._lock:
             self._snapshot.image_wh = (int(msg.width), int(msg.height))
             self._snapshot.frames += 1
-        if self.viewers == 0 or now - self._last_encode_s < 1.0 / self.settings.max_fps:
+        if self.viewers == 0:
+            return
+        due, next_s = rate_gate(now, self._next_encode_s, self.settings.max_fps)
+        if not due:
             return
         import cv2
 
@@ -197,7 +220,7 @@ class ConsoleBridge(Node):
                                    [cv2.IMWRITE_JPEG_QUALITY, self.settings.jpeg_quality])
         if not ok:
             return
-        self._last_encode_s = now
+        self._next_encode_s = next_s
         with self._lock:
             self._snapshot.jpeg = encoded.tobytes()
             self._snapshot.jpeg_wh = (int(image.shape[1]), int(image.shape[0]))

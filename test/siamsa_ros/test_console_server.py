@@ -9,7 +9,8 @@ import pytest
 from aiohttp.test_utils import TestClient, TestServer
 
 from siamsa_core.errors import ConfigError
-from siamsa_ros.console.bridge import ConsoleSettings, Snapshot, display_image, is_loopback
+from siamsa_ros.console.bridge import (ConsoleSettings, Snapshot, display_image, is_loopback,
+                                       rate_gate)
 from siamsa_ros.console.requests import MAX_BODY_BYTES
 from siamsa_ros.console.server import ACK_TIMEOUT_S, ConsoleServer
 
@@ -241,6 +242,23 @@ def test_display_images_shrink_by_a_whole_factor(shape, max_width, expected):
         assert abs(float(shown.mean()) - 100.0) < 1.0
     else:
         assert shown is image
+
+
+@pytest.mark.parametrize('camera_hz, jitter_s, max_fps, lo, hi', [
+    (10.0, 0.02, 10.0, 100, 100), (10.0, 0.0, 5.0, 50, 51), (30.0, 0.005, 10.0, 99, 101),
+    (10.0, 0.0, 15.0, 100, 100)])
+def test_the_rate_gate_sends_at_most_max_fps_and_keeps_a_camera_at_that_rate(
+        camera_hz, jitter_s, max_fps, lo, hi):
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    arrivals = np.arange(100 * camera_hz / 10) / camera_hz  # 10 s of images
+    arrivals = np.sort(arrivals + rng.uniform(0, jitter_s, arrivals.size))
+    next_s, sent = 0.0, 0
+    for now_s in arrivals:
+        due, next_s = rate_gate(float(now_s), next_s, max_fps)
+        sent += due
+    assert lo <= sent <= hi
 
 
 def test_listening_beyond_loopback_needs_a_long_token():
