@@ -131,6 +131,8 @@ class Snapshot:
 # Share of a period an image may come early and still be sent (a camera at exactly max_fps
 # jitters around the period; a plain "at least one period since the last" drops about a third).
 RATE_TOLERANCE = 0.25
+# Seconds between two checks whether the camera subscription should follow the viewers.
+VIEWER_POLL_S = 0.2
 
 
 def rate_gate(now_s: float, next_s: float, max_fps: float) -> Tuple[bool, float]:
@@ -180,8 +182,11 @@ class ConsoleBridge(Node):
         self._lock = threading.Lock()
         self._snapshot = Snapshot()
         self._next_encode_s = 0.0  # monotonic s: when the next image is due (rate_gate)
-        self._image_sub = self.create_subscription(
-            Image, 'image_raw', self._on_image, image_qos(self.settings.image_qos))
+        # The camera is subscribed only while a browser is connected: receiving 800x600 images
+        # at 10 Hz costs about 0.1 core even when none is encoded (scripts/console_benchmark.py,
+        # phase idle). The timer makes the change in the ROS thread.
+        self._image_sub = None
+        self._viewer_timer = self.create_timer(VIEWER_POLL_S, self.sync_image_subscription)
         self._status_sub = self.create_subscription(
             DiagnosticArray, f'{tracker}/status', self._on_status, OUTPUT_QOS)
         self._bbox_sub = self.create_subscription(
@@ -192,6 +197,21 @@ class ConsoleBridge(Node):
         self._point_pub = self.create_publisher(PointStamped, f'{tracker}/init_point',
                                                 INIT_QOS)
         self._reset_client = self.create_client(Trigger, f'{tracker}/reset')
+
+    def sync_image_subscription(self) -> None:
+        """Subscribe to the camera while :attr:`viewers` > 0, unsubscribe when it is 0 (ROS
+        thread; the last image's size and stamp stay in the snapshot)."""
+        if self.viewers > 0 and self._image_sub is None:
+            self._image_sub = self.create_subscription(
+                Image, 'image_raw', self._on_image, image_qos(self.settings.image_qos))
+        elif self.viewers <= 0 and self._image_sub is not None:
+            self.destroy_subscription(self._image_sub)
+            self._image_sub = None
+
+    @property
+    def image_topic(self) -> str:
+        """The camera topic's resolved name (subscribed only while a browser is connected)."""
+        return self.resolve_topic_name('image_raw')
 
     # -- from the tracker ------------------------------------------------------------------
     def _notify(self, kind: str, payload: Any) -> None:

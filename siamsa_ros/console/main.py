@@ -38,7 +38,7 @@ def main(args: Optional[List[str]] = None) -> int:
         spinner.start()
         server = ConsoleServer(node, settings.token, settings.history_s)
         node.get_logger().info(f'talking to the tracker {settings.tracker!r}; image from '
-                               f'{node._image_sub.topic_name}')
+                               f'{node.image_topic} (while a browser is connected)')
 
         def announce(text: str) -> None:
             node.get_logger().info(text)

@@ -271,3 +271,31 @@ def test_listening_beyond_loopback_needs_a_long_token():
     with pytest.raises(ConfigError, match='at least 16'):
         ConsoleSettings(host='0.0.0.0', token='short')
     assert ConsoleSettings(host='0.0.0.0', token=TOKEN).token == TOKEN
+
+
+def test_the_bridge_subscribes_to_the_camera_only_while_a_browser_is_connected():
+    import rclpy
+
+    from siamsa_ros.console.bridge import ConsoleBridge
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        bridge = ConsoleBridge(context=context)
+
+        def images():
+            return [s for s in bridge.subscriptions if s.topic_name == bridge.image_topic]
+        assert images() == []
+        bridge.sync_image_subscription()
+        assert images() == []
+        bridge.viewers = 1
+        bridge.sync_image_subscription()
+        bridge.sync_image_subscription()
+        assert len(images()) == 1
+        bridge.viewers = 0
+        bridge.sync_image_subscription()
+        assert images() == []
+        assert bridge.image_topic == '/image_raw'
+        bridge.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
