@@ -15,8 +15,9 @@ frame" of a sequence is its first frame with a finite truth box of at least 1 px
 every start size of :data:`START_FRACS` once per frame (kept in ``--cache``) and lets each
 setting choose among its subset exactly as ``propose_box`` does; it then compares rejection
 thresholds for the chosen setting. The rule is written in docs/operator.md; the defaults of
-:class:`~siamsa_core.tracking.proposal.ProposalConfig` are the setting chosen that way. The proposals and the tracking use the bundled model's graphs on OpenVINO fp32 (the
-node's default). The report gives the IoU per split and over all first frames, and the AUC on
+:class:`~siamsa_core.tracking.proposal.ProposalConfig` are the setting chosen that way.
+The proposals and the tracking use the bundled model's graphs on OpenVINO fp32 (the node's
+default). The report gives the IoU per split and over all first frames, and the AUC on
 the ``--auc-splits``.
 """
 

@@ -151,11 +151,14 @@ def rate_gate(now_s: float, next_s: float, max_fps: float) -> Tuple[bool, float]
 
 
 def display_image(image_bgr, max_width_px: int):
-    """``image_bgr`` ``(H, W, 3)`` uint8 shrunk by the smallest whole factor that makes it at
-    most ``max_width_px`` wide (area averaging: a whole factor is OpenCV's fast path, about
-    0.5 ms for 800x600 -> 400x300 where 800 -> 640 takes 5 to 15 ms), or itself when it is not
-    wider or ``max_width_px`` is 0. The browser then decodes and draws a quarter of the
-    pixels (it shows the image at the camera's size) and the JPEG is smaller."""
+    """Shrink an image for display by the smallest whole factor that fits ``max_width_px``.
+
+    ``image_bgr`` ``(H, W, 3)`` uint8; returns it shrunk to at most ``max_width_px`` wide
+    (area averaging: a whole factor is OpenCV's fast path, 0.2 to 0.5 ms for 800x600 ->
+    400x300 where 800 -> 640 takes 4.5 to 15 ms, ``scripts/console_profile.py``), or itself
+    when it is not wider or ``max_width_px`` is 0. The browser then decodes and draws a
+    quarter of the pixels (it shows the image at the camera's size) and the JPEG is smaller.
+    """
     height, width = image_bgr.shape[:2]
     if max_width_px <= 0 or width <= max_width_px:
         return image_bgr
@@ -199,8 +202,11 @@ class ConsoleBridge(Node):
         self._reset_client = self.create_client(Trigger, f'{tracker}/reset')
 
     def sync_image_subscription(self) -> None:
-        """Subscribe to the camera while :attr:`viewers` > 0, unsubscribe when it is 0 (ROS
-        thread; the last image's size and stamp stay in the snapshot)."""
+        """Subscribe to the camera while :attr:`viewers` > 0, unsubscribe when it is 0.
+
+        Called by a timer in the ROS thread; the last image's size and stamp stay in the
+        snapshot.
+        """
         if self.viewers > 0 and self._image_sub is None:
             self._image_sub = self.create_subscription(
                 Image, 'image_raw', self._on_image, image_qos(self.settings.image_qos))

@@ -234,8 +234,7 @@ class ConsoleServer:
         return socket
 
     async def _drain(self, socket: web.WebSocketResponse, viewer: Viewer) -> None:
-        """Read what the browser sends (its acks; anything else is ignored), so that close
-        frames are seen."""
+        """Read what the browser sends: its acks (anything else is ignored) and close frames."""
         async for message in socket:
             if message.type == WSMsgType.ERROR:
                 break
