@@ -58,11 +58,14 @@ def chromium_page(profile_dir, width=1100, height=1000):
 
 
 def drag(page, selector, start_xy, end_xy, steps=8):
-    """Drag with the mouse on element ``selector`` between two points in its own pixels
-    (the canvas's image px), converting them to page coordinates."""
+    """Drag with the mouse on element ``selector`` between two points in camera image px (the
+    page's ``siamsaConsole.w`` / ``h``; the canvas itself may hold a shrunk image), converting
+    them to page coordinates."""
     scale = page.evaluate(
         """(sel) => { const c = document.querySelector(sel); const r = c.getBoundingClientRect();
-                      return [r.left, r.top, r.width / c.width, r.height / c.height]; }""",
+                      const s = window.siamsaConsole;
+                      return [r.left, r.top, r.width / (s.w || c.width),
+                              r.height / (s.h || c.height)]; }""",
         selector)
     left, top, sx, sy = scale
 

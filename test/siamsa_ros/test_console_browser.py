@@ -20,6 +20,16 @@ def _wait_status(ros, page, wanted, timeout_s, log):
                 f'{page.inner_text("#message")!r}\n' + log())
 
 
+def _assert_box_on_target(ros, page):
+    """The box the page shows (camera px) has its centre on the target of its image."""
+    box, stamp = page.evaluate('[window.siamsaConsole.box, window.siamsaConsole.boxStamp]')
+    x, y = ros.camera.target_at(stamp)
+    centre = (box[0] + box[2] / 2, box[1] + box[3] / 2)
+    target = (x + TARGET_SIZE_PX / 2, y + TARGET_SIZE_PX / 2)
+    assert abs(centre[0] - target[0]) < TARGET_SIZE_PX / 2 and \
+        abs(centre[1] - target[1]) < TARGET_SIZE_PX / 2, (box, target)
+
+
 def test_browser_drag_starts_tracking_and_reset_stops_it(install_prefix, tmp_path):
     require_chromium()
     env = installed_env(install_prefix)
@@ -53,6 +63,7 @@ def test_browser_drag_starts_tracking_and_reset_stops_it(install_prefix, tmp_pat
                     _wait_status(ros, page, 'tracking', 30, logs)
                     assert ros.wait_for(lambda: page.inner_text('#status') == 'tracking', 10)
                     ros.wait_for(lambda: False, 1.5)  # a few tracked frames on the plots
+                    _assert_box_on_target(ros, page)
                     os.makedirs(os.path.dirname(ARTEFACT), exist_ok=True)
                     page.screenshot(path=ARTEFACT)
                     print(f'console screenshot: {ARTEFACT}')
@@ -67,6 +78,9 @@ def test_browser_drag_starts_tracking_and_reset_stops_it(install_prefix, tmp_pat
                     drag(page, '#image', centre, centre, steps=1)  # a click
                     _wait_status(ros, page, 'tracking', 30, logs)
                     assert 'init point' in tracker.log(), logs()
+                    assert ros.wait_for(lambda: page.inner_text('#status') == 'tracking', 10)
+                    ros.wait_for(lambda: False, 1.5)
+                    _assert_box_on_target(ros, page)
                 ros.camera.stop()
                 assert console.interrupt() == 0, logs()
             assert tracker.interrupt() == 0, tracker.log()
