@@ -270,13 +270,15 @@ def _plain(fingerprint: Dict[str, Any]) -> Any:
 def _stored_fixed_scores(args, entry, tracks, perturbations) -> Optional[Dict[str, Any]]:
     """A fixed tracker's stored scores on ``tracks`` from ``perturbations``, if a record of the
     same tracker (its fingerprint: checkpoint hash, settings, OpenCV version) covers them."""
+    from siamsa_core.runs.cv import fingerprints_match
+
     path = _fixed_scores_path(args, entry.label)
     if path is None or not os.path.isfile(path):
         return None
     with open(path, encoding='utf-8') as handle:
         record = json.load(handle)
     wanted = [p.name for p in perturbations]
-    if record.get('fingerprint') != _plain(entry.fingerprint):
+    if not fingerprints_match(_plain(entry.fingerprint), record.get('fingerprint') or {}):
         print(f'{entry.label}: {path} holds another tracker\'s scores; it is run',
               file=sys.stderr)
         return None

@@ -23,6 +23,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Set, 
 
 import numpy as np
 
+from siamsa_core.config import TrackerConfig
 from siamsa_core.datasets import list_frames, read_boxes_xywh, read_image_bgr
 from siamsa_core.errors import ConfigError
 from siamsa_core.evaluation.folds import (TRACK_COLLECTIONS, Fold, InitPerturbation, Track,
@@ -63,13 +64,32 @@ class ProtocolTracker:
             raise ConfigError(f'tracker label {self.label!r}: use letters, digits and ._-+@')
 
 
+def _without_new_defaults(wanted: Dict[str, Any], stored: Dict[str, Any]) -> Dict[str, Any]:
+    """``wanted`` without the tracker settings that ``stored`` predates and that hold their
+    default: a setting added later is off by default (the earlier behaviour), so it does not
+    make the earlier results another tracker's."""
+    tracker, before = wanted.get('tracker'), stored.get('tracker')
+    if not (isinstance(tracker, dict) and isinstance(before, dict)):
+        return wanted
+    defaults = json.loads(json.dumps(TrackerConfig().__dict__, default=str))
+    kept = {k: v for k, v in tracker.items()
+            if k in before or k not in defaults or v != defaults[k]}
+    return dict(wanted, tracker=kept)
+
+
+def fingerprints_match(wanted: Dict[str, Any], stored: Dict[str, Any]) -> bool:
+    """Whether results stored under the fingerprint ``stored`` are the tracker ``wanted``'s
+    (both plain JSON data), tracker settings added since at their default aside."""
+    return _without_new_defaults(wanted, stored) == stored
+
+
 def _check_fingerprint(folder: str, entry: ProtocolTracker) -> None:
     path = os.path.join(folder, FINGERPRINT_FILE)
     wanted = json.loads(json.dumps(entry.fingerprint, sort_keys=True, default=str))
     if os.path.isfile(path):
         with open(path, encoding='utf-8') as handle:
             stored = json.load(handle)
-        if stored != wanted:
+        if not fingerprints_match(wanted, stored):
             raise ConfigError(f'{folder} holds results of another {entry.label} ({stored}); '
                               f'this one is {wanted}: pass another --out or delete the folder')
         return

@@ -124,3 +124,17 @@ def test_seen_tracks_from_a_training_config():
     assert seen_tracks(None, tracks) == (set(), [])
     only = {'sources': [{'kind': 'uamt', 'root': 'train', 'videos': ['B']}]}
     assert seen_tracks(only, tracks)[0] == {'train/B'}
+
+
+def test_a_setting_added_later_at_its_default_keeps_earlier_results(tmp_path, tracks):
+    inits = perturbations_by_name(['release'])
+    old = {'tracker': {'lr': 0.31}}
+    run_protocol([ProtocolTracker('t', _Still, fingerprint=old)], tracks, inits, str(tmp_path))
+    _Still.calls = []
+    added = {'tracker': {'lr': 0.31, 'template_update_rate': 0.0}}      # new field, off
+    run_protocol([ProtocolTracker('t', _Still, fingerprint=added)], tracks, inits, str(tmp_path))
+    assert _Still.calls == []                                               # read, not run
+    changed = {'tracker': {'lr': 0.31, 'template_update_rate': 0.2}}    # new field, on
+    with pytest.raises(ConfigError, match='holds results of another'):
+        run_protocol([ProtocolTracker('t', _Still, fingerprint=changed)], tracks, inits,
+                     str(tmp_path))
