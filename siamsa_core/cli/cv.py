@@ -85,6 +85,10 @@ def register(commands: argparse._SubParsersAction) -> None:
                         help='with --train: stop each fold run after epoch N (resume later)')
     parser.add_argument('--train-root', default=os.path.join('runs', 'cv_train'),
                         help='folder of the fold runs (default runs/cv_train)')
+    parser.add_argument('--head-weight', type=float, metavar='W',
+                        help='score the recipes\' fold models as copies with this '
+                        'head_logit_weight (a correlation-prior recipe\'s post-training '
+                        'choice, in [0, 1]; the copies sit beside the fold models)')
     parser.add_argument('--fold-scores', metavar='DIR',
                         help='folder of finished scores (small JSON: a recipe\'s per fold, '
                         'written once a fold model is scored on all its tracks and inits and '
@@ -205,11 +209,14 @@ def _scores_path(args: argparse.Namespace, recipe, fold) -> Optional[str]:
 
 
 def _settings_suffix(args: argparse.Namespace) -> str:
-    """``''``, or ``+<hash>`` of the ``--set`` options: each tracker setting scored on one fold
-    model keeps its own result files and stored scores."""
-    if not args.tracker_set:
+    """``''``, or ``+<hash>`` of the ``--set`` options and ``--head-weight``: each setting scored
+    on one fold model keeps its own result files and stored scores."""
+    items = sorted(args.tracker_set or [])
+    if args.head_weight is not None:
+        items.append(f'head_logit_weight={args.head_weight:g}')
+    if not items:
         return ''
-    text = json.dumps(sorted(args.tracker_set)).encode('utf-8')
+    text = json.dumps(items).encode('utf-8')
     return '+' + hashlib.sha256(text).hexdigest()[:10]
 
 
@@ -219,7 +226,7 @@ def _scores_key(args: argparse.Namespace, recipe, fold) -> Dict[str, Any]:
 
     return {'recipe_sha256': file_sha256(recipe['config']), 'fold_tracks': list(fold.keys),
             'backend': args.backend, 'precision': args.precision,
-            'tracker_set': list(args.tracker_set or [])}
+            'tracker_set': list(args.tracker_set or []), 'head_weight': args.head_weight}
 
 
 def _stored_fold_scores(args, recipe, fold, perturbations) -> Optional[Dict[str, Any]]:
@@ -307,6 +314,18 @@ def _write_fixed_scores(args, entry, runs, tracks) -> None:
     print(f'{entry.label}: scores stored in {path}', file=sys.stderr)
 
 
+def _head_weight_copy(path: str, weight: float) -> str:
+    """``<model>_w<weight>.pt`` beside the fold model ``path``: its weights with another
+    ``head_logit_weight`` (made once)."""
+    from siamsa_core.network.checkpoint import load_model, save_derived_checkpoint
+
+    copy = f'{os.path.splitext(path)[0]}_w{weight:g}.pt'
+    if not os.path.isfile(copy):
+        save_derived_checkpoint(load_model(path), copy, 'head_logit_weight_from', path,
+                                head_logit_weight=weight)
+    return copy
+
+
 def _recipe_entries(recipe, folds, args, perturbations):
     """The recipe's fold models as trackers, and the stored scores of folds whose model is
     gone: ``(entries to run, {label: (entry, runs)})``."""
@@ -336,6 +355,8 @@ def _recipe_entries(recipe, folds, args, perturbations):
             print(f'{recipe["label"]} fold {fold.index}: not trained yet ({folder}); its '
                   'tracks are left out of this recipe\'s figures', file=sys.stderr)
             continue
+        if args.head_weight is not None:
+            path = _head_weight_copy(path, args.head_weight)
         loaded = load_inference(ModelChoice(checkpoint=path, backend=args.backend,
                                             precision=args.precision, threads=args.threads),
                                 MISSING_MODEL_HINT)
@@ -454,6 +475,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f'--reference {reference!r} is not among --trackers')
     if args.train and not recipes:
         raise ConfigError('--train needs a --recipe')
+    if args.head_weight is not None and not (recipes and 0.0 <= args.head_weight <= 1.0):
+        raise ConfigError('--head-weight needs a --recipe and a value in [0, 1]')
     if args.train:
         _train_recipes(recipes, folds, all_tracks, args)
     threads = configure_threads(args.threads)

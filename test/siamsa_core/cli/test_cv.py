@@ -52,6 +52,7 @@ def test_bad_arguments_fail_before_any_run(tmp_path):
     base = ['cv', '--datasets', DATASETS, '--out', str(tmp_path)]
     assert main(base + ['--trackers', 'nano', '--reference', 'vit']) == 2
     assert main(base + ['--trackers', 'nano', '--train']) == 2
+    assert main(base + ['--trackers', 'nano', '--head-weight', '0.5']) == 2
     assert main(base + ['--trackers', 'nano', '--recipe', str(tmp_path / 'none.json')]) == 2
     assert main(base + ['--trackers', 'nano', '--inits', 'wobble', '--peers', PEERS]) == 2
     assert main(base + ['--trackers', 'nano', '--tracks', 'train/nope']) == 2
@@ -85,7 +86,7 @@ def test_fold_scores_stand_in_for_a_gone_fold_model_only_for_the_same_recipe(tmp
     _synthetic_collection(str(datasets / 'train'), ['alpha', 'bravo', 'charlie', 'delta'])
     recipe = tmp_path / 'smoke.json'
     recipe.write_text(json.dumps({
-        'preset': 'smoke', 'progress': False, 'pairs_per_epoch': 4,
+        'preset': 'smoke', 'progress': False, 'pairs_per_epoch': 4, 'correlation_prior': True,
         'sources': [{'kind': 'uamt', 'root': str(datasets / 'train'), 'frame_range': 3}]}))
     base = ['cv', '--datasets', str(datasets), '--collections', 'train', '--folds', '2',
             '--trackers', '', '--reference', '', '--recipe', f'{recipe}=tiny',
@@ -105,6 +106,11 @@ def test_fold_scores_stand_in_for_a_gone_fold_model_only_for_the_same_recipe(tmp
     assert len(variants) == 2 and 'fold0.json' in variants
     assert any(v.startswith('fold0+') for v in variants)
     assert json.loads(stored.read_text()) == record
+    # so does a head weight (a copy of the fold model beside it)
+    assert main(base + ['--out', str(tmp_path / 'cv1'), '--head-weight', '0.5']) == 0
+    assert (tmp_path / 'runs' / 'tiny' / 'fold0' / 'epoch_001_w0.5.pt').is_file()
+    weighted = [p for p in (tmp_path / 'scores' / 'tiny').iterdir() if p.name not in variants]
+    assert len(weighted) == 1 and json.loads(weighted[0].read_text())['head_weight'] == 0.5
     # the fold model is gone (another machine): the stored scores give the same figures
     import shutil
     shutil.rmtree(tmp_path / 'runs')
