@@ -70,6 +70,7 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
     pinhole = PinholeCamera(cam.fx, cam.fy, cam.cx, cam.cy)
     law_state, filt = controller.ControllerState(), None
     times, truth, statuses, target_frames = [], [], [], 0
+    frames = []  # per frame: what the tracker said and what the truth was (--series)
     # Coverage of the filter as set (key None) and as each further scale_bias would report it.
     reporting = {None: estimator_config}
     reporting.update({_bias_key(b): dataclasses.replace(estimator_config, scale_bias=b)
@@ -79,6 +80,7 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
         stamp_ns = round(index * 1e9 / config.rate_hz)
         position = vehicle.position_m.copy()
         image, box = camera.render(index, position)
+        score, tracked_box, target = float('nan'), None, None
         if index == 0:
             # As over DDS: the first image reaches the node before its init box, so the node
             # answers it idle and the controller with a zero command.
@@ -89,9 +91,12 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
         else:
             state, result = tracker.step(state, image)
             status = result.status.value
+            score, tracked_box = result.score, list(result.box_xywh)
             if status == 'lost':  # as the nodes: no ~/target, the filter restarts; a stop
                 filt = None
-                law_state, command = controller.stop(controller.Mode.LOST)
+                law_state = controller.looming(law_state, controller_config, None, stamp_ns)
+                law_state, command = controller.command(law_state, controller_config, None,
+                                                        status, None, stamp_ns)
             else:
                 measured = position_m(result.box_xywh, init, pinhole,
                                       object_width_m=OBJECT_SIZE_M[0],
@@ -104,9 +109,20 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
                 for key, reported in reporting.items():
                     inside[key] += int(estimator.mahalanobis_sq(
                         estimator.estimate(filt, reported), position) <= estimator.CHI2_3DOF_95)
-                law_state, command = controller.command(law_state, controller_config,
-                                                        target.position_m, status, stamp_ns,
-                                                        stamp_ns)
+                # The controller node's looming input: ~/scale's x, sqrt(w h) of the box.
+                law_state = controller.looming(law_state, controller_config,
+                                               float(np.sqrt(result.box_xywh[2]
+                                                             * result.box_xywh[3])), stamp_ns)
+                law_state, command = controller.command(
+                    law_state, controller_config, target.position_m, status, stamp_ns,
+                    stamp_ns, range_sigma_m=float(np.sqrt(target.position_covariance[2, 2])))
+        frames.append({'t_s': index / config.rate_hz, 'true_m': position.tolist(),
+                       'true_box_xywh': [float(v) for v in box], 'box_xywh': tracked_box,
+                       'score': score, 'status': status, 'mode': command.mode.value,
+                       'estimate_m': None if target is None or status == 'lost'
+                       else target.position_m.tolist(),
+                       'command_mps': [float(v) for v in command.velocity_mps],
+                       'ttc_s': law_state.ttc_s})
         times.append(index / config.rate_hz)
         truth.append(position)
         statuses.append(status)
@@ -115,6 +131,7 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
     figures = score_episode(config, times, np.array(truth), statuses)
     figures['target_frames'], figures['target_inside_95'] = target_frames, inside.pop(None)
     figures['target_inside_95_by_bias'] = inside
+    figures['series'] = frames
     return figures
 
 
@@ -136,6 +153,7 @@ def main(argv=None) -> int:
                         help='also report the coverage that these scale_bias values would give '
                         'on the same flights (e.g. 0,0.02,0.05)')
     parser.add_argument('--json', help='write the summary and every episode here')
+    parser.add_argument('--series', help='write every episode\'s per-frame record here (JSON)')
     args = parser.parse_args(argv)
 
     import siamsa_core
@@ -153,10 +171,11 @@ def main(argv=None) -> int:
     estimating = _config(EstimatorConfig, args.estimator, EstimatorConfig(scale_bias=SCALE_BIAS))
     law = _config(ControllerConfig, args.controller, ControllerConfig())
     biases = [float(b) for b in args.coverage_bias.split(',') if b]
-    episodes = []
+    episodes, series = [], []
     for seed in parse_seeds(args.seeds):
         config = ClosedLoopConfig(profile=args.profile, seed=seed, duration_s=args.duration)
         figures = fly(config, siamsa_core.SiamSATracker(model, tracking), estimating, law, biases)
+        series.append({'seed': seed, 'frames': figures.pop('series')})
         episodes.append(figures)
         print(f'seed {seed:3d}: {"success" if figures["success"] else "FAILURE"}  final range '
               f'error {100 * figures["final_range_error_m"]:+.1f} cm  lateral '
@@ -181,6 +200,9 @@ def main(argv=None) -> int:
           f'{100 * coverage if coverage is not None else float("nan"):.1f} %')
     for bias, share in summary['target_coverage_95_by_bias'].items():
         print(f'  with scale_bias {bias}: coverage {100 * share:.1f} %')
+    if args.series:
+        with open(args.series, 'w', encoding='utf-8') as handle:
+            json.dump({'episodes': series}, handle)
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as handle:
             json.dump(dict(summary, per_episode=episodes), handle, indent=2)

@@ -267,6 +267,9 @@ class TrackStatus(str, Enum):
     TRACKING = 'tracking'
     LOW_CONFIDENCE = 'low_confidence'
     LOST = 'lost'
+    # The frame on which a lost target was found again by the wide search and verified
+    # (TrackerConfig.reacquire_score); the box is a new one, not a continuation.
+    REACQUIRED = 'reacquired'
 
 
 @dataclass(frozen=True)
@@ -336,6 +339,25 @@ class TrackerConfig:
             leaves the init scale: it is multiplied by ``exp(-|ln(scale / init scale)| /
             fade)`` (0.7: half at 1.6x, a fifth at 3x), since the bias measured on the init
             view says less about a much nearer or farther one. Positive.
+        max_jump: the box is taken as wrong (status ``lost``, the box stays where it was) when
+            its centre moves by more than this many box sides ``sqrt(w h)`` of the previous
+            box in one frame (not in the release; 0 = off). A Siamese tracker that slides to a
+            similar object or the background does so in a jump with a high score, which the
+            score alone does not see.
+        max_scale_jump: the same for a change of the box's scale ``|ln(s / s_prev)|`` in one
+            frame beyond this (0 = off); with ``size_rate_gain`` the previous scale is the
+            predicted one.
+        reacquire_score: re-acquisition (not in the release; 0 = off, ``lost`` is the score
+            rule's and ends when the score recovers). When positive, ``lost`` holds until the
+            target is found again: each lost frame searches around the box at its loss and in
+            one more window of a grid over the whole image (a window per frame, in turn), at
+            the size the target had at its loss, and re-locks when a candidate scores at least
+            this, with a regressed scale within ``reacquire_size_tolerance`` of that size,
+            ``reacquire_frames`` frames in a row at the same place; that frame's status is
+            ``reacquired``.
+        reacquire_size_tolerance: ``|ln(candidate scale / scale at loss)|`` a candidate may
+            have, ln.
+        reacquire_frames: consecutive frames a candidate must pass the verifier.
     """
 
     exemplar_size: int = geometry.EXEMPLAR_SIZE
@@ -359,6 +381,11 @@ class TrackerConfig:
     max_flow_turn: float = 0.3
     size_calibration: float = 0.0
     size_calibration_fade: float = 0.7
+    max_jump: float = 0.0
+    max_scale_jump: float = 0.0
+    reacquire_score: float = 0.0
+    reacquire_size_tolerance: float = 0.1
+    reacquire_frames: int = 2
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))
@@ -373,7 +400,10 @@ class TrackerConfig:
                 raise ConfigError(f'{name} must be in [0, 1], got {getattr(self, name)}')
         require_finite_non_negative(self, ('context_amount', 'penalty_k', 'lr', 'min_size_px',
                                            'max_size_rate', 'flow_turn_frames',
-                                           'max_flow_turn'))
+                                           'max_flow_turn', 'max_jump', 'max_scale_jump',
+                                           'reacquire_score', 'reacquire_size_tolerance'))
+        if self.reacquire_frames < 1:
+            raise ConfigError(f'reacquire_frames must be >= 1, got {self.reacquire_frames}')
         if not self.size_calibration_fade > 0:
             raise ConfigError(f'size_calibration_fade must be positive, got '
                               f'{self.size_calibration_fade}')

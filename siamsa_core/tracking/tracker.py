@@ -52,6 +52,14 @@ class TrackerState:
             ``(w, h)`` measured at init, float64 ``(2,)``; only
             ``TrackerConfig.size_calibration > 0`` measures and uses it (zero otherwise).
         init_scale: the init box's scale ``sqrt(w h)``, image px.
+        searching: lost and searching for the target (``TrackerConfig.reacquire_score > 0``
+            only): the step runs the wide search and the verifier instead of tracking.
+        lost_center_xy: centre ``(cx, cy)`` at the loss, image px, float64 ``(2,)`` (while
+            ``searching``).
+        lost_size_wh: size ``(w, h)`` at the loss, image px, float64 ``(2,)``: the size the
+            wide search looks for and the verifier checks against.
+        search_index: the next window of the wide search's grid.
+        candidate_hits: consecutive frames the present candidate passed the verifier.
     """
 
     center_xy: np.ndarray
@@ -67,12 +75,21 @@ class TrackerState:
     flow_shape: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(2))
     size_bias_log: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
     init_scale: float = 0.0
+    searching: bool = False
+    lost_center_xy: Optional[np.ndarray] = None
+    lost_size_wh: Optional[np.ndarray] = None
+    search_index: int = 0
+    candidate_hits: int = 0
 
     def copy(self) -> 'TrackerState':
         """Return an independent copy (the template features and the grey frame are shared:
         they never change)."""
         return dataclasses.replace(self, center_xy=self.center_xy.copy(),
                                    size_wh=self.size_wh.copy(),
+                                   lost_center_xy=(None if self.lost_center_xy is None
+                                                   else self.lost_center_xy.copy()),
+                                   lost_size_wh=(None if self.lost_size_wh is None
+                                                 else self.lost_size_wh.copy()),
                                    pad_color_bgr=self.pad_color_bgr.copy(),
                                    size_rate=self.size_rate.copy(),
                                    flow_shape=self.flow_shape.copy(),
@@ -196,6 +213,8 @@ class SiamSATracker:
         cfg = self.config
         image = check_image_bgr(image_bgr)
         gray = self._gray(image)
+        if state.searching:
+            return self._reacquire_step(state, image, gray)
         size_wh = state.size_wh
         if cfg.size_rate_gain > 0:
             # Approach-aware: search at the size the growth rate predicts for this frame.
@@ -240,9 +259,110 @@ class SiamSATracker:
                                         frame_index=state.frame_index + 1, size_rate=size_rate,
                                         gray=gray, flow_frames=flow_frames,
                                         flow_shape=flow_shape)
-        result = TrackResult(new_state.box_xywh, best_score,
-                             self.status_for(best_score, below), new_state.frame_index)
+        status = self.status_for(best_score, below)
+        if self._jumped(state, size_wh, new_state):
+            # The box is taken as wrong: it stays where it was, the status is lost.
+            below = max(below, cfg.lost_patience)
+            new_state = dataclasses.replace(state, score=best_score, frames_below_lost=below,
+                                            frame_index=state.frame_index + 1, gray=gray,
+                                            size_rate=np.zeros(2))
+            status = TrackStatus.LOST
+        if status == TrackStatus.LOST and cfg.reacquire_score > 0:
+            new_state = dataclasses.replace(
+                new_state, searching=True, lost_center_xy=np.array(state.center_xy, np.float64),
+                lost_size_wh=np.array(state.size_wh, np.float64), candidate_hits=0)
+        result = TrackResult(new_state.box_xywh, best_score, status, new_state.frame_index)
         return new_state, result
+
+    def _jumped(self, state: TrackerState, size_wh: np.ndarray, new_state: TrackerState) -> bool:
+        """``max_jump`` / ``max_scale_jump``: did the box move or rescale implausibly in one
+        frame? ``size_wh`` is the size the step searched at (the predicted one)."""
+        cfg = self.config
+        side = float(np.sqrt(state.size_wh[0] * state.size_wh[1]))
+        if cfg.max_jump > 0 and side > 0:
+            moved = float(np.hypot(*(new_state.center_xy - state.center_xy)))
+            if moved > cfg.max_jump * side:
+                return True
+        if cfg.max_scale_jump > 0:
+            change = 0.5 * float(np.log(new_state.size_wh[0] * new_state.size_wh[1]
+                                        / (size_wh[0] * size_wh[1])))
+            if abs(change) > cfg.max_scale_jump:
+                return True
+        return False
+
+    def search_windows(self, size_wh: Sequence[float], image_wh: Tuple[int, int]) -> np.ndarray:
+        """Centres ``(N, 2)`` image px of the wide search's grid for a target of ``size_wh``.
+
+        The windows are search regions of that size (their score maps cover about two thirds
+        of each), spaced by 0.6 of the region's side so that the maps overlap, over the whole
+        image of ``image_wh`` ``(width, height)`` px; row-major.
+        """
+        cfg = self.config
+        region = self._context_size(np.asarray(size_wh, np.float64)) * (
+            cfg.instance_size / cfg.exemplar_size)
+        axes = []
+        for extent in image_wh:
+            count = max(1, int(np.ceil((extent - 0.6 * region) / (0.6 * region))) + 1)
+            if count == 1 or region >= extent:
+                axes.append(np.array([(extent - 1) / 2]))
+            else:
+                axes.append(np.linspace(0.3 * region, extent - 1 - 0.3 * region, count))
+        xs, ys = np.meshgrid(axes[0], axes[1])
+        return np.stack([xs.ravel(), ys.ravel()], axis=1)
+
+    def _reacquire_step(self, state: TrackerState, image: np.ndarray,
+                        gray: Optional[np.ndarray]) -> Tuple[TrackerState, TrackResult]:
+        """A lost frame with re-acquisition on (``TrackerConfig.reacquire_score``).
+
+        Two searches at the size at the loss: around the present centre (the loss's, or the
+        candidate's) and in the next window of :meth:`search_windows`. The verifier passes the
+        better search whose score is at least ``reacquire_score`` and whose regressed scale is
+        within ``reacquire_size_tolerance`` of the size at the loss; ``reacquire_frames``
+        passes in a row (the later ones around the candidate) re-lock the target.
+        """
+        cfg = self.config
+        expected = state.lost_size_wh
+        windows = self.search_windows(expected, (image.shape[1], image.shape[0]))
+        wide_center = windows[state.search_index % len(windows)]
+        correction = self._size_correction_log(state, expected)
+        best = None
+        img_h, img_w = image.shape[:2]
+        for local, center in ((True, state.center_xy), (False, wide_center)):
+            probe = dataclasses.replace(state, center_xy=np.asarray(center, np.float64))
+            with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
+                box, score, _, _, cell = self._search(probe, image, expected, correction)
+            value = float(score[cell])
+            if not (np.all(np.isfinite(box)) and np.isfinite(value)) or min(box[2:]) <= 0:
+                continue
+            size_error = 0.5 * abs(float(np.log(box[2] * box[3] / (expected[0] * expected[1]))))
+            if value < cfg.reacquire_score or size_error > cfg.reacquire_size_tolerance:
+                continue
+            if best is None or value > best[1]:
+                found = np.array([min(max(float(center[0] + box[0]), 0.0), img_w),
+                                  min(max(float(center[1] + box[1]), 0.0), img_h)])
+                best = (local, value, found, np.array(self._clipped_size(
+                    float(box[2]), float(box[3]), img_w, img_h)))
+        index = state.frame_index + 1
+        next_window = (state.search_index + 1) % len(windows)
+        if best is None:
+            new_state = dataclasses.replace(
+                state, center_xy=state.lost_center_xy.copy(), size_wh=expected.copy(),
+                score=float('nan'), frame_index=index, gray=gray, search_index=next_window,
+                candidate_hits=0)
+            return new_state, TrackResult(new_state.box_xywh, float('nan'), TrackStatus.LOST,
+                                          index)
+        local, value, found, size = best
+        hits = state.candidate_hits + 1 if (local and state.candidate_hits > 0) else 1
+        if hits < cfg.reacquire_frames:
+            new_state = dataclasses.replace(state, center_xy=found, score=value,
+                                            frame_index=index, gray=gray,
+                                            search_index=next_window, candidate_hits=hits)
+            return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.LOST, index)
+        new_state = dataclasses.replace(
+            state, center_xy=found, size_wh=size, score=value, frames_below_lost=0,
+            frame_index=index, size_rate=np.zeros(2), gray=gray, searching=False,
+            lost_center_xy=None, lost_size_wh=None, search_index=0, candidate_hits=0)
+        return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.REACQUIRED, index)
 
     def _aspect_limited(self, size_wh: np.ndarray, new_w: float, new_h: float
                         ) -> Tuple[float, float]:
@@ -330,6 +450,10 @@ class SiamSATracker:
         below = max(state.frames_below_lost + 1, self.config.lost_patience)
         new_state = dataclasses.replace(state, score=score, frames_below_lost=below,
                                         frame_index=state.frame_index + 1, gray=gray)
+        if self.config.reacquire_score > 0:
+            new_state = dataclasses.replace(
+                new_state, searching=True, lost_center_xy=np.array(state.center_xy, np.float64),
+                lost_size_wh=np.array(state.size_wh, np.float64), candidate_hits=0)
         return new_state, TrackResult(new_state.box_xywh, score, TrackStatus.LOST,
                                       new_state.frame_index)
 

@@ -30,8 +30,12 @@ def test_speed_and_acceleration_limits():
     assert math.hypot(*fast.velocity_mps[:2]) == pytest.approx(0.3)
     assert fast.velocity_mps[2] == pytest.approx(0.3)
     _, slow = command(ControllerState(), config, (1.0, 1.0, 5.0), 'low_confidence', 0, 0)
-    assert slow.mode == Mode.SLOWED and slow.velocity_mps[2] == pytest.approx(0.09)
+    # no approach on low confidence (low_confidence_forward_scale 0): centring only
+    assert slow.mode == Mode.SLOWED and slow.velocity_mps[2] == 0.0
     assert math.hypot(*slow.velocity_mps[:2]) == pytest.approx(0.09)
+    forward = ControllerConfig(max_accel_mps2=100.0, low_confidence_forward_scale=1.0)
+    _, slow = command(ControllerState(), forward, (1.0, 1.0, 5.0), 'low_confidence', 0, 0)
+    assert slow.velocity_mps[2] == pytest.approx(0.09)
     limited = ControllerConfig(max_accel_mps2=1.0)
     state, first = command(ControllerState(), limited, (0.0, 0.0, 5.0), 'tracking', 0, 0)
     assert first.velocity_mps[2] == pytest.approx(0.1)  # 1 m/s^2 over first_step_s 0.1 s
