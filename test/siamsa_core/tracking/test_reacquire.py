@@ -1,0 +1,124 @@
+"""Knowing when the track is wrong and finding the target again (TrackerConfig.max_jump,
+max_scale_jump, reacquire_score): scripted network outputs, so every case is exact."""
+
+import numpy as np
+import pytest
+
+from siamsa_core import ConfigError, SiamSATracker, TrackerConfig, TrackStatus
+
+BOX = (100.0, 80.0, 40.0, 30.0)
+
+
+class ScriptedSequence:
+    """A test double: per ``track`` call the next ``(peak cell, cls3, log size)`` of a script
+    (the last one repeats); fixed anchors, a foreground peak at the cell."""
+
+    variant = 'iros22'
+    template_size = 127
+    search_size = 287
+
+    def __init__(self, script):
+        self.script, self.calls = list(script), 0
+
+    def template(self, z_crop):
+        return 'features'
+
+    def track(self, x_crop, features):
+        peak, cls3, log_size = self.script[min(self.calls, len(self.script) - 1)]
+        self.calls += 1
+        cls = np.zeros((1, 2, 21, 21), np.float32)
+        cls[0, 1][peak] = 8.0
+        loc = np.zeros((1, 4, 21, 21), np.float32)
+        loc[0, 2:] = log_size
+        return {'cls1': cls, 'cls2': cls.copy(), 'cls3': np.full((1, 1, 21, 21), cls3, np.float32),
+                'loc': loc, 'shape': np.full((1, 4, 21, 21), 0.5, np.float32)}
+
+
+def _frame(h=240, w=320):
+    return np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)
+
+
+def _run(script, frames, **settings):
+    tracker = SiamSATracker(ScriptedSequence(script), TrackerConfig.preset('iros22', **settings))
+    state = tracker.start(_frame(), BOX)
+    results = []
+    for _ in range(frames):
+        state, result = tracker.step(state, _frame())
+        results.append(result)
+    return tracker, state, results
+
+
+CENTRE, FAR = (10, 10), (8, 14)  # FAR: 0.57 box sides away, inside the window
+
+
+def test_a_jump_with_a_high_score_is_lost_and_the_box_stays():
+    script = [(CENTRE, 3.0, 0.0), (FAR, 3.0, 0.0), (CENTRE, 3.0, 0.0)]
+    _, _, plain = _run(script, 3)
+    assert [r.status for r in plain] == [TrackStatus.TRACKING] * 3
+    assert plain[1].box_xywh != plain[0].box_xywh
+    _, _, guarded = _run(script, 3, max_jump=0.3)
+    assert [r.status for r in guarded] == [TrackStatus.TRACKING, TrackStatus.LOST,
+                                           TrackStatus.TRACKING]
+    assert guarded[1].box_xywh == guarded[0].box_xywh  # the jump is not followed
+    assert guarded[1].score > 0.9  # the score alone would have said tracking
+
+
+def test_a_scale_jump_is_lost():
+    script = [(CENTRE, 3.0, 0.0), (CENTRE, 3.0, 1.5)]
+    _, _, plain = _run(script, 2, lr=1.0)
+    assert plain[1].status == TrackStatus.TRACKING
+    _, _, guarded = _run(script, 2, lr=1.0, max_scale_jump=0.2)
+    assert guarded[1].status == TrackStatus.LOST
+    assert guarded[1].box_xywh[2:] == guarded[0].box_xywh[2:]
+
+
+def test_lost_holds_until_a_verified_candidate_then_reacquired():
+    # 3 frames of a low score (lost after lost_patience 3), then the target back: every later
+    # step runs two searches (around the loss, and the next wide window).
+    low, back = (CENTRE, -3.0, 0.0), (CENTRE, 3.0, 0.0)
+    script = [low] * 3 + [back] * 20
+    settings = dict(reacquire_score=0.8, reacquire_size_tolerance=0.5, reacquire_frames=2)
+    tracker, state, results = _run(script, 6, **settings)
+    statuses = [r.status for r in results]
+    assert statuses[:3] == [TrackStatus.LOW_CONFIDENCE, TrackStatus.LOW_CONFIDENCE,
+                            TrackStatus.LOST]
+    # frame 4: the first verified pass, frame 5: the second, around the candidate: re-locked
+    assert statuses[3:] == [TrackStatus.LOST, TrackStatus.REACQUIRED, TrackStatus.TRACKING]
+    assert not state.searching and state.frames_below_lost == 0
+    # without re-acquisition the score rule alone ends lost as soon as the score is back
+    _, _, plain = _run(script, 4)
+    assert plain[3].status == TrackStatus.TRACKING
+
+
+def test_the_verifier_refuses_a_candidate_of_another_size():
+    low, other = (CENTRE, -3.0, 0.0), (CENTRE, 3.0, 1.0)  # e times larger: not our target
+    tracker, state, results = _run([low] * 3 + [other] * 20, 10, reacquire_score=0.8,
+                                   reacquire_size_tolerance=0.5)
+    assert all(r.status == TrackStatus.LOST for r in results[2:])
+    assert state.searching and state.candidate_hits == 0
+    # the box waits where the target was lost, at its size then
+    np.testing.assert_allclose(state.center_xy, state.lost_center_xy)
+    np.testing.assert_allclose(state.size_wh, state.lost_size_wh)
+
+
+def test_the_wide_search_visits_the_whole_image():
+    tracker = SiamSATracker(ScriptedSequence([(CENTRE, 3.0, 0.0)]))
+    small = tracker.search_windows((20.0, 15.0), (800, 600))
+    assert len(small) > 4
+    assert small[:, 0].min() >= 0 and small[:, 0].max() <= 799
+    assert small[:, 1].min() >= 0 and small[:, 1].max() <= 599
+    # neighbours closer than a search region (so that their score maps overlap)
+    region = np.sqrt((20 + 17.5) * (15 + 17.5)) * 287 / 127
+    steps = np.diff(np.unique(small[:, 0]))
+    assert np.all(steps <= 0.6 * region + 1e-6)
+    assert len(tracker.search_windows((400.0, 300.0), (800, 600))) == 1
+    # one window per lost step, in turn
+    _, state, _ = _run([(CENTRE, -3.0, 0.0)] * 10, 6, reacquire_score=0.8)
+    assert state.searching and state.search_index == 3
+
+
+def test_bad_settings_fail():
+    for changes in ({'max_jump': -1.0}, {'reacquire_score': float('nan')},
+                    {'reacquire_frames': 0}, {'reacquire_size_tolerance': -0.1}):
+        with pytest.raises(ConfigError):
+            TrackerConfig(**changes)
