@@ -358,6 +358,11 @@ class TrackerConfig:
         reacquire_size_tolerance: ``|ln(candidate scale / scale at loss)|`` a candidate may
             have, ln.
         reacquire_frames: consecutive frames a candidate must pass the verifier.
+        reacquire_scale_step: the verifier's scale test, ln (0 = off): a candidate must not
+            score higher in searches around it at the size at the loss times ``exp(-step)``
+            and ``exp(+step)`` (a similar object at another range scores best at its own
+            size; the network's regressed size follows a size change only part of the way).
+            Two more network steps on a frame with a candidate.
     """
 
     exemplar_size: int = geometry.EXEMPLAR_SIZE
@@ -386,6 +391,7 @@ class TrackerConfig:
     reacquire_score: float = 0.0
     reacquire_size_tolerance: float = 0.1
     reacquire_frames: int = 2
+    reacquire_scale_step: float = 0.5
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))
@@ -401,7 +407,8 @@ class TrackerConfig:
         require_finite_non_negative(self, ('context_amount', 'penalty_k', 'lr', 'min_size_px',
                                            'max_size_rate', 'flow_turn_frames',
                                            'max_flow_turn', 'max_jump', 'max_scale_jump',
-                                           'reacquire_score', 'reacquire_size_tolerance'))
+                                           'reacquire_score', 'reacquire_size_tolerance',
+                                           'reacquire_scale_step'))
         if self.reacquire_frames < 1:
             raise ConfigError(f'reacquire_frames must be >= 1, got {self.reacquire_frames}')
         if not self.size_calibration_fade > 0:

@@ -17,7 +17,7 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -33,7 +33,9 @@ from siamsa_ros.spin import spin_node
 NODE_NAME = 'siamsa_approach_controller'
 MODE_LEVELS = {law.Mode.APPROACHING: DiagnosticStatus.OK, law.Mode.HOLDING: DiagnosticStatus.OK,
                law.Mode.SLOWED: DiagnosticStatus.WARN, law.Mode.IDLE: DiagnosticStatus.STALE,
-               law.Mode.LOST: DiagnosticStatus.ERROR, law.Mode.STALE: DiagnosticStatus.ERROR}
+               law.Mode.LOST: DiagnosticStatus.ERROR, law.Mode.STALE: DiagnosticStatus.ERROR,
+               law.Mode.BACKING_OFF: DiagnosticStatus.ERROR,
+               law.Mode.TTC_GUARD: DiagnosticStatus.WARN}
 _DEFAULTS = law.ControllerConfig()
 # The controller's parameters (msg_conventions.md lists the same rows); the ranges are checked
 # again by ControllerConfig.
@@ -56,6 +58,24 @@ PARAMETERS = (
               'node clock) stops the vehicle', 's', minimum=0.01, maximum=60.0),
     ParamSpec('hold_tolerance_m', _DEFAULTS.hold_tolerance_m, 'within this of the goal in '
               'range and laterally the mode is holding', 'm', minimum=0.0, maximum=10.0),
+    ParamSpec('low_confidence_forward_scale', _DEFAULTS.low_confidence_forward_scale, 'factor '
+              'of the forward (+Z) speed bound while the tracker reports low_confidence or '
+              'reacquired (0: no approach on a doubtful box; centring and backing off go on)',
+              minimum=0.0, maximum=1.0),
+    ParamSpec('range_sigma_ref', _DEFAULTS.range_sigma_ref, 'relative range standard deviation '
+              'sigma_Z / Z of ~/target up to which the forward bound is the full one; above, it '
+              'shrinks as range_sigma_ref / (sigma_Z / Z); 0 = off', minimum=0.0, maximum=10.0),
+    ParamSpec('min_ttc_s', _DEFAULTS.min_ttc_s, 'time-to-contact guard: no forward command '
+              'while tau = s / (ds/dt) of the tracker\'s ~/scale is positive and below this, '
+              'whatever the range estimate says; 0 = off', 's', minimum=0.0, maximum=100.0),
+    ParamSpec('ttc_gain', _DEFAULTS.ttc_gain, 'weight of each frame in the running mean of '
+              'd ln s / dt', minimum=0.01, maximum=1.0),
+    ParamSpec('backoff_range_m', _DEFAULTS.backoff_range_m, 'on lost / stale with the last '
+              'estimated range below this, back off along the optical axis until this range '
+              '(dead reckoning) instead of hovering blind; 0 = off (stop)', 'm', minimum=0.0,
+              maximum=100.0),
+    ParamSpec('backoff_speed_mps', _DEFAULTS.backoff_speed_mps, 'speed of that back-off', 'm/s',
+              minimum=0.0, maximum=5.0),
     ParamSpec('watchdog_hz', 10.0, 'rate of the staleness check', 'Hz', minimum=0.1,
               maximum=1000.0),
 )
@@ -68,6 +88,8 @@ class _Frame:
 
     status: Optional[str] = None
     position_m: Optional[Tuple[float, float, float]] = None
+    range_sigma_m: Optional[float] = None
+    scale: Optional[float] = None
     header: object = None
     done: bool = False
 
@@ -96,6 +118,8 @@ class ApproachControllerNode(Node):
         self._cmd_pub = self.create_publisher(TwistStamped, '~/cmd_vel', OUTPUT_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, '~/status', OUTPUT_QOS)
         self.create_subscription(Odometry, 'siamsa_tracker/target', self._on_target, OUTPUT_QOS)
+        self.create_subscription(Vector3Stamped, 'siamsa_tracker/scale', self._on_scale,
+                                 OUTPUT_QOS)
         self.create_subscription(DiagnosticArray, 'siamsa_tracker/status', self._on_status,
                                  OUTPUT_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -113,7 +137,13 @@ class ApproachControllerNode(Node):
         p = msg.pose.pose.position
         frame = self._frame(stamp_to_ns(msg.header.stamp))
         frame.position_m, frame.header = (p.x, p.y, p.z), msg.header
+        variance = float(msg.pose.covariance[14])  # row-major 6x6: (z, z)
+        frame.range_sigma_m = math.sqrt(variance) if variance >= 0 else None
         self._try(stamp_to_ns(msg.header.stamp))
+
+    def _on_scale(self, msg: Vector3Stamped) -> None:
+        # The tracker publishes ~/scale before that frame's ~/status (its answer, always last).
+        self._frame(stamp_to_ns(msg.header.stamp)).scale = float(msg.vector.x)
 
     def _on_status(self, msg: DiagnosticArray) -> None:
         if not msg.status:
@@ -130,15 +160,20 @@ class ApproachControllerNode(Node):
         frame = self._frames[stamp_ns]
         if frame.done or frame.status is None:
             return
-        tracking = frame.status in ('tracking', 'low_confidence')
+        tracking = frame.status in law.TRACKED_STATUSES
         if tracking and frame.position_m is None:
             return  # its ~/target is on the way
         frame.done = True
         if tracking:
             self._latest_ns, self._latest_header = stamp_ns, frame.header
+        # Looming from the box scale of tracked frames only (a lost or re-locked box is not a
+        # continuation of the one before).
+        self._state = law.looming(self._state, self.config,
+                                  frame.scale if frame.status in ('tracking', 'low_confidence')
+                                  else None, stamp_ns)
         self._state, cmd = law.command(self._state, self.config, frame.position_m,
                                        frame.status, stamp_ns if tracking else None,
-                                       self._now_ns())
+                                       self._now_ns(), range_sigma_m=frame.range_sigma_m)
         self._publish(frame.header, cmd)
 
     def _on_watchdog(self) -> None:
@@ -146,11 +181,16 @@ class ApproachControllerNode(Node):
             return
         if (self._latest_ns is None
                 or (self._now_ns() - self._latest_ns) * 1e-9 > self.config.stale_after_s):
-            self._state, cmd = law.stop(law.Mode.STALE)
+            # a stale estimate near the target backs off (published at every tick until the
+            # back-off range is reached), else one zero command
+            self._state, cmd = law.command(self._state, self.config, None, 'lost', None,
+                                           self._now_ns())
+            if cmd.mode == law.Mode.LOST:
+                cmd = law.Command(cmd.velocity_mps, law.Mode.STALE, cmd.error_m)
             self._publish(self._now_header(), cmd)
 
     def _on_reset(self, request, response):
-        self._state, cmd = law.stop(law.Mode.IDLE)
+        self._state, cmd = law.stop(law.Mode.IDLE)  # forgets the last range and the looming
         self._frames.clear()
         self._latest_ns = None
         self._publish(self._now_header(), cmd)

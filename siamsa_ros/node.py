@@ -47,7 +47,8 @@ UNKNOWN_VARIANCE = 1e9
 _FALLBACK_LOG = logging.getLogger(__name__)
 STATUS_IDLE = 'idle'
 STATUS_LEVELS = {'tracking': DiagnosticStatus.OK, 'low_confidence': DiagnosticStatus.WARN,
-                 'lost': DiagnosticStatus.ERROR, STATUS_IDLE: DiagnosticStatus.STALE}
+                 'reacquired': DiagnosticStatus.WARN, 'lost': DiagnosticStatus.ERROR,
+                 STATUS_IDLE: DiagnosticStatus.STALE}
 OUTPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                         depth=10, durability=DurabilityPolicy.VOLATILE)
 INIT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
@@ -387,9 +388,12 @@ class TrackerNode(Node):
         self._publish_status(header, status, score, frame_index, received_s, step_ms)
 
     def _publish_target(self, frame: Frame, position_m, box, score: float, status: str) -> None:
-        """Filter the frame's position and publish ``~/target``; ``lost`` resets the filter."""
-        if status == 'lost':
+        """Filter the frame's position and publish ``~/target``; ``lost`` resets the filter,
+        and ``reacquired`` restarts it on its box (a new box, not a continuation: its
+        covariance starts afresh, the estimate never jumps silently)."""
+        if status in ('lost', 'reacquired'):
             self._filter = None
+        if status == 'lost':
             return
         meas = estimator.measurement(position_m, box[2:], (self._camera.fx, self._camera.fy),
                                      score, frame.stamp_ns, self._estimator)

@@ -147,6 +147,25 @@ PARAMETERS = (
     ParamSpec('lost_patience', _TRACKER_DEFAULTS.lost_patience,
               'consecutive frames below lost_score before status lost', 'frames', minimum=1,
               maximum=10000),
+    ParamSpec('max_jump', _TRACKER_DEFAULTS.max_jump, 'status lost (the box stays) when the '
+              'box centre moves by more than this many box sides sqrt(w h) in one frame (not in '
+              'the release: a slide to a similar object or the background, which the score '
+              'does not see); 0 = off', 'box sides', minimum=0.0, maximum=100.0),
+    ParamSpec('max_scale_jump', _TRACKER_DEFAULTS.max_scale_jump, 'the same for a change of '
+              'the box scale |ln(s / s_prev)| in one frame beyond this; 0 = off', 'ln',
+              minimum=0.0, maximum=10.0),
+    ParamSpec('reacquire_score', _TRACKER_DEFAULTS.reacquire_score, 're-acquisition (not in '
+              'the release): lost holds until a wide search (around the loss and one window of '
+              'a grid over the image per frame) finds a candidate with at least this score and '
+              'a consistent size, reacquire_frames frames in a row; that frame is reacquired; '
+              '0 = off (lost ends when the score recovers)', 'score', minimum=0.0,
+              maximum=1e3),
+    ParamSpec('reacquire_size_tolerance', _TRACKER_DEFAULTS.reacquire_size_tolerance,
+              'largest |ln(candidate scale / scale at the loss)| of the network\'s regressed '
+              'box that the verifier accepts', 'ln', minimum=0.0, maximum=10.0),
+    ParamSpec('reacquire_frames', _TRACKER_DEFAULTS.reacquire_frames, 'consecutive frames a '
+              'candidate must pass the verifier before the re-lock', 'frames', minimum=1,
+              maximum=1000),
     ParamSpec('frame_buffer_size', 10, 'recent images kept so that a stamped init box can '
               'start on the image with its stamp', 'frames', minimum=1, maximum=300),
     ParamSpec('max_image_pixels', 4096 * 4096, 'largest image accepted (width x height, raw '
@@ -201,6 +220,11 @@ class NodeSettings:
     low_confidence_score: float = DEFAULTS['low_confidence_score']
     lost_score: float = DEFAULTS['lost_score']
     lost_patience: int = DEFAULTS['lost_patience']
+    max_jump: float = DEFAULTS['max_jump']
+    max_scale_jump: float = DEFAULTS['max_scale_jump']
+    reacquire_score: float = DEFAULTS['reacquire_score']
+    reacquire_size_tolerance: float = DEFAULTS['reacquire_size_tolerance']
+    reacquire_frames: int = DEFAULTS['reacquire_frames']
     frame_buffer_size: int = DEFAULTS['frame_buffer_size']
     max_image_pixels: int = DEFAULTS['max_image_pixels']
     frame_buffer_mb: int = DEFAULTS['frame_buffer_mb']
@@ -306,7 +330,12 @@ def tracker_config(settings: NodeSettings, backend: Any) -> TrackerConfig:
                                 aspect_rate=settings.aspect_rate,
                                 size_source=settings.size_source,
                                 flow_turn_frames=settings.flow_turn_frames,
-                                max_flow_turn=settings.max_flow_turn, **overrides)
+                                max_flow_turn=settings.max_flow_turn,
+                                max_jump=settings.max_jump,
+                                max_scale_jump=settings.max_scale_jump,
+                                reacquire_score=settings.reacquire_score,
+                                reacquire_size_tolerance=settings.reacquire_size_tolerance,
+                                reacquire_frames=settings.reacquire_frames, **overrides)
 
 
 def estimator_config(settings: NodeSettings) -> 'EstimatorConfig':

@@ -60,6 +60,10 @@ class TrackerState:
             wide search looks for and the verifier checks against.
         search_index: the next window of the wide search's grid.
         candidate_hits: consecutive frames the present candidate passed the verifier.
+        trusted_center_xy: centre ``(cx, cy)`` of the last frame whose score reached
+            ``reacquire_score`` (re-acquisition on only; None before one), image px: where the
+            search starts at a loss (the frames just before a loss are often already wrong).
+        trusted_size_wh: its size ``(w, h)``, image px: the size searched for at a loss.
     """
 
     center_xy: np.ndarray
@@ -80,6 +84,8 @@ class TrackerState:
     lost_size_wh: Optional[np.ndarray] = None
     search_index: int = 0
     candidate_hits: int = 0
+    trusted_center_xy: Optional[np.ndarray] = None
+    trusted_size_wh: Optional[np.ndarray] = None
 
     def copy(self) -> 'TrackerState':
         """Return an independent copy (the template features and the grey frame are shared:
@@ -90,6 +96,10 @@ class TrackerState:
                                                    else self.lost_center_xy.copy()),
                                    lost_size_wh=(None if self.lost_size_wh is None
                                                  else self.lost_size_wh.copy()),
+                                   trusted_center_xy=(None if self.trusted_center_xy is None
+                                                      else self.trusted_center_xy.copy()),
+                                   trusted_size_wh=(None if self.trusted_size_wh is None
+                                                    else self.trusted_size_wh.copy()),
                                    pad_color_bgr=self.pad_color_bgr.copy(),
                                    size_rate=self.size_rate.copy(),
                                    flow_shape=self.flow_shape.copy(),
@@ -268,11 +278,25 @@ class SiamSATracker:
                                             size_rate=np.zeros(2))
             status = TrackStatus.LOST
         if status == TrackStatus.LOST and cfg.reacquire_score > 0:
-            new_state = dataclasses.replace(
-                new_state, searching=True, lost_center_xy=np.array(state.center_xy, np.float64),
-                lost_size_wh=np.array(state.size_wh, np.float64), candidate_hits=0)
+            new_state = self._start_search(new_state, state)
+        elif cfg.reacquire_score > 0 and best_score >= cfg.reacquire_score:
+            new_state = dataclasses.replace(new_state,
+                                            trusted_center_xy=new_state.center_xy.copy(),
+                                            trusted_size_wh=new_state.size_wh.copy())
         result = TrackResult(new_state.box_xywh, best_score, status, new_state.frame_index)
         return new_state, result
+
+    @staticmethod
+    def _start_search(new_state: TrackerState, before: TrackerState) -> TrackerState:
+        """``new_state`` searching from the last trusted box (else the box before the loss)."""
+        center = before.trusted_center_xy if before.trusted_center_xy is not None else \
+            before.center_xy
+        size = before.trusted_size_wh if before.trusted_size_wh is not None else before.size_wh
+        return dataclasses.replace(new_state, searching=True,
+                                   center_xy=np.array(center, np.float64),
+                                   size_wh=np.array(size, np.float64),
+                                   lost_center_xy=np.array(center, np.float64),
+                                   lost_size_wh=np.array(size, np.float64), candidate_hits=0)
 
     def _jumped(self, state: TrackerState, size_wh: np.ndarray, new_state: TrackerState) -> bool:
         """``max_jump`` / ``max_scale_jump``: did the box move or rescale implausibly in one
@@ -289,6 +313,26 @@ class SiamSATracker:
             if abs(change) > cfg.max_scale_jump:
                 return True
         return False
+
+    def _scale_verified(self, state: TrackerState, image: np.ndarray, center_xy: np.ndarray,
+                        expected_wh: np.ndarray, score: float) -> bool:
+        """``reacquire_scale_step``: does the candidate at ``center_xy`` score best at the size
+        at the loss? Searches around it at that size times ``exp(-step)`` and ``exp(+step)``;
+        the candidate passes when neither scores higher than ``score`` (a similar object at
+        another range looks best at another size; the network's size regression alone follows
+        a size change only part of the way)."""
+        step = self.config.reacquire_scale_step
+        if step <= 0:
+            return True
+        probe = dataclasses.replace(state, center_xy=np.asarray(center_xy, np.float64))
+        for factor in (np.exp(-step), np.exp(step)):
+            size = expected_wh * factor
+            with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
+                _, scores, _, _, cell = self._search(probe, image, size,
+                                                     self._size_correction_log(state, size))
+            if float(scores[cell]) > score:
+                return False
+        return True
 
     def search_windows(self, size_wh: Sequence[float], image_wh: Tuple[int, int]) -> np.ndarray:
         """Centres ``(N, 2)`` image px of the wide search's grid for a target of ``size_wh``.
@@ -352,6 +396,12 @@ class SiamSATracker:
             return new_state, TrackResult(new_state.box_xywh, float('nan'), TrackStatus.LOST,
                                           index)
         local, value, found, size = best
+        if not self._scale_verified(state, image, found, expected, value):
+            new_state = dataclasses.replace(
+                state, center_xy=state.lost_center_xy.copy(), size_wh=expected.copy(),
+                score=value, frame_index=index, gray=gray, search_index=next_window,
+                candidate_hits=0)
+            return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.LOST, index)
         hits = state.candidate_hits + 1 if (local and state.candidate_hits > 0) else 1
         if hits < cfg.reacquire_frames:
             new_state = dataclasses.replace(state, center_xy=found, score=value,
@@ -361,7 +411,8 @@ class SiamSATracker:
         new_state = dataclasses.replace(
             state, center_xy=found, size_wh=size, score=value, frames_below_lost=0,
             frame_index=index, size_rate=np.zeros(2), gray=gray, searching=False,
-            lost_center_xy=None, lost_size_wh=None, search_index=0, candidate_hits=0)
+            lost_center_xy=None, lost_size_wh=None, search_index=0, candidate_hits=0,
+            trusted_center_xy=found.copy(), trusted_size_wh=size.copy())
         return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.REACQUIRED, index)
 
     def _aspect_limited(self, size_wh: np.ndarray, new_w: float, new_h: float
@@ -451,9 +502,7 @@ class SiamSATracker:
         new_state = dataclasses.replace(state, score=score, frames_below_lost=below,
                                         frame_index=state.frame_index + 1, gray=gray)
         if self.config.reacquire_score > 0:
-            new_state = dataclasses.replace(
-                new_state, searching=True, lost_center_xy=np.array(state.center_xy, np.float64),
-                lost_size_wh=np.array(state.size_wh, np.float64), candidate_hits=0)
+            new_state = self._start_search(new_state, state)
         return new_state, TrackResult(new_state.box_xywh, score, TrackStatus.LOST,
                                       new_state.frame_index)
 

@@ -7,7 +7,7 @@ import time
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -38,11 +38,14 @@ class Harness:
         self.target = self.peer.create_publisher(Odometry, '/siamsa_tracker/target', OUTPUT_QOS)
         self.status = self.peer.create_publisher(DiagnosticArray, '/siamsa_tracker/status',
                                                  OUTPUT_QOS)
+        self.scale = self.peer.create_publisher(Vector3Stamped, '/siamsa_tracker/scale',
+                                                OUTPUT_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.executor.add_node(self.peer)
         self.spin_until(lambda: self.target.get_subscription_count() > 0
-                        and self.status.get_subscription_count() > 0)
+                        and self.status.get_subscription_count() > 0
+                        and self.scale.get_subscription_count() > 0)
 
     def spin_until(self, condition, timeout_s=10.0):
         deadline = time.monotonic() + timeout_s
@@ -50,15 +53,24 @@ class Harness:
             self.executor.spin_once(timeout_sec=0.02)
         return condition()
 
-    def frame(self, stamp_ns, status, position=None):
-        """Publish one tracker frame: its ~/target (when given), then its ~/status."""
+    def frame(self, stamp_ns, status, position=None, scale=None, range_sigma_m=0.0):
+        """Publish one tracker frame: its ~/scale and ~/target (when given), then its
+        ~/status."""
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        if scale is not None:
+            box = Vector3Stamped()
+            box.header.stamp.sec, box.header.stamp.nanosec = sec, nanosec
+            box.vector.x = float(scale)
+            self.scale.publish(box)
         if position is not None:
             msg = Odometry()
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
             msg.header.frame_id = 'camera_optical_frame'
             p = msg.pose.pose.position
             p.x, p.y, p.z = position
+            covariance = [0.0] * 36
+            covariance[14] = range_sigma_m ** 2
+            msg.pose.covariance = covariance
             self.target.publish(msg)
         diag = DiagnosticArray(status=[DiagnosticStatus(
             message=status, values=[KeyValue(key='status', value=status)])])
@@ -105,12 +117,32 @@ def test_one_command_per_frame_with_the_frame_header(harness):
     h.spin_until(lambda: False, 0.2)  # 100 m/s^2 over 0.2 s: the change is not limited
     h.frame(stamp + 100_000_000, 'low_confidence', (0.0, 0.0, 1.5))
     assert h.spin_until(lambda: len(h.commands) == 2)
-    assert h.commands[1].twist.linear.z == pytest.approx(0.09)
+    assert h.commands[1].twist.linear.z == 0.0  # no approach on low confidence
     h.frame(stamp + 200_000_000, 'lost')
     assert h.spin_until(lambda: len(h.commands) == 3)
     v = h.commands[2].twist.linear
     assert (v.x, v.y, v.z) == (0.0, 0.0, 0.0)
     assert h.spin_until(lambda: h.modes[-1] == 'lost')
+
+
+def test_the_envelope_on_the_node_looming_range_sigma_and_backing_off(harness):
+    h = harness(max_accel_mps2=100.0, ttc_gain=1.0, backoff_speed_mps=0.1)
+    stamp = _now_ns(h)
+    h.frame(stamp, 'tracking', (0.0, 0.0, 2.0), scale=1.0, range_sigma_m=0.8)
+    assert h.spin_until(lambda: len(h.commands) == 1)
+    assert h.commands[0].twist.linear.z == pytest.approx(0.3 * 0.1 / 0.4)  # sigma_Z/Z 0.4
+    # the box grows 10 % in 0.1 s (tau about 1 s): no forward command, whatever Z says
+    h.frame(stamp + 100_000_000, 'tracking', (0.0, 0.0, 2.0), scale=1.1)
+    assert h.spin_until(lambda: len(h.commands) == 2)
+    assert h.commands[1].twist.linear.z == 0.0
+    assert h.spin_until(lambda: h.modes[-1] == 'ttc_guard')
+    # lost at 0.6 m (below backoff_range_m 1.0): back off along -Z
+    h.frame(stamp + 200_000_000, 'tracking', (0.0, 0.0, 0.6), scale=1.1)
+    assert h.spin_until(lambda: len(h.commands) == 3)
+    h.frame(stamp + 300_000_000, 'lost')
+    assert h.spin_until(lambda: len(h.commands) >= 4)
+    assert h.commands[3].twist.linear.z == pytest.approx(-0.1)
+    assert h.spin_until(lambda: 'backing_off' in h.modes)
 
 
 def test_stale_estimates_stop_the_vehicle(harness):
