@@ -104,6 +104,12 @@ class ControllerConfig:
         backoff_range_m: on ``lost`` / ``stale`` with the last estimated range below this,
             back off along the optical axis until this range is reached, m (0: off, stop).
         backoff_speed_mps: speed of that back-off, m/s.
+        lateral_integral_gain: integral gain on X / Y, 1/s^2 (0: the proportional law). The
+            integral of the goal error over ``tracking`` frames cancels a steady wind's error
+            (proportional alone: the wind velocity over the gain); frozen on other statuses,
+            forgotten on every stop.
+        range_integral_gain: the same on Z, 1/s^2.
+        max_integral_speed_mps: bound of each axis' integral term, m/s (anti-windup).
     """
 
     standoff_m: float = 0.5
@@ -122,6 +128,9 @@ class ControllerConfig:
     ttc_gain: float = 0.5
     backoff_range_m: float = 1.0
     backoff_speed_mps: float = 0.1
+    lateral_integral_gain: float = 0.0
+    range_integral_gain: float = 0.0
+    max_integral_speed_mps: float = 0.05
 
     def __post_init__(self) -> None:
         require_finite_non_negative(self)
@@ -147,6 +156,8 @@ class ControllerState:
         scale: the last box scale seen by :func:`looming` (any unit; None: none).
         scale_stamp_ns: its time, ns.
         expansion_per_s: running mean of ``d ln s / dt``, 1/s (None: not measured yet).
+        integral_ms: integral of the goal error ``(3,)`` over ``tracking`` frames, m s
+            (zero after a stop).
     """
 
     velocity_mps: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
@@ -156,6 +167,7 @@ class ControllerState:
     scale: Optional[float] = None
     scale_stamp_ns: Optional[int] = None
     expansion_per_s: Optional[float] = None
+    integral_ms: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
 
     @property
     def ttc_s(self) -> float:
@@ -248,6 +260,17 @@ def command(state: ControllerState, config: ControllerConfig,
     wanted = np.array([config.lateral_gain * x, config.lateral_gain * y,
                        config.range_gain * error[2]])
     slowed = tracker_status != 'tracking'
+    integral = state.integral_ms
+    gains = np.array([config.lateral_integral_gain, config.lateral_integral_gain,
+                      config.range_integral_gain])
+    if np.any(gains > 0):
+        if not slowed and state.stamp_ns is not None:
+            integral = integral + error * max(0.0, (now_ns - state.stamp_ns) * 1e-9)
+        bound = config.max_integral_speed_mps
+        with np.errstate(divide='ignore', invalid='ignore'):
+            limit_ms = np.where(gains > 0, bound / np.where(gains > 0, gains, 1.0), 0.0)
+        integral = np.clip(integral, -limit_ms, limit_ms)
+        wanted = wanted + gains * integral
     scale = config.low_confidence_scale if slowed else 1.0
     lateral_limit = config.max_lateral_speed_mps * scale
     lateral = math.hypot(wanted[0], wanted[1])
@@ -278,7 +301,8 @@ def command(state: ControllerState, config: ControllerConfig,
     else:
         mode = Mode.APPROACHING
     new_state = dataclasses.replace(state, velocity_mps=wanted, stamp_ns=int(now_ns),
-                                    last_range_m=z, last_estimate_ns=int(estimate_stamp_ns))
+                                    last_range_m=z, last_estimate_ns=int(estimate_stamp_ns),
+                                    integral_ms=integral)
     return new_state, Command(wanted, mode, error)
 
 
