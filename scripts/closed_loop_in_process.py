@@ -34,7 +34,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from siamsa_ros.closed_loop import APPROACH_PARAMS  # noqa: E402  (after the path)
 
 TRACKER_SETTINGS = tuple(f'{name}={json.dumps(APPROACH_PARAMS[name])}'
-                         for name in ('size_rate_gain', 'size_source'))
+                         for name in ('size_rate_gain', 'size_source', 'max_jump',
+                                      'max_scale_jump', 'reacquire_score'))
 OBJECT_SIZE_M = (APPROACH_PARAMS['object_width_m'], APPROACH_PARAMS['object_height_m'])
 SCALE_BIAS = APPROACH_PARAMS['target_scale_bias']
 
@@ -128,7 +129,8 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
         statuses.append(status)
         vehicle.command(index / config.rate_hz, command.velocity_mps)
         vehicle.advance(1.0 / config.rate_hz)
-    figures = score_episode(config, times, np.array(truth), statuses)
+    figures = score_episode(config, times, np.array(truth), statuses,
+                            [f['mode'] for f in frames])
     figures['target_frames'], figures['target_inside_95'] = target_frames, inside.pop(None)
     figures['target_inside_95_by_bias'] = inside
     figures['series'] = frames
@@ -180,7 +182,10 @@ def main(argv=None) -> int:
         print(f'seed {seed:3d}: {"success" if figures["success"] else "FAILURE"}  final range '
               f'error {100 * figures["final_range_error_m"]:+.1f} cm  lateral '
               f'{100 * figures["final_lateral_m"]:.1f} cm  min range '
-              f'{figures["min_range_m"]:.3f} m  losses {figures["tracking_losses"]}', flush=True)
+              f'{figures["min_range_m"]:.3f} m  losses {figures["tracking_losses"]}  '
+              f'reacquired {figures["reacquisitions"]}  blind '
+              f'{figures["time_without_estimate_s"]:.1f} s  ttc guard '
+              f'{figures["ttc_guard_triggers"]}  back-offs {figures["backoffs"]}', flush=True)
     summary = summarise(episodes)
     frames = sum(e['target_frames'] for e in episodes)
     summary['target_coverage_95'] = (sum(e['target_inside_95'] for e in episodes) / frames
@@ -197,7 +202,11 @@ def main(argv=None) -> int:
           f'median {100 * summary["final_range_error_median_m"]:.1f} cm, lateral median '
           f'{100 * summary["final_lateral_median_m"]:.1f} cm; tracking losses '
           f'{summary["tracking_losses"]}; ~/target 95 % ellipsoid coverage '
-          f'{100 * coverage if coverage is not None else float("nan"):.1f} %')
+          f'{100 * coverage if coverage is not None else float("nan"):.1f} %; min range '
+          f'{summary["min_range_m"]:.3f} m; re-acquisitions {summary["reacquisitions"]}; '
+          f'time without a valid estimate {summary["time_without_estimate_s"]:.1f} s (max '
+          f'{summary["time_without_estimate_max_s"]:.1f} s per episode); ttc guard triggers '
+          f'{summary["ttc_guard_triggers"]}; back-offs {summary["backoffs"]}')
     for bias, share in summary['target_coverage_95_by_bias'].items():
         print(f'  with scale_bias {bias}: coverage {100 * share:.1f} %')
     if args.series:

@@ -57,11 +57,15 @@ def parse_seeds(text: str) -> List[int]:
 
 
 # The approach settings the simulator gives the tracker node: the 30 x 20 cm card, the box's
-# scale from the flow and the ~/target range term sized for it (scripts/closed_loop_in_process.py
-# runs the same).
+# scale from the flow, the ~/target range term sized for it and the status cues with
+# re-acquisition (scripts/closed_loop_in_process.py runs the same).
 APPROACH_PARAMS: Dict[str, Any] = {'object_width_m': 0.3, 'object_height_m': 0.2,
                                    'size_rate_gain': 0.5, 'size_source': 'flow',
-                                   'target_scale_bias': 0.05}
+                                   'target_scale_bias': 0.05,
+                                   # knowing when the track is wrong, and re-acquisition
+                                   # (docs/closing_the_loop.md, Approach under stress)
+                                   'max_jump': 0.5, 'max_scale_jump': 0.2,
+                                   'reacquire_score': 0.8}
 
 
 def node_commands(python: str, tracker_params: Sequence[str], controller_params: Sequence[str]
@@ -207,7 +211,7 @@ def run_episode(link: _Link, writer: Any, config: Any, episode_index: int,
     base_ns = START_STAMP_NS + episode_index * EPISODE_SPACING_NS
     dt_s = 1.0 / config.rate_hz
     link.reset()
-    times, truth, statuses, estimates, inside, commands = [], [], [], [], [], []
+    times, truth, statuses, estimates, inside, commands, modes = [], [], [], [], [], [], []
     for index in range(config.frames):
         stamp_ns = base_ns + round(index * 1e9 / config.rate_hz)
         position = vehicle.position_m.copy()
@@ -244,11 +248,15 @@ def run_episode(link: _Link, writer: Any, config: Any, episode_index: int,
             raise BagError(f'seed {config.seed}: no command from /{CONTROLLER} within '
                            f'{answer_timeout_s:g} s for frame {index} (see the node logs)')
         with link.lock:
+            # the command's status follows it on the same topic pair: wait for it briefly
+            link.lock.wait_for(lambda: stamp_ns in link.modes, 1.0)
             status = link.statuses.get(stamp_ns, 'none')
             target = link.targets.get(stamp_ns)
+            mode = link.modes.get(stamp_ns, 'none')
         times.append(index * dt_s)
         truth.append(position)
         statuses.append(status)
+        modes.append(mode)
         if target is not None:
             error = position - target[0]
             inside.append(float(error @ np.linalg.solve(target[1], error)) <= CHI2_3DOF_95)
@@ -258,7 +266,7 @@ def run_episode(link: _Link, writer: Any, config: Any, episode_index: int,
         commands.append(np.asarray(command, np.float64))
         vehicle.command(index * dt_s, command)
         vehicle.advance(dt_s)
-    figures = score_episode(config, times, np.array(truth), statuses)
+    figures = score_episode(config, times, np.array(truth), statuses, modes)
     figures['target_frames'] = len(inside)
     figures['target_inside_95'] = int(sum(inside))
     reached = figures['time_to_standoff_s']
@@ -267,11 +275,13 @@ def run_episode(link: _Link, writer: Any, config: Any, episode_index: int,
         f'cm)  lateral {100 * figures["final_lateral_m"]:.1f} cm  min range '
         f'{figures["min_range_m"]:.3f} m  time to standoff '
         f'{"-" if reached is None else f"{reached:.1f} s"}  losses '
-        f'{figures["tracking_losses"]}  ~/target in 95 %: '
+        f'{figures["tracking_losses"]}  reacquired {figures["reacquisitions"]}  blind '
+        f'{figures["time_without_estimate_s"]:.1f} s  ttc guard {figures["ttc_guard_triggers"]}'
+        f'  back-offs {figures["backoffs"]}  ~/target in 95 %: '
         f'{figures["target_inside_95"]}/{figures["target_frames"]}')
     series = {'t_s': times, 'true_m': np.array(truth).tolist(),
               'estimate_m': np.array(estimates).tolist(), 'statuses': statuses,
-              'command_mps': np.array(commands).tolist()}
+              'modes': modes, 'command_mps': np.array(commands).tolist()}
     return {'figures': figures, 'series': series}
 
 
@@ -283,11 +293,15 @@ def plot_run(episodes: Sequence[dict], config: Any, out_png: str, title: str = '
     import matplotlib.pyplot as plt
 
     figure, axes = plt.subplots(2, 3, figsize=(13, 7))
+    marked = {'lost': [], 'reacquired': []}
     for episode in episodes:
         t = np.array(episode['series']['t_s'])
         true = np.array(episode['series']['true_m'])
         colour = 'tab:green' if episode['figures']['success'] else 'tab:red'
         axes[0, 0].plot(t, true[:, 2], color=colour, alpha=0.6, lw=1)
+        statuses = episode['series']['statuses']
+        for name, frames in marked.items():
+            frames += [(t[i], true[i, 2]) for i, s in enumerate(statuses) if s == name]
         axes[0, 1].plot(t, 100 * np.hypot(true[:, 0], true[:, 1]), color=colour, alpha=0.6,
                         lw=1)
         axes[0, 2].plot(100 * true[:, 0], 100 * true[:, 1], color=colour, alpha=0.6, lw=1)
@@ -296,7 +310,15 @@ def plot_run(episodes: Sequence[dict], config: Any, out_png: str, title: str = '
         axis.axhspan(level - config.range_tolerance_m, level + config.range_tolerance_m,
                      color='k', alpha=0.08)
     axes[0, 1].axhline(100 * config.lateral_tolerance_m, color='k', ls=':', lw=1)
-    axes[0, 0].set(title='true range Z (green: success)', xlabel='time (s)', ylabel='Z (m)')
+    for (name, frames), style in zip(marked.items(), (dict(marker='x', color='0.3'),
+                                                      dict(marker='o', color='tab:blue'))):
+        if frames:
+            axes[0, 0].scatter(*np.array(frames).T, s=12, label=name, zorder=3, **style)
+    if any(marked.values()):
+        axes[0, 0].legend(loc='upper right', fontsize=8)
+    axes[0, 0].axhline(config.contact_m, color='tab:red', ls='--', lw=1)
+    axes[0, 0].set(title='true range Z (green: success; x lost, o reacquired)',
+                   xlabel='time (s)', ylabel='Z (m)')
     axes[0, 1].set(title='true lateral error', xlabel='time (s)', ylabel='sqrt(X^2+Y^2) (cm)')
     axes[0, 2].set(title='target in the image plane', xlabel='X (cm)', ylabel='Y (cm)')
     first = episodes[0]['series']
@@ -394,6 +416,9 @@ def run(seeds: Sequence[int], profile: str, out_dir: str, json_path: Optional[st
         f'{100 * summary["final_lateral_max_m"]:.1f} cm); min range '
         f'{summary["min_range_m"]:.3f} m; time to standoff median '
         f'{summary["time_to_standoff_median_s"] or float("nan"):.1f} s; tracking losses '
-        f'{summary["tracking_losses"]}; ~/target 95 % ellipsoid coverage '
-        f'{100 * coverage if coverage is not None else float("nan"):.1f} %')
+        f'{summary["tracking_losses"]}; re-acquisitions {summary["reacquisitions"]}; time '
+        f'without a valid estimate {summary["time_without_estimate_s"]:.1f} s (max '
+        f'{summary["time_without_estimate_max_s"]:.1f} s per episode); ttc guard triggers '
+        f'{summary["ttc_guard_triggers"]}; back-offs {summary["backoffs"]}; ~/target 95 % '
+        f'ellipsoid coverage {100 * coverage if coverage is not None else float("nan"):.1f} %')
     return result

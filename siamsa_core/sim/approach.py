@@ -106,6 +106,10 @@ class ApproachConfig:
         disturbances: which disturbances are on.
         seed: seed of every random choice (textures, trajectory, noise).
         textures: ``'photo'`` (photographs shipped with scikit-image) or ``'procedural'``.
+        full_occlusion_frames: frames of one episode (at a random time, 15 to 85 % of the
+            approach) in which the occluder covers the whole target (0: none). Not part of any
+            profile, so the profiles' figures stay as they were; for measuring how the tracker
+            reports a target that cannot be seen (``SimFrame.visible_fraction`` is 0 then).
     """
 
     camera: CameraIntrinsics = field(default_factory=CameraIntrinsics)
@@ -118,10 +122,14 @@ class ApproachConfig:
     disturbances: Disturbances = field(default_factory=Disturbances)
     seed: int = 0
     textures: str = 'photo'
+    full_occlusion_frames: int = 0
 
     def __post_init__(self) -> None:
         if self.frames < 2:
             raise ConfigError(f'frames must be >= 2, got {self.frames}')
+        if not 0 <= self.full_occlusion_frames < self.frames:
+            raise ConfigError(f'full_occlusion_frames must be in [0, frames), got '
+                              f'{self.full_occlusion_frames}')
         if not 0 < self.end_range_m < self.start_range_m:
             raise ConfigError('need 0 < end_range_m < start_range_m')
         if min(self.object_size_m) <= 0 or self.rate_hz <= 0 or self.background_range_m <= 0:
@@ -364,6 +372,10 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
     stick = Episode(motion_rng, config.frames, 5, 8) if dist.stick_attack else None
     lights = motion_rng.uniform(0, 2 * np.pi)
     shadow = Episode(motion_rng, config.frames, 10, 20) if dist.low_light else None
+    # Its own generator, so that the other disturbances do not change with it.
+    full_occlusion = (Episode(np.random.default_rng([config.seed, 35]), config.frames,
+                              config.full_occlusion_frames, config.full_occlusion_frames)
+                      if config.full_occlusion_frames > 0 else None)
     shading = vignette(cam)
     # Sensor noise: one field of standard normals, read at a random offset each frame (drawing
     # a frame of normals every frame would cost as much as the rest of the rendering).
@@ -393,6 +405,14 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
             _paste(frame, scene.occluder, int(box[0] + box[2] * (1 - cover)),
                    int(box[1] - 0.2 * box[3]), int(box[0] + 1.3 * box[2]),
                    int(box[1] + 1.2 * box[3]))
+        hidden = full_occlusion is not None and full_occlusion.phase(index) is not None
+        if hidden:
+            # A pillar in front of the whole target (and a margin around it).
+            x0, y0 = projected.min(axis=0)
+            x1, y1 = projected.max(axis=0)
+            margin = 0.15 * (x1 - x0)
+            _paste(frame, scene.occluder, int(x0 - margin), int(y0 - margin),
+                   int(np.ceil(x1 + margin)), int(np.ceil(y1 + margin)))
         if stick is not None and stick.phase(index) is not None:
             _draw_stick(frame, stick.phase(index), cam)
         gain = 1.0
@@ -416,6 +436,8 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
         previous_corners = projected
         frame = cv2.GaussianBlur(frame, (3, 3), 0.5)
         box, visible = _clipped_box(projected, cam)
+        if hidden:
+            visible = 0.0
         yield SimFrame(index, index / config.rate_hz, frame, box, position.copy(), visible)
 
 

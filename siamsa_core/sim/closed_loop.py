@@ -232,14 +232,29 @@ class ClosedLoopCamera:
         return frame, box
 
 
+# Tracker statuses with a box the controller acts on (siamsa_core.control.controller).
+VALID_STATUSES = ('tracking', 'low_confidence', 'reacquired')
+
+
+def _entries(values: Sequence[str], name: str) -> int:
+    """How many times ``values`` changed to ``name``."""
+    return sum(1 for a, b in zip([''] + list(values[:-1]), values) if b == name and a != name)
+
+
 def score_episode(config: ClosedLoopConfig, times_s: Sequence[float],
-                  true_m: np.ndarray, statuses: Sequence[str]) -> Dict[str, object]:
+                  true_m: np.ndarray, statuses: Sequence[str],
+                  modes: Optional[Sequence[str]] = None) -> Dict[str, object]:
     """Figures of one episode from the true target positions ``(n, 3)`` per frame.
 
     ``success``: the final range within ``range_tolerance_m`` of the standoff, the final
     lateral error within ``lateral_tolerance_m`` and no contact (minimum range above
     ``contact_m``). ``time_to_standoff_s``: the first time both tolerances held (None if
-    never). ``tracking_losses``: how many times the tracker's status became ``lost``.
+    never). ``tracking_losses``: how many times the tracker's status became ``lost``;
+    ``reacquisitions``: frames with status ``reacquired``; ``time_without_estimate_s``: the
+    frames after the first whose status is not one the controller acts on
+    (:data:`VALID_STATUSES`), times the frame period. With the controller's ``modes`` per
+    frame: ``ttc_guard_triggers`` and ``backoffs``, how many times the mode became
+    ``ttc_guard`` / ``backing_off`` (None without modes).
     """
     true_m = np.asarray(true_m, np.float64)
     ranges = true_m[:, 2]
@@ -254,11 +269,16 @@ def score_episode(config: ClosedLoopConfig, times_s: Sequence[float],
     contact = min_range < config.contact_m
     success = (abs(final_range - config.standoff_m) <= config.range_tolerance_m
                and final_lateral <= config.lateral_tolerance_m and not contact)
+    blind = sum(1 for s in statuses[1:] if s not in VALID_STATUSES)
     return {'seed': config.seed, 'success': bool(success), 'final_range_m': final_range,
             'final_range_error_m': final_range - config.standoff_m,
             'final_lateral_m': final_lateral, 'min_range_m': min_range, 'contact': contact,
             'time_to_standoff_s': None if first is None else float(times_s[first]),
-            'tracking_losses': losses, 'frames': len(ranges)}
+            'tracking_losses': losses, 'frames': len(ranges),
+            'reacquisitions': sum(1 for s in statuses if s == 'reacquired'),
+            'time_without_estimate_s': blind / config.rate_hz,
+            'ttc_guard_triggers': None if modes is None else _entries(modes, 'ttc_guard'),
+            'backoffs': None if modes is None else _entries(modes, 'backing_off')}
 
 
 def summarise(episodes: Sequence[Dict[str, object]]) -> Dict[str, object]:
@@ -277,8 +297,21 @@ def summarise(episodes: Sequence[Dict[str, object]]) -> Dict[str, object]:
             'min_range_m': float(np.min(values('min_range_m'))),
             'time_to_standoff_median_s': float(np.median(times)) if times.size else None,
             'reached_standoff': int(times.size),
-            'tracking_losses': int(sum(e['tracking_losses'] for e in episodes))}
+            'tracking_losses': int(sum(e['tracking_losses'] for e in episodes)),
+            'reacquisitions': int(sum(e.get('reacquisitions', 0) for e in episodes)),
+            'time_without_estimate_s': float(sum(e.get('time_without_estimate_s', 0.0)
+                                                 for e in episodes)),
+            'time_without_estimate_max_s': float(max(e.get('time_without_estimate_s', 0.0)
+                                                     for e in episodes)),
+            'ttc_guard_triggers': _total(episodes, 'ttc_guard_triggers'),
+            'backoffs': _total(episodes, 'backoffs')}
 
 
-__all__ = ['CLOSED_LOOP_PROFILES', 'ClosedLoopCamera', 'ClosedLoopConfig', 'Vehicle',
-           'score_episode', 'summarise']
+def _total(episodes: Sequence[Dict[str, object]], name: str) -> Optional[int]:
+    """The sum of ``name`` over the episodes (None when no episode has it)."""
+    values = [e.get(name) for e in episodes if e.get(name) is not None]
+    return int(sum(values)) if values else None
+
+
+__all__ = ['CLOSED_LOOP_PROFILES', 'VALID_STATUSES', 'ClosedLoopCamera', 'ClosedLoopConfig',
+           'Vehicle', 'score_episode', 'summarise']

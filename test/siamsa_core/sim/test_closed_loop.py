@@ -65,6 +65,26 @@ def test_scoring_by_hand():
     assert summary['reached_standoff'] == 2 and summary['min_range_m'] == 0.1
 
 
+def test_the_report_counts_blind_time_reacquisitions_and_the_guards():
+    config = ClosedLoopConfig(rate_hz=10.0)
+    times = [0.1 * i for i in range(6)]
+    true = np.array([[0, 0, 2.0]] * 5 + [[0, 0, 0.5]])
+    statuses = ['idle', 'tracking', 'lost', 'lost', 'reacquired', 'tracking']
+    modes = ['idle', 'approaching', 'backing_off', 'backing_off', 'ttc_guard', 'ttc_guard']
+    figures = score_episode(config, times, true, statuses, modes)
+    assert figures['tracking_losses'] == 1 and figures['reacquisitions'] == 1
+    # the first frame (idle: the init) does not count; two lost frames at 10 Hz
+    assert figures['time_without_estimate_s'] == pytest.approx(0.2)
+    assert figures['ttc_guard_triggers'] == 1 and figures['backoffs'] == 1
+    plain = score_episode(config, times, true, ['tracking'] * 6)
+    assert plain['ttc_guard_triggers'] is None and plain['time_without_estimate_s'] == 0.0
+    summary = summarise([figures, plain])
+    assert summary['reacquisitions'] == 1 and summary['ttc_guard_triggers'] == 1
+    assert summary['time_without_estimate_s'] == pytest.approx(0.2)
+    assert summary['time_without_estimate_max_s'] == pytest.approx(0.2)
+    assert summarise([plain])['backoffs'] is None
+
+
 def test_bad_configs():
     for changes in ({'profile': 'windy'}, {'standoff_m': 3.0}, {'duration_s': 0.0}):
         with pytest.raises(ConfigError):
