@@ -410,9 +410,9 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
             # A pillar in front of the whole target (and a margin around it).
             x0, y0 = projected.min(axis=0)
             x1, y1 = projected.max(axis=0)
-            margin = 0.15 * (x1 - x0)
-            _paste(frame, scene.occluder, int(x0 - margin), int(y0 - margin),
-                   int(np.ceil(x1 + margin)), int(np.ceil(y1 + margin)))
+            pad = 0.15 * (x1 - x0)
+            _paste(frame, scene.occluder, int(x0 - pad), int(y0 - pad),
+                   int(np.ceil(x1 + pad)), int(np.ceil(y1 + pad)))
         if stick is not None and stick.phase(index) is not None:
             _draw_stick(frame, stick.phase(index), cam)
         gain = 1.0

@@ -194,3 +194,24 @@ def test_demo_config_is_the_clip_that_make_demo_renders(tmp_path):
     for pa, pb in zip(a.frame_paths[::19], b.frame_paths[::19]):
         with open(pa, 'rb') as fa, open(pb, 'rb') as fb:
             assert fa.read() == fb.read()
+
+
+def test_full_occlusion_hides_the_target_and_leaves_the_rest_as_it_was():
+    base = ApproachConfig(frames=20, start_range_m=3.0, end_range_m=1.5, seed=4,
+                          disturbances=Disturbances.none())
+    plain = list(render_approach(base))
+    hidden = list(render_approach(dataclasses.replace(base, full_occlusion_frames=5)))
+    covered = [i for i, f in enumerate(hidden) if f.visible_fraction == 0]
+    assert len(covered) == 5 and covered == list(range(covered[0], covered[0] + 5))
+    for a, b in zip(plain, hidden):
+        np.testing.assert_array_equal(a.box_xywh, b.box_xywh)  # the truth box is kept
+        if b.index not in covered:
+            np.testing.assert_array_equal(a.image_bgr, b.image_bgr)
+    # the whole target box is painted over by the occluder
+    frame, before = hidden[covered[2]], plain[covered[2]]
+    x, y, w, h = (int(round(v)) for v in frame.box_xywh)
+    changed = np.any(frame.image_bgr[y:y + h, x:x + w] != before.image_bgr[y:y + h, x:x + w],
+                     axis=2)
+    assert changed.mean() > 0.95
+    with pytest.raises(ConfigError):
+        ApproachConfig(frames=10, full_occlusion_frames=10)
