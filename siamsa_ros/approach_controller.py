@@ -76,6 +76,14 @@ PARAMETERS = (
               maximum=100.0),
     ParamSpec('backoff_speed_mps', _DEFAULTS.backoff_speed_mps, 'speed of that back-off', 'm/s',
               minimum=0.0, maximum=5.0),
+    ParamSpec('lateral_integral_gain', _DEFAULTS.lateral_integral_gain, 'integral gain on X / '
+              'Y (the integral of the goal error over tracking frames cancels a steady wind\'s '
+              'error; frozen on other statuses, forgotten on every stop); 0 = the proportional '
+              'law', '1/s^2', minimum=0.0, maximum=20.0),
+    ParamSpec('range_integral_gain', _DEFAULTS.range_integral_gain, 'the same on Z', '1/s^2',
+              minimum=0.0, maximum=20.0),
+    ParamSpec('max_integral_speed_mps', _DEFAULTS.max_integral_speed_mps, 'bound of each '
+              'axis\' integral term (anti-windup)', 'm/s', minimum=0.0, maximum=5.0),
     ParamSpec('watchdog_hz', 10.0, 'rate of the staleness check', 'Hz', minimum=0.1,
               maximum=1000.0),
 )

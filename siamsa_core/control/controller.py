@@ -104,7 +104,9 @@ class ControllerConfig:
         backoff_range_m: on ``lost`` / ``stale`` with the last estimated range below this,
             back off along the optical axis until this range is reached, m (0: off, stop).
         backoff_speed_mps: speed of that back-off, m/s.
-        lateral_integral_gain: integral gain on X / Y, 1/s^2 (0: the proportional law). The
+        lateral_integral_gain: integral gain on X / Y, 1/s^2 (0: the proportional law; 1.5 with
+            ``range_integral_gain`` 0.7 and ``max_integral_speed_mps`` 0.1: 6 of 10 stress
+            episodes against 4 of 10 without, seeds 100-109 in process, one candidate). The
             integral of the goal error over ``tracking`` frames cancels a steady wind's error
             (proportional alone: the wind velocity over the gain); frozen on other statuses,
             forgotten on every stop.
@@ -128,9 +130,9 @@ class ControllerConfig:
     ttc_gain: float = 0.5
     backoff_range_m: float = 1.0
     backoff_speed_mps: float = 0.1
-    lateral_integral_gain: float = 0.0
-    range_integral_gain: float = 0.0
-    max_integral_speed_mps: float = 0.05
+    lateral_integral_gain: float = 1.5
+    range_integral_gain: float = 0.7
+    max_integral_speed_mps: float = 0.1
 
     def __post_init__(self) -> None:
         require_finite_non_negative(self)

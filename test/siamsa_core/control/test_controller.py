@@ -162,3 +162,27 @@ def test_bad_envelope_settings_fail():
                     {'min_ttc_s': -1.0}, {'backoff_speed_mps': math.inf}):
         with pytest.raises(ConfigError):
             ControllerConfig(**changes)
+
+
+def test_the_integral_term_builds_on_tracking_frames_is_bounded_and_forgotten_on_a_stop():
+    config = ControllerConfig(lateral_integral_gain=1.0, range_integral_gain=0.0,
+                              max_integral_speed_mps=0.05, **FAST)
+    state, first = command(ControllerState(), config, (0.02, 0.0, 0.5), 'tracking', 0, 0)
+    assert first.velocity_mps[0] == pytest.approx(2.4 * 0.02)  # nothing integrated yet
+    state, second = command(state, config, (0.02, 0.0, 0.5), 'tracking', 500 * MS, 500 * MS)
+    assert state.integral_ms[0] == pytest.approx(0.01)  # 0.02 m over 0.5 s
+    assert second.velocity_mps[0] == pytest.approx(2.4 * 0.02 + 0.01)
+    assert second.velocity_mps[2] == pytest.approx(0.0)  # no range gain, no range error
+    for step in range(2, 30):
+        state, cmd = command(state, config, (0.02, 0.0, 0.5), 'tracking', step * 500 * MS,
+                             step * 500 * MS)
+    assert cmd.velocity_mps[0] == pytest.approx(2.4 * 0.02 + 0.05)  # anti-windup bound
+    frozen, _ = command(state, config, (0.02, 0.0, 0.5), 'low_confidence', 15500 * MS,
+                        15500 * MS)
+    np.testing.assert_allclose(frozen.integral_ms, state.integral_ms)
+    stopped, _ = command(state, config, None, 'lost', None, 16000 * MS)
+    assert np.all(stopped.integral_ms == 0)
+    _, off = command(state, ControllerConfig(lateral_integral_gain=0.0, range_integral_gain=0.0,
+                                             **FAST), (0.02, 0.0, 0.5), 'tracking',
+                     15500 * MS, 15500 * MS)
+    assert off.velocity_mps[0] == pytest.approx(2.4 * 0.02)
