@@ -37,6 +37,11 @@ def test_a_short_closed_loop_episode_records_everything_and_reports(tmp_path):
     assert series['seed'] == 4 and len(series['t_s']) == 11
     assert len(series['true_m']) == len(series['estimate_m']) == len(series['command_mps']) == 11
     assert series['true_m'][0][2] == 2.5 and len(series['statuses']) == 11
+    # the report of issue 35: blind time, re-acquisitions, the guards (modes from the node)
+    assert len(series['modes']) == 11 and series['modes'][0] == 'idle'
+    assert episode['time_without_estimate_s'] >= 0.0 and episode['reacquisitions'] >= 0
+    assert episode['ttc_guard_triggers'] is not None and episode['backoffs'] is not None
+    assert figures['time_without_estimate_max_s'] >= 0.0
     topics = {m.topic for m in read_bag(str(out / 'closed_loop'))}
     for topic in ('/clock', '/camera_info', '/image_raw/compressed', '/ground_truth/position',
                   '/siamsa_tracker/init_box', '/siamsa_tracker/bbox', '/siamsa_tracker/target',
