@@ -408,6 +408,11 @@ class SiamSATracker:
                                             frame_index=index, gray=gray,
                                             search_index=next_window, candidate_hits=hits)
             return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.LOST, index)
+        # The re-locked box takes the size at the loss, not the regressed one: the network's
+        # regression follows a size change only part of the way and reads this model's boxes
+        # 5 to 15 % small, which the range would inherit (a loss is short and the controller
+        # does not approach while lost).
+        size = expected.copy()
         new_state = dataclasses.replace(
             state, center_xy=found, size_wh=size, score=value, frames_below_lost=0,
             frame_index=index, size_rate=np.zeros(2), gray=gray, searching=False,

@@ -85,6 +85,8 @@ def test_lost_holds_until_a_verified_candidate_then_reacquired():
     # frame 4: the first verified pass, frame 5: the second, around the candidate: re-locked
     assert statuses[3:] == [TrackStatus.LOST, TrackStatus.REACQUIRED, TrackStatus.TRACKING]
     assert not state.searching and state.frames_below_lost == 0
+    # the re-locked box keeps the size at the loss (the regression's is biased)
+    np.testing.assert_allclose(results[4].box_xywh[2:], results[2].box_xywh[2:])
     # without re-acquisition the score rule alone ends lost as soon as the score is back
     _, _, plain = _run(script, 4)
     assert plain[3].status == TrackStatus.TRACKING
