@@ -363,6 +363,9 @@ class TrackerConfig:
             and ``exp(+step)`` (a similar object at another range scores best at its own
             size; the network's regressed size follows a size change only part of the way).
             Two more network steps on a frame with a candidate.
+        reacquire_max_growth: a candidate that scores higher at the larger size grows the
+            searched size by half a step (the target grew while lost: the vehicle drifts on),
+            up to this, ln, over the size at the loss (0: never).
     """
 
     exemplar_size: int = geometry.EXEMPLAR_SIZE
@@ -392,6 +395,7 @@ class TrackerConfig:
     reacquire_size_tolerance: float = 0.1
     reacquire_frames: int = 2
     reacquire_scale_step: float = 0.5
+    reacquire_max_growth: float = 0.7
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))
@@ -408,7 +412,7 @@ class TrackerConfig:
                                            'max_size_rate', 'flow_turn_frames',
                                            'max_flow_turn', 'max_jump', 'max_scale_jump',
                                            'reacquire_score', 'reacquire_size_tolerance',
-                                           'reacquire_scale_step'))
+                                           'reacquire_scale_step', 'reacquire_max_growth'))
         if self.reacquire_frames < 1:
             raise ConfigError(f'reacquire_frames must be >= 1, got {self.reacquire_frames}')
         if not self.size_calibration_fade > 0:

@@ -166,6 +166,13 @@ PARAMETERS = (
     ParamSpec('reacquire_frames', _TRACKER_DEFAULTS.reacquire_frames, 'consecutive frames a '
               'candidate must pass the verifier before the re-lock', 'frames', minimum=1,
               maximum=1000),
+    ParamSpec('reacquire_scale_step', _TRACKER_DEFAULTS.reacquire_scale_step, 'the '
+              'verifier\'s scale test: a candidate must not score higher at the size at the '
+              'loss times exp(-step) or exp(+step); 0 = off', 'ln', minimum=0.0, maximum=5.0),
+    ParamSpec('reacquire_max_growth', _TRACKER_DEFAULTS.reacquire_max_growth, 'a candidate '
+              'that scores higher larger grows the searched size by half a step, up to this '
+              'over the size at the loss (the target grew while lost); 0 = never', 'ln',
+              minimum=0.0, maximum=5.0),
     ParamSpec('frame_buffer_size', 10, 'recent images kept so that a stamped init box can '
               'start on the image with its stamp', 'frames', minimum=1, maximum=300),
     ParamSpec('max_image_pixels', 4096 * 4096, 'largest image accepted (width x height, raw '
@@ -225,6 +232,8 @@ class NodeSettings:
     reacquire_score: float = DEFAULTS['reacquire_score']
     reacquire_size_tolerance: float = DEFAULTS['reacquire_size_tolerance']
     reacquire_frames: int = DEFAULTS['reacquire_frames']
+    reacquire_scale_step: float = DEFAULTS['reacquire_scale_step']
+    reacquire_max_growth: float = DEFAULTS['reacquire_max_growth']
     frame_buffer_size: int = DEFAULTS['frame_buffer_size']
     max_image_pixels: int = DEFAULTS['max_image_pixels']
     frame_buffer_mb: int = DEFAULTS['frame_buffer_mb']
@@ -335,7 +344,10 @@ def tracker_config(settings: NodeSettings, backend: Any) -> TrackerConfig:
                                 max_scale_jump=settings.max_scale_jump,
                                 reacquire_score=settings.reacquire_score,
                                 reacquire_size_tolerance=settings.reacquire_size_tolerance,
-                                reacquire_frames=settings.reacquire_frames, **overrides)
+                                reacquire_frames=settings.reacquire_frames,
+                                reacquire_scale_step=settings.reacquire_scale_step,
+                                reacquire_max_growth=settings.reacquire_max_growth,
+                                **overrides)
 
 
 def estimator_config(settings: NodeSettings) -> 'EstimatorConfig':

@@ -57,7 +57,9 @@ class TrackerState:
         lost_center_xy: centre ``(cx, cy)`` at the loss, image px, float64 ``(2,)`` (while
             ``searching``).
         lost_size_wh: size ``(w, h)`` at the loss, image px, float64 ``(2,)``: the size the
-            wide search looks for and the verifier checks against.
+            wide search looks for and the verifier checks against (grown while a candidate
+            looks best larger, ``TrackerConfig.reacquire_max_growth``).
+        lost_scale0: the scale ``sqrt(w h)`` at the loss itself, image px (the growth's base).
         search_index: the next window of the wide search's grid.
         candidate_hits: consecutive frames the present candidate passed the verifier.
         trusted_center_xy: centre ``(cx, cy)`` of the last frame whose score reached
@@ -82,6 +84,7 @@ class TrackerState:
     searching: bool = False
     lost_center_xy: Optional[np.ndarray] = None
     lost_size_wh: Optional[np.ndarray] = None
+    lost_scale0: Optional[float] = None
     search_index: int = 0
     candidate_hits: int = 0
     trusted_center_xy: Optional[np.ndarray] = None
@@ -296,7 +299,9 @@ class SiamSATracker:
                                    center_xy=np.array(center, np.float64),
                                    size_wh=np.array(size, np.float64),
                                    lost_center_xy=np.array(center, np.float64),
-                                   lost_size_wh=np.array(size, np.float64), candidate_hits=0)
+                                   lost_size_wh=np.array(size, np.float64),
+                                   lost_scale0=float(np.sqrt(size[0] * size[1])),
+                                   candidate_hits=0)
 
     def _jumped(self, state: TrackerState, size_wh: np.ndarray, new_state: TrackerState) -> bool:
         """``max_jump`` / ``max_scale_jump``: did the box move or rescale implausibly in one
@@ -315,24 +320,25 @@ class SiamSATracker:
         return False
 
     def _scale_verified(self, state: TrackerState, image: np.ndarray, center_xy: np.ndarray,
-                        expected_wh: np.ndarray, score: float) -> bool:
+                        expected_wh: np.ndarray, score: float) -> str:
         """``reacquire_scale_step``: does the candidate at ``center_xy`` score best at the size
         at the loss? Searches around it at that size times ``exp(-step)`` and ``exp(+step)``;
-        the candidate passes when neither scores higher than ``score`` (a similar object at
-        another range looks best at another size; the network's size regression alone follows
-        a size change only part of the way)."""
+        ``'same'`` when neither scores higher than ``score`` (the candidate passes), else
+        ``'smaller'`` / ``'larger'``, the first that does (a similar object at another range
+        looks best at another size; the network's size regression alone follows a size change
+        only part of the way)."""
         step = self.config.reacquire_scale_step
         if step <= 0:
-            return True
+            return 'same'
         probe = dataclasses.replace(state, center_xy=np.asarray(center_xy, np.float64))
-        for factor in (np.exp(-step), np.exp(step)):
+        for name, factor in (('smaller', np.exp(-step)), ('larger', np.exp(step))):
             size = expected_wh * factor
             with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
                 _, scores, _, _, cell = self._search(probe, image, size,
                                                      self._size_correction_log(state, size))
             if float(scores[cell]) > score:
-                return False
-        return True
+                return name
+        return 'same'
 
     def search_windows(self, size_wh: Sequence[float], image_wh: Tuple[int, int]) -> np.ndarray:
         """Centres ``(N, 2)`` image px of the wide search's grid for a target of ``size_wh``.
@@ -396,11 +402,22 @@ class SiamSATracker:
             return new_state, TrackResult(new_state.box_xywh, float('nan'), TrackStatus.LOST,
                                           index)
         local, value, found, size = best
-        if not self._scale_verified(state, image, found, expected, value):
+        verdict = self._scale_verified(state, image, found, expected, value)
+        if verdict != 'same':
+            # A candidate that looks best larger may be the target grown while lost (the
+            # vehicle drifts on): the search size grows by half a step, up to
+            # reacquire_max_growth over the size at the loss. Smaller ones are refused: the
+            # similar objects that matter are farther away.
+            grown = expected
+            if verdict == 'larger' and state.lost_scale0 is not None:
+                scale = float(np.sqrt(expected[0] * expected[1]))
+                limit = state.lost_scale0 * np.exp(cfg.reacquire_max_growth)
+                factor = min(np.exp(cfg.reacquire_scale_step / 2), limit / scale)
+                grown = expected * max(1.0, factor)
             new_state = dataclasses.replace(
-                state, center_xy=state.lost_center_xy.copy(), size_wh=expected.copy(),
-                score=value, frame_index=index, gray=gray, search_index=next_window,
-                candidate_hits=0)
+                state, center_xy=state.lost_center_xy.copy(), size_wh=grown.copy(),
+                lost_size_wh=grown.copy(), score=value, frame_index=index, gray=gray,
+                search_index=next_window, candidate_hits=0)
             return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.LOST, index)
         hits = state.candidate_hits + 1 if (local and state.candidate_hits > 0) else 1
         if hits < cfg.reacquire_frames:
@@ -416,7 +433,8 @@ class SiamSATracker:
         new_state = dataclasses.replace(
             state, center_xy=found, size_wh=size, score=value, frames_below_lost=0,
             frame_index=index, size_rate=np.zeros(2), gray=gray, searching=False,
-            lost_center_xy=None, lost_size_wh=None, search_index=0, candidate_hits=0,
+            lost_center_xy=None, lost_size_wh=None, lost_scale0=None, search_index=0,
+            candidate_hits=0,
             trusted_center_xy=found.copy(), trusted_size_wh=size.copy())
         return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.REACQUIRED, index)
 

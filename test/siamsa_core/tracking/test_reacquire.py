@@ -124,3 +124,22 @@ def test_bad_settings_fail():
                     {'reacquire_frames': 0}, {'reacquire_size_tolerance': -0.1}):
         with pytest.raises(ConfigError):
             TrackerConfig(**changes)
+
+
+def test_a_candidate_that_looks_best_larger_grows_the_search_size_smaller_is_refused():
+    low, back, better = (CENTRE, -3.0, 0.0), (CENTRE, 3.0, 0.0), (CENTRE, 4.0, 0.0)
+    settings = dict(reacquire_score=0.8, reacquire_size_tolerance=0.5, reacquire_scale_step=0.5,
+                    reacquire_max_growth=0.3)
+    # frame 4's calls: the local search, the wide window, the scale test smaller then larger
+    tracker, state, results = _run([low] * 3 + [back, back, back, better], 4, **settings)
+    _, at_loss, _ = _run([low] * 3, 3, **settings)
+    assert results[3].status == TrackStatus.LOST and state.searching
+    np.testing.assert_allclose(state.lost_size_wh, at_loss.lost_size_wh * np.exp(0.25))
+    # bounded by reacquire_max_growth over the size at the loss
+    _, grown, _ = _run([low] * 3 + [back, back, back, better] * 3, 6, **settings)
+    np.testing.assert_allclose(np.sqrt(np.prod(grown.lost_size_wh)),
+                               at_loss.lost_scale0 * np.exp(0.3))
+    # a candidate that looks best smaller is refused and the size stays
+    _, refused, _ = _run([low] * 3 + [back, back, better], 4, **settings)
+    np.testing.assert_allclose(refused.lost_size_wh, at_loss.lost_size_wh)
+    assert refused.candidate_hits == 0
