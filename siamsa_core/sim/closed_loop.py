@@ -252,7 +252,8 @@ def score_episode(config: ClosedLoopConfig, times_s: Sequence[float],
     never). ``tracking_losses``: how many times the tracker's status became ``lost``;
     ``reacquisitions``: frames with status ``reacquired``; ``time_without_estimate_s``: the
     frames after the first whose status is not one the controller acts on
-    (:data:`VALID_STATUSES`), times the frame period. With the controller's ``modes`` per
+    (:data:`VALID_STATUSES`; ``none``, a status the DDS harness did not receive in time, is
+    left out), times the frame period. With the controller's ``modes`` per
     frame: ``ttc_guard_triggers`` and ``backoffs``, how many times the mode became
     ``ttc_guard`` / ``backing_off`` (None without modes).
     """
@@ -269,7 +270,8 @@ def score_episode(config: ClosedLoopConfig, times_s: Sequence[float],
     contact = min_range < config.contact_m
     success = (abs(final_range - config.standoff_m) <= config.range_tolerance_m
                and final_lateral <= config.lateral_tolerance_m and not contact)
-    blind = sum(1 for s in statuses[1:] if s not in VALID_STATUSES)
+    # 'none': the DDS harness had not received that frame's status (not the tracker's answer)
+    blind = sum(1 for s in statuses[1:] if s not in VALID_STATUSES and s != 'none')
     return {'seed': config.seed, 'success': bool(success), 'final_range_m': final_range,
             'final_range_error_m': final_range - config.standoff_m,
             'final_lateral_m': final_lateral, 'min_range_m': min_range, 'contact': contact,

@@ -76,6 +76,8 @@ def test_the_report_counts_blind_time_reacquisitions_and_the_guards():
     # the first frame (idle: the init) does not count; two lost frames at 10 Hz
     assert figures['time_without_estimate_s'] == pytest.approx(0.2)
     assert figures['ttc_guard_triggers'] == 1 and figures['backoffs'] == 1
+    unseen = score_episode(config, times, true, ['idle', 'none'] + ['tracking'] * 4)
+    assert unseen['time_without_estimate_s'] == 0.0
     plain = score_episode(config, times, true, ['tracking'] * 6)
     assert plain['ttc_guard_triggers'] is None and plain['time_without_estimate_s'] == 0.0
     summary = summarise([figures, plain])
