@@ -388,9 +388,11 @@ class TrackerNode(Node):
         self._publish_status(header, status, score, frame_index, received_s, step_ms)
 
     def _publish_target(self, frame: Frame, position_m, box, score: float, status: str) -> None:
-        """Filter the frame's position and publish ``~/target``; ``lost`` resets the filter,
-        and ``reacquired`` restarts it on its box (a new box, not a continuation: its
-        covariance starts afresh, the estimate never jumps silently)."""
+        """Filter the frame's position and publish ``~/target``.
+
+        ``lost`` resets the filter, and ``reacquired`` restarts it on its box (a new box, not a
+        continuation: its covariance starts afresh, the estimate never jumps silently).
+        """
         if status in ('lost', 'reacquired'):
             self._filter = None
         if status == 'lost':
