@@ -34,7 +34,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from siamsa_ros.closed_loop import APPROACH_PARAMS  # noqa: E402  (after the path)
 
 TRACKER_SETTINGS = tuple(f'{name}={json.dumps(APPROACH_PARAMS[name])}'
-                         for name in ('size_rate_gain', 'size_source'))
+                         for name in ('size_rate_gain', 'size_source', 'max_jump',
+                                      'max_scale_jump', 'reacquire_score'))
 OBJECT_SIZE_M = (APPROACH_PARAMS['object_width_m'], APPROACH_PARAMS['object_height_m'])
 SCALE_BIAS = APPROACH_PARAMS['target_scale_bias']
 
@@ -70,6 +71,7 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
     pinhole = PinholeCamera(cam.fx, cam.fy, cam.cx, cam.cy)
     law_state, filt = controller.ControllerState(), None
     times, truth, statuses, target_frames = [], [], [], 0
+    frames = []  # per frame: what the tracker said and what the truth was (--series)
     # Coverage of the filter as set (key None) and as each further scale_bias would report it.
     reporting = {None: estimator_config}
     reporting.update({_bias_key(b): dataclasses.replace(estimator_config, scale_bias=b)
@@ -79,6 +81,7 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
         stamp_ns = round(index * 1e9 / config.rate_hz)
         position = vehicle.position_m.copy()
         image, box = camera.render(index, position)
+        score, tracked_box, target = float('nan'), None, None
         if index == 0:
             # As over DDS: the first image reaches the node before its init box, so the node
             # answers it idle and the controller with a zero command.
@@ -89,9 +92,12 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
         else:
             state, result = tracker.step(state, image)
             status = result.status.value
+            score, tracked_box = result.score, list(result.box_xywh)
             if status == 'lost':  # as the nodes: no ~/target, the filter restarts; a stop
                 filt = None
-                law_state, command = controller.stop(controller.Mode.LOST)
+                law_state = controller.looming(law_state, controller_config, None, stamp_ns)
+                law_state, command = controller.command(law_state, controller_config, None,
+                                                        status, None, stamp_ns)
             else:
                 measured = position_m(result.box_xywh, init, pinhole,
                                       object_width_m=OBJECT_SIZE_M[0],
@@ -104,17 +110,30 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
                 for key, reported in reporting.items():
                     inside[key] += int(estimator.mahalanobis_sq(
                         estimator.estimate(filt, reported), position) <= estimator.CHI2_3DOF_95)
-                law_state, command = controller.command(law_state, controller_config,
-                                                        target.position_m, status, stamp_ns,
-                                                        stamp_ns)
+                # The controller node's looming input: ~/scale's x, sqrt(w h) of the box.
+                law_state = controller.looming(law_state, controller_config,
+                                               float(np.sqrt(result.box_xywh[2]
+                                                             * result.box_xywh[3])), stamp_ns)
+                law_state, command = controller.command(
+                    law_state, controller_config, target.position_m, status, stamp_ns,
+                    stamp_ns, range_sigma_m=float(np.sqrt(target.position_covariance[2, 2])))
+        frames.append({'t_s': index / config.rate_hz, 'true_m': position.tolist(),
+                       'true_box_xywh': [float(v) for v in box], 'box_xywh': tracked_box,
+                       'score': score, 'status': status, 'mode': command.mode.value,
+                       'estimate_m': None if target is None or status == 'lost'
+                       else target.position_m.tolist(),
+                       'command_mps': [float(v) for v in command.velocity_mps],
+                       'ttc_s': law_state.ttc_s})
         times.append(index / config.rate_hz)
         truth.append(position)
         statuses.append(status)
         vehicle.command(index / config.rate_hz, command.velocity_mps)
         vehicle.advance(1.0 / config.rate_hz)
-    figures = score_episode(config, times, np.array(truth), statuses)
+    figures = score_episode(config, times, np.array(truth), statuses,
+                            [f['mode'] for f in frames])
     figures['target_frames'], figures['target_inside_95'] = target_frames, inside.pop(None)
     figures['target_inside_95_by_bias'] = inside
+    figures['series'] = frames
     return figures
 
 
@@ -136,6 +155,7 @@ def main(argv=None) -> int:
                         help='also report the coverage that these scale_bias values would give '
                         'on the same flights (e.g. 0,0.02,0.05)')
     parser.add_argument('--json', help='write the summary and every episode here')
+    parser.add_argument('--series', help='write every episode\'s per-frame record here (JSON)')
     args = parser.parse_args(argv)
 
     import siamsa_core
@@ -153,15 +173,19 @@ def main(argv=None) -> int:
     estimating = _config(EstimatorConfig, args.estimator, EstimatorConfig(scale_bias=SCALE_BIAS))
     law = _config(ControllerConfig, args.controller, ControllerConfig())
     biases = [float(b) for b in args.coverage_bias.split(',') if b]
-    episodes = []
+    episodes, series = [], []
     for seed in parse_seeds(args.seeds):
         config = ClosedLoopConfig(profile=args.profile, seed=seed, duration_s=args.duration)
         figures = fly(config, siamsa_core.SiamSATracker(model, tracking), estimating, law, biases)
+        series.append({'seed': seed, 'frames': figures.pop('series')})
         episodes.append(figures)
         print(f'seed {seed:3d}: {"success" if figures["success"] else "FAILURE"}  final range '
               f'error {100 * figures["final_range_error_m"]:+.1f} cm  lateral '
               f'{100 * figures["final_lateral_m"]:.1f} cm  min range '
-              f'{figures["min_range_m"]:.3f} m  losses {figures["tracking_losses"]}', flush=True)
+              f'{figures["min_range_m"]:.3f} m  losses {figures["tracking_losses"]}  '
+              f'reacquired {figures["reacquisitions"]}  blind '
+              f'{figures["time_without_estimate_s"]:.1f} s  ttc guard '
+              f'{figures["ttc_guard_triggers"]}  back-offs {figures["backoffs"]}', flush=True)
     summary = summarise(episodes)
     frames = sum(e['target_frames'] for e in episodes)
     summary['target_coverage_95'] = (sum(e['target_inside_95'] for e in episodes) / frames
@@ -178,9 +202,16 @@ def main(argv=None) -> int:
           f'median {100 * summary["final_range_error_median_m"]:.1f} cm, lateral median '
           f'{100 * summary["final_lateral_median_m"]:.1f} cm; tracking losses '
           f'{summary["tracking_losses"]}; ~/target 95 % ellipsoid coverage '
-          f'{100 * coverage if coverage is not None else float("nan"):.1f} %')
+          f'{100 * coverage if coverage is not None else float("nan"):.1f} %; min range '
+          f'{summary["min_range_m"]:.3f} m; re-acquisitions {summary["reacquisitions"]}; '
+          f'time without a valid estimate {summary["time_without_estimate_s"]:.1f} s (max '
+          f'{summary["time_without_estimate_max_s"]:.1f} s per episode); ttc guard triggers '
+          f'{summary["ttc_guard_triggers"]}; back-offs {summary["backoffs"]}')
     for bias, share in summary['target_coverage_95_by_bias'].items():
         print(f'  with scale_bias {bias}: coverage {100 * share:.1f} %')
+    if args.series:
+        with open(args.series, 'w', encoding='utf-8') as handle:
+            json.dump({'episodes': series}, handle)
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as handle:
             json.dump(dict(summary, per_episode=episodes), handle, indent=2)

@@ -267,6 +267,9 @@ class TrackStatus(str, Enum):
     TRACKING = 'tracking'
     LOW_CONFIDENCE = 'low_confidence'
     LOST = 'lost'
+    # The frame on which a lost target was found again by the wide search and verified
+    # (TrackerConfig.reacquire_score); the box is a new one, not a continuation.
+    REACQUIRED = 'reacquired'
 
 
 @dataclass(frozen=True)
@@ -346,6 +349,33 @@ class TrackerConfig:
         template_update_score: the least score of a frame whose box updates the template.
         template_update_every: frames between template updates (each costs one template
             forward); >= 1.
+        max_jump: the box is taken as wrong (status ``lost``, the box stays where it was) when
+            its centre moves by more than this many box sides ``sqrt(w h)`` of the previous
+            box in one frame (not in the release; 0 = off). A Siamese tracker that slides to a
+            similar object or the background does so in a jump with a high score, which the
+            score alone does not see.
+        max_scale_jump: the same for a change of the box's scale ``|ln(s / s_prev)|`` in one
+            frame beyond this (0 = off); with ``size_rate_gain`` the previous scale is the
+            predicted one.
+        reacquire_score: re-acquisition (not in the release; 0 = off, ``lost`` is the score
+            rule's and ends when the score recovers). When positive, ``lost`` holds until the
+            target is found again: each lost frame searches around the box at its loss and in
+            one more window of a grid over the whole image (a window per frame, in turn), at
+            the size the target had at its loss, and re-locks when a candidate scores at least
+            this, with a regressed scale within ``reacquire_size_tolerance`` of that size,
+            ``reacquire_frames`` frames in a row at the same place; that frame's status is
+            ``reacquired``.
+        reacquire_size_tolerance: ``|ln(candidate scale / scale at loss)|`` a candidate may
+            have, ln.
+        reacquire_frames: consecutive frames a candidate must pass the verifier.
+        reacquire_scale_step: the verifier's scale test, ln (0 = off): a candidate must not
+            score higher in searches around it at the size at the loss times ``exp(-step)``
+            and ``exp(+step)`` (a similar object at another range scores best at its own
+            size; the network's regressed size follows a size change only part of the way).
+            Two more network steps on a frame with a candidate.
+        reacquire_max_growth: a candidate that scores higher at the larger size grows the
+            searched size by half a step (the target grew while lost: the vehicle drifts on),
+            up to this, ln, over the size at the loss (0: never).
     """
 
     exemplar_size: int = geometry.EXEMPLAR_SIZE
@@ -372,6 +402,13 @@ class TrackerConfig:
     template_update_rate: float = 0.0
     template_update_score: float = 0.8
     template_update_every: int = 5
+    max_jump: float = 0.0
+    max_scale_jump: float = 0.0
+    reacquire_score: float = 0.0
+    reacquire_size_tolerance: float = 0.1
+    reacquire_frames: int = 2
+    reacquire_scale_step: float = 0.5
+    reacquire_max_growth: float = 0.7
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))
@@ -387,7 +424,11 @@ class TrackerConfig:
                 raise ConfigError(f'{name} must be in [0, 1], got {getattr(self, name)}')
         require_finite_non_negative(self, ('context_amount', 'penalty_k', 'lr', 'min_size_px',
                                            'max_size_rate', 'flow_turn_frames',
-                                           'max_flow_turn'))
+                                           'max_flow_turn', 'max_jump', 'max_scale_jump',
+                                           'reacquire_score', 'reacquire_size_tolerance',
+                                           'reacquire_scale_step', 'reacquire_max_growth'))
+        if self.reacquire_frames < 1:
+            raise ConfigError(f'reacquire_frames must be >= 1, got {self.reacquire_frames}')
         if not self.size_calibration_fade > 0:
             raise ConfigError(f'size_calibration_fade must be positive, got '
                               f'{self.size_calibration_fade}')

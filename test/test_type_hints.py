@@ -1,14 +1,8 @@
-"""Public functions of both packages are >= 90 % type-hinted (scripts/type_hint_coverage.py)."""
-
-import os
-import sys
+"""Public functions of both packages are >= 90 % type-hinted (test/type_hint_coverage.py)."""
 
 import pytest
 
-from test.conftest import REPO_ROOT
-
-sys.path.insert(0, os.path.join(REPO_ROOT, 'scripts'))
-import type_hint_coverage  # noqa: E402
+from test import type_hint_coverage
 
 MINIMUM = 0.90
 

@@ -4,7 +4,7 @@
 A public function is a module-level ``def`` or a method of a module-level class, whose name and
 whose class's and module's names do not start with ``_`` (``__init__`` counts). It is hinted
 when every parameter but ``self`` / ``cls`` is annotated and it has a return annotation
-(``__init__`` needs none). Usage: ``scripts/type_hint_coverage.py [--list] [PACKAGE ...]``.
+(``__init__`` needs none). Usage: ``test/type_hint_coverage.py [--list] [PACKAGE ...]``.
 """
 
 import argparse
