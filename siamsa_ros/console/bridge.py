@@ -155,9 +155,10 @@ def display_image(image_bgr, max_width_px: int):
 
     ``image_bgr`` ``(H, W, 3)`` uint8; returns it shrunk to at most ``max_width_px`` wide
     (area averaging: a whole factor is OpenCV's fast path, 0.2 to 0.5 ms for 800x600 ->
-    400x300 where 800 -> 640 takes 4.5 to 15 ms, ``scripts/console_benchmark.py --stages``), or itself
-    when it is not wider or ``max_width_px`` is 0. The browser then decodes and draws a
-    quarter of the pixels (it shows the image at the camera's size) and the JPEG is smaller.
+    400x300 where 800 -> 640 takes 4.5 to 15 ms, ``scripts/console_benchmark.py --stages``),
+    or itself when it is not wider or ``max_width_px`` is 0. The browser then decodes and
+    draws a quarter of the pixels (it shows the image at the camera's size) and the JPEG is
+    smaller.
     """
     height, width = image_bgr.shape[:2]
     if max_width_px <= 0 or width <= max_width_px:
