@@ -229,13 +229,41 @@ def _scores_key(args: argparse.Namespace, recipe, fold) -> Dict[str, Any]:
             'tracker_set': list(args.tracker_set or []), 'head_weight': args.head_weight}
 
 
-def _stored_fold_scores(args, recipe, fold, perturbations) -> Optional[Dict[str, Any]]:
-    """The stored scores of a fold whose model is gone, if they match this run, else None."""
-    path = _scores_path(args, recipe, fold)
+def _read_record(path: Optional[str]) -> Optional[Dict[str, Any]]:
+    """A stored scores record (``--fold-scores``), or None when there is none."""
     if path is None or not os.path.isfile(path):
         return None
     with open(path, encoding='utf-8') as handle:
-        record = json.load(handle)
+        return json.load(handle)
+
+
+def _complete_runs(runs: Dict[str, Any], keys) -> bool:
+    """Whether ``runs`` holds every track of ``keys`` from every init of the protocol."""
+    from siamsa_core.evaluation.folds import perturbations_by_name
+
+    every_init = {p.name for p in perturbations_by_name(None)}
+    return all(set(runs.get(key, {})) == every_init for key in keys)
+
+
+def _write_record(path: str, record: Dict[str, Any], what: str) -> None:
+    """Write a stored scores record (its fingerprint as plain data) and say so."""
+    from siamsa_core.evaluation.folds import perturbations_by_name
+    from siamsa_core.runs.cv import plain_data
+
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    record = dict(record, fingerprint=plain_data(record['fingerprint']),
+                  inits=[p.name for p in perturbations_by_name(None)])
+    with open(path, 'w', encoding='utf-8') as handle:
+        json.dump(record, handle, indent=1, sort_keys=True)
+    print(f'{what}: scores stored in {path}', file=sys.stderr)
+
+
+def _stored_fold_scores(args, recipe, fold, perturbations) -> Optional[Dict[str, Any]]:
+    """The stored scores of a fold whose model is gone, if they match this run, else None."""
+    path = _scores_path(args, recipe, fold)
+    record = _read_record(path)
+    if record is None:
+        return None
     key = _scores_key(args, recipe, fold)
     wanted = [p.name for p in perturbations]
     if any(record.get(k) != v for k, v in key.items()) or not set(wanted) <= set(
@@ -250,19 +278,12 @@ def _stored_fold_scores(args, recipe, fold, perturbations) -> Optional[Dict[str,
 
 def _write_fold_scores(args, recipe, fold, entry, runs, perturbations) -> None:
     """Store a fold model's scores once it has run on all its tracks from every init."""
-    from siamsa_core.evaluation.folds import perturbations_by_name
-
     path = _scores_path(args, recipe, fold)
-    every_init = [p.name for p in perturbations_by_name(None)]
-    if path is None or args.tracks or set(runs) != set(fold.keys) or any(
-            set(per_init) != set(every_init) for per_init in runs.values()):
+    if path is None or args.tracks or set(runs) != set(fold.keys) or not _complete_runs(
+            runs, fold.keys):
         return
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    record = dict(_scores_key(args, recipe, fold), inits=every_init,
-                  fingerprint=entry.fingerprint, runs=runs)
-    with open(path, 'w', encoding='utf-8') as handle:
-        json.dump(record, handle, indent=1, sort_keys=True)
-    print(f'{recipe["label"]} fold {fold.index}: scores stored in {path}', file=sys.stderr)
+    _write_record(path, dict(_scores_key(args, recipe, fold), fingerprint=entry.fingerprint,
+                             runs=runs), f'{recipe["label"]} fold {fold.index}')
 
 
 def _fixed_scores_path(args: argparse.Namespace, label: str) -> Optional[str]:
@@ -270,22 +291,17 @@ def _fixed_scores_path(args: argparse.Namespace, label: str) -> Optional[str]:
     return os.path.join(args.fold_scores, 'fixed', f'{label}.json') if args.fold_scores else None
 
 
-def _plain(fingerprint: Dict[str, Any]) -> Any:
-    return json.loads(json.dumps(fingerprint, sort_keys=True, default=str))
-
-
 def _stored_fixed_scores(args, entry, tracks, perturbations) -> Optional[Dict[str, Any]]:
     """A fixed tracker's stored scores on ``tracks`` from ``perturbations``, if a record of the
     same tracker (its fingerprint: checkpoint hash, settings, OpenCV version) covers them."""
-    from siamsa_core.runs.cv import fingerprints_match
+    from siamsa_core.runs.cv import fingerprints_match, plain_data
 
     path = _fixed_scores_path(args, entry.label)
-    if path is None or not os.path.isfile(path):
+    record = _read_record(path)
+    if record is None:
         return None
-    with open(path, encoding='utf-8') as handle:
-        record = json.load(handle)
     wanted = [p.name for p in perturbations]
-    if not fingerprints_match(_plain(entry.fingerprint), record.get('fingerprint') or {}):
+    if not fingerprints_match(plain_data(entry.fingerprint), record.get('fingerprint') or {}):
         print(f'{entry.label}: {path} holds another tracker\'s scores; it is run',
               file=sys.stderr)
         return None
@@ -300,18 +316,10 @@ def _stored_fixed_scores(args, entry, tracks, perturbations) -> Optional[Dict[st
 
 def _write_fixed_scores(args, entry, runs, tracks) -> None:
     """Store a fixed tracker's scores once it has run on every track from every init."""
-    from siamsa_core.evaluation.folds import perturbations_by_name
-
     path = _fixed_scores_path(args, entry.label)
-    every_init = {p.name for p in perturbations_by_name(None)}
-    if path is None or args.tracks or any(set(runs.get(t.key, {})) != every_init
-                                          for t in tracks):
+    if path is None or args.tracks or not _complete_runs(runs, [t.key for t in tracks]):
         return
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path, 'w', encoding='utf-8') as handle:
-        json.dump({'fingerprint': _plain(entry.fingerprint), 'inits': sorted(every_init),
-                   'runs': runs}, handle, indent=1, sort_keys=True)
-    print(f'{entry.label}: scores stored in {path}', file=sys.stderr)
+    _write_record(path, {'fingerprint': entry.fingerprint, 'runs': runs}, entry.label)
 
 
 def _head_weight_copy(path: str, weight: float) -> str:

@@ -71,10 +71,16 @@ def _without_new_defaults(wanted: Dict[str, Any], stored: Dict[str, Any]) -> Dic
     tracker, before = wanted.get('tracker'), stored.get('tracker')
     if not (isinstance(tracker, dict) and isinstance(before, dict)):
         return wanted
-    defaults = json.loads(json.dumps(TrackerConfig().__dict__, default=str))
+    defaults = plain_data(TrackerConfig().__dict__)
     kept = {k: v for k, v in tracker.items()
             if k in before or k not in defaults or v != defaults[k]}
     return dict(wanted, tracker=kept)
+
+
+def plain_data(value: Any) -> Any:
+    """``value`` as plain JSON data (keys sorted, other objects as text): the form in which
+    fingerprints are stored and compared."""
+    return json.loads(json.dumps(value, sort_keys=True, default=str))
 
 
 def fingerprints_match(wanted: Dict[str, Any], stored: Dict[str, Any]) -> bool:
@@ -85,7 +91,7 @@ def fingerprints_match(wanted: Dict[str, Any], stored: Dict[str, Any]) -> bool:
 
 def _check_fingerprint(folder: str, entry: ProtocolTracker) -> None:
     path = os.path.join(folder, FINGERPRINT_FILE)
-    wanted = json.loads(json.dumps(entry.fingerprint, sort_keys=True, default=str))
+    wanted = plain_data(entry.fingerprint)
     if os.path.isfile(path):
         with open(path, encoding='utf-8') as handle:
             stored = json.load(handle)

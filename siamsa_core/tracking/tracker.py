@@ -25,6 +25,10 @@ from siamsa_core.errors import ConfigError, NotInitializedError
 from siamsa_core.tracking.validation import check_box_xywh, check_image_bgr
 
 
+def _copied(array: Optional[np.ndarray]) -> Optional[np.ndarray]:
+    return None if array is None else array.copy()
+
+
 @dataclass
 class TrackerState:
     """Everything the tracker knows about one target between frames.
@@ -98,17 +102,13 @@ class TrackerState:
 
     def copy(self) -> 'TrackerState':
         """Return an independent copy (the template features and the grey frame are shared:
-        they never change)."""
+        they are replaced, never changed in place)."""
         return dataclasses.replace(self, center_xy=self.center_xy.copy(),
                                    size_wh=self.size_wh.copy(),
-                                   lost_center_xy=(None if self.lost_center_xy is None
-                                                   else self.lost_center_xy.copy()),
-                                   lost_size_wh=(None if self.lost_size_wh is None
-                                                 else self.lost_size_wh.copy()),
-                                   trusted_center_xy=(None if self.trusted_center_xy is None
-                                                      else self.trusted_center_xy.copy()),
-                                   trusted_size_wh=(None if self.trusted_size_wh is None
-                                                    else self.trusted_size_wh.copy()),
+                                   lost_center_xy=_copied(self.lost_center_xy),
+                                   lost_size_wh=_copied(self.lost_size_wh),
+                                   trusted_center_xy=_copied(self.trusted_center_xy),
+                                   trusted_size_wh=_copied(self.trusted_size_wh),
                                    pad_color_bgr=self.pad_color_bgr.copy(),
                                    size_rate=self.size_rate.copy(),
                                    flow_shape=self.flow_shape.copy(),
