@@ -21,6 +21,8 @@ from siamsa_core.config import BACKEND_PRECISIONS, RUNTIME_PRECISIONS
 from siamsa_core.errors import ConfigError
 
 SIAMSA_PREFIX = 'siamsa'
+# The training-free correlation tracker (siamsa_core.tracking.correlation): a floor candidate.
+XCORR = 'xcorr'
 
 
 def _default_datasets() -> str:
@@ -47,8 +49,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument('--trackers', default='siamsa,nano',
                         help='comma-separated: siamsa (the bundled model, or --checkpoint), '
                         'siamsa@PATH (another checkpoint; label: the file name), '
-                        'siamsa@PATH=LABEL, and peers nano, vit, mil, csrt, kcf '
-                        '(default siamsa,nano)')
+                        'siamsa@PATH=LABEL, xcorr (SiamFC-3s on frozen ImageNet '
+                        'features, no trained weights; --set does not apply to it) and '
+                        'peers nano, vit, mil, csrt, kcf (default siamsa,nano)')
     parser.add_argument('--reference', default='nano',
                         help='tracker that wins are counted against (default nano; "" none)')
     parser.add_argument('--inits', default='all',
@@ -114,6 +117,8 @@ def _tracker_specs(text: str, checkpoint: Optional[str]) -> List[Dict[str, Any]]
                 raise ConfigError(f'--trackers {item!r}: siamsa@ needs a checkpoint path')
             label = label or os.path.splitext(os.path.basename(path))[0]
             specs.append({'kind': 'siamsa', 'label': label, 'checkpoint': path})
+        elif item == XCORR:
+            specs.append({'kind': XCORR, 'label': item})
         else:
             specs.append({'kind': 'peer', 'label': item})
     if not specs:
@@ -150,6 +155,21 @@ def _siamsa_entry(spec: Dict[str, Any], args: argparse.Namespace, tracks):
     backend = loaded.backend
     return ProtocolTracker(spec['label'], lambda: siamsa_core.SiamSATracker(backend, config),
                            False, fingerprint, seen)
+
+
+def _xcorr_entry(spec: Dict[str, Any], args: argparse.Namespace):
+    from siamsa_core.network.frozen import imagenet_features
+    from siamsa_core.runs.cv import ProtocolTracker, plain_data
+    from siamsa_core.tracking.correlation import CorrelationConfig, CorrelationTracker
+
+    features = imagenet_features(args.threads, args.backend)
+    config = CorrelationConfig()
+    fingerprint = {'tracker': XCORR, 'runtime': features.runtime,
+                   'config': plain_data(config.__dict__), 'features': features.provenance()}
+    print(f'{spec["label"]}: SiamFC-3s on frozen ImageNet features ({features.runtime}), no '
+          'trained weights: every track is unseen', file=sys.stderr)
+    return ProtocolTracker(spec['label'], lambda: CorrelationTracker(features, config), False,
+                           fingerprint, set())
 
 
 def _peer_entry(spec: Dict[str, Any], args: argparse.Namespace):
@@ -489,8 +509,9 @@ def run(args: argparse.Namespace) -> int:
         _train_recipes(recipes, folds, all_tracks, args)
     threads = configure_threads(args.threads)
     cv2.setNumThreads(threads)
-    entries = [(_siamsa_entry(s, args, all_tracks) if s['kind'] == 'siamsa'
-                else _peer_entry(s, args)) for s in specs]
+    makers = {'siamsa': lambda s: _siamsa_entry(s, args, all_tracks),
+              XCORR: lambda s: _xcorr_entry(s, args), 'peer': lambda s: _peer_entry(s, args)}
+    entries = [makers[s['kind']](s) for s in specs]
     stored: Dict[str, Any] = {}
     for entry in list(entries):
         runs = _stored_fixed_scores(args, entry, tracks, perturbations)

@@ -151,3 +151,18 @@ def test_a_fixed_trackers_scores_are_stored_and_read_while_it_is_the_same(tmp_pa
     assert main(base + ['--out', str(tmp_path / 'cv3')]) == 0
     assert "holds another tracker's scores" in capsys.readouterr().err
     assert (tmp_path / 'cv3' / 'mil' / 'release').is_dir()
+
+
+def test_the_training_free_correlation_tracker_runs_on_every_track_as_unseen(tmp_path, capsys):
+    datasets = tmp_path / 'datasets'
+    _synthetic_collection(str(datasets / 'train'), ['alpha', 'bravo'], frames=4)
+    args = ['cv', '--datasets', str(datasets), '--collections', 'train', '--folds', '2',
+            '--trackers', 'xcorr', '--reference', '', '--inits', 'release,shift+3',
+            '--threads', '1', '--out', str(tmp_path / 'cv'), '--json', str(tmp_path / 'x.json')]
+    assert main(args) == 0
+    assert 'no trained weights: every track is unseen' in capsys.readouterr().err
+    report = json.loads((tmp_path / 'x.json').read_text())['trackers']['xcorr']
+    assert report['seen'] == [] and set(report['per_track_auc']) == {'train/alpha',
+                                                                     'train/bravo'}
+    assert all(0.0 <= v <= 1.0 for v in report['per_track_auc'].values())
+    assert (tmp_path / 'cv' / 'xcorr' / 'shift+3' / 'train' / 'alpha.txt').is_file()

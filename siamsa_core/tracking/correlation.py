@@ -1,0 +1,270 @@
+"""A training-free correlation tracker: SiamFC's search over frozen features (issue 34's floor).
+
+No learned tracking weights at all: the template's feature map is cross-correlated with the
+search region's at three scales, and the peak of the upsampled, cosine-windowed response is the
+new centre (Bertinetto et al., *Fully-Convolutional Siamese Networks for Object Tracking*,
+ECCV-W 2016, the SiamFC-3s tracker and its published hyper-parameters). The features are
+whatever ``features`` returns; :func:`siamsa_core.network.frozen.imagenet_features` gives the
+ImageNet EfficientNet-Lite0 cut at stage 4 with stride 8, the generic features that the
+accuracy issue measured localising better than trained heads on unseen sequences.
+
+Per frame, with ``s_z = sqrt((w + p)(h + p))``, ``p = context_amount (w + h)`` (image px):
+
+1. The search crops: side ``s_x * k`` image px for every scale factor ``k`` of
+   ``scale_step ** (-1, 0, 1)`` (``s_x = s_z * instance_size / exemplar_size``), resized to
+   ``instance_size`` px, centred on the last centre, padded with the init image's mean colour.
+2. ``r_k = xcorr(features(z), features(x_k))``: ``(R, R)`` per scale (``R = 17`` for stride 8),
+   upsampled bicubically by ``response_up``; the scales other than 1 are multiplied by
+   ``scale_penalty``; the scale with the highest peak wins.
+3. Its response is shifted to a minimum of 0, divided by its sum and blended with a Hanning
+   window: ``(1 - window_influence) r + window_influence hann``; the peak's displacement from
+   the centre, ``/ response_up * stride`` crop px, times ``s_x k / instance_size`` is the move in
+   image px.
+4. The size follows the winning scale slowly: ``size *= 1 + scale_lr (k - 1)``, bounded to
+   ``[min_scale, max_scale]`` times the init size.
+
+One departure from SiamFC, whose features were trained for a plain dot product: the
+correlation is the cosine of the template with each window (``normalised``), since with frozen
+features the dot product follows the feature energy, not the match. The score reported is the
+winning peak (the cosine; with ``normalised`` off, the dot product over the template's own
+energy ``sum(z * z)``); the status is always ``tracking`` (no cue for a lost target).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Callable, Optional, Sequence, Tuple
+
+import cv2
+import numpy as np
+
+from siamsa_core.config import TrackStatus
+from siamsa_core.errors import ConfigError, NotInitializedError
+from siamsa_core.tracking.crop import crop_patch_bgr, to_network_input
+from siamsa_core.tracking.tracker import TrackResult
+from siamsa_core.tracking.validation import check_box_xywh, check_image_bgr
+
+# ``features(crops)``: ``(N, 3, S, S)`` float32 BGR 0..255 -> ``(N, C, h, w)`` float32.
+FeatureFunction = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class CorrelationConfig:
+    """SiamFC-3s's hyper-parameters (the paper's; none was tuned here) and the correlation.
+
+    Attributes:
+        exemplar_size / instance_size: template / search crop sides, px.
+        context_amount: context margin around the target, fraction of ``w + h``.
+        stride: output stride of the features on the crops, px.
+        scale_step: ratio of neighbouring search scales (three scales: ``step ** -1, 1, step``).
+        scale_penalty: factor on the peaks of the two changed scales.
+        scale_lr: how far the size follows the winning scale per frame (0..1].
+        window_influence: weight of the Hanning window in the blended response (0..1).
+        template_cells: side of the central part of the template's feature map that is
+            correlated, cells (0: all of it). The map's outer cells see the zero padding of the
+            network's "same" convolutions, which the search map's border cells see too: kept,
+            they pull the peak to the search region's border.
+        normalised: correlate by the cosine of template and window (:func:`xcorr`), not the
+            plain dot product of SiamFC (whose features were trained for it).
+        response_up: upsampling factor of the response before its peak is read.
+        min_scale / max_scale: bounds of the size relative to the init size.
+    """
+
+    exemplar_size: int = 127
+    instance_size: int = 255
+    context_amount: float = 0.5
+    stride: int = 8
+    scale_step: float = 1.0375
+    scale_penalty: float = 0.9745
+    scale_lr: float = 0.59
+    window_influence: float = 0.176
+    response_up: int = 16
+    min_scale: float = 0.2
+    max_scale: float = 5.0
+    normalised: bool = True
+    template_cells: int = 8
+
+    def __post_init__(self) -> None:
+        if not (self.instance_size > self.exemplar_size > 0 and self.stride > 0
+                and self.response_up >= 1):
+            raise ConfigError('need instance_size > exemplar_size > 0, stride > 0 and '
+                              f'response_up >= 1, got {self.instance_size}, '
+                              f'{self.exemplar_size}, {self.stride}, {self.response_up}')
+        if not (self.scale_step >= 1.0 and 0 < self.scale_penalty <= 1.0
+                and 0 < self.scale_lr <= 1.0 and 0 <= self.window_influence <= 1.0
+                and self.context_amount >= 0 and 0 < self.min_scale <= 1.0 <= self.max_scale):
+            raise ConfigError(f'CorrelationConfig out of range: {self}')
+
+    @property
+    def scales(self) -> np.ndarray:
+        """The three search scale factors ``(3,)``, smallest first."""
+        return self.scale_step ** np.array([-1.0, 0.0, 1.0])
+
+
+@dataclass
+class CorrelationState:
+    """One target between frames.
+
+    Attributes:
+        center_xy: centre ``(cx, cy)``, image px, float64 ``(2,)``.
+        size_wh: size ``(w, h)``, image px, float64 ``(2,)``.
+        init_size_wh: the size at init, image px ``(2,)`` (bounds the size).
+        pad_color_bgr: the init image's per-channel mean ``(3,)``, the fill beyond the image.
+        template: the template's features ``(1, C, k, k)`` float32.
+        frame_index: frames tracked since init.
+    """
+
+    center_xy: np.ndarray
+    size_wh: np.ndarray
+    init_size_wh: np.ndarray
+    pad_color_bgr: np.ndarray
+    template: np.ndarray
+    frame_index: int = 0
+
+    def copy(self) -> 'CorrelationState':
+        """An independent copy (the template is shared: it is never changed in place)."""
+        return dataclasses.replace(self, center_xy=self.center_xy.copy(),
+                                   size_wh=self.size_wh.copy())
+
+    @property
+    def box_xywh(self) -> Tuple[float, float, float, float]:
+        """Current box ``(cx - w/2, cy - h/2, w, h)``, image px."""
+        (cx, cy), (w, h) = self.center_xy, self.size_wh
+        return float(cx - w / 2), float(cy - h / 2), float(w), float(h)
+
+
+def xcorr(template: np.ndarray, search: np.ndarray, normalised: bool = True) -> np.ndarray:
+    """Valid cross-correlation of ``template (1, C, k, k)`` with each of ``search (N, C, H, W)``:
+    ``(N, H - k + 1, W - k + 1)`` float32, channels summed.
+
+    ``normalised``: the cosine of the template with each ``C x k x k`` window (in [-1, 1]);
+    else the plain dot product, which frozen features make follow the feature energy rather
+    than the match (on real frames the peak ran to the brightest texture).
+    """
+    _, channels, kh, kw = template.shape
+    n, c2, h, w = search.shape
+    if c2 != channels or h < kh or w < kw:
+        raise ConfigError(f'cannot correlate a {template.shape} template with {search.shape}')
+    out = np.zeros((n, h - kh + 1, w - kw + 1), np.float32)
+    for index in range(n):
+        for channel in range(channels):
+            out[index] += cv2.matchTemplate(search[index, channel], template[0, channel],
+                                            cv2.TM_CCORR)
+    if not normalised:
+        return out
+    ones = np.ones((kh, kw), np.float32)
+    z_norm = float(np.sqrt((template * template).sum()))
+    for index in range(n):
+        energy = cv2.matchTemplate(np.ascontiguousarray((search[index] ** 2).sum(axis=0)), ones,
+                                   cv2.TM_CCORR)
+        out[index] /= np.sqrt(np.maximum(energy, 0.0)) * z_norm + 1e-6
+    return out
+
+
+class CorrelationTracker:
+    """The SiamFC-3s tracker (module docstring) over a feature function.
+
+    Args:
+        features: ``(N, 3, S, S)`` float32 BGR 0..255 crops -> ``(N, C, h, w)`` float32 maps at
+            ``config.stride``; the same function for the template and the search crops.
+        config: hyper-parameters (SiamFC-3s's by default).
+    """
+
+    def __init__(self, features: FeatureFunction,
+                 config: Optional[CorrelationConfig] = None) -> None:
+        self.features = features
+        self.config = config if config is not None else CorrelationConfig()
+        self.state: Optional[CorrelationState] = None
+        self._window: Optional[np.ndarray] = None
+
+    def _hanning(self, side: int) -> np.ndarray:
+        if self._window is None or self._window.shape[0] != side:
+            hann = np.hanning(side)
+            window = np.outer(hann, hann)
+            self._window = (window / window.sum()).astype(np.float32)
+        return self._window
+
+    def _context_size(self, size_wh: np.ndarray) -> float:
+        pad = self.config.context_amount * float(size_wh.sum())
+        return math.sqrt((size_wh[0] + pad) * (size_wh[1] + pad))
+
+    def _feature_map(self, crops: np.ndarray) -> np.ndarray:
+        out = np.asarray(self.features(crops), dtype=np.float32)
+        if out.ndim != 4 or out.shape[0] != crops.shape[0]:
+            raise ConfigError(f'the feature function returned {out.shape} for {crops.shape} '
+                              'crops; need (N, C, h, w)')
+        return out
+
+    # -- functional interface -------------------------------------------------------------
+    def start(self, image_bgr: np.ndarray, box_xywh: Sequence[float]) -> CorrelationState:
+        """Encode the target in ``box_xywh`` ``(x, y, w, h)`` px of ``image_bgr``; its state."""
+        image = check_image_bgr(image_bgr)
+        x, y, w, h = check_box_xywh(box_xywh, image.shape, 'init box')
+        center = np.array([x + (w - 1) / 2, y + (h - 1) / 2])
+        size = np.array([w, h], np.float64)
+        pad_color = np.mean(image, axis=(0, 1))
+        crop_size = max(1, round(self._context_size(size)))
+        patch = crop_patch_bgr(image, center, self.config.exemplar_size, crop_size, pad_color)
+        template = self._feature_map(to_network_input(patch))
+        keep = self.config.template_cells
+        if keep:
+            side = template.shape[-1]
+            if keep > side or (side - keep) % 2:
+                raise ConfigError(f'template_cells {keep} does not centre in a {side}-cell '
+                                  'template map')
+            first = (side - keep) // 2
+            template = np.ascontiguousarray(template[..., first:first + keep, first:first + keep])
+        return CorrelationState(center, size, size.copy(), pad_color, template)
+
+    def step(self, state: CorrelationState, image_bgr: np.ndarray
+             ) -> Tuple[CorrelationState, TrackResult]:
+        """Track ``state``'s target into ``image_bgr``; the new state and the frame's result."""
+        cfg = self.config
+        image = check_image_bgr(image_bgr)
+        scales = cfg.scales
+        s_x = self._context_size(state.size_wh) * cfg.instance_size / cfg.exemplar_size
+        crops = np.concatenate([
+            to_network_input(crop_patch_bgr(image, state.center_xy, cfg.instance_size,
+                                            max(1, round(s_x * k)), state.pad_color_bgr))
+            for k in scales])
+        responses = xcorr(state.template, self._feature_map(crops), cfg.normalised)
+        side = responses.shape[-1] * cfg.response_up
+        up = np.stack([cv2.resize(r, (side, side), interpolation=cv2.INTER_CUBIC)
+                       for r in responses])
+        peaks = up.reshape(len(scales), -1).max(axis=1)
+        penalties = np.where(np.arange(len(scales)) == len(scales) // 2, 1.0, cfg.scale_penalty)
+        best = int(np.argmax(peaks * penalties))
+        response = up[best] - up[best].min()
+        response /= max(float(response.sum()), 1e-12)
+        response = ((1 - cfg.window_influence) * response
+                    + cfg.window_influence * self._hanning(side))
+        row, col = np.unravel_index(int(np.argmax(response)), response.shape)
+        centre = (side - 1) / 2
+        move_crop_px = (np.array([col, row], np.float64) - centre) / cfg.response_up * cfg.stride
+        move_px = move_crop_px * (s_x * scales[best] / cfg.instance_size)
+        factor = 1.0 + cfg.scale_lr * (scales[best] - 1.0)
+        size = np.clip(state.size_wh * factor, cfg.min_scale * state.init_size_wh,
+                       cfg.max_scale * state.init_size_wh)
+        center = state.center_xy + move_px
+        height, width = image.shape[:2]
+        center = np.clip(center, [0, 0], [width - 1, height - 1])
+        energy = 1.0 if cfg.normalised else max(float((state.template ** 2).sum()), 1e-12)
+        new = dataclasses.replace(state, center_xy=center, size_wh=size,
+                                  frame_index=state.frame_index + 1)
+        result = TrackResult(new.box_xywh, float(peaks[best]) / energy, TrackStatus.TRACKING,
+                             new.frame_index)
+        return new, result
+
+    # -- stateful convenience --------------------------------------------------------------
+    def init(self, image_bgr: np.ndarray, box_xywh: Sequence[float]) -> None:
+        """Start tracking the target in ``box_xywh`` ``(x, y, w, h)`` of ``image_bgr``."""
+        self.state = self.start(image_bgr, box_xywh)
+
+    def update(self, image_bgr: np.ndarray) -> TrackResult:
+        """Track the current target into the next frame and return its result."""
+        if self.state is None:
+            raise NotInitializedError('call init(image, box) before update(image)')
+        self.state, result = self.step(self.state, image_bgr)
+        return result

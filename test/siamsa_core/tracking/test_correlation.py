@@ -1,0 +1,121 @@
+"""The training-free correlation tracker (SiamFC-3s over frozen features) on synthetic frames,
+with a cheap feature double; the real ImageNet features are in test_frozen.py."""
+
+import cv2
+import numpy as np
+import pytest
+
+from siamsa_core.errors import ConfigError, InvalidInputError, NotInitializedError
+from siamsa_core.tracking.correlation import CorrelationConfig, CorrelationTracker, xcorr
+
+RNG = np.random.default_rng(3)
+# A blocky random texture: the object; the background is flat grey with weak noise.
+TEXTURE = cv2.resize(RNG.integers(0, 256, (8, 8, 3), dtype=np.uint8), (64, 64),
+                     interpolation=cv2.INTER_NEAREST)
+
+
+def block_features(crops):
+    """A feature double at stride 8: each channel's 8 x 8 block means plus the grey level's
+    horizontal and vertical differences, ``(N, 5, ceil(S / 8), ceil(S / 8))``."""
+    out = []
+    for crop in crops:
+        side = -(-crop.shape[-1] // 8)
+        image = crop.transpose(1, 2, 0)
+        small = cv2.resize(image, (side, side), interpolation=cv2.INTER_AREA)
+        grey = small.mean(axis=2)
+        dx = np.diff(grey, axis=1, append=grey[:, -1:])
+        dy = np.diff(grey, axis=0, append=grey[-1:])
+        out.append(np.concatenate([small.transpose(2, 0, 1), dx[None], dy[None]]) / 255.0)
+    return np.stack(out).astype(np.float32)
+
+
+def frame(x, y, side=64):
+    image = np.full((480, 640, 3), 110, np.uint8)
+    image += RNG.integers(0, 6, image.shape, dtype=np.uint8)
+    patch = cv2.resize(TEXTURE, (side, side), interpolation=cv2.INTER_NEAREST)
+    image[y:y + side, x:x + side] = patch
+    return image
+
+
+def test_it_follows_a_moving_target():
+    tracker = CorrelationTracker(block_features)
+    tracker.init(frame(200, 150), (200, 150, 64, 64))
+    for k in range(1, 9):
+        result = tracker.update(frame(200 + 7 * k, 150 - 4 * k))
+        x, y, w, h = result.box_xywh
+        assert abs(x - (200 + 7 * k)) <= 4 and abs(y - (150 - 4 * k)) <= 4, (k, result)
+        assert result.status.value == 'tracking' and result.frame_index == k
+        assert -1.0 <= result.score <= 1.0 + 1e-6
+
+
+def test_a_still_target_keeps_its_box():
+    tracker = CorrelationTracker(block_features)
+    state = tracker.start(frame(200, 150), (200, 150, 64, 64))
+    still, _ = tracker.step(state, frame(200, 150))
+    assert np.allclose(still.center_xy, state.center_xy, atol=1.0)
+    assert np.allclose(still.size_wh, state.size_wh)
+
+
+def test_the_size_follows_a_growing_and_a_shrinking_target():
+    # the block double cannot tell 4 % scale steps apart: the real frozen features
+    from siamsa_core.network.frozen import imagenet_features
+
+    tracker = CorrelationTracker(imagenet_features(threads=1))
+    start = tracker.start(frame(200, 150), (200, 150, 64, 64))
+    sizes = {}
+    for name, sides in (('grown', (68, 72, 77, 82, 88, 94)),
+                        ('shrunk', (60, 56, 52, 48, 45, 42))):
+        state = start
+        for side in sides:
+            state, _ = tracker.step(state, frame(200 + (64 - side) // 2,
+                                                 150 + (64 - side) // 2, side))
+        sizes[name] = state.size_wh[0] / 64
+    # at most 1 + scale_lr (k - 1) per frame for k = scale_step ** +-1
+    cfg = tracker.config
+    fastest = [(1 + cfg.scale_lr * (k - 1)) ** 6 for k in cfg.scales[[2, 0]]]
+    assert 1.05 < sizes['grown'] <= fastest[0] + 1e-9, sizes
+    assert fastest[1] - 1e-9 <= sizes['shrunk'] < 0.95, sizes
+    assert np.array_equal(start.size_wh, [64, 64])  # steps return new states
+
+
+def test_the_size_stays_within_its_bounds():
+    config = CorrelationConfig(min_scale=0.9, max_scale=1.05)
+    tracker = CorrelationTracker(block_features, config)
+    state = tracker.start(frame(200, 150), (200, 150, 64, 64))
+    for side in (72, 82, 94, 108):
+        state, _ = tracker.step(state, frame(180, 130, side))
+    assert state.size_wh[0] <= 1.05 * 64 + 1e-9
+
+
+def test_normalised_xcorr_is_one_where_the_window_is_the_template():
+    search = RNG.random((2, 4, 12, 12)).astype(np.float32)
+    template = search[1:2, :, 3:8, 5:10].copy()
+    cosine = xcorr(template, search)
+    assert cosine.shape == (2, 8, 8)
+    assert cosine[1, 3, 5] == pytest.approx(1.0, abs=1e-5)
+    assert cosine.max() <= 1.0 + 1e-5
+    plain = xcorr(template, search, normalised=False)
+    assert plain[0, 2, 1] == pytest.approx(float((search[0, :, 2:7, 1:6] * template[0]).sum()),
+                                           rel=1e-5)
+
+
+def test_bad_settings_and_inputs_are_refused():
+    with pytest.raises(ConfigError):
+        CorrelationConfig(scale_lr=0.0)
+    with pytest.raises(ConfigError):
+        CorrelationConfig(exemplar_size=300)
+    tracker = CorrelationTracker(block_features)
+    with pytest.raises(NotInitializedError):
+        tracker.update(frame(0, 0))
+    with pytest.raises(InvalidInputError):
+        tracker.init(frame(0, 0), (10, 10, 0, 5))
+    with pytest.raises(InvalidInputError):
+        tracker.init(np.zeros((10, 10), np.uint8), (1, 1, 3, 3))
+    with pytest.raises(ConfigError, match='does not centre'):
+        CorrelationTracker(block_features, CorrelationConfig(template_cells=7)).init(
+            frame(200, 150), (200, 150, 64, 64))
+    with pytest.raises(ConfigError, match='feature function'):
+        CorrelationTracker(lambda crops: np.zeros((1, 8, 8), np.float32)).init(
+            frame(200, 150), (200, 150, 64, 64))
+    with pytest.raises(ConfigError):
+        xcorr(np.zeros((1, 3, 5, 5), np.float32), np.zeros((1, 4, 9, 9), np.float32))
