@@ -20,10 +20,13 @@ The latency is measured in the page: ``Date.now()`` after the image is drawn on 
 minus the image's stamp (one machine, one clock); in the ``server`` phase the client's receive
 time minus the stamp. The step is the tracker's own ``step_ms`` on ``~/status``.
 ``--console-args`` passes ``-p`` settings to the console (``max_fps:=15 max_width_px:=0``:
-the settings before issue 36's second round).
+the settings before issue 36's second round). ``--compressed``: the camera also publishes
+JPEG on ``image_raw/compressed`` while it has a subscriber (as image_transport's compressed
+plugin) and the console reads that (``image_transport:=compressed``); the tracker stays on the
+raw topic.
 
     .venv/bin/python scripts/console_benchmark.py [--rate 10] [--phase-s 20] [--rounds 2]
-        [--console-args "max_fps:=15 max_width_px:=0"]
+        [--console-args "max_fps:=15 max_width_px:=0"] [--compressed]
     .venv/bin/python scripts/console_benchmark.py --stages [--repeat 50]   # per-image stages
 """
 
@@ -198,6 +201,10 @@ def main() -> int:
     parser.add_argument('--rounds', type=int, default=2)
     parser.add_argument('--console-args', default='',
                         help='console parameters, e.g. "max_fps:=15 max_width_px:=0"')
+    parser.add_argument('--compressed', action='store_true',
+                        help='the camera also publishes JPEG on image_raw/compressed (while '
+                        'subscribed) and the console reads that (image_transport:=compressed); '
+                        'the tracker keeps the raw topic')
     parser.add_argument('--stages', action='store_true',
                         help='only time the console\'s per-image stages (no ROS graph)')
     parser.add_argument('--repeat', type=int, default=50, help='--stages: calls per stage')
@@ -212,12 +219,12 @@ def main() -> int:
 
     load_before = os.getloadavg()
     work = tempfile.mkdtemp(prefix='console_bench_')
-    ros = RosSide(rate_hz=args.rate)
+    ros = RosSide(rate_hz=args.rate, compressed=args.compressed)
     steps = {phase: [] for phase in PHASES}
     latencies = {'server': [], 'browser': []}
     shown = {'server': [0, 0], 'browser': [0, 0]}  # images drawn / received, published
     cpu = {phase: {'console': 0.0, 'browser': 0.0, 'seconds': 0.0} for phase in PHASES[1:]}
-    console_params = []
+    console_params = ['-p', 'image_transport:=compressed'] if args.compressed else []
     for item in args.console_args.split():
         console_params += ['-p', item]
     try:
@@ -294,7 +301,13 @@ def main() -> int:
           f'average {load_before[0]:.1f} before, {load_after[0]:.1f} after)')
     print(f'camera: 800x600 bgr8 at {args.rate:g} Hz; {args.rounds} rounds of '
           f'{args.phase_s:g} s per phase (+{args.warmup_s:g} s warm-up dropped); console '
-          f'parameters: {args.console_args or "defaults"}')
+          f'parameters: {args.console_args or "defaults"}'
+          + (', image_transport:=compressed' if args.compressed else ''))
+    if args.compressed:
+        encoded = max(ros.camera.encoded, 1)
+        print(f'camera: JPEG for image_raw/compressed {1000 * ros.camera.encode_s / encoded:.2f} '
+              f'ms per image ({ros.camera.encoded} images, in the camera process: a driver\'s '
+              'cost, not the console\'s)')
     for phase, what in (('server', 'received by the socket viewer'),
                         ('browser', 'drawn in the browser')):
         lat = np.asarray(latencies[phase], float)

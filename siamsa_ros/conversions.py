@@ -195,6 +195,10 @@ def _pnm_size(data: bytes) -> Optional[Tuple[int, int]]:
     return (numbers[0], numbers[1]) if len(numbers) == 2 else None
 
 
+# Bytes of a compressed image searched for the size in its header (JPEG's SOF may follow EXIF).
+HEADER_BYTES = 1 << 18
+
+
 def compressed_image_size(data: bytes) -> Optional[Tuple[int, int]]:
     """``(width, height)`` px read from the header of JPEG, PNG, BMP, WebP or PNM bytes.
 
@@ -215,6 +219,12 @@ def compressed_image_size(data: bytes) -> Optional[Tuple[int, int]]:
     return None
 
 
+def compressed_msg_size(msg: CompressedImage) -> Optional[Tuple[int, int]]:
+    """``(width, height)`` px of a ``sensor_msgs/CompressedImage`` from its header bytes (the
+    first 256 kB), without decoding it; None where the header does not give it."""
+    return compressed_image_size(_as_bytes_view(msg.data)[:HEADER_BYTES].tobytes())
+
+
 def compressed_to_bgr(msg: CompressedImage, max_pixels: int = DEFAULT_MAX_IMAGE_PIXELS
                       ) -> np.ndarray:
     """Decode a ``sensor_msgs/CompressedImage`` (JPEG, PNG, ...) to ``(H, W, 3)`` uint8 BGR.
@@ -233,7 +243,7 @@ def compressed_to_bgr(msg: CompressedImage, max_pixels: int = DEFAULT_MAX_IMAGE_
     data = _as_bytes_view(msg.data)
     if data.size == 0:
         raise MessageError('compressed image has no data')
-    size = compressed_image_size(data[:1 << 18].tobytes())
+    size = compressed_image_size(data[:HEADER_BYTES].tobytes())
     if size is not None:
         check_pixel_count(size[0], size[1], max_pixels, 'compressed image (header)')
     try:

@@ -1,6 +1,7 @@
 """The console's ROS side: a node that watches the tracker's topics and sends it inits / reset.
 
-It subscribes to the camera image (the tracker's own input topic) and to the tracker's
+It subscribes to the camera image (the tracker's own input topic, raw or, with
+``image_transport:=compressed``, the camera's compressed stream) and to the tracker's
 ``~/status``, ``~/bbox`` and ``~/position``; it publishes on the tracker's ``~/init_box`` and
 ``~/init_point`` and calls its ``~/reset`` service. Nothing else connects the two
 (docs/operator.md). Callbacks run in the ROS executor's thread; the web side reads snapshots
@@ -19,13 +20,15 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, Point32, PointStamped, PolygonStamped
 from rclpy.node import Node
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 from std_srvs.srv import Trigger
 
 from siamsa_core.errors import ConfigError
-from siamsa_ros.conversions import MessageError, image_to_bgr, stamp_to_ns
+from siamsa_ros.conversions import (MessageError, compressed_msg_size, compressed_to_bgr,
+                                    image_to_bgr, stamp_to_ns)
 from siamsa_ros.node import INIT_QOS, OUTPUT_QOS, image_qos
-from siamsa_ros.params import IMAGE_QOS_PROFILES, NODE_NAME, ParamSpec, _descriptor
+from siamsa_ros.params import (IMAGE_QOS_PROFILES, IMAGE_TRANSPORTS, NODE_NAME, ParamSpec,
+                               _descriptor)
 
 CONSOLE_NODE_NAME = 'siamsa_console'
 LOOPBACK_HOSTS = ('127.0.0.1', '::1', 'localhost')
@@ -45,6 +48,10 @@ CONSOLE_PARAMETERS = (
               '/init_point and its service <tracker>/reset'),
     ParamSpec('image_qos', 'sensor_data', 'QoS of the image subscription (as the tracker\'s '
               'image_qos)', choices=IMAGE_QOS_PROFILES),
+    ParamSpec('image_transport', 'raw', 'raw: sensor_msgs/Image on image_raw; compressed: '
+              'sensor_msgs/CompressedImage on image_raw/compressed (the camera\'s JPEG stream: '
+              'a 30 to 60 kB message over DDS in place of 1.44 MB at 800x600)',
+              choices=IMAGE_TRANSPORTS),
     ParamSpec('max_fps', 10.0, 'most images a second sent to the browser (each is JPEG-'
               'encoded once for all browsers)', 'Hz', minimum=0.5, maximum=120.0),
     ParamSpec('max_width_px', 640, 'images wider than this are shrunk by the smallest whole '
@@ -67,6 +74,7 @@ class ConsoleSettings:
     token: str = ''
     tracker: str = NODE_NAME
     image_qos: str = 'sensor_data'
+    image_transport: str = 'raw'
     max_fps: float = 10.0
     max_width_px: int = 640
     jpeg_quality: int = 80
@@ -79,6 +87,9 @@ class ConsoleSettings:
             raise ConfigError(f'host {self.host!r} is reachable from other machines: set a '
                               f'token (-p token:=... or ${TOKEN_ENV}, at least '
                               f'{MIN_TOKEN_CHARS} characters) or listen on 127.0.0.1')
+        if self.image_transport not in IMAGE_TRANSPORTS:
+            raise ConfigError(f'image_transport must be one of {IMAGE_TRANSPORTS}, got '
+                              f'{self.image_transport!r}')
         if not self.tracker or self.tracker.startswith('~'):
             raise ConfigError(f'tracker must name the tracker node, got {self.tracker!r}')
 
@@ -209,16 +220,24 @@ class ConsoleBridge(Node):
         snapshot.
         """
         if self.viewers > 0 and self._image_sub is None:
+            compressed = self.settings.image_transport == 'compressed'
             self._image_sub = self.create_subscription(
-                Image, 'image_raw', self._on_image, image_qos(self.settings.image_qos))
+                CompressedImage if compressed else Image, self._image_topic,
+                self._on_compressed if compressed else self._on_image,
+                image_qos(self.settings.image_qos))
         elif self.viewers <= 0 and self._image_sub is not None:
             self.destroy_subscription(self._image_sub)
             self._image_sub = None
 
     @property
+    def _image_topic(self) -> str:
+        return ('image_raw/compressed' if self.settings.image_transport == 'compressed'
+                else 'image_raw')
+
+    @property
     def image_topic(self) -> str:
         """The camera topic's resolved name (subscribed only while a browser is connected)."""
-        return self.resolve_topic_name('image_raw')
+        return self.resolve_topic_name(self._image_topic)
 
     # -- from the tracker ------------------------------------------------------------------
     def _notify(self, kind: str, payload: Any) -> None:
@@ -226,9 +245,22 @@ class ConsoleBridge(Node):
             listener(kind, payload)
 
     def _on_image(self, msg: Image) -> None:
+        self._show(msg, (int(msg.width), int(msg.height)), image_to_bgr)
+
+    def _on_compressed(self, msg: CompressedImage) -> None:
+        # The size from the JPEG / PNG header, so the camera's size is known (clicks and boxes
+        # are checked against it) also for images that are not decoded.
+        size = compressed_msg_size(msg)
+        self._show(msg, size, compressed_to_bgr)
+
+    def _show(self, msg: Any, size_wh: Optional[Tuple[int, int]],
+              decode: Callable[[Any], Any]) -> None:
+        """Count a camera image of ``size_wh`` px; JPEG-encode it for the browsers when one is
+        connected and the rate gate lets it through (``decode``: message -> BGR array)."""
         now = time.monotonic()
         with self._lock:
-            self._snapshot.image_wh = (int(msg.width), int(msg.height))
+            if size_wh is not None:
+                self._snapshot.image_wh = size_wh
             self._snapshot.frames += 1
         if self.viewers == 0:
             return
@@ -238,10 +270,12 @@ class ConsoleBridge(Node):
         import cv2
 
         try:
-            image = image_to_bgr(msg)
+            image = decode(msg)
         except MessageError as exc:
             self.get_logger().warning(f'image not shown: {exc}', throttle_duration_sec=5.0)
             return
+        with self._lock:
+            self._snapshot.image_wh = (int(image.shape[1]), int(image.shape[0]))
         image = display_image(image, self.settings.max_width_px)
         ok, encoded = cv2.imencode('.jpg', image,
                                    [cv2.IMWRITE_JPEG_QUALITY, self.settings.jpeg_quality])

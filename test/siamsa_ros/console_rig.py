@@ -7,12 +7,13 @@ import re
 import threading
 import time
 
+import cv2
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from siamsa_ros.node import OUTPUT_QOS
 from test.siamsa_ros.processes import NodeProcess
@@ -39,17 +40,20 @@ def camera_frame(t_s, background, width=800, height=600):
 
 class Camera(threading.Thread):
     """Publishes ``bgr8`` frames on ``/image_raw`` (and ``/camera_info``, fx = 700 px) at
-    ``rate_hz`` until :meth:`stop`."""
+    ``rate_hz`` until :meth:`stop`; with ``compressed`` also JPEG (quality 80) on
+    ``/image_raw/compressed`` while someone subscribes to it, as image_transport's compressed
+    plugin does."""
 
-    def __init__(self, node, rate_hz=10.0, width=800, height=600):
+    def __init__(self, node, rate_hz=10.0, width=800, height=600, compressed=False):
         super().__init__(daemon=True, name='camera')
         self.pub = node.create_publisher(Image, '/image_raw', 10)
+        self.compressed_pub = (node.create_publisher(CompressedImage, '/image_raw/compressed', 10)
+                               if compressed else None)
+        self.encode_s, self.encoded = 0.0, 0  # JPEG encoding for the compressed topic
         self.info_pub = node.create_publisher(CameraInfo, '/camera_info', 10)
         self.info = make_camera_info(700.0, 700.0, (width - 1) / 2, (height - 1) / 2, width,
                                      height)
         self.rate_hz, self.width, self.height = rate_hz, width, height
-        import cv2
-
         # A smooth, seeded background (blurred noise): scenery, not a texture that the
         # tracker could prefer to the target.
         rng = np.random.default_rng(0)
@@ -83,6 +87,15 @@ class Camera(threading.Thread):
             if len(self.times_s) > 200:
                 del self.times_s[min(self.times_s)]
             self.pub.publish(make_image(frame, stamp_ns))
+            if self.compressed_pub is not None and self.compressed_pub.get_subscription_count():
+                start = time.perf_counter()
+                message = CompressedImage(format='bgr8; jpeg compressed bgr8', data=cv2.imencode(
+                    '.jpg', frame, [cv2.IMWRITE_JPEG_QUALITY, 80])[1].tobytes())
+                message.header.stamp.sec, message.header.stamp.nanosec = divmod(
+                    stamp_ns, 1_000_000_000)
+                self.encode_s += time.perf_counter() - start
+                self.encoded += 1
+                self.compressed_pub.publish(message)
             self.sent += 1
             next_s += period
             self._halt.wait(max(0.0, next_s - time.monotonic()))
@@ -114,7 +127,7 @@ class StatusRecorder(Node):
 class RosSide:
     """A private rclpy context with the camera and the recorder, spun in a thread."""
 
-    def __init__(self, rate_hz=10.0):
+    def __init__(self, rate_hz=10.0, compressed=False):
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = Node('camera', context=self.context)
@@ -124,7 +137,7 @@ class RosSide:
         self.executor.add_node(self.recorder)
         self.spinner = threading.Thread(target=self.executor.spin, daemon=True, name='spin')
         self.spinner.start()
-        self.camera = Camera(self.node, rate_hz)
+        self.camera = Camera(self.node, rate_hz, compressed=compressed)
 
     def wait_for(self, condition, timeout_s, poll_s=0.05):
         """Wait until ``condition()`` holds (True) or the deadline passes (False)."""

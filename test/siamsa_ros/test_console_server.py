@@ -299,3 +299,48 @@ def test_the_bridge_subscribes_to_the_camera_only_while_a_browser_is_connected()
         bridge.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_the_compressed_transport_shows_the_cameras_jpeg_stream():
+    import cv2
+    import numpy as np
+    import rclpy
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import CompressedImage
+
+    from siamsa_ros.console.bridge import ConsoleBridge
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        bridge = ConsoleBridge(context=context, parameter_overrides=[
+            Parameter('image_transport', value='compressed')])
+        assert bridge.image_topic == '/image_raw/compressed'
+        bridge.viewers = 1
+        bridge.sync_image_subscription()
+        subscribed = [s for s in bridge.subscriptions if s.topic_name == bridge.image_topic]
+        assert len(subscribed) == 1 and subscribed[0].msg_type is CompressedImage
+        image = np.zeros((600, 800, 3), np.uint8)
+        image[100:200, 300:420] = (0, 0, 255)
+        msg = CompressedImage(format='jpeg', data=cv2.imencode('.jpg', image)[1].tobytes())
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
+        bridge._on_compressed(msg)
+        snap = bridge.snapshot()
+        assert snap.image_wh == (800, 600) and snap.jpeg_wh == (400, 300)
+        assert snap.jpeg_stamp_ns == 12_000_000_345 and snap.frames == 1
+        shown = cv2.imdecode(np.frombuffer(snap.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        assert shown[75, 180, 2] > 200 and shown[10, 10].max() < 30  # the red patch, halved
+        # without a browser nothing is decoded; the size still comes from the header
+        bridge.viewers = 0
+        bridge._on_compressed(msg)
+        assert bridge.snapshot().frames == 2
+        # garbage is logged and not shown
+        bridge.viewers = 1
+        bridge._next_encode_s = 0.0
+        bridge._on_compressed(CompressedImage(format='jpeg', data=b'not an image'))
+        assert bridge.snapshot().jpeg == snap.jpeg
+        bridge.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    with pytest.raises(ConfigError, match='image_transport'):
+        ConsoleSettings(image_transport='theora')
