@@ -193,3 +193,12 @@ def test_header_parsing_takes_linear_time_on_hostile_bytes():
         small, large = cost_s(pattern(4000)), cost_s(pattern(32000))
         assert large <= 24 * small, (pattern(8)[:8], small, large)
     assert compressed_image_size(b'P6\n# c\n 12 # x\n 7\n255\n') == (12, 7)
+
+
+def test_a_compressed_messages_size_comes_from_its_header_without_decoding():
+    from siamsa_ros.conversions import compressed_msg_size
+
+    image = np.zeros((37, 53, 3), np.uint8)
+    jpeg = CompressedImage(format='jpeg', data=cv2.imencode('.jpg', image)[1].tobytes())
+    assert compressed_msg_size(jpeg) == (53, 37)
+    assert compressed_msg_size(CompressedImage(format='jpeg', data=b'garbage')) is None
