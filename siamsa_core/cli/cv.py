@@ -88,6 +88,11 @@ def register(commands: argparse._SubParsersAction) -> None:
                         help='with --train: stop each fold run after epoch N (resume later)')
     parser.add_argument('--train-root', default=os.path.join('runs', 'cv_train'),
                         help='folder of the fold runs (default runs/cv_train)')
+    parser.add_argument('--generic-prior', type=float, metavar='W',
+                        help='score SiamSA models (checkpoints and recipe fold models) with '
+                        'the frozen-feature correlation mixed into their foreground scores at '
+                        'weight W in [0, 1] (siamsa_core.tracking.generic_prior); the box stays '
+                        'the network\'s')
     parser.add_argument('--head-weight', type=float, metavar='W',
                         help='score the recipes\' fold models as copies with this '
                         'head_logit_weight (a correlation-prior recipe\'s post-training '
@@ -152,9 +157,26 @@ def _siamsa_entry(spec: Dict[str, Any], args: argparse.Namespace, tracks):
     fingerprint = {'checkpoint_sha256': file_sha256(path), 'backend': loaded.choice.backend,
                    'precision': loaded.choice.precision,
                    'tracker': json.loads(json.dumps(config.__dict__, default=str))}
-    backend = loaded.backend
+    backend, fingerprint = _with_generic_prior(loaded.backend, fingerprint, args)
     return ProtocolTracker(spec['label'], lambda: siamsa_core.SiamSATracker(backend, config),
                            False, fingerprint, seen)
+
+
+def _with_generic_prior(backend, fingerprint: Dict[str, Any], args: argparse.Namespace):
+    """``(backend, fingerprint)``, wrapped by :class:`GenericPriorBackend` with
+    ``--generic-prior`` (one frozen feature network per run, shared)."""
+    if args.generic_prior is None:
+        return backend, fingerprint
+    from siamsa_core.network.frozen import imagenet_features
+    from siamsa_core.tracking.generic_prior import GenericPriorBackend
+
+    if getattr(args, '_frozen_features', None) is None:
+        args._frozen_features = imagenet_features(args.threads, args.backend)
+    features = args._frozen_features
+    wrapped = GenericPriorBackend(backend, features, args.generic_prior)
+    return wrapped, dict(fingerprint, generic_prior={
+        'weight': args.generic_prior, 'template_cells': wrapped.template_cells,
+        'runtime': features.runtime, 'features': features.provenance()})
 
 
 def _xcorr_entry(spec: Dict[str, Any], args: argparse.Namespace):
@@ -234,6 +256,8 @@ def _settings_suffix(args: argparse.Namespace) -> str:
     items = sorted(args.tracker_set or [])
     if args.head_weight is not None:
         items.append(f'head_logit_weight={args.head_weight:g}')
+    if args.generic_prior is not None:
+        items.append(f'generic_prior={args.generic_prior:g}')
     if not items:
         return ''
     text = json.dumps(items).encode('utf-8')
@@ -246,7 +270,8 @@ def _scores_key(args: argparse.Namespace, recipe, fold) -> Dict[str, Any]:
 
     return {'recipe_sha256': file_sha256(recipe['config']), 'fold_tracks': list(fold.keys),
             'backend': args.backend, 'precision': args.precision,
-            'tracker_set': list(args.tracker_set or []), 'head_weight': args.head_weight}
+            'tracker_set': list(args.tracker_set or []), 'head_weight': args.head_weight,
+            **({} if args.generic_prior is None else {'generic_prior': args.generic_prior})}
 
 
 def _read_record(path: Optional[str]) -> Optional[Dict[str, Any]]:
@@ -389,10 +414,10 @@ def _recipe_entries(recipe, folds, args, perturbations):
                                             precision=args.precision, threads=args.threads),
                                 MISSING_MODEL_HINT)
         tracker = tracker_config(loaded.backend, args.tracker_set)
-        backend = loaded.backend
         fingerprint = {'checkpoint_sha256': file_sha256(path), 'backend': loaded.choice.backend,
                        'precision': loaded.choice.precision,
                        'tracker': json.loads(json.dumps(tracker.__dict__, default=str))}
+        backend, fingerprint = _with_generic_prior(loaded.backend, fingerprint, args)
         entries.append(ProtocolTracker(
             label, (lambda b=backend, c=tracker: siamsa_core.SiamSATracker(b, c)), False,
             fingerprint, set(), tracks=set(fold.keys),
@@ -505,6 +530,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError('--train needs a --recipe')
     if args.head_weight is not None and not (recipes and 0.0 <= args.head_weight <= 1.0):
         raise ConfigError('--head-weight needs a --recipe and a value in [0, 1]')
+    if args.generic_prior is not None and not 0.0 <= args.generic_prior <= 1.0:
+        raise ConfigError('--generic-prior needs a value in [0, 1]')
     if args.train:
         _train_recipes(recipes, folds, all_tracks, args)
     threads = configure_threads(args.threads)

@@ -53,6 +53,7 @@ def test_bad_arguments_fail_before_any_run(tmp_path):
     assert main(base + ['--trackers', 'nano', '--reference', 'vit']) == 2
     assert main(base + ['--trackers', 'nano', '--train']) == 2
     assert main(base + ['--trackers', 'nano', '--head-weight', '0.5']) == 2
+    assert main(base + ['--trackers', 'nano', '--generic-prior', '1.5']) == 2
     assert main(base + ['--trackers', 'nano', '--recipe', str(tmp_path / 'none.json')]) == 2
     assert main(base + ['--trackers', 'nano', '--inits', 'wobble', '--peers', PEERS]) == 2
     assert main(base + ['--trackers', 'nano', '--tracks', 'train/nope']) == 2
