@@ -88,6 +88,10 @@ def register(commands: argparse._SubParsersAction) -> None:
                         help='with --train: stop each fold run after epoch N (resume later)')
     parser.add_argument('--train-root', default=os.path.join('runs', 'cv_train'),
                         help='folder of the fold runs (default runs/cv_train)')
+    parser.add_argument('--xcorr-set', action='append', default=[], metavar='KEY=JSON',
+                        help='change one setting of the xcorr tracker (siamsa_core.tracking.'
+                        'correlation.CorrelationConfig; repeatable); its label becomes '
+                        'xcorr+<hash of the settings>, so variants keep their own results')
     parser.add_argument('--generic-prior', type=float, metavar='W',
                         help='score SiamSA models (checkpoints and recipe fold models) with '
                         'the frozen-feature correlation mixed into their foreground scores at '
@@ -109,7 +113,15 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def _tracker_specs(text: str, checkpoint: Optional[str]) -> List[Dict[str, Any]]:
+def _xcorr_suffix(items: Optional[List[str]]) -> str:
+    """``''``, or ``+<hash>`` of the ``--xcorr-set`` options (a variant's label)."""
+    if not items:
+        return ''
+    return '+' + hashlib.sha256(json.dumps(sorted(items)).encode('utf-8')).hexdigest()[:10]
+
+
+def _tracker_specs(text: str, checkpoint: Optional[str],
+                   xcorr_set: Optional[List[str]] = None) -> List[Dict[str, Any]]:
     specs = []
     for item in (t.strip() for t in text.split(',')):
         if not item:
@@ -123,7 +135,7 @@ def _tracker_specs(text: str, checkpoint: Optional[str]) -> List[Dict[str, Any]]
             label = label or os.path.splitext(os.path.basename(path))[0]
             specs.append({'kind': 'siamsa', 'label': label, 'checkpoint': path})
         elif item == XCORR:
-            specs.append({'kind': XCORR, 'label': item})
+            specs.append({'kind': XCORR, 'label': item + _xcorr_suffix(xcorr_set)})
         else:
             specs.append({'kind': 'peer', 'label': item})
     if not specs:
@@ -184,8 +196,11 @@ def _xcorr_entry(spec: Dict[str, Any], args: argparse.Namespace):
     from siamsa_core.runs.cv import ProtocolTracker, plain_data
     from siamsa_core.tracking.correlation import CorrelationConfig, CorrelationTracker
 
+    from siamsa_core.cli.common import dataclass_overrides
+
+    config = CorrelationConfig(**dataclass_overrides(CorrelationConfig, args.xcorr_set,
+                                                     'xcorr setting'))
     features = imagenet_features(args.threads, args.backend)
-    config = CorrelationConfig()
     fingerprint = {'tracker': XCORR, 'runtime': features.runtime,
                    'config': plain_data(config.__dict__), 'features': features.provenance()}
     print(f'{spec["label"]}: SiamFC-3s on frozen ImageNet features ({features.runtime}), no '
@@ -518,7 +533,8 @@ def run(args: argparse.Namespace) -> int:
     tracks = _select_tracks(all_tracks, args.tracks)
     perturbations = perturbations_by_name(None if args.inits == 'all'
                                           else [n for n in args.inits.split(',') if n])
-    specs = _tracker_specs(args.trackers, args.checkpoint) if args.trackers else []
+    specs = (_tracker_specs(args.trackers, args.checkpoint, args.xcorr_set) if args.trackers
+             else [])
     recipes = _recipe_specs(args.recipe)
     labels = [s['label'] for s in specs] + [r['label'] for r in recipes]
     if len(set(labels)) != len(labels):

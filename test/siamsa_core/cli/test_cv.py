@@ -167,3 +167,16 @@ def test_the_training_free_correlation_tracker_runs_on_every_track_as_unseen(tmp
                                                                      'train/bravo'}
     assert all(0.0 <= v <= 1.0 for v in report['per_track_auc'].values())
     assert (tmp_path / 'cv' / 'xcorr' / 'shift+3' / 'train' / 'alpha.txt').is_file()
+
+
+def test_an_xcorr_variant_gets_its_own_label_and_bad_settings_fail(tmp_path):
+    datasets = tmp_path / 'datasets'
+    _synthetic_collection(str(datasets / 'train'), ['alpha', 'bravo'], frames=3)
+    base = ['cv', '--datasets', str(datasets), '--collections', 'train', '--folds', '2',
+            '--trackers', 'xcorr', '--reference', '', '--inits', 'release', '--threads', '1',
+            '--out', str(tmp_path / 'cv')]
+    assert main(base + ['--xcorr-set', 'scale_step=1.1', '--json', str(tmp_path / 'v.json')]) == 0
+    (label,) = json.loads((tmp_path / 'v.json').read_text())['trackers']
+    assert label.startswith('xcorr+') and (tmp_path / 'cv' / label / 'release').is_dir()
+    assert main(base + ['--xcorr-set', 'wobble=1']) == 2
+    assert main(base + ['--xcorr-set', 'scale_lr=0']) == 2
