@@ -30,6 +30,7 @@ from siamsa_core.evaluation.folds import (TRACK_COLLECTIONS, Fold, InitPerturbat
                                           fold_summary)
 from siamsa_core.evaluation.metrics import evaluate_video
 from siamsa_core.runs.ope import release_init_box, track_frames, write_results
+from siamsa_core.tracking.correlation import CorrelationConfig
 
 FINGERPRINT_FILE = 'tracker.json'
 
@@ -64,17 +65,23 @@ class ProtocolTracker:
             raise ConfigError(f'tracker label {self.label!r}: use letters, digits and ._-+@')
 
 
+# Fingerprint keys that hold a settings dataclass's fields, and that dataclass.
+_SETTINGS_KEYS = (('tracker', TrackerConfig), ('config', CorrelationConfig))
+
+
 def _without_new_defaults(wanted: Dict[str, Any], stored: Dict[str, Any]) -> Dict[str, Any]:
-    """``wanted`` without the tracker settings that ``stored`` predates and that hold their
-    default: a setting added later is off by default (the earlier behaviour), so it does not
-    make the earlier results another tracker's."""
-    tracker, before = wanted.get('tracker'), stored.get('tracker')
-    if not (isinstance(tracker, dict) and isinstance(before, dict)):
-        return wanted
-    defaults = plain_data(TrackerConfig().__dict__)
-    kept = {k: v for k, v in tracker.items()
-            if k in before or k not in defaults or v != defaults[k]}
-    return dict(wanted, tracker=kept)
+    """``wanted`` without the settings (a SiamSA tracker's, the xcorr tracker's) that ``stored``
+    predates and that hold their default: a setting added later is off by default (the earlier
+    behaviour), so it does not make the earlier results another tracker's."""
+    for key, settings in _SETTINGS_KEYS:
+        values, before = wanted.get(key), stored.get(key)
+        if not (isinstance(values, dict) and isinstance(before, dict)):
+            continue
+        defaults = plain_data(settings().__dict__)
+        kept = {k: v for k, v in values.items()
+                if k in before or k not in defaults or v != defaults[k]}
+        wanted = dict(wanted, **{key: kept})
+    return wanted
 
 
 def plain_data(value: Any) -> Any:

@@ -11,8 +11,9 @@ accuracy issue measured localising better than trained heads on unseen sequences
 Per frame, with ``s_z = sqrt((w + p)(h + p))``, ``p = context_amount (w + h)`` (image px):
 
 1. The search crops: side ``s_x * k`` image px for every scale factor ``k`` of
-   ``scale_step ** (-1, 0, 1)`` (``s_x = s_z * instance_size / exemplar_size``), resized to
-   ``instance_size`` px, centred on the last centre, padded with the init image's mean colour.
+   ``scale_step ** (-1, 0, 1)`` (with ``scale_count`` 3; ``s_x = s_z * instance_size /
+   exemplar_size``), resized to ``instance_size`` px, centred on the last centre, padded with
+   the init image's mean colour.
 2. ``r_k = xcorr(features(z), features(x_k))``: ``(R, R)`` per scale (``R = 17`` for stride 8),
    upsampled bicubically by ``response_up``; the scales other than 1 are multiplied by
    ``scale_penalty``; the scale with the highest peak wins.
@@ -58,7 +59,8 @@ class CorrelationConfig:
         exemplar_size / instance_size: template / search crop sides, px.
         context_amount: context margin around the target, fraction of ``w + h``.
         stride: output stride of the features on the crops, px.
-        scale_step: ratio of neighbouring search scales (three scales: ``step ** -1, 1, step``).
+        scale_step: ratio of neighbouring search scales.
+        scale_count: how many search scales, odd (3: ``step ** -1, 1, step``).
         scale_penalty: factor on the peaks of the two changed scales.
         scale_lr: how far the size follows the winning scale per frame (0..1].
         window_influence: weight of the Hanning window in the blended response (0..1).
@@ -77,6 +79,7 @@ class CorrelationConfig:
     context_amount: float = 0.5
     stride: int = 8
     scale_step: float = 1.0375
+    scale_count: int = 3
     scale_penalty: float = 0.9745
     scale_lr: float = 0.59
     window_influence: float = 0.176
@@ -92,15 +95,17 @@ class CorrelationConfig:
             raise ConfigError('need instance_size > exemplar_size > 0, stride > 0 and '
                               f'response_up >= 1, got {self.instance_size}, '
                               f'{self.exemplar_size}, {self.stride}, {self.response_up}')
-        if not (self.scale_step >= 1.0 and 0 < self.scale_penalty <= 1.0
+        if not (self.scale_count >= 1 and self.scale_count % 2 == 1 and self.scale_step >= 1.0
+                and 0 < self.scale_penalty <= 1.0
                 and 0 < self.scale_lr <= 1.0 and 0 <= self.window_influence <= 1.0
                 and self.context_amount >= 0 and 0 < self.min_scale <= 1.0 <= self.max_scale):
             raise ConfigError(f'CorrelationConfig out of range: {self}')
 
     @property
     def scales(self) -> np.ndarray:
-        """The three search scale factors ``(3,)``, smallest first."""
-        return self.scale_step ** np.array([-1.0, 0.0, 1.0])
+        """The search scale factors ``(scale_count,)``, smallest first (1 in the middle)."""
+        half = self.scale_count // 2
+        return self.scale_step ** np.arange(-half, half + 1, dtype=np.float64)
 
 
 @dataclass

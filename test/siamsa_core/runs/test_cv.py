@@ -138,3 +138,14 @@ def test_a_setting_added_later_at_its_default_keeps_earlier_results(tmp_path, tr
     with pytest.raises(ConfigError, match='holds results of another'):
         run_protocol([ProtocolTracker('t', _Still, fingerprint=changed)], tracks, inits,
                      str(tmp_path))
+
+
+def test_an_xcorr_setting_added_later_at_its_default_keeps_earlier_results():
+    from siamsa_core.runs.cv import fingerprints_match
+
+    stored = {'tracker': 'xcorr', 'config': {'scale_step': 1.0375}}
+    assert fingerprints_match({'tracker': 'xcorr', 'config': {'scale_step': 1.0375,
+                                                              'scale_count': 3}}, stored)
+    assert not fingerprints_match({'tracker': 'xcorr', 'config': {'scale_step': 1.0375,
+                                                                  'scale_count': 5}}, stored)
+    assert not fingerprints_match({'tracker': 'xcorr', 'config': {'scale_step': 1.1}}, stored)

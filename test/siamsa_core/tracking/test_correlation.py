@@ -104,6 +104,10 @@ def test_bad_settings_and_inputs_are_refused():
         CorrelationConfig(scale_lr=0.0)
     with pytest.raises(ConfigError):
         CorrelationConfig(exemplar_size=300)
+    with pytest.raises(ConfigError):
+        CorrelationConfig(scale_count=4)
+    assert np.allclose(CorrelationConfig(scale_count=5, scale_step=1.1).scales,
+                       1.1 ** np.arange(-2, 3))
     tracker = CorrelationTracker(block_features)
     with pytest.raises(NotInitializedError):
         tracker.update(frame(0, 0))
