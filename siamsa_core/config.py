@@ -376,6 +376,12 @@ class TrackerConfig:
         reacquire_max_growth: a candidate that scores higher at the larger size grows the
             searched size by half a step (the target grew while lost: the vehicle drifts on),
             up to this, ln, over the size at the loss (0: never).
+        reacquire_rescale: with ``size_source='flow'``, the re-locked box's size is the last
+            trusted box's times the flow's scale from that frame to the re-lock frame (when it
+            measures one within ``reacquire_max_growth``), instead of the size searched for:
+            the vehicle coasts on while lost, so the target has grown since (stress profile,
+            selection seeds: re-locked boxes 8 to 20 % small before, a range that long for the
+            rest of the approach). False: the size searched for.
     """
 
     exemplar_size: int = geometry.EXEMPLAR_SIZE
@@ -409,6 +415,7 @@ class TrackerConfig:
     reacquire_frames: int = 2
     reacquire_scale_step: float = 0.5
     reacquire_max_growth: float = 0.7
+    reacquire_rescale: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'score_weights', tuple(float(w) for w in self.score_weights))

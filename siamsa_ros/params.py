@@ -173,6 +173,10 @@ PARAMETERS = (
               'that scores higher larger grows the searched size by half a step, up to this '
               'over the size at the loss (the target grew while lost); 0 = never', 'ln',
               minimum=0.0, maximum=5.0),
+    ParamSpec('reacquire_rescale', _TRACKER_DEFAULTS.reacquire_rescale, 'with size_source '
+              'flow: the re-locked box\'s size is the last trusted box\'s times the flow\'s '
+              'scale from that frame to the re-lock frame (the target grew while lost); false = '
+              'the size searched for', ''),
     ParamSpec('frame_buffer_size', 10, 'recent images kept so that a stamped init box can '
               'start on the image with its stamp', 'frames', minimum=1, maximum=300),
     ParamSpec('max_image_pixels', 4096 * 4096, 'largest image accepted (width x height, raw '
@@ -234,6 +238,7 @@ class NodeSettings:
     reacquire_frames: int = DEFAULTS['reacquire_frames']
     reacquire_scale_step: float = DEFAULTS['reacquire_scale_step']
     reacquire_max_growth: float = DEFAULTS['reacquire_max_growth']
+    reacquire_rescale: bool = DEFAULTS['reacquire_rescale']
     frame_buffer_size: int = DEFAULTS['frame_buffer_size']
     max_image_pixels: int = DEFAULTS['max_image_pixels']
     frame_buffer_mb: int = DEFAULTS['frame_buffer_mb']
@@ -347,6 +352,7 @@ def tracker_config(settings: NodeSettings, backend: Any) -> TrackerConfig:
                                 reacquire_frames=settings.reacquire_frames,
                                 reacquire_scale_step=settings.reacquire_scale_step,
                                 reacquire_max_growth=settings.reacquire_max_growth,
+                                reacquire_rescale=settings.reacquire_rescale,
                                 **overrides)
 
 

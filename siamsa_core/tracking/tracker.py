@@ -74,6 +74,9 @@ class TrackerState:
             ``reacquire_score`` (re-acquisition on only; None before one), image px: where the
             search starts at a loss (the frames just before a loss are often already wrong).
         trusted_size_wh: its size ``(w, h)``, image px: the size searched for at a loss.
+        trusted_gray: that frame in grey (``size_source == 'flow'`` with re-acquisition only;
+            read-only): the re-locked box's scale is measured against it
+            (``TrackerConfig.reacquire_rescale``).
     """
 
     center_xy: np.ndarray
@@ -99,9 +102,10 @@ class TrackerState:
     candidate_hits: int = 0
     trusted_center_xy: Optional[np.ndarray] = None
     trusted_size_wh: Optional[np.ndarray] = None
+    trusted_gray: Optional[np.ndarray] = None
 
     def copy(self) -> 'TrackerState':
-        """Return an independent copy (the template features and the grey frame are shared:
+        """Return an independent copy (the template features and the grey frames are shared:
         they are replaced, never changed in place)."""
         return dataclasses.replace(self, center_xy=self.center_xy.copy(),
                                    size_wh=self.size_wh.copy(),
@@ -326,7 +330,8 @@ class SiamSATracker:
         elif cfg.reacquire_score > 0 and best_score >= cfg.reacquire_score:
             new_state = dataclasses.replace(new_state,
                                             trusted_center_xy=new_state.center_xy.copy(),
-                                            trusted_size_wh=new_state.size_wh.copy())
+                                            trusted_size_wh=new_state.size_wh.copy(),
+                                            trusted_gray=gray)
         result = TrackResult(new_state.box_xywh, best_score, status, new_state.frame_index)
         return self._updated_template(new_state, image, result), result
 
@@ -468,15 +473,16 @@ class SiamSATracker:
             return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.LOST, index)
         # The re-locked box takes the size at the loss, not the regressed one: the network's
         # regression follows a size change only part of the way and reads this model's boxes
-        # 5 to 15 % small, which the range would inherit (a loss is short and the controller
-        # does not approach while lost).
-        size = expected.copy()
+        # 5 to 15 % small, which the range would inherit. The vehicle coasts on while lost,
+        # though (10 % closer over a half-second loss at the approach speed), so with the flow
+        # that size is rescaled by the flow from the last trusted frame to this one.
+        size = self._relocked_size(state, gray, found, expected, img_w, img_h)
         new_state = dataclasses.replace(
             state, center_xy=found, size_wh=size, score=value, frames_below_lost=0,
             frame_index=index, size_rate=np.zeros(2), gray=gray, searching=False,
             lost_center_xy=None, lost_size_wh=None, lost_scale0=None, search_index=0,
             candidate_hits=0,
-            trusted_center_xy=found.copy(), trusted_size_wh=size.copy())
+            trusted_center_xy=found.copy(), trusted_size_wh=size.copy(), trusted_gray=gray)
         return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.REACQUIRED, index)
 
     def _aspect_limited(self, size_wh: np.ndarray, new_w: float, new_h: float
@@ -492,6 +498,28 @@ class SiamSATracker:
     def _gray(self, image: np.ndarray) -> Optional[np.ndarray]:
         """The frame in grey for ``size_source='flow'`` (once per frame), else ``None``."""
         return flow_scale.to_gray(image) if self.config.size_source == 'flow' else None
+
+    def _relocked_size(self, state: TrackerState, gray: Optional[np.ndarray],
+                       found_xy: np.ndarray, expected_wh: np.ndarray, img_w: int,
+                       img_h: int) -> np.ndarray:
+        """The re-locked box's size ``(w, h)``, px: ``expected_wh`` (the size searched for),
+        or with ``reacquire_rescale`` the last trusted box's size times the flow's scale from
+        that frame to this one, at the candidate ``found_xy`` (when the flow measures it within
+        ``reacquire_max_growth`` of the trusted size; the aspect ratio stays the trusted one).
+        """
+        size = np.array(expected_wh, np.float64)
+        trusted_gray, center, trusted = (state.trusted_gray, state.trusted_center_xy,
+                                         state.trusted_size_wh)
+        if (not self.config.reacquire_rescale or gray is None or trusted_gray is None
+                or center is None or trusted is None or trusted_gray.shape != gray.shape):
+            return size
+        box = (center[0] - trusted[0] / 2, center[1] - trusted[1] / 2, trusted[0], trusted[1])
+        shift = (float(found_xy[0] - center[0]), float(found_xy[1] - center[1]))
+        measured = flow_scale.measure_scale(trusted_gray, gray, box, shift)
+        if measured is None or abs(np.log(measured.scale)) > self.config.reacquire_max_growth:
+            return size
+        return np.array(self._clipped_size(float(trusted[0] * measured.scale),
+                                           float(trusted[1] * measured.scale), img_w, img_h))
 
     def _clipped_size(self, w: float, h: float, img_w: int, img_h: int) -> Tuple[float, float]:
         """``(w, h)`` bounded to ``[min_size_px, image size]``, px."""
