@@ -112,6 +112,10 @@ class ControllerConfig:
             forgotten on every stop.
         range_integral_gain: the same on Z, 1/s^2.
         max_integral_speed_mps: bound of each axis' integral term, m/s (anti-windup).
+        integral_zone_m: an axis' error enters the integral only while it is within this of
+            the goal, m (0: always). During the approach the range error is a metre or more:
+            integrated, it saturates the range integral, which then carries the vehicle past
+            the standoff at ``max_integral_speed_mps`` (conditional integration).
     """
 
     standoff_m: float = 0.5
@@ -133,6 +137,7 @@ class ControllerConfig:
     lateral_integral_gain: float = 1.5
     range_integral_gain: float = 0.7
     max_integral_speed_mps: float = 0.1
+    integral_zone_m: float = 0.0
 
     def __post_init__(self) -> None:
         require_finite_non_negative(self)
@@ -267,7 +272,10 @@ def command(state: ControllerState, config: ControllerConfig,
                       config.range_integral_gain])
     if np.any(gains > 0):
         if not slowed and state.stamp_ns is not None:
-            integral = integral + error * max(0.0, (now_ns - state.stamp_ns) * 1e-9)
+            zone = config.integral_zone_m
+            inside = np.abs(error) <= zone if zone > 0 else np.ones(3, bool)
+            integral = integral + np.where(inside, error, 0.0) * max(
+                0.0, (now_ns - state.stamp_ns) * 1e-9)
         bound = config.max_integral_speed_mps
         with np.errstate(divide='ignore', invalid='ignore'):
             limit_ms = np.where(gains > 0, bound / np.where(gains > 0, gains, 1.0), 0.0)

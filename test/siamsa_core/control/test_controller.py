@@ -186,3 +186,21 @@ def test_the_integral_term_builds_on_tracking_frames_is_bounded_and_forgotten_on
                                              **FAST), (0.02, 0.0, 0.5), 'tracking',
                      15500 * MS, 15500 * MS)
     assert off.velocity_mps[0] == pytest.approx(2.4 * 0.02)
+
+
+def test_the_integral_zone_leaves_out_errors_far_from_the_goal():
+    # integral_zone_m: an approach's range error (a metre) does not wind the range integral
+    # up; an error within the zone does, per axis.
+    config = ControllerConfig(lateral_integral_gain=1.0, range_integral_gain=1.0,
+                              integral_zone_m=0.1, **FAST)
+    state, _ = command(ControllerState(), config, (0.02, 0.0, 1.5), 'tracking', 0, 0)
+    state, _ = command(state, config, (0.02, 0.0, 1.5), 'tracking', 500 * MS, 500 * MS)
+    assert state.integral_ms == pytest.approx((0.01, 0.0, 0.0))
+    state, _ = command(state, config, (0.2, 0.0, 0.55), 'tracking', 1000 * MS, 1000 * MS)
+    assert state.integral_ms == pytest.approx((0.01, 0.0, 0.025))
+    # 0: every error is integrated (the law before the zone)
+    always = ControllerConfig(lateral_integral_gain=1.0, range_integral_gain=1.0,
+                              integral_zone_m=0.0, **FAST)
+    state, _ = command(ControllerState(), always, (0.02, 0.0, 1.5), 'tracking', 0, 0)
+    state, _ = command(state, always, (0.02, 0.0, 1.5), 'tracking', 500 * MS, 500 * MS)
+    assert state.integral_ms == pytest.approx((0.01, 0.0, 0.1))  # bounded: 0.1 m/s at 1/s^2

@@ -143,3 +143,49 @@ def test_a_candidate_that_looks_best_larger_grows_the_search_size_smaller_is_ref
     _, refused, _ = _run([low] * 3 + [back, back, better], 4, **settings)
     np.testing.assert_allclose(refused.lost_size_wh, at_loss.lost_size_wh)
     assert refused.candidate_hits == 0
+
+
+def _textured(h=240, w=320):
+    """A smooth random texture (corners the flow can follow), BGR uint8."""
+    import cv2
+
+    noise = np.random.default_rng(3).uniform(0, 255, (h // 4, w // 4)).astype(np.float32)
+    grey = cv2.resize(cv2.GaussianBlur(noise, (0, 0), 1.0), (w, h),
+                      interpolation=cv2.INTER_CUBIC)
+    return np.repeat(np.clip(grey, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def _zoomed(image, factor, center_xy):
+    """``image`` magnified by ``factor`` about ``center_xy`` (the target came closer)."""
+    import cv2
+
+    matrix = cv2.getRotationMatrix2D(tuple(float(c) for c in center_xy), 0.0, factor)
+    return cv2.warpAffine(image, matrix, image.shape[1::-1], flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REFLECT)
+
+
+@pytest.mark.parametrize('rescale', [True, False])
+def test_the_relocked_box_is_rescaled_by_the_flow_since_the_last_trusted_frame(rescale):
+    # Trusted on frame 1, lost on frames 2-4 while the target grows by 15 % (the vehicle
+    # coasts on), found again on 5 and re-locked on 6: with reacquire_rescale the re-locked
+    # box has grown with the target, without it it keeps the size searched for.
+    low, back = (CENTRE, -3.0, 0.0), (CENTRE, 3.0, 0.0)
+    box = (110.0, 80.0, 100.0, 80.0)
+    center = (box[0] + box[2] / 2, box[1] + box[3] / 2)
+    base = _textured()
+    settings = dict(reacquire_score=0.8, reacquire_size_tolerance=0.5,
+                    reacquire_scale_step=0.0, size_source='flow', reacquire_rescale=rescale)
+    tracker = SiamSATracker(ScriptedSequence([back] + [low] * 3 + [back] * 10),
+                            TrackerConfig.preset('iros22', **settings))
+    state = tracker.start(base, box)
+    results = []
+    for index in range(1, 7):
+        image = base if index == 1 else _zoomed(base, 1.15, center)
+        state, result = tracker.step(state, image)
+        results.append(result)
+    assert [r.status for r in results] == [TrackStatus.TRACKING] + [
+        TrackStatus.LOW_CONFIDENCE] * 2 + [TrackStatus.LOST] * 2 + [TrackStatus.REACQUIRED]
+    trusted = np.sqrt(np.prod(results[0].box_xywh[2:]))
+    relocked = np.sqrt(np.prod(results[-1].box_xywh[2:]))
+    assert relocked / trusted == pytest.approx(1.15 if rescale else 1.0, abs=0.02)
+    assert state.trusted_gray is state.gray  # the re-lock frame is the new trusted one
