@@ -116,7 +116,8 @@ def fly(config, tracker, estimator_config, controller_config, coverage_biases=()
                                                              * result.box_xywh[3])), stamp_ns)
                 law_state, command = controller.command(
                     law_state, controller_config, target.position_m, status, stamp_ns,
-                    stamp_ns, range_sigma_m=float(np.sqrt(target.position_covariance[2, 2])))
+                    stamp_ns, range_sigma_m=float(np.sqrt(target.position_covariance[2, 2])),
+                    velocity_mps=target.velocity_mps)
         frames.append({'t_s': index / config.rate_hz, 'true_m': position.tolist(),
                        'true_box_xywh': [float(v) for v in box], 'box_xywh': tracked_box,
                        'score': score, 'status': status, 'mode': command.mode.value,

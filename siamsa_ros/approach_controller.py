@@ -84,6 +84,12 @@ PARAMETERS = (
               minimum=0.0, maximum=20.0),
     ParamSpec('max_integral_speed_mps', _DEFAULTS.max_integral_speed_mps, 'bound of each '
               'axis\' integral term (anti-windup)', 'm/s', minimum=0.0, maximum=5.0),
+    ParamSpec('integral_zone_m', _DEFAULTS.integral_zone_m, 'an axis\' error enters the '
+              'integral only while within this of the goal (the approach does not wind it '
+              'up); 0 = always', 'm', minimum=0.0, maximum=100.0),
+    ParamSpec('lead_s', _DEFAULTS.lead_s, 'the proportional terms act on the error predicted '
+              'this far ahead with ~/target\'s velocity (latency compensation); 0 = the present '
+              'error', 's', minimum=0.0, maximum=5.0),
     ParamSpec('watchdog_hz', 10.0, 'rate of the staleness check', 'Hz', minimum=0.1,
               maximum=1000.0),
 )
@@ -97,6 +103,7 @@ class _Frame:
     status: Optional[str] = None
     position_m: Optional[Tuple[float, float, float]] = None
     range_sigma_m: Optional[float] = None
+    velocity_mps: Optional[Tuple[float, float, float]] = None
     scale: Optional[float] = None
     header: object = None
     done: bool = False
@@ -147,6 +154,8 @@ class ApproachControllerNode(Node):
         frame.position_m, frame.header = (p.x, p.y, p.z), msg.header
         variance = float(msg.pose.covariance[14])  # row-major 6x6: (z, z)
         frame.range_sigma_m = math.sqrt(variance) if variance >= 0 else None
+        v = msg.twist.twist.linear
+        frame.velocity_mps = (v.x, v.y, v.z)
         self._try(stamp_to_ns(msg.header.stamp))
 
     def _on_scale(self, msg: Vector3Stamped) -> None:
@@ -181,7 +190,8 @@ class ApproachControllerNode(Node):
                                   else None, stamp_ns)
         self._state, cmd = law.command(self._state, self.config, frame.position_m,
                                        frame.status, stamp_ns if tracking else None,
-                                       self._now_ns(), range_sigma_m=frame.range_sigma_m)
+                                       self._now_ns(), range_sigma_m=frame.range_sigma_m,
+                                       velocity_mps=frame.velocity_mps)
         self._publish(frame.header, cmd)
 
     def _on_watchdog(self) -> None:

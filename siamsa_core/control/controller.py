@@ -8,7 +8,8 @@ proportional on the error to the goal ``(0, 0, standoff_m)``:
     v = (k_lat X, k_lat Y, k_range (Z - standoff_m))
 
 (a target to the right, ``X > 0``, moves the camera right; a target beyond the standoff moves
-it forward), then limited in speed (lateral norm and forward / backward speed, scaled down by
+it forward), on the error predicted ``lead_s`` ahead with ``~/target``'s velocity, plus an
+integral term on errors within ``integral_zone_m`` of the goal, then limited in speed (lateral norm and forward / backward speed, scaled down by
 ``low_confidence_scale`` while the tracker reports ``low_confidence``) and in acceleration
 (the change from the previous command, ``max_accel_mps2`` times the time since it). Zero on
 ``lost`` / ``idle``, on an estimate older than ``stale_after_s`` and after a reset: a stop is
@@ -116,6 +117,11 @@ class ControllerConfig:
             the goal, m (0: always). During the approach the range error is a metre or more:
             integrated, it saturates the range integral, which then carries the vehicle past
             the standoff at ``max_integral_speed_mps`` (conditional integration).
+        lead_s: the proportional terms act on the error predicted this far ahead with
+            ``~/target``'s velocity, ``error + lead_s * v``, s (0: on the present error; no
+            velocity given: the present error). A command acts only after the actuation
+            latency and the vehicle's response, so the law without it answers a gust late;
+            the lead is the phase advance that lets the gains rise without oscillating.
     """
 
     standoff_m: float = 0.5
@@ -138,6 +144,7 @@ class ControllerConfig:
     range_integral_gain: float = 0.7
     max_integral_speed_mps: float = 0.1
     integral_zone_m: float = 0.0
+    lead_s: float = 0.0
 
     def __post_init__(self) -> None:
         require_finite_non_negative(self)
@@ -245,12 +252,15 @@ def _blind(state: ControllerState, config: ControllerConfig, mode: Mode,
 def command(state: ControllerState, config: ControllerConfig,
             position_m: Optional[Sequence[float]], tracker_status: str,
             estimate_stamp_ns: Optional[int], now_ns: int,
-            range_sigma_m: Optional[float] = None) -> Tuple[ControllerState, Command]:
+            range_sigma_m: Optional[float] = None,
+            velocity_mps: Optional[Sequence[float]] = None) -> Tuple[ControllerState, Command]:
     """The command at ``now_ns`` for the estimate ``position_m`` taken at ``estimate_stamp_ns``.
 
     ``tracker_status`` is the tracker's (``tracking``, ``low_confidence``, ``reacquired``,
     ``lost``, ``idle``); ``range_sigma_m`` the estimate's range standard deviation, m (None:
-    the range-uncertainty bound is not applied). The looming guard uses ``state``'s
+    the range-uncertainty bound is not applied); ``velocity_mps`` the estimate's relative
+    velocity ``(3,)`` m/s, for ``lead_s`` (None or non-finite: no lead). The looming guard uses
+    ``state``'s
     expansion rate (:func:`looming`, called by the caller with each frame's box scale).
     Returns the new state and the command; ``state`` is not modified.
     """
@@ -264,8 +274,12 @@ def command(state: ControllerState, config: ControllerConfig,
     if not all(math.isfinite(v) for v in (x, y, z)):
         return _blind(state, config, Mode.STALE, now_ns)
     error = np.array([x, y, z - config.standoff_m])
-    wanted = np.array([config.lateral_gain * x, config.lateral_gain * y,
-                       config.range_gain * error[2]])
+    ahead = error
+    if config.lead_s > 0 and velocity_mps is not None:
+        velocity = np.asarray(velocity_mps, np.float64).reshape(3)
+        if np.all(np.isfinite(velocity)):
+            ahead = error + config.lead_s * velocity
+    wanted = np.array([config.lateral_gain, config.lateral_gain, config.range_gain]) * ahead
     slowed = tracker_status != 'tracking'
     integral = state.integral_ms
     gains = np.array([config.lateral_integral_gain, config.lateral_integral_gain,

@@ -204,3 +204,23 @@ def test_the_integral_zone_leaves_out_errors_far_from_the_goal():
     state, _ = command(ControllerState(), always, (0.02, 0.0, 1.5), 'tracking', 0, 0)
     state, _ = command(state, always, (0.02, 0.0, 1.5), 'tracking', 500 * MS, 500 * MS)
     assert state.integral_ms == pytest.approx((0.01, 0.0, 0.1))  # bounded: 0.1 m/s at 1/s^2
+
+
+def test_the_lead_acts_on_the_error_predicted_with_the_target_velocity():
+    config = ControllerConfig(lead_s=0.1, integral_zone_m=0.0, lateral_integral_gain=0.0,
+                              range_integral_gain=0.0, **FAST)
+    # the target drifts right at 0.1 m/s and the range closes at 0.2 m/s: the law answers
+    # the error 0.1 s ahead, (0.02 + 0.01, 0, 0.1 - 0.02)
+    _, cmd = command(ControllerState(), config, (0.02, 0.0, 0.6), 'tracking', 0, 0,
+                     velocity_mps=(0.1, 0.0, -0.2))
+    assert cmd.velocity_mps == pytest.approx((config.lateral_gain * 0.03, 0.0,
+                                              config.range_gain * 0.08))
+    assert cmd.error_m == pytest.approx((0.02, 0.0, 0.1))  # the reported error is the present
+    # no velocity, a non-finite one, or lead_s 0: the present error
+    for velocity, lead in ((None, 0.1), ((math.nan, 0.0, 0.0), 0.1), ((0.1, 0.0, -0.2), 0.0)):
+        law = ControllerConfig(lead_s=lead, lateral_integral_gain=0.0, range_integral_gain=0.0,
+                               **FAST)
+        _, cmd = command(ControllerState(), law, (0.02, 0.0, 0.6), 'tracking', 0, 0,
+                         velocity_mps=velocity)
+        assert cmd.velocity_mps == pytest.approx((law.lateral_gain * 0.02, 0.0,
+                                                  law.range_gain * 0.1))
