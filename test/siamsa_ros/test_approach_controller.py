@@ -53,9 +53,10 @@ class Harness:
             self.executor.spin_once(timeout_sec=0.02)
         return condition()
 
-    def frame(self, stamp_ns, status, position=None, scale=None, range_sigma_m=0.0):
-        """Publish one tracker frame: its ~/scale and ~/target (when given), then its
-        ~/status."""
+    def frame(self, stamp_ns, status, position=None, scale=None, range_sigma_m=0.0,
+              velocity=(0.0, 0.0, 0.0)):
+        """Publish one tracker frame: its ~/scale and ~/target (when given, with the relative
+        ``velocity`` m/s in its twist), then its ~/status."""
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         if scale is not None:
             box = Vector3Stamped()
@@ -71,6 +72,8 @@ class Harness:
             covariance = [0.0] * 36
             covariance[14] = range_sigma_m ** 2
             msg.pose.covariance = covariance
+            v = msg.twist.twist.linear
+            v.x, v.y, v.z = velocity
             self.target.publish(msg)
         diag = DiagnosticArray(status=[DiagnosticStatus(
             message=status, values=[KeyValue(key='status', value=status)])])
@@ -123,6 +126,17 @@ def test_one_command_per_frame_with_the_frame_header(harness):
     v = h.commands[2].twist.linear
     assert (v.x, v.y, v.z) == (0.0, 0.0, 0.0)
     assert h.spin_until(lambda: h.modes[-1] == 'lost')
+
+
+def test_the_lead_uses_the_targets_twist(harness):
+    h = harness(max_accel_mps2=100.0, lateral_gain=2.0, range_gain=1.0, lead_s=0.5,
+                lateral_integral_gain=0.0, range_integral_gain=0.0, min_ttc_s=0.0)
+    stamp = _now_ns(h)
+    # the target drifts left at 0.04 m/s and closes at 0.1 m/s: the error 0.5 s ahead
+    h.frame(stamp, 'tracking', (0.05, 0.0, 0.7), velocity=(-0.04, 0.0, -0.1))
+    assert h.spin_until(lambda: len(h.commands) == 1)
+    v = h.commands[0].twist.linear
+    assert (v.x, v.y, v.z) == pytest.approx((2.0 * 0.03, 0.0, 1.0 * 0.15))
 
 
 def test_the_envelope_on_the_node_looming_range_sigma_and_backing_off(harness):

@@ -13,7 +13,7 @@ MS = 1_000_000
 
 
 def test_proportional_law_centres_and_closes():
-    config = ControllerConfig(max_accel_mps2=100.0)
+    config = ControllerConfig(max_accel_mps2=100.0, lateral_gain=2.4, range_gain=1.2)
     state, cmd = command(ControllerState(), config, (0.05, -0.02, 0.7), 'tracking', 0, 10 * MS)
     assert cmd.mode == Mode.APPROACHING
     assert cmd.velocity_mps == pytest.approx((2.4 * 0.05, -2.4 * 0.02, 1.2 * 0.2))
@@ -165,8 +165,8 @@ def test_bad_envelope_settings_fail():
 
 
 def test_the_integral_term_builds_on_tracking_frames_is_bounded_and_forgotten_on_a_stop():
-    config = ControllerConfig(lateral_integral_gain=1.0, range_integral_gain=0.0,
-                              max_integral_speed_mps=0.05, **FAST)
+    config = ControllerConfig(lateral_gain=2.4, lateral_integral_gain=1.0,
+                              range_integral_gain=0.0, max_integral_speed_mps=0.05, **FAST)
     state, first = command(ControllerState(), config, (0.02, 0.0, 0.5), 'tracking', 0, 0)
     assert first.velocity_mps[0] == pytest.approx(2.4 * 0.02)  # nothing integrated yet
     state, second = command(state, config, (0.02, 0.0, 0.5), 'tracking', 500 * MS, 500 * MS)
@@ -182,8 +182,9 @@ def test_the_integral_term_builds_on_tracking_frames_is_bounded_and_forgotten_on
     np.testing.assert_allclose(frozen.integral_ms, state.integral_ms)
     stopped, _ = command(state, config, None, 'lost', None, 16000 * MS)
     assert np.all(stopped.integral_ms == 0)
-    _, off = command(state, ControllerConfig(lateral_integral_gain=0.0, range_integral_gain=0.0,
-                                             **FAST), (0.02, 0.0, 0.5), 'tracking',
+    _, off = command(state, ControllerConfig(lateral_gain=2.4, lateral_integral_gain=0.0,
+                                             range_integral_gain=0.0, **FAST),
+                     (0.02, 0.0, 0.5), 'tracking',
                      15500 * MS, 15500 * MS)
     assert off.velocity_mps[0] == pytest.approx(2.4 * 0.02)
 
