@@ -79,12 +79,14 @@ class ControllerConfig:
         standoff_m: range to stop at, m.
         lateral_gain: X / Y gain, 1/s.
         range_gain: Z gain, 1/s. A proportional law leaves a steady error of the disturbance
-            velocity over the gain (wind of 0.02 m/s: 1.7 cm at 1.2/s, 0.8 cm at 2.4/s), so
-            the gains are as high as the loop's delays allow: measured in the closed-loop
-            simulator (vehicle response 0.3 s, actuation latency 0.1 s, 10 Hz images, the
-            ``~/target`` filter), 2.4 / 1.2 raised the success rate from 65 to 85 % over 20
-            seeds against 1.2 / 0.6, with no oscillation; a vehicle with a slower response
-            or more latency needs lower gains.
+            velocity over the gain (wind of 0.05 m/s: 1 cm at 5/s), so the gains are as high
+            as the loop's delays allow once ``lead_s`` advances the phase: measured in the
+            closed-loop simulator (vehicle response 0.3 s, actuation latency 0.1 s, 10 Hz
+            images, the ``~/target`` filter), 2.4 / 1.2 had raised the success rate from 65 to
+            85 % over 20 seeds against 1.2 / 0.6; 5.0 / 2.4 with ``lead_s`` 0.1 and
+            ``integral_zone_m`` 0.1 raised the stress profile from 35 to 68 % (selection seeds
+            100-139, in process; docs/closing_the_loop.md, *Gusts and the range after a
+            loss*). A vehicle with a slower response or more latency needs lower gains.
         max_lateral_speed_mps: bound of the X-Y speed (vector norm), m/s.
         max_approach_speed_mps: bound of the Z speed, forward and backward, m/s.
         max_accel_mps2: bound of the command's change per second (vector norm), m/s^2.
@@ -125,8 +127,8 @@ class ControllerConfig:
     """
 
     standoff_m: float = 0.5
-    lateral_gain: float = 2.4
-    range_gain: float = 1.2
+    lateral_gain: float = 5.0
+    range_gain: float = 2.4
     max_lateral_speed_mps: float = 0.3
     max_approach_speed_mps: float = 0.3
     max_accel_mps2: float = 1.0
@@ -143,8 +145,8 @@ class ControllerConfig:
     lateral_integral_gain: float = 1.5
     range_integral_gain: float = 0.7
     max_integral_speed_mps: float = 0.1
-    integral_zone_m: float = 0.0
-    lead_s: float = 0.0
+    integral_zone_m: float = 0.1
+    lead_s: float = 0.1
 
     def __post_init__(self) -> None:
         require_finite_non_negative(self)
