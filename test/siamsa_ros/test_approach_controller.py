@@ -108,14 +108,14 @@ def _now_ns(h):
 def test_one_command_per_frame_with_the_frame_header(harness):
     h = harness(max_accel_mps2=100.0)
     stamp = _now_ns(h)
-    h.frame(stamp, 'tracking', (0.1, -0.05, 1.5))
+    h.frame(stamp, 'tracking', (0.04, -0.02, 1.5))
     assert h.spin_until(lambda: len(h.commands) == 1)
     cmd = h.commands[0]
     assert (cmd.header.stamp.sec * 10**9 + cmd.header.stamp.nanosec) == stamp
     assert cmd.header.frame_id == 'camera_optical_frame'
     v = cmd.twist.linear
     gain = ControllerConfig().lateral_gain
-    assert (v.x, v.y, v.z) == pytest.approx((gain * 0.1, -gain * 0.05, 0.3))  # z: 0.3 m/s limit
+    assert (v.x, v.y, v.z) == pytest.approx((gain * 0.04, -gain * 0.02, 0.3))  # z: 0.3 m/s limit
     assert h.spin_until(lambda: h.modes == ['approaching'])
     h.spin_until(lambda: False, 0.2)  # 100 m/s^2 over 0.2 s: the change is not limited
     h.frame(stamp + 100_000_000, 'low_confidence', (0.0, 0.0, 1.5))

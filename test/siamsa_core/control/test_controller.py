@@ -90,9 +90,9 @@ def test_the_forward_speed_is_bounded_by_the_range_uncertainty():
                      (0.0, 0.0, 2.0), 'tracking', 0, 0, range_sigma_m=0.8)
     assert off.velocity_mps[2] == pytest.approx(0.3)
     # backing off is never slowed by it
-    _, back = command(ControllerState(), config, (0.0, 0.0, 0.3), 'tracking', 0, 0,
+    _, back = command(ControllerState(), config, (0.0, 0.0, 0.4), 'tracking', 0, 0,
                       range_sigma_m=0.3)
-    assert back.velocity_mps[2] == pytest.approx(-0.24)
+    assert back.velocity_mps[2] == pytest.approx(-config.range_gain * 0.1)
 
 
 def test_looming_measures_the_time_to_contact():
@@ -117,7 +117,7 @@ def test_the_ttc_guard_stops_the_approach_whatever_the_range_says():
     assert state.ttc_s < 2.0  # 10 % growth in 0.1 s: about 1 s to contact
     _, cmd = command(state, config, (0.05, 0.0, 3.0), 'tracking', 100 * MS, 100 * MS)
     assert cmd.mode == Mode.TTC_GUARD and cmd.velocity_mps[2] == 0.0
-    assert cmd.velocity_mps[0] == pytest.approx(0.12)  # still centring
+    assert cmd.velocity_mps[0] == pytest.approx(config.lateral_gain * 0.05)  # still centring
     _, free = command(state, ControllerConfig(min_ttc_s=0.0, **FAST), (0.05, 0.0, 3.0),
                       'tracking', 100 * MS, 100 * MS)
     assert free.mode == Mode.APPROACHING and free.velocity_mps[2] == pytest.approx(0.3)
