@@ -9,8 +9,9 @@ proportional on the error to the goal ``(0, 0, standoff_m)``:
 
 (a target to the right, ``X > 0``, moves the camera right; a target beyond the standoff moves
 it forward), on the error predicted ``lead_s`` ahead with ``~/target``'s velocity, plus an
-integral term on errors within ``integral_zone_m`` of the goal, then limited in speed (lateral norm and forward / backward speed, scaled down by
-``low_confidence_scale`` while the tracker reports ``low_confidence``) and in acceleration
+integral term on errors within ``integral_zone_m`` of the goal, then limited in speed
+(lateral norm and forward / backward speed, scaled down by ``low_confidence_scale`` while the
+tracker reports ``low_confidence``) and in acceleration
 (the change from the previous command, ``max_accel_mps2`` times the time since it). Zero on
 ``lost`` / ``idle``, on an estimate older than ``stale_after_s`` and after a reset: a stop is
 immediate, never ramped, since the vehicle must not keep flying at a target it no longer sees.
