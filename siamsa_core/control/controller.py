@@ -8,8 +8,10 @@ proportional on the error to the goal ``(0, 0, standoff_m)``:
     v = (k_lat X, k_lat Y, k_range (Z - standoff_m))
 
 (a target to the right, ``X > 0``, moves the camera right; a target beyond the standoff moves
-it forward), then limited in speed (lateral norm and forward / backward speed, scaled down by
-``low_confidence_scale`` while the tracker reports ``low_confidence``) and in acceleration
+it forward), on the error predicted ``lead_s`` ahead with ``~/target``'s velocity, plus an
+integral term on errors within ``integral_zone_m`` of the goal, then limited in speed
+(lateral norm and forward / backward speed, scaled down by ``low_confidence_scale`` while the
+tracker reports ``low_confidence``) and in acceleration
 (the change from the previous command, ``max_accel_mps2`` times the time since it). Zero on
 ``lost`` / ``idle``, on an estimate older than ``stale_after_s`` and after a reset: a stop is
 immediate, never ramped, since the vehicle must not keep flying at a target it no longer sees.
@@ -78,12 +80,14 @@ class ControllerConfig:
         standoff_m: range to stop at, m.
         lateral_gain: X / Y gain, 1/s.
         range_gain: Z gain, 1/s. A proportional law leaves a steady error of the disturbance
-            velocity over the gain (wind of 0.02 m/s: 1.7 cm at 1.2/s, 0.8 cm at 2.4/s), so
-            the gains are as high as the loop's delays allow: measured in the closed-loop
-            simulator (vehicle response 0.3 s, actuation latency 0.1 s, 10 Hz images, the
-            ``~/target`` filter), 2.4 / 1.2 raised the success rate from 65 to 85 % over 20
-            seeds against 1.2 / 0.6, with no oscillation; a vehicle with a slower response
-            or more latency needs lower gains.
+            velocity over the gain (wind of 0.05 m/s: 1 cm at 5/s), so the gains are as high
+            as the loop's delays allow once ``lead_s`` advances the phase: measured in the
+            closed-loop simulator (vehicle response 0.3 s, actuation latency 0.1 s, 10 Hz
+            images, the ``~/target`` filter), 2.4 / 1.2 had raised the success rate from 65 to
+            85 % over 20 seeds against 1.2 / 0.6; 5.0 / 2.4 with ``lead_s`` 0.1 and
+            ``integral_zone_m`` 0.1 raised the stress profile from 35 to 68 % (selection seeds
+            100-139, in process; docs/closing_the_loop.md, *Gusts and the range after a
+            loss*). A vehicle with a slower response or more latency needs lower gains.
         max_lateral_speed_mps: bound of the X-Y speed (vector norm), m/s.
         max_approach_speed_mps: bound of the Z speed, forward and backward, m/s.
         max_accel_mps2: bound of the command's change per second (vector norm), m/s^2.
@@ -112,11 +116,20 @@ class ControllerConfig:
             forgotten on every stop.
         range_integral_gain: the same on Z, 1/s^2.
         max_integral_speed_mps: bound of each axis' integral term, m/s (anti-windup).
+        integral_zone_m: an axis' error enters the integral only while it is within this of
+            the goal, m (0: always). During the approach the range error is a metre or more:
+            integrated, it saturates the range integral, which then carries the vehicle past
+            the standoff at ``max_integral_speed_mps`` (conditional integration).
+        lead_s: the proportional terms act on the error predicted this far ahead with
+            ``~/target``'s velocity, ``error + lead_s * v``, s (0: on the present error; no
+            velocity given: the present error). A command acts only after the actuation
+            latency and the vehicle's response, so the law without it answers a gust late;
+            the lead is the phase advance that lets the gains rise without oscillating.
     """
 
     standoff_m: float = 0.5
-    lateral_gain: float = 2.4
-    range_gain: float = 1.2
+    lateral_gain: float = 5.0
+    range_gain: float = 2.4
     max_lateral_speed_mps: float = 0.3
     max_approach_speed_mps: float = 0.3
     max_accel_mps2: float = 1.0
@@ -133,6 +146,8 @@ class ControllerConfig:
     lateral_integral_gain: float = 1.5
     range_integral_gain: float = 0.7
     max_integral_speed_mps: float = 0.1
+    integral_zone_m: float = 0.1
+    lead_s: float = 0.1
 
     def __post_init__(self) -> None:
         require_finite_non_negative(self)
@@ -240,12 +255,15 @@ def _blind(state: ControllerState, config: ControllerConfig, mode: Mode,
 def command(state: ControllerState, config: ControllerConfig,
             position_m: Optional[Sequence[float]], tracker_status: str,
             estimate_stamp_ns: Optional[int], now_ns: int,
-            range_sigma_m: Optional[float] = None) -> Tuple[ControllerState, Command]:
+            range_sigma_m: Optional[float] = None,
+            velocity_mps: Optional[Sequence[float]] = None) -> Tuple[ControllerState, Command]:
     """The command at ``now_ns`` for the estimate ``position_m`` taken at ``estimate_stamp_ns``.
 
     ``tracker_status`` is the tracker's (``tracking``, ``low_confidence``, ``reacquired``,
     ``lost``, ``idle``); ``range_sigma_m`` the estimate's range standard deviation, m (None:
-    the range-uncertainty bound is not applied). The looming guard uses ``state``'s
+    the range-uncertainty bound is not applied); ``velocity_mps`` the estimate's relative
+    velocity ``(3,)`` m/s, for ``lead_s`` (None or non-finite: no lead). The looming guard uses
+    ``state``'s
     expansion rate (:func:`looming`, called by the caller with each frame's box scale).
     Returns the new state and the command; ``state`` is not modified.
     """
@@ -259,15 +277,22 @@ def command(state: ControllerState, config: ControllerConfig,
     if not all(math.isfinite(v) for v in (x, y, z)):
         return _blind(state, config, Mode.STALE, now_ns)
     error = np.array([x, y, z - config.standoff_m])
-    wanted = np.array([config.lateral_gain * x, config.lateral_gain * y,
-                       config.range_gain * error[2]])
+    ahead = error
+    if config.lead_s > 0 and velocity_mps is not None:
+        velocity = np.asarray(velocity_mps, np.float64).reshape(3)
+        if np.all(np.isfinite(velocity)):
+            ahead = error + config.lead_s * velocity
+    wanted = np.array([config.lateral_gain, config.lateral_gain, config.range_gain]) * ahead
     slowed = tracker_status != 'tracking'
     integral = state.integral_ms
     gains = np.array([config.lateral_integral_gain, config.lateral_integral_gain,
                       config.range_integral_gain])
     if np.any(gains > 0):
         if not slowed and state.stamp_ns is not None:
-            integral = integral + error * max(0.0, (now_ns - state.stamp_ns) * 1e-9)
+            zone = config.integral_zone_m
+            inside = np.abs(error) <= zone if zone > 0 else np.ones(3, bool)
+            integral = integral + np.where(inside, error, 0.0) * max(
+                0.0, (now_ns - state.stamp_ns) * 1e-9)
         bound = config.max_integral_speed_mps
         with np.errstate(divide='ignore', invalid='ignore'):
             limit_ms = np.where(gains > 0, bound / np.where(gains > 0, gains, 1.0), 0.0)

@@ -13,7 +13,7 @@ MS = 1_000_000
 
 
 def test_proportional_law_centres_and_closes():
-    config = ControllerConfig(max_accel_mps2=100.0)
+    config = ControllerConfig(max_accel_mps2=100.0, lateral_gain=2.4, range_gain=1.2)
     state, cmd = command(ControllerState(), config, (0.05, -0.02, 0.7), 'tracking', 0, 10 * MS)
     assert cmd.mode == Mode.APPROACHING
     assert cmd.velocity_mps == pytest.approx((2.4 * 0.05, -2.4 * 0.02, 1.2 * 0.2))
@@ -90,9 +90,9 @@ def test_the_forward_speed_is_bounded_by_the_range_uncertainty():
                      (0.0, 0.0, 2.0), 'tracking', 0, 0, range_sigma_m=0.8)
     assert off.velocity_mps[2] == pytest.approx(0.3)
     # backing off is never slowed by it
-    _, back = command(ControllerState(), config, (0.0, 0.0, 0.3), 'tracking', 0, 0,
+    _, back = command(ControllerState(), config, (0.0, 0.0, 0.4), 'tracking', 0, 0,
                       range_sigma_m=0.3)
-    assert back.velocity_mps[2] == pytest.approx(-0.24)
+    assert back.velocity_mps[2] == pytest.approx(-config.range_gain * 0.1)
 
 
 def test_looming_measures_the_time_to_contact():
@@ -117,7 +117,7 @@ def test_the_ttc_guard_stops_the_approach_whatever_the_range_says():
     assert state.ttc_s < 2.0  # 10 % growth in 0.1 s: about 1 s to contact
     _, cmd = command(state, config, (0.05, 0.0, 3.0), 'tracking', 100 * MS, 100 * MS)
     assert cmd.mode == Mode.TTC_GUARD and cmd.velocity_mps[2] == 0.0
-    assert cmd.velocity_mps[0] == pytest.approx(0.12)  # still centring
+    assert cmd.velocity_mps[0] == pytest.approx(config.lateral_gain * 0.05)  # still centring
     _, free = command(state, ControllerConfig(min_ttc_s=0.0, **FAST), (0.05, 0.0, 3.0),
                       'tracking', 100 * MS, 100 * MS)
     assert free.mode == Mode.APPROACHING and free.velocity_mps[2] == pytest.approx(0.3)
@@ -165,8 +165,8 @@ def test_bad_envelope_settings_fail():
 
 
 def test_the_integral_term_builds_on_tracking_frames_is_bounded_and_forgotten_on_a_stop():
-    config = ControllerConfig(lateral_integral_gain=1.0, range_integral_gain=0.0,
-                              max_integral_speed_mps=0.05, **FAST)
+    config = ControllerConfig(lateral_gain=2.4, lateral_integral_gain=1.0,
+                              range_integral_gain=0.0, max_integral_speed_mps=0.05, **FAST)
     state, first = command(ControllerState(), config, (0.02, 0.0, 0.5), 'tracking', 0, 0)
     assert first.velocity_mps[0] == pytest.approx(2.4 * 0.02)  # nothing integrated yet
     state, second = command(state, config, (0.02, 0.0, 0.5), 'tracking', 500 * MS, 500 * MS)
@@ -182,7 +182,46 @@ def test_the_integral_term_builds_on_tracking_frames_is_bounded_and_forgotten_on
     np.testing.assert_allclose(frozen.integral_ms, state.integral_ms)
     stopped, _ = command(state, config, None, 'lost', None, 16000 * MS)
     assert np.all(stopped.integral_ms == 0)
-    _, off = command(state, ControllerConfig(lateral_integral_gain=0.0, range_integral_gain=0.0,
-                                             **FAST), (0.02, 0.0, 0.5), 'tracking',
+    _, off = command(state, ControllerConfig(lateral_gain=2.4, lateral_integral_gain=0.0,
+                                             range_integral_gain=0.0, **FAST),
+                     (0.02, 0.0, 0.5), 'tracking',
                      15500 * MS, 15500 * MS)
     assert off.velocity_mps[0] == pytest.approx(2.4 * 0.02)
+
+
+def test_the_integral_zone_leaves_out_errors_far_from_the_goal():
+    # integral_zone_m: an approach's range error (a metre) does not wind the range integral
+    # up; an error within the zone does, per axis.
+    config = ControllerConfig(lateral_integral_gain=1.0, range_integral_gain=1.0,
+                              integral_zone_m=0.1, **FAST)
+    state, _ = command(ControllerState(), config, (0.02, 0.0, 1.5), 'tracking', 0, 0)
+    state, _ = command(state, config, (0.02, 0.0, 1.5), 'tracking', 500 * MS, 500 * MS)
+    assert state.integral_ms == pytest.approx((0.01, 0.0, 0.0))
+    state, _ = command(state, config, (0.2, 0.0, 0.55), 'tracking', 1000 * MS, 1000 * MS)
+    assert state.integral_ms == pytest.approx((0.01, 0.0, 0.025))
+    # 0: every error is integrated (the law before the zone)
+    always = ControllerConfig(lateral_integral_gain=1.0, range_integral_gain=1.0,
+                              integral_zone_m=0.0, **FAST)
+    state, _ = command(ControllerState(), always, (0.02, 0.0, 1.5), 'tracking', 0, 0)
+    state, _ = command(state, always, (0.02, 0.0, 1.5), 'tracking', 500 * MS, 500 * MS)
+    assert state.integral_ms == pytest.approx((0.01, 0.0, 0.1))  # bounded: 0.1 m/s at 1/s^2
+
+
+def test_the_lead_acts_on_the_error_predicted_with_the_target_velocity():
+    config = ControllerConfig(lead_s=0.1, integral_zone_m=0.0, lateral_integral_gain=0.0,
+                              range_integral_gain=0.0, **FAST)
+    # the target drifts right at 0.1 m/s and the range closes at 0.2 m/s: the law answers
+    # the error 0.1 s ahead, (0.02 + 0.01, 0, 0.1 - 0.02)
+    _, cmd = command(ControllerState(), config, (0.02, 0.0, 0.6), 'tracking', 0, 0,
+                     velocity_mps=(0.1, 0.0, -0.2))
+    assert cmd.velocity_mps == pytest.approx((config.lateral_gain * 0.03, 0.0,
+                                              config.range_gain * 0.08))
+    assert cmd.error_m == pytest.approx((0.02, 0.0, 0.1))  # the reported error is the present
+    # no velocity, a non-finite one, or lead_s 0: the present error
+    for velocity, lead in ((None, 0.1), ((math.nan, 0.0, 0.0), 0.1), ((0.1, 0.0, -0.2), 0.0)):
+        law = ControllerConfig(lead_s=lead, lateral_integral_gain=0.0, range_integral_gain=0.0,
+                               **FAST)
+        _, cmd = command(ControllerState(), law, (0.02, 0.0, 0.6), 'tracking', 0, 0,
+                         velocity_mps=velocity)
+        assert cmd.velocity_mps == pytest.approx((law.lateral_gain * 0.02, 0.0,
+                                                  law.range_gain * 0.1))
