@@ -220,8 +220,10 @@ def compressed_image_size(data: bytes) -> Optional[Tuple[int, int]]:
 
 
 def compressed_msg_size(msg: CompressedImage) -> Optional[Tuple[int, int]]:
-    """``(width, height)`` px of a ``sensor_msgs/CompressedImage`` from its header bytes (the
-    first 256 kB), without decoding it; None where the header does not give it."""
+    """Return ``(width, height)`` px of a ``sensor_msgs/CompressedImage`` from its header.
+
+    Reads the first 256 kB, decodes nothing; None where the header does not give the size.
+    """
     return compressed_image_size(_as_bytes_view(msg.data)[:HEADER_BYTES].tobytes())
 
 

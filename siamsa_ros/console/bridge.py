@@ -255,8 +255,11 @@ class ConsoleBridge(Node):
 
     def _show(self, msg: Any, size_wh: Optional[Tuple[int, int]],
               decode: Callable[[Any], Any]) -> None:
-        """Count a camera image of ``size_wh`` px; JPEG-encode it for the browsers when one is
-        connected and the rate gate lets it through (``decode``: message -> BGR array)."""
+        """Count a camera image of ``size_wh`` px and show it when it is due.
+
+        It is JPEG-encoded for the browsers when one is connected and the rate gate lets it
+        through (``decode``: message -> BGR array).
+        """
         now = time.monotonic()
         with self._lock:
             if size_wh is not None:
