@@ -34,7 +34,6 @@ energy ``sum(z * z)``); the status is always ``tracking`` (no cue for a lost tar
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Callable, Optional, Sequence, Tuple
 
@@ -42,9 +41,10 @@ import cv2
 import numpy as np
 
 from siamsa_core.config import TrackStatus
-from siamsa_core.errors import ConfigError, NotInitializedError
+from siamsa_core.geometry import context_size
+from siamsa_core.errors import ConfigError
 from siamsa_core.tracking.crop import crop_patch_bgr, to_network_input
-from siamsa_core.tracking.tracker import TrackResult
+from siamsa_core.tracking.tracker import SiamSATracker, TrackResult
 from siamsa_core.tracking.validation import check_box_xywh, check_image_bgr
 
 # ``features(crops)``: ``(N, 3, S, S)`` float32 BGR 0..255 -> ``(N, C, h, w)`` float32.
@@ -140,6 +140,18 @@ class CorrelationState:
         return float(cx - w / 2), float(cy - h / 2), float(w), float(h)
 
 
+def central_cells(feature_map: np.ndarray, keep: int) -> np.ndarray:
+    """The central ``keep x keep`` cells of a ``(N, C, k, k)`` map (contiguous; ``keep`` 0:
+    the whole map). Raises ConfigError when they do not centre in it."""
+    if not keep:
+        return feature_map
+    side = feature_map.shape[-1]
+    if keep > side or (side - keep) % 2:
+        raise ConfigError(f'template_cells {keep} does not centre in a {side}-cell map')
+    first = (side - keep) // 2
+    return np.ascontiguousarray(feature_map[..., first:first + keep, first:first + keep])
+
+
 def xcorr(template: np.ndarray, search: np.ndarray, normalised: bool = True) -> np.ndarray:
     """Valid cross-correlation of ``template (1, C, k, k)`` with each of ``search (N, C, H, W)``:
     ``(N, H - k + 1, W - k + 1)`` float32, channels summed.
@@ -192,8 +204,7 @@ class CorrelationTracker:
         return self._window
 
     def _context_size(self, size_wh: np.ndarray) -> float:
-        pad = self.config.context_amount * float(size_wh.sum())
-        return math.sqrt((size_wh[0] + pad) * (size_wh[1] + pad))
+        return float(context_size(size_wh[0], size_wh[1], self.config.context_amount))
 
     def _feature_map(self, crops: np.ndarray) -> np.ndarray:
         out = np.asarray(self.features(crops), dtype=np.float32)
@@ -212,15 +223,8 @@ class CorrelationTracker:
         pad_color = np.mean(image, axis=(0, 1))
         crop_size = max(1, round(self._context_size(size)))
         patch = crop_patch_bgr(image, center, self.config.exemplar_size, crop_size, pad_color)
-        template = self._feature_map(to_network_input(patch))
-        keep = self.config.template_cells
-        if keep:
-            side = template.shape[-1]
-            if keep > side or (side - keep) % 2:
-                raise ConfigError(f'template_cells {keep} does not centre in a {side}-cell '
-                                  'template map')
-            first = (side - keep) // 2
-            template = np.ascontiguousarray(template[..., first:first + keep, first:first + keep])
+        template = central_cells(self._feature_map(to_network_input(patch)),
+                                 self.config.template_cells)
         return CorrelationState(center, size, size.copy(), pad_color, template)
 
     def step(self, state: CorrelationState, image_bgr: np.ndarray
@@ -262,14 +266,7 @@ class CorrelationTracker:
                              new.frame_index)
         return new, result
 
-    # -- stateful convenience --------------------------------------------------------------
-    def init(self, image_bgr: np.ndarray, box_xywh: Sequence[float]) -> None:
-        """Start tracking the target in ``box_xywh`` ``(x, y, w, h)`` of ``image_bgr``."""
-        self.state = self.start(image_bgr, box_xywh)
-
-    def update(self, image_bgr: np.ndarray) -> TrackResult:
-        """Track the current target into the next frame and return its result."""
-        if self.state is None:
-            raise NotInitializedError('call init(image, box) before update(image)')
-        self.state, result = self.step(self.state, image_bgr)
-        return result
+    # -- stateful convenience: SiamSATracker's, which only needs start / step / state -----
+    init = SiamSATracker.init
+    update = SiamSATracker.update
+    reset = SiamSATracker.reset

@@ -29,7 +29,7 @@ from typing import Any, Callable, Dict, Tuple
 import numpy as np
 
 from siamsa_core.errors import ConfigError
-from siamsa_core.tracking.correlation import xcorr
+from siamsa_core.tracking.correlation import central_cells, xcorr
 
 EPS = 1e-6
 
@@ -84,12 +84,7 @@ class GenericPriorBackend:
     def template(self, z_crop: np.ndarray) -> Tuple[Any, np.ndarray]:
         """The network's template features and the frozen map's central cells."""
         frozen = np.asarray(self.features(_nchw_float32(z_crop)), np.float32)
-        side, keep = frozen.shape[-1], self.template_cells
-        if keep > side or (side - keep) % 2:
-            raise ConfigError(f'template_cells {keep} does not centre in a {side}-cell map')
-        first = (side - keep) // 2
-        central = np.ascontiguousarray(frozen[..., first:first + keep, first:first + keep])
-        return self.backend.template(z_crop), central
+        return self.backend.template(z_crop), central_cells(frozen, self.template_cells)
 
     def track(self, x_crop: np.ndarray, features: Tuple[Any, np.ndarray]
               ) -> Dict[str, np.ndarray]:
