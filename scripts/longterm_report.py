@@ -38,7 +38,11 @@ DATASETS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__
                         'shared', 'datasets')
 REAL = (('train', 'UAV123_10fps_car14'), ('train', 'UAV123_10fps_person12_2'),
         ('val', 'UAV123_10fps_group3_2'))
-CUES = ('max_jump', 'max_scale_jump', 'reacquire_score')
+# "after": the closed loop's tracker settings beyond the approach's size settings
+# (siamsa_ros.closed_loop.APPROACH_PARAMS: the jump and appearance cues, re-acquisition).
+CUES = tuple(name for name in APPROACH_PARAMS
+             if name not in ('size_rate_gain', 'size_source', 'object_width_m',
+                             'object_height_m', 'target_scale_bias'))
 
 
 def track(tracker, frames, gt_xywh):
@@ -96,7 +100,7 @@ def reacquire_cost(backend: str, steps: int) -> int:
     from siamsa_ros.params import build_tracker, settings_with
 
     configure_threads(1)
-    names = ('size_rate_gain', 'size_source', 'max_jump', 'max_scale_jump', 'reacquire_score')
+    names = ('size_rate_gain', 'size_source') + CUES
     tracker, description = build_tracker(settings_with(
         backend=backend, threads=1, **{n: APPROACH_PARAMS[n] for n in names}))
     print(description.splitlines()[0])

@@ -357,6 +357,11 @@ class TrackerConfig:
         max_scale_jump: the same for a change of the box's scale ``|ln(s / s_prev)|`` in one
             frame beyond this (0 = off); with ``size_rate_gain`` the previous scale is the
             predicted one.
+        cue_patience: consecutive frames ``max_jump``, ``max_scale_jump`` or
+            ``appearance_ratio`` must find the box wrong before the status is ``lost``; on the
+            frames before, the box is held where it was and the status is
+            ``low_confidence`` (a single frame of blur or a passing occluder does not start a
+            search); >= 1 (1: ``lost`` at once).
         reacquire_score: re-acquisition (not in the release; 0 = off, ``lost`` is the score
             rule's and ends when the score recovers). When positive, ``lost`` holds until the
             target is found again: each lost frame searches around the box at its loss and in
@@ -376,6 +381,26 @@ class TrackerConfig:
         reacquire_max_growth: a candidate that scores higher at the larger size grows the
             searched size by half a step (the target grew while lost: the vehicle drifts on),
             up to this, ln, over the size at the loss (0: never).
+        reacquire_growth_step: a candidate that scores at least ``reacquire_score`` with a
+            regressed scale larger than the searched one by more than
+            ``reacquire_size_tolerance`` is the target grown while lost (the vehicle flies on;
+            the network's regression follows a size change only part of the way): the search
+            moves to it and its size grows towards the regressed one by at most this, ln, per
+            frame, up to ``reacquire_max_growth`` over the size at the loss; it re-locks once a
+            search at the grown size passes the verifier. 0: such a candidate is refused.
+        reacquire_wide_scales: sizes the wide search's grid passes cycle over: the size
+            searched for, then sizes up to ``reacquire_max_growth`` over the size at the loss
+            in equal steps (the target may have grown while lost: an open-loop approach flies
+            on); >= 1 (1: the size searched for only).
+        appearance_ratio: the appearance cue (0 = off): the cosine similarity of the backbone
+            template features (the first part of the backend's) at the box to the init's, on
+            every tracked frame (one template forward more per frame). Its reference is its
+            mean over the first ``appearance_frames`` tracked frames; a frame below this times
+            the reference is ``lost`` (the box stays, as for ``max_jump``), and with
+            re-acquisition a candidate below it is refused. A Siamese score stays high on an
+            occluder or a look-alike that has taken the box's place; the look does not.
+        appearance_frames: tracked frames after the init that set the appearance reference
+            (the cue decides nothing before); >= 1.
         reacquire_rescale: with ``size_source='flow'``, the re-locked box's size is the last
             trusted box's times the flow's scale from that frame to the re-lock frame (when it
             measures one within ``reacquire_max_growth``), instead of the size searched for:
@@ -410,11 +435,16 @@ class TrackerConfig:
     template_update_every: int = 5
     max_jump: float = 0.0
     max_scale_jump: float = 0.0
+    cue_patience: int = 1
     reacquire_score: float = 0.0
     reacquire_size_tolerance: float = 0.1
     reacquire_frames: int = 2
     reacquire_scale_step: float = 0.5
     reacquire_max_growth: float = 0.7
+    reacquire_growth_step: float = 0.0
+    reacquire_wide_scales: int = 1
+    appearance_ratio: float = 0.0
+    appearance_frames: int = 5
     reacquire_rescale: bool = True
 
     def __post_init__(self) -> None:
@@ -433,7 +463,15 @@ class TrackerConfig:
                                            'max_size_rate', 'flow_turn_frames',
                                            'max_flow_turn', 'max_jump', 'max_scale_jump',
                                            'reacquire_score', 'reacquire_size_tolerance',
-                                           'reacquire_scale_step', 'reacquire_max_growth'))
+                                           'reacquire_scale_step', 'reacquire_max_growth',
+                                           'reacquire_growth_step', 'appearance_ratio'))
+        if self.reacquire_wide_scales < 1:
+            raise ConfigError(f'reacquire_wide_scales must be >= 1, got '
+                              f'{self.reacquire_wide_scales}')
+        if self.cue_patience < 1:
+            raise ConfigError(f'cue_patience must be >= 1, got {self.cue_patience}')
+        if self.appearance_frames < 1:
+            raise ConfigError(f'appearance_frames must be >= 1, got {self.appearance_frames}')
         if self.reacquire_frames < 1:
             raise ConfigError(f'reacquire_frames must be >= 1, got {self.reacquire_frames}')
         if not self.size_calibration_fade > 0:

@@ -65,7 +65,13 @@ APPROACH_PARAMS: Dict[str, Any] = {'object_width_m': 0.3, 'object_height_m': 0.2
                                    # knowing when the track is wrong, and re-acquisition
                                    # (docs/closing_the_loop.md, Approach under stress)
                                    'max_jump': 0.5, 'max_scale_jump': 0.2,
-                                   'reacquire_score': 0.8}
+                                   'reacquire_score': 0.8,
+                                   # the look, patience and growth while lost (issue 35's
+                                   # second round: docs/closing_the_loop.md, Knowing when)
+                                   'appearance_ratio': 0.85, 'cue_patience': 2,
+                                   'reacquire_wide_scales': 3, 'reacquire_frames': 1,
+                                   'reacquire_growth_step': 0.4,
+                                   'reacquire_max_growth': 1.2}
 
 
 def node_commands(python: str, tracker_params: Sequence[str], controller_params: Sequence[str]

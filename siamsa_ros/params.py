@@ -173,6 +173,27 @@ PARAMETERS = (
               'that scores higher larger grows the searched size by half a step, up to this '
               'over the size at the loss (the target grew while lost); 0 = never', 'ln',
               minimum=0.0, maximum=5.0),
+    ParamSpec('reacquire_growth_step', _TRACKER_DEFAULTS.reacquire_growth_step, 'a '
+              'candidate regressed larger than the searched size beyond the tolerance moves '
+              'the search to it and grows the size towards it by at most this per frame, up to '
+              'reacquire_max_growth (the target grew while lost); 0 = refused', 'ln',
+              minimum=0.0, maximum=5.0),
+    ParamSpec('reacquire_wide_scales', _TRACKER_DEFAULTS.reacquire_wide_scales, 'sizes the '
+              'wide search\'s grid passes cycle over, from the size searched for up to '
+              'reacquire_max_growth over the size at the loss; 1 = that size only', 'sizes',
+              minimum=1, maximum=10),
+    ParamSpec('cue_patience', _TRACKER_DEFAULTS.cue_patience, 'consecutive frames the jump '
+              'or appearance cues must find the box wrong before lost; before, the box is held '
+              'and the status is low_confidence; 1 = lost at once', 'frames', minimum=1,
+              maximum=100),
+    ParamSpec('appearance_ratio', _TRACKER_DEFAULTS.appearance_ratio, 'the appearance cue: '
+              'lost when the cosine of the box\'s backbone template features to the init\'s '
+              'falls below this times its mean over the first appearance_frames frames, and '
+              're-acquisition refuses such candidates (one template forward more per frame); '
+              '0 = off', 'ratio', minimum=0.0, maximum=1.0),
+    ParamSpec('appearance_frames', _TRACKER_DEFAULTS.appearance_frames, 'tracked frames '
+              'after the init that set the appearance reference', 'frames', minimum=1,
+              maximum=1000),
     ParamSpec('reacquire_rescale', _TRACKER_DEFAULTS.reacquire_rescale, 'with size_source '
               'flow: the re-locked box\'s size is the last trusted box\'s times the flow\'s '
               'scale from that frame to the re-lock frame (the target grew while lost); false = '
@@ -238,6 +259,11 @@ class NodeSettings:
     reacquire_frames: int = DEFAULTS['reacquire_frames']
     reacquire_scale_step: float = DEFAULTS['reacquire_scale_step']
     reacquire_max_growth: float = DEFAULTS['reacquire_max_growth']
+    reacquire_growth_step: float = DEFAULTS['reacquire_growth_step']
+    reacquire_wide_scales: int = DEFAULTS['reacquire_wide_scales']
+    cue_patience: int = DEFAULTS['cue_patience']
+    appearance_ratio: float = DEFAULTS['appearance_ratio']
+    appearance_frames: int = DEFAULTS['appearance_frames']
     reacquire_rescale: bool = DEFAULTS['reacquire_rescale']
     frame_buffer_size: int = DEFAULTS['frame_buffer_size']
     max_image_pixels: int = DEFAULTS['max_image_pixels']
@@ -353,6 +379,11 @@ def tracker_config(settings: NodeSettings, backend: Any) -> TrackerConfig:
                                 reacquire_scale_step=settings.reacquire_scale_step,
                                 reacquire_max_growth=settings.reacquire_max_growth,
                                 reacquire_rescale=settings.reacquire_rescale,
+                                reacquire_growth_step=settings.reacquire_growth_step,
+                                reacquire_wide_scales=settings.reacquire_wide_scales,
+                                cue_patience=settings.cue_patience,
+                                appearance_ratio=settings.appearance_ratio,
+                                appearance_frames=settings.appearance_frames,
                                 **overrides)
 
 

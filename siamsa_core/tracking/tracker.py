@@ -77,6 +77,14 @@ class TrackerState:
         trusted_gray: that frame in grey (``size_source == 'flow'`` with re-acquisition only;
             read-only): the re-locked box's scale is measured against it
             (``TrackerConfig.reacquire_rescale``).
+        appearance: the last tracked frame's appearance similarity to the init
+            (``TrackerConfig.appearance_ratio > 0`` only; None before one), cosine.
+        appearance_ref: the mean of the first ``appearance_frames`` similarities (None until
+            they are in; the cue decides nothing before), cosine.
+        appearance_count: similarities that went into ``appearance_ref`` so far.
+        appearance_sum: their sum.
+        cue_frames: consecutive frames the jump or appearance cues found the box wrong
+            (``TrackerConfig.cue_patience``).
     """
 
     center_xy: np.ndarray
@@ -103,6 +111,11 @@ class TrackerState:
     trusted_center_xy: Optional[np.ndarray] = None
     trusted_size_wh: Optional[np.ndarray] = None
     trusted_gray: Optional[np.ndarray] = None
+    appearance: Optional[float] = None
+    appearance_ref: Optional[float] = None
+    appearance_count: int = 0
+    appearance_sum: float = 0.0
+    cue_frames: int = 0
 
     def copy(self) -> 'TrackerState':
         """Return an independent copy (the template features and the grey frames are shared:
@@ -159,6 +172,24 @@ def blend_features(first: Any, second: Any, rate: float) -> Any:
         parts = [blend_features(a, b, rate) for a, b in zip(first, second)]
         return type(first)(*parts) if hasattr(first, '_fields') else type(first)(parts)
     return first * (1.0 - rate) + second * rate
+
+
+def _first_array(features: Any) -> np.ndarray:
+    """The first array of a backend's template features (an array or tensor, or a tuple /
+    named tuple / list / dict of them), flattened to float64."""
+    while isinstance(features, (dict, tuple, list)):
+        features = next(iter(features.values())) if isinstance(features, dict) else features[0]
+    if hasattr(features, 'detach'):
+        features = features.detach().cpu().numpy()
+    return np.asarray(features, np.float64).ravel()
+
+
+def appearance_similarity(first: Any, second: Any) -> float:
+    """Cosine similarity of the first parts (the backbone's map) of two template features
+    of one backend; 0 when either is all zero."""
+    a, b = _first_array(first), _first_array(second)
+    norm = float(np.linalg.norm(a) * np.linalg.norm(b))
+    return float(a @ b) / norm if norm > 0 else 0.0
 
 
 def _softmax_foreground(logits: np.ndarray) -> np.ndarray:
@@ -318,13 +349,26 @@ class SiamSATracker:
                                         gray=gray, flow_frames=flow_frames,
                                         flow_shape=flow_shape)
         status = self.status_for(best_score, below)
-        if self._jumped(state, size_wh, new_state):
-            # The box is taken as wrong: it stays where it was, the status is lost.
-            below = max(below, cfg.lost_patience)
+        looks_wrong = False
+        if cfg.appearance_ratio > 0 and status != TrackStatus.LOST:
+            new_state, looks_wrong = self._appearance_checked(new_state, image)
+        if looks_wrong or self._jumped(state, size_wh, new_state):
+            # The box is taken as wrong: it stays where it was; the status is lost once the
+            # cues have said so cue_patience frames in a row.
+            cue_frames = state.cue_frames + 1
+            if cue_frames >= cfg.cue_patience:
+                below = max(below, cfg.lost_patience)
+                status = TrackStatus.LOST
+            elif status != TrackStatus.LOST:
+                status = TrackStatus.LOW_CONFIDENCE
             new_state = dataclasses.replace(state, score=best_score, frames_below_lost=below,
                                             frame_index=state.frame_index + 1, gray=gray,
-                                            size_rate=np.zeros(2))
-            status = TrackStatus.LOST
+                                            size_rate=np.zeros(2),
+                                            appearance=new_state.appearance,
+                                            cue_frames=0 if status == TrackStatus.LOST
+                                            else cue_frames)
+        elif state.cue_frames:
+            new_state = dataclasses.replace(new_state, cue_frames=0)
         if status == TrackStatus.LOST and cfg.reacquire_score > 0:
             new_state = self._start_search(new_state, state)
         elif cfg.reacquire_score > 0 and best_score >= cfg.reacquire_score:
@@ -418,28 +462,48 @@ class SiamSATracker:
         """
         cfg = self.config
         expected = state.lost_size_wh
-        windows = self.search_windows(expected, (image.shape[1], image.shape[0]))
-        wide_center = windows[state.search_index % len(windows)]
-        correction = self._size_correction_log(state, expected)
-        best = None
         img_h, img_w = image.shape[:2]
-        for local, center in ((True, state.center_xy), (False, wide_center)):
+        wide_center, wide_size, next_window = self._wide_window(state, (img_w, img_h))
+        best = None
+        growing = None  # the best candidate whose regressed scale is larger (growth_step)
+        for local, center, size_wh in ((True, state.center_xy, expected),
+                                       (False, wide_center, wide_size)):
             probe = dataclasses.replace(state, center_xy=np.asarray(center, np.float64))
             with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
-                box, score, _, _, cell = self._search(probe, image, expected, correction)
+                box, score, _, _, cell = self._search(
+                    probe, image, size_wh, self._size_correction_log(state, size_wh))
             value = float(score[cell])
             if not (np.all(np.isfinite(box)) and np.isfinite(value)) or min(box[2:]) <= 0:
                 continue
-            size_error = 0.5 * abs(float(np.log(box[2] * box[3] / (expected[0] * expected[1]))))
-            if value < cfg.reacquire_score or size_error > cfg.reacquire_size_tolerance:
+            if value < cfg.reacquire_score:
+                continue
+            size_log = 0.5 * float(np.log(box[2] * box[3] / (size_wh[0] * size_wh[1])))
+            found = np.array([min(max(float(center[0] + box[0]), 0.0), img_w),
+                              min(max(float(center[1] + box[1]), 0.0), img_h)])
+            regressed = np.array(self._clipped_size(float(box[2]), float(box[3]), img_w, img_h))
+            if abs(size_log) > cfg.reacquire_size_tolerance:
+                if (size_log > 0 and cfg.reacquire_growth_step > 0
+                        and (growing is None or value > growing[0])):
+                    growing = (value, found, size_log, regressed, size_wh)
                 continue
             if best is None or value > best[1]:
-                found = np.array([min(max(float(center[0] + box[0]), 0.0), img_w),
-                                  min(max(float(center[1] + box[1]), 0.0), img_h)])
-                best = (local, value, found, np.array(self._clipped_size(
-                    float(box[2]), float(box[3]), img_w, img_h)))
+                best = (local, value, found, regressed, size_wh)
         index = state.frame_index + 1
-        next_window = (state.search_index + 1) % len(windows)
+        if best is not None and not self._appearance_passes(state, image, best[2], best[3]):
+            best = None
+        if (best is None and growing is not None
+                and not self._appearance_passes(state, image, growing[1], growing[3])):
+            growing = None
+        if best is None and growing is not None:
+            grown = self._grown_search_size(state, growing[4], growing[2])
+            if grown is not None:
+                value, found = growing[:2]
+                new_state = dataclasses.replace(
+                    state, center_xy=found, size_wh=grown, lost_size_wh=grown.copy(),
+                    score=value, frame_index=index, gray=gray, search_index=next_window,
+                    candidate_hits=0)
+                return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.LOST,
+                                              index)
         if best is None:
             new_state = dataclasses.replace(
                 state, center_xy=state.lost_center_xy.copy(), size_wh=expected.copy(),
@@ -447,7 +511,11 @@ class SiamSATracker:
                 candidate_hits=0)
             return new_state, TrackResult(new_state.box_xywh, float('nan'), TrackStatus.LOST,
                                           index)
-        local, value, found, size = best
+        local, value, found, size, searched = best
+        if searched is not expected:
+            # A window of the wide search at another size: that size is the one looked for.
+            state = dataclasses.replace(state, lost_size_wh=np.array(searched, np.float64))
+            expected = state.lost_size_wh
         verdict = self._scale_verified(state, image, found, expected, value)
         if verdict != 'same':
             # A candidate that looks best larger may be the target grown while lost (the
@@ -484,6 +552,74 @@ class SiamSATracker:
             candidate_hits=0,
             trusted_center_xy=found.copy(), trusted_size_wh=size.copy(), trusted_gray=gray)
         return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.REACQUIRED, index)
+
+    def _appearance(self, state: TrackerState, image: np.ndarray, center_xy: np.ndarray,
+                    size_wh: np.ndarray) -> float:
+        """Cosine similarity of the backbone template features at ``center_xy`` with
+        ``size_wh`` (image px) to the init's (``TrackerConfig.appearance_ratio``)."""
+        features = self._template_features(image, np.asarray(center_xy, np.float64),
+                                           np.asarray(size_wh, np.float64), state.pad_color_bgr)
+        return appearance_similarity(state.init_features, features)
+
+    def _appearance_checked(self, state: TrackerState, image: np.ndarray
+                            ) -> Tuple[TrackerState, bool]:
+        """``state`` (the new box) with its appearance similarity recorded (and the reference
+        while it forms), and whether the box looks wrong (below ``appearance_ratio`` times the
+        reference)."""
+        value = self._appearance(state, image, state.center_xy, state.size_wh)
+        if state.appearance_ref is None:
+            count, total = state.appearance_count + 1, state.appearance_sum + value
+            ref = total / count if count >= self.config.appearance_frames else None
+            return dataclasses.replace(state, appearance=value, appearance_count=count,
+                                       appearance_sum=total, appearance_ref=ref), False
+        return (dataclasses.replace(state, appearance=value),
+                value < self.config.appearance_ratio * state.appearance_ref)
+
+    def _appearance_passes(self, state: TrackerState, image: np.ndarray,
+                           center_xy: np.ndarray, size_wh: np.ndarray) -> bool:
+        """The verifier's appearance test of a candidate (True when the cue is off or its
+        reference is not formed yet)."""
+        if self.config.appearance_ratio <= 0 or state.appearance_ref is None:
+            return True
+        value = self._appearance(state, image, center_xy, size_wh)
+        return value >= self.config.appearance_ratio * state.appearance_ref
+
+    def _wide_window(self, state: TrackerState, image_wh: Tuple[int, int]
+                     ) -> Tuple[np.ndarray, np.ndarray, int]:
+        """The wide search's window for this lost frame: ``(centre (2,), size (w, h), next
+        search_index)``, image px. The grid passes cycle over ``reacquire_wide_scales`` sizes
+        from the size searched for to ``reacquire_max_growth`` over the size at the loss
+        (one pass of :meth:`search_windows` per size; a larger size has fewer windows)."""
+        cfg = self.config
+        expected = np.asarray(state.lost_size_wh, np.float64)
+        sizes = [expected]
+        if cfg.reacquire_wide_scales > 1 and state.lost_scale0 is not None:
+            base = expected * (state.lost_scale0 / float(np.sqrt(expected[0] * expected[1])))
+            for k in range(1, cfg.reacquire_wide_scales):
+                sizes.append(base * np.exp(cfg.reacquire_max_growth * k
+                                           / (cfg.reacquire_wide_scales - 1)))
+        passes = [self.search_windows(size, image_wh) for size in sizes]
+        total = sum(len(p) for p in passes)
+        position = state.search_index % total
+        for size, windows in zip(sizes, passes):
+            if position < len(windows):
+                return windows[position], size, (state.search_index + 1) % total
+            position -= len(windows)
+        raise AssertionError('unreachable: position is below the total')
+
+    def _grown_search_size(self, state: TrackerState, expected_wh: np.ndarray,
+                           size_log: float) -> Optional[np.ndarray]:
+        """``reacquire_growth_step``: the search size ``(w, h)`` px grown towards a candidate
+        regressed ``size_log`` (ln) larger than ``expected_wh``, by at most the step and up to
+        ``reacquire_max_growth`` over the size at the loss; ``None`` when it cannot grow."""
+        cfg = self.config
+        scale = float(np.sqrt(expected_wh[0] * expected_wh[1]))
+        limit = (state.lost_scale0 if state.lost_scale0 is not None else scale) * np.exp(
+            cfg.reacquire_max_growth)
+        factor = min(np.exp(min(size_log, cfg.reacquire_growth_step)), limit / scale)
+        if factor <= 1.0 + 1e-6:
+            return None
+        return np.asarray(expected_wh, np.float64) * factor
 
     def _aspect_limited(self, size_wh: np.ndarray, new_w: float, new_h: float
                         ) -> Tuple[float, float]:

@@ -189,3 +189,129 @@ def test_the_relocked_box_is_rescaled_by_the_flow_since_the_last_trusted_frame(r
     relocked = np.sqrt(np.prod(results[-1].box_xywh[2:]))
     assert relocked / trusted == pytest.approx(1.15 if rescale else 1.0, abs=0.02)
     assert state.trusted_gray is state.gray  # the re-lock frame is the new trusted one
+
+
+class LookingSequence(ScriptedSequence):
+    """ScriptedSequence whose template features are the crop's mean colours over a 4 x 4 grid,
+    centred on mid-grey (a network's maps are signed): the appearance cue sees what is in the
+    box."""
+
+    def template(self, z_crop):
+        crop = np.asarray(z_crop, np.float64)[0].mean(axis=0)  # (1, 3, H, W) -> (H, W)
+        h, w = crop.shape
+        cells = [crop[i * h // 4:(i + 1) * h // 4, j * w // 4:(j + 1) * w // 4]
+                 for i in range(4) for j in range(4)]
+        return (np.array([c.mean() for c in cells]) - 128.0,)
+
+
+def _target_frame(occluded=False):
+    """A grey frame with the target (a bright patch in ``BOX``), or an occluder (dark) there."""
+    frame = np.full((240, 320, 3), 128, np.uint8)
+    x, y, w, h = (int(v) for v in BOX)
+    frame[y:y + h, x:x + w] = 40 if occluded else 230
+    return frame
+
+
+def _run_images(sequence, images, **settings):
+    tracker = SiamSATracker(sequence, TrackerConfig.preset('iros22', **settings))
+    state = tracker.start(_target_frame(), BOX)
+    results = []
+    for image in images:
+        state, result = tracker.step(state, image)
+        results.append(result)
+    return tracker, state, results
+
+
+def test_appearance_similarity_is_the_cosine_of_the_first_parts():
+    from siamsa_core.tracking.tracker import appearance_similarity
+
+    a, b = np.array([1.0, 0.0, 1.0]), np.array([1.0, 1.0, 1.0])
+    assert appearance_similarity((a, 'rest'), (b, 'other')) == pytest.approx(2 / np.sqrt(6))
+    assert appearance_similarity({'z': a}, {'z': a}) == pytest.approx(1.0)
+    assert appearance_similarity(a, np.zeros(3)) == 0.0
+
+
+def test_an_occluder_with_a_high_score_is_lost_by_its_look_and_the_box_stays():
+    script = [(CENTRE, 3.0, 0.0)]
+    images = [_target_frame()] * 3 + [_target_frame(occluded=True)] + [_target_frame()]
+    _, _, plain = _run_images(LookingSequence(script), images)
+    assert all(r.status == TrackStatus.TRACKING for r in plain)  # the score says tracking
+    _, state, cued = _run_images(LookingSequence(script), images, appearance_ratio=0.9,
+                                 appearance_frames=2)
+    assert [r.status for r in cued] == ([TrackStatus.TRACKING] * 3
+                                        + [TrackStatus.LOST, TrackStatus.TRACKING])
+    assert cued[3].box_xywh == cued[2].box_xywh
+    assert state.appearance_ref == pytest.approx(1.0, abs=0.02) and state.appearance_count == 2
+    # the reference forms over appearance_frames first: an occluder before it decides nothing
+    _, early, _ = _run_images(LookingSequence(script), [_target_frame(occluded=True)],
+                              appearance_ratio=0.9, appearance_frames=2)
+    assert early.appearance_ref is None and not early.searching
+
+
+def test_the_verifier_refuses_a_candidate_that_does_not_look_like_the_target():
+    low, back = (CENTRE, -3.0, 0.0), (CENTRE, 3.0, 0.0)
+    script = [back] * 2 + [low] * 3 + [back] * 10
+    settings = dict(reacquire_score=0.8, reacquire_size_tolerance=0.5, reacquire_frames=1,
+                    reacquire_scale_step=0.0, appearance_ratio=0.9, appearance_frames=2)
+    images = [_target_frame()] * 5 + [_target_frame(occluded=True)] * 3 + [_target_frame()]
+    _, state, results = _run_images(LookingSequence(script), images, **settings)
+    assert [r.status for r in results[5:]] == [TrackStatus.LOST] * 3 + [TrackStatus.REACQUIRED]
+    assert not state.searching
+
+
+def test_cue_patience_holds_the_box_as_low_confidence_before_lost():
+    one = [(CENTRE, 3.0, 0.0), (FAR, 3.0, 0.0), (CENTRE, 3.0, 0.0)]
+    _, _, results = _run(one, 3, max_jump=0.3, cue_patience=2)
+    assert [r.status for r in results] == [TrackStatus.TRACKING, TrackStatus.LOW_CONFIDENCE,
+                                           TrackStatus.TRACKING]
+    assert results[1].box_xywh == results[0].box_xywh  # held, not followed
+    two = [(CENTRE, 3.0, 0.0), (FAR, 3.0, 0.0), (FAR, 3.0, 0.0), (CENTRE, 3.0, 0.0)]
+    _, _, results = _run(two, 3, max_jump=0.3, cue_patience=2)
+    assert [r.status for r in results] == [TrackStatus.TRACKING, TrackStatus.LOW_CONFIDENCE,
+                                           TrackStatus.LOST]
+
+
+@pytest.mark.parametrize('step', [0.0, 0.2])
+def test_a_larger_candidate_grows_the_search_towards_its_size(step):
+    # Lost on frame 3; on frame 4 a candidate regressed about e^0.5 larger than the size
+    # searched for (beyond the 0.2 tolerance); from frame 5 on one of that size.
+    low, larger, fits = (CENTRE, -3.0, 0.0), (CENTRE, 3.0, 0.5), (CENTRE, 3.0, 0.0)
+    settings = dict(reacquire_score=0.8, reacquire_size_tolerance=0.2, reacquire_frames=1,
+                    reacquire_scale_step=0.0, reacquire_growth_step=step)
+    _, at_loss, _ = _run([low] * 3, 3, **settings)
+    # frame 4: two searches (around the loss, a wide window) see the larger candidate
+    _, state, results = _run([low] * 3 + [larger] * 2 + [fits] * 4, 5, **settings)
+    if step == 0:  # refused: the size stays, and the later fitting candidate re-locks
+        _, refused, _ = _run([low] * 3 + [larger] * 2, 4, **settings)
+        assert refused.searching
+        np.testing.assert_allclose(refused.lost_size_wh, at_loss.lost_size_wh)
+        np.testing.assert_allclose(results[4].box_xywh[2:], at_loss.lost_size_wh)
+        return
+    assert [r.status for r in results[3:]] == [TrackStatus.LOST, TrackStatus.REACQUIRED]
+    np.testing.assert_allclose(results[4].box_xywh[2:],
+                               np.array(at_loss.lost_size_wh) * np.exp(0.2))
+
+
+def test_the_wide_search_cycles_over_larger_sizes():
+    tracker = SiamSATracker(ScriptedSequence([(CENTRE, -3.0, 0.0)]), TrackerConfig.preset(
+        'iros22', reacquire_score=0.8, reacquire_wide_scales=3, reacquire_max_growth=0.6))
+    _, state, _ = _run([(CENTRE, -3.0, 0.0)] * 3, 3, reacquire_score=0.8)
+    size = state.lost_size_wh
+    counts = [len(tracker.search_windows(size * np.exp(g), (320, 240))) for g in (0, 0.3, 0.6)]
+    seen = []
+    for index in range(sum(counts) + 1):
+        probe = state.copy()
+        probe.search_index = index
+        _, searched, following = tracker._wide_window(probe, (320, 240))
+        seen.append(round(float(np.sqrt(np.prod(searched / size))), 6))
+        assert following == (index + 1) % sum(counts)
+    expected = [round(float(np.exp(g)), 6) for g, n in zip((0, 0.3, 0.6), counts)
+                for _ in range(n)]
+    assert seen == expected + expected[:1]
+
+
+def test_bad_cue_settings_fail():
+    for changes in ({'cue_patience': 0}, {'appearance_frames': 0}, {'appearance_ratio': -0.5},
+                    {'reacquire_wide_scales': 0}, {'reacquire_growth_step': float('nan')}):
+        with pytest.raises(ConfigError):
+            TrackerConfig(**changes)
