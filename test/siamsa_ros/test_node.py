@@ -147,6 +147,13 @@ def test_flow_turn_parameters_reach_the_tracker(env):
     assert (config.flow_turn_frames, config.max_flow_turn) == (0.0, 0.1)
 
 
+def test_the_cue_parameters_reach_the_tracker(env):
+    config = env(appearance_ratio=0.85, appearance_frames=3, cue_patience=2,
+                 reacquire_wide_scales=3, reacquire_growth_step=0.4).node.tracker.config
+    assert (config.appearance_ratio, config.appearance_frames, config.cue_patience,
+            config.reacquire_wide_scales, config.reacquire_growth_step) == (0.85, 3, 2, 3, 0.4)
+
+
 def test_flow_size_source_reports_its_frames_in_status(env):
     harness = env(size_source='flow')
     images = frames(5)
