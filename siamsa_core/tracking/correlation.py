@@ -72,6 +72,13 @@ class CorrelationConfig:
             plain dot product of SiamFC (whose features were trained for it).
         response_up: upsampling factor of the response before its peak is read.
         min_scale / max_scale: bounds of the size relative to the init size.
+        template_update_rate: online adaptation (not in SiamFC; 0 = off): every
+            ``template_update_every`` frames whose peak reaches ``template_update_score``, the
+            template becomes ``(1 - rate) * first + rate * latest``, ``latest`` the features at
+            the new box (the first frame's always kept, as SiamSATracker's
+            ``template_update_rate``); one template feature pass per update.
+        template_update_score: the peak (cosine with ``normalised``) a frame needs to update.
+        template_update_every: frames between updates, >= 1.
     """
 
     exemplar_size: int = 127
@@ -88,6 +95,9 @@ class CorrelationConfig:
     max_scale: float = 5.0
     normalised: bool = True
     template_cells: int = 8
+    template_update_rate: float = 0.0
+    template_update_score: float = 0.6
+    template_update_every: int = 5
 
     def __post_init__(self) -> None:
         if not (self.instance_size > self.exemplar_size > 0 and self.stride > 0
@@ -100,6 +110,10 @@ class CorrelationConfig:
                 and 0 < self.scale_lr <= 1.0 and 0 <= self.window_influence <= 1.0
                 and self.context_amount >= 0 and 0 < self.min_scale <= 1.0 <= self.max_scale):
             raise ConfigError(f'CorrelationConfig out of range: {self}')
+        if not (0.0 <= self.template_update_rate <= 1.0 and self.template_update_every >= 1
+                and np.isfinite(self.template_update_score)):
+            raise ConfigError('template_update_rate must be in [0, 1], template_update_every '
+                              f'>= 1 and template_update_score finite, got {self}')
 
     @property
     def scales(self) -> np.ndarray:
@@ -117,8 +131,10 @@ class CorrelationState:
         size_wh: size ``(w, h)``, image px, float64 ``(2,)``.
         init_size_wh: the size at init, image px ``(2,)`` (bounds the size).
         pad_color_bgr: the init image's per-channel mean ``(3,)``, the fill beyond the image.
-        template: the template's features ``(1, C, k, k)`` float32.
+        template: the template's features in use ``(1, C, k, k)`` float32.
         frame_index: frames tracked since init.
+        init_template: the first frame's template features (None: ``template`` is them).
+        template_updates: template updates since init (``template_update_rate > 0``).
     """
 
     center_xy: np.ndarray
@@ -127,6 +143,8 @@ class CorrelationState:
     pad_color_bgr: np.ndarray
     template: np.ndarray
     frame_index: int = 0
+    init_template: Optional[np.ndarray] = None
+    template_updates: int = 0
 
     def copy(self) -> 'CorrelationState':
         """An independent copy (the template is shared: it is never changed in place)."""
@@ -221,11 +239,33 @@ class CorrelationTracker:
         center = np.array([x + (w - 1) / 2, y + (h - 1) / 2])
         size = np.array([w, h], np.float64)
         pad_color = np.mean(image, axis=(0, 1))
+        template = self._template(image, center, size, pad_color)
+        return CorrelationState(center, size, size.copy(), pad_color, template,
+                                init_template=template)
+
+    def _template(self, image: np.ndarray, center: np.ndarray, size: np.ndarray,
+                  pad_color: np.ndarray) -> np.ndarray:
+        """The template features ``(1, C, k, k)`` of the target at ``center`` with ``size``
+        (image px) in ``image``: its central ``template_cells``."""
         crop_size = max(1, round(self._context_size(size)))
         patch = crop_patch_bgr(image, center, self.config.exemplar_size, crop_size, pad_color)
-        template = central_cells(self._feature_map(to_network_input(patch)),
-                                 self.config.template_cells)
-        return CorrelationState(center, size, size.copy(), pad_color, template)
+        return central_cells(self._feature_map(to_network_input(patch)),
+                             self.config.template_cells)
+
+    def _updated_template(self, state: CorrelationState, image: np.ndarray,
+                          score: float) -> CorrelationState:
+        """``state`` with its template blended towards the look at its box in ``image``
+        (``template_update_rate``), when this frame qualifies."""
+        cfg = self.config
+        if not (cfg.template_update_rate > 0 and score >= cfg.template_update_score
+                and state.frame_index % cfg.template_update_every == 0
+                and state.init_template is not None):
+            return state
+        latest = self._template(image, state.center_xy, state.size_wh, state.pad_color_bgr)
+        blended = ((1.0 - cfg.template_update_rate) * state.init_template
+                   + cfg.template_update_rate * latest).astype(np.float32)
+        return dataclasses.replace(state, template=blended,
+                                   template_updates=state.template_updates + 1)
 
     def step(self, state: CorrelationState, image_bgr: np.ndarray
              ) -> Tuple[CorrelationState, TrackResult]:
@@ -264,7 +304,7 @@ class CorrelationTracker:
                                   frame_index=state.frame_index + 1)
         result = TrackResult(new.box_xywh, float(peaks[best]) / energy, TrackStatus.TRACKING,
                              new.frame_index)
-        return new, result
+        return self._updated_template(new, image, result.score), result
 
     # -- stateful convenience: SiamSATracker's, which only needs start / step / state -----
     init = SiamSATracker.init

@@ -123,3 +123,34 @@ def test_bad_settings_and_inputs_are_refused():
             frame(200, 150), (200, 150, 64, 64))
     with pytest.raises(ConfigError):
         xcorr(np.zeros((1, 3, 5, 5), np.float32), np.zeros((1, 4, 9, 9), np.float32))
+
+
+def test_template_update_blends_the_first_template_with_the_latest():
+    config = CorrelationConfig(template_update_rate=0.25, template_update_score=-1.0,
+                               template_update_every=2)
+    tracker = CorrelationTracker(block_features, config)
+    state = tracker.start(frame(200, 150), (200, 150, 64, 64))
+    first = state.template.copy()
+    updates, images = [], [frame(200 + 3 * index, 150) for index in range(1, 5)]
+    for image in images:
+        state, _ = tracker.step(state, image)
+        updates.append(state.template_updates)
+    assert updates == [0, 1, 1, 2]  # frames 2 and 4
+    np.testing.assert_array_equal(state.init_template, first)  # the first is always kept
+    latest = tracker._template(images[-1], state.center_xy, state.size_wh,
+                               state.pad_color_bgr)
+    np.testing.assert_allclose(state.template, 0.75 * first + 0.25 * latest, atol=1e-6)
+    # off by default; a frame below the score does not update
+    plain = CorrelationTracker(block_features)
+    still = plain.start(frame(200, 150), (200, 150, 64, 64))
+    still, _ = plain.step(still, frame(203, 150))
+    assert still.template_updates == 0 and still.template is still.init_template
+    strict = CorrelationTracker(block_features, CorrelationConfig(
+        template_update_rate=0.25, template_update_score=1.5, template_update_every=1))
+    kept = strict.start(frame(200, 150), (200, 150, 64, 64))
+    kept, _ = strict.step(kept, frame(203, 150))
+    assert kept.template_updates == 0
+    with pytest.raises(ConfigError):
+        CorrelationConfig(template_update_rate=1.5)
+    with pytest.raises(ConfigError):
+        CorrelationConfig(template_update_every=0)
