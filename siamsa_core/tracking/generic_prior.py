@@ -52,6 +52,9 @@ def _foreground(logits: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(logits[0, 0] - logits[0, 1]))
 
 
+_FORWARDED = ('crop_format', 'box_anchor', 'template_context_dim', 'tracker_defaults')
+
+
 class GenericPriorBackend:
     """A SiamSA inference backend with the frozen correlation mixed in (module docstring).
 
@@ -74,12 +77,11 @@ class GenericPriorBackend:
         self.variant = backend.variant
         self.template_size = backend.template_size
         self.search_size = backend.search_size
-
-    def __getattr__(self, name: str) -> Any:
-        # crop_format, box_anchor, template_context_dim, tracker_defaults: the network's
-        if name == 'backend':
-            raise AttributeError(name)
-        return getattr(self.backend, name)
+        # The network's optional attributes that SiamSATracker reads, where it has them (an
+        # explicit list: anything else is an AttributeError, not the inner backend's).
+        for name in _FORWARDED:
+            if hasattr(backend, name):
+                setattr(self, name, getattr(backend, name))
 
     def template(self, z_crop: np.ndarray) -> Tuple[Any, np.ndarray]:
         """The network's template features and the frozen map's central cells."""

@@ -103,3 +103,13 @@ def test_bad_settings_are_refused():
     with pytest.raises(ConfigError, match='does not centre'):
         GenericPriorBackend(FlatNetwork(), peak_features, 0.5, template_cells=7).template(
             crops(127, (63, 63)))
+
+
+def test_only_the_named_network_attributes_pass_through():
+    inner = FlatNetwork()
+    inner.unrelated = 'not forwarded'
+    backend = GenericPriorBackend(inner, peak_features, 0.5)
+    assert backend.crop_format == 'nhwc_uint8'
+    assert not hasattr(backend, 'box_anchor')  # the inner backend has none: the tracker's default
+    with pytest.raises(AttributeError):
+        backend.unrelated
