@@ -10,6 +10,7 @@ docs/evaluation.md, *Cross-validation*, has the rules.
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import os
@@ -174,17 +175,24 @@ def _siamsa_entry(spec: Dict[str, Any], args: argparse.Namespace, tracks):
                            False, fingerprint, seen)
 
 
+@functools.lru_cache(maxsize=None)
+def _shared_features(threads: Optional[int], runtime: str):
+    """One frozen ImageNet feature network per (threads, runtime) for the whole run
+    (:func:`siamsa_core.network.frozen.imagenet_features`; its graphs are built per crop shape
+    and kept)."""
+    from siamsa_core.network.frozen import imagenet_features
+
+    return imagenet_features(threads, runtime)
+
+
 def _with_generic_prior(backend, fingerprint: Dict[str, Any], args: argparse.Namespace):
     """``(backend, fingerprint)``, wrapped by :class:`GenericPriorBackend` with
     ``--generic-prior`` (one frozen feature network per run, shared)."""
     if args.generic_prior is None:
         return backend, fingerprint
-    from siamsa_core.network.frozen import imagenet_features
     from siamsa_core.tracking.generic_prior import GenericPriorBackend
 
-    if getattr(args, '_frozen_features', None) is None:
-        args._frozen_features = imagenet_features(args.threads, args.backend)
-    features = args._frozen_features
+    features = _shared_features(args.threads, args.backend)
     wrapped = GenericPriorBackend(backend, features, args.generic_prior)
     return wrapped, dict(fingerprint, generic_prior={
         'weight': args.generic_prior, 'template_cells': wrapped.template_cells,
@@ -192,7 +200,6 @@ def _with_generic_prior(backend, fingerprint: Dict[str, Any], args: argparse.Nam
 
 
 def _xcorr_entry(spec: Dict[str, Any], args: argparse.Namespace):
-    from siamsa_core.network.frozen import imagenet_features
     from siamsa_core.runs.cv import ProtocolTracker, plain_data
     from siamsa_core.tracking.correlation import CorrelationConfig, CorrelationTracker
 
@@ -200,7 +207,7 @@ def _xcorr_entry(spec: Dict[str, Any], args: argparse.Namespace):
 
     config = CorrelationConfig(**dataclass_overrides(CorrelationConfig, args.xcorr_set,
                                                      'xcorr setting'))
-    features = imagenet_features(args.threads, args.backend)
+    features = _shared_features(args.threads, args.backend)
     fingerprint = {'tracker': XCORR, 'runtime': features.runtime,
                    'config': plain_data(config.__dict__), 'features': features.provenance()}
     print(f'{spec["label"]}: SiamFC-3s on frozen ImageNet features ({features.runtime}), no '
