@@ -29,6 +29,25 @@ def ignore_rclpy_teardown_artefact(unraisable: 'sys.UnraisableHookArgs') -> None
     sys.__unraisablehook__(unraisable)
 
 
+def _spin_until_shutdown(node: Node, poll_s: float = 0.5) -> None:
+    """``rclpy.spin(node)``, but the wait returns every ``poll_s`` s to check the context.
+
+    With the OpenVINO backend loaded, a SIGTERM sometimes shut the context down without
+    waking an executor blocked in an unbounded wait, and the node never stopped (1 to 2 of
+    5 runs of ``test_process.py``'s SIGTERM case, none with ONNX Runtime); a bounded wait
+    sees the shutdown within ``poll_s``.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=poll_s)
+    finally:
+        executor.shutdown()
+
+
 def spin_node(name: str, make_node: Callable[[], Node],
               on_exit: Optional[Callable[[Node], None]] = None,
               args: Optional[List[str]] = None) -> int:
@@ -54,7 +73,7 @@ def spin_node(name: str, make_node: Callable[[], Node],
     code = 0
     try:
         node = make_node()
-        rclpy.spin(node)
+        _spin_until_shutdown(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SiamSAError as exc:
