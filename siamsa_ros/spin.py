@@ -33,9 +33,9 @@ def _spin_until_shutdown(node: Node, poll_s: float = 0.5) -> None:
     """``rclpy.spin(node)``, but the wait returns every ``poll_s`` s to check the context.
 
     With the OpenVINO backend loaded, a SIGTERM sometimes shut the context down without
-    waking an executor blocked in an unbounded wait, and the node never stopped (1 to 2 of
-    5 runs of ``test_process.py``'s SIGTERM case, none with ONNX Runtime); a bounded wait
-    sees the shutdown within ``poll_s``.
+    waking an executor blocked in an unbounded wait, and the node never stopped (about 2 of
+    5 runs of ``test_process.py``'s SIGTERM case, none of 5 with ONNX Runtime); a bounded
+    wait sees the shutdown within ``poll_s``.
     """
     from rclpy.executors import SingleThreadedExecutor
 
