@@ -31,12 +31,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from siamsa_core.config import TrackerConfig  # noqa: E402
-from siamsa_ros.closed_loop import APPROACH_PARAMS  # noqa: E402  (after the path)
+from siamsa_ros.closed_loop import APPROACH_PARAMS, approach_tracker_settings  # noqa: E402
 
-# Every simulator setting that is a tracker setting (the rest are the node's geometry).
-TRACKER_SETTINGS = tuple(f'{name}={json.dumps(value)}' for name, value in APPROACH_PARAMS.items()
-                         if name in {f.name for f in dataclasses.fields(TrackerConfig)})
+TRACKER_SETTINGS = tuple(f'{name}={json.dumps(value)}'
+                         for name, value in approach_tracker_settings().items())
 OBJECT_SIZE_M = (APPROACH_PARAMS['object_width_m'], APPROACH_PARAMS['object_height_m'])
 SCALE_BIAS = APPROACH_PARAMS['target_scale_bias']
 

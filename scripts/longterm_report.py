@@ -32,7 +32,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from siamsa_ros.closed_loop import APPROACH_PARAMS  # noqa: E402  (after the path)
+from siamsa_ros.closed_loop import APPROACH_PARAMS, approach_tracker_settings  # noqa: E402
 
 DATASETS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), '..',
                         'shared', 'datasets')
@@ -40,9 +40,8 @@ REAL = (('train', 'UAV123_10fps_car14'), ('train', 'UAV123_10fps_person12_2'),
         ('val', 'UAV123_10fps_group3_2'))
 # "after": the closed loop's tracker settings beyond the approach's size settings
 # (siamsa_ros.closed_loop.APPROACH_PARAMS: the jump and appearance cues, re-acquisition).
-CUES = tuple(name for name in APPROACH_PARAMS
-             if name not in ('size_rate_gain', 'size_source', 'object_width_m',
-                             'object_height_m', 'target_scale_bias'))
+CUES = tuple(name for name in approach_tracker_settings()
+             if name not in ('size_rate_gain', 'size_source'))
 
 
 def track(tracker, frames, gt_xywh):
@@ -118,11 +117,9 @@ def reacquire_cost(backend: str, steps: int) -> int:
             times.append(1e3 * (time.perf_counter() - begin))
         return [float(v) for v in np.percentile(times, [50, 90])]
 
-    nowhere = dataclasses.replace(state, searching=True, lost_center_xy=np.array([50.0, 50.0]),
-                                  lost_size_wh=state.size_wh.copy(),
+    here = tracker._start_search(state, state)  # lost at the card: a search state
+    nowhere = dataclasses.replace(here, lost_center_xy=np.array([50.0, 50.0]),
                                   center_xy=np.array([50.0, 50.0]))
-    here = dataclasses.replace(state, searching=True, lost_center_xy=state.center_xy.copy(),
-                               lost_size_wh=state.size_wh.copy())
     print(json.dumps({'tracked_step_ms_p50_p90': timed(state),
                       'lost_step_no_candidate_ms_p50_p90': timed(nowhere),
                       'lost_step_with_candidate_ms_p50_p90': timed(here),

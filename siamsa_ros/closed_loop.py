@@ -74,6 +74,19 @@ APPROACH_PARAMS: Dict[str, Any] = {'object_width_m': 0.3, 'object_height_m': 0.2
                                    'reacquire_max_growth': 1.2}
 
 
+def approach_tracker_settings() -> Dict[str, Any]:
+    """Return the settings of :data:`APPROACH_PARAMS` that are ``TrackerConfig``'s.
+
+    The rest are the node's geometry and the ``~/target`` filter's.
+    """
+    import dataclasses
+
+    from siamsa_core.config import TrackerConfig
+
+    names = {field.name for field in dataclasses.fields(TrackerConfig)}
+    return {name: value for name, value in APPROACH_PARAMS.items() if name in names}
+
+
 def node_commands(python: str, tracker_params: Sequence[str], controller_params: Sequence[str]
                   ) -> Tuple[List[str], List[str]]:
     """The two node processes' command lines (the tracker with the approach settings)."""

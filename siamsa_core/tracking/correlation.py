@@ -44,7 +44,7 @@ from siamsa_core.config import TrackStatus
 from siamsa_core.geometry import context_size
 from siamsa_core.errors import ConfigError
 from siamsa_core.tracking.crop import crop_patch_bgr, to_network_input
-from siamsa_core.tracking.tracker import SiamSATracker, TrackResult
+from siamsa_core.tracking.tracker import SiamSATracker, TrackResult, blend_features
 from siamsa_core.tracking.validation import check_box_xywh, check_image_bgr
 
 # ``features(crops)``: ``(N, 3, S, S)`` float32 BGR 0..255 -> ``(N, C, h, w)`` float32.
@@ -262,8 +262,8 @@ class CorrelationTracker:
                 and state.init_template is not None):
             return state
         latest = self._template(image, state.center_xy, state.size_wh, state.pad_color_bgr)
-        blended = ((1.0 - cfg.template_update_rate) * state.init_template
-                   + cfg.template_update_rate * latest).astype(np.float32)
+        blended = blend_features(state.init_template, latest,
+                                 cfg.template_update_rate).astype(np.float32)
         return dataclasses.replace(state, template=blended,
                                    template_updates=state.template_updates + 1)
 

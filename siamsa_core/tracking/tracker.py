@@ -523,11 +523,9 @@ class SiamSATracker:
             # reacquire_max_growth over the size at the loss. Smaller ones are refused: the
             # similar objects that matter are farther away.
             grown = expected
-            if verdict == 'larger' and state.lost_scale0 is not None:
-                scale = float(np.sqrt(expected[0] * expected[1]))
-                limit = state.lost_scale0 * np.exp(cfg.reacquire_max_growth)
-                factor = min(np.exp(cfg.reacquire_scale_step / 2), limit / scale)
-                grown = expected * max(1.0, factor)
+            if verdict == 'larger':
+                grown = expected * max(1.0, self._growth_factor(
+                    state, expected, cfg.reacquire_scale_step / 2))
             new_state = dataclasses.replace(
                 state, center_xy=state.lost_center_xy.copy(), size_wh=grown.copy(),
                 lost_size_wh=grown.copy(), score=value, frame_index=index, gray=gray,
@@ -607,16 +605,23 @@ class SiamSATracker:
             position -= len(windows)
         raise AssertionError('unreachable: position is below the total')
 
+    def _growth_factor(self, state: TrackerState, expected_wh: np.ndarray,
+                       size_log: float) -> float:
+        """The factor growing the search size ``expected_wh`` (w, h) px by ``size_log`` (ln),
+        bounded to ``reacquire_max_growth`` over the size at the loss (1.0 without one)."""
+        if state.lost_scale0 is None:
+            return 1.0
+        scale = float(np.sqrt(expected_wh[0] * expected_wh[1]))
+        limit = state.lost_scale0 * np.exp(self.config.reacquire_max_growth)
+        return float(min(np.exp(size_log), limit / scale))
+
     def _grown_search_size(self, state: TrackerState, expected_wh: np.ndarray,
                            size_log: float) -> Optional[np.ndarray]:
         """``reacquire_growth_step``: the search size ``(w, h)`` px grown towards a candidate
-        regressed ``size_log`` (ln) larger than ``expected_wh``, by at most the step and up to
-        ``reacquire_max_growth`` over the size at the loss; ``None`` when it cannot grow."""
-        cfg = self.config
-        scale = float(np.sqrt(expected_wh[0] * expected_wh[1]))
-        limit = (state.lost_scale0 if state.lost_scale0 is not None else scale) * np.exp(
-            cfg.reacquire_max_growth)
-        factor = min(np.exp(min(size_log, cfg.reacquire_growth_step)), limit / scale)
+        regressed ``size_log`` (ln) larger than ``expected_wh``, by at most the step
+        (:meth:`_growth_factor`); ``None`` when it cannot grow."""
+        factor = self._growth_factor(state, expected_wh,
+                                     min(size_log, self.config.reacquire_growth_step))
         if factor <= 1.0 + 1e-6:
             return None
         return np.asarray(expected_wh, np.float64) * factor
