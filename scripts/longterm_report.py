@@ -65,19 +65,34 @@ def track(tracker, frames, gt_xywh):
     return np.array(boxes, np.float64), np.array(scores, np.float64), statuses
 
 
-def figures(gt, boxes, scores, statuses, hidden):
-    """The long-term figures of one group (sequences concatenated)."""
+def figures(gt, boxes, scores, statuses, hidden, covered=None):
+    """The long-term figures of one group (sequences concatenated).
+
+    ``covered`` (simulated only): each frame's ``SimFrame.occluded_fraction``; the visible
+    frames said ``lost`` are then also counted by how much of the target the partial occluder
+    covered (``lost_visible_by_cover``: at least half / less / none). The figures themselves
+    count every frame that is not hidden as visible, as VOT long-term does.
+    """
     from siamsa_core.evaluation.longterm import absence_detection, longterm_curves
 
     lost = np.array([s == 'lost' for s in statuses])
     confidence = np.where(lost | ~np.isfinite(scores), -np.inf, scores)
     curves = longterm_curves(gt, boxes, confidence)
     absence = absence_detection(gt, lost, hidden)
-    return {'frames': len(gt), 'hidden_frames': absence['hidden_frames'],
-            'f_max': curves['f_max'], 'precision_at_f_max': curves['precision_at_f_max'],
-            'recall_at_f_max': curves['recall_at_f_max'], 'lost_frames': absence['lost_frames'],
-            'lost_recall': absence['recall'], 'lost_precision': absence['precision'],
-            'reacquired': int(sum(s == 'reacquired' for s in statuses))}
+    result = {'frames': len(gt), 'hidden_frames': absence['hidden_frames'],
+              'f_max': curves['f_max'], 'precision_at_f_max': curves['precision_at_f_max'],
+              'recall_at_f_max': curves['recall_at_f_max'],
+              'lost_frames': absence['lost_frames'], 'lost_recall': absence['recall'],
+              'lost_precision': absence['precision'],
+              'reacquired': int(sum(s == 'reacquired' for s in statuses))}
+    if covered is not None:
+        wrong = lost & ~np.asarray(hidden, bool)
+        covered = np.asarray(covered, np.float64)
+        result['lost_visible_by_cover'] = {
+            'half_or_more': int(np.sum(wrong & (covered >= 0.5))),
+            'less_than_half': int(np.sum(wrong & (covered > 0) & (covered < 0.5))),
+            'none': int(np.sum(wrong & (covered <= 0)))}
+    return result
 
 
 def reacquire_cost(backend: str, steps: int) -> int:
@@ -166,7 +181,7 @@ def main(argv=None) -> int:
         videos = []
         for split, name in REAL:
             video = open_dataset(os.path.join(DATASETS, split), [name]).video(name)
-            videos.append((name, list(video.frames()), video.gt_xywh, None))
+            videos.append((name, list(video.frames()), video.gt_xywh, None, None))
         groups['real'] = (videos, [])
     sims = []
     for seed in parse_seeds(args.sim_seeds):
@@ -176,26 +191,29 @@ def main(argv=None) -> int:
         frames = list(render_approach(config))
         gt = np.array([f.box_xywh for f in frames])
         hidden = np.array([f.visible_fraction <= 0 for f in frames])
-        sims.append((f'sim{seed}', [f.image_bgr for f in frames], gt, hidden))
+        covered = np.array([f.occluded_fraction for f in frames])
+        sims.append((f'sim{seed}', [f.image_bgr for f in frames], gt, hidden, covered))
     groups['simulated'] = (sims, approach)
     report = {}
     for group, (videos, base) in groups.items():
         for label, settings in (('before', base), ('after', base + after)):
             config = tracker_config(model, list(settings))
-            gts, boxes, scores, statuses, hiddens = [], [], [], [], []
-            for name, frames, gt, hidden in videos:
+            gts, boxes, scores, statuses, hiddens, covers = [], [], [], [], [], []
+            for name, frames, gt, hidden, covered in videos:
                 b, s, st = track(siamsa_core.SiamSATracker(model, config), frames, gt)
                 gts.append(gt)
                 boxes.append(b)
                 scores.append(s)
                 statuses += st
                 hiddens.append(~np.all(np.isfinite(gt), axis=1) if hidden is None else hidden)
-                one = figures(gt, b, s, st, hiddens[-1])
+                covers.append(covered)
+                one = figures(gt, b, s, st, hiddens[-1], covered)
                 print(f'{group:9s} {label:6s} {name:26s} F {one["f_max"]:.3f}  lost recall '
                       f'{one["lost_recall"]}  precision {one["lost_precision"]}  reacquired '
                       f'{one["reacquired"]}', flush=True)
             pooled = figures(np.concatenate(gts), np.concatenate(boxes),
-                             np.concatenate(scores), statuses, np.concatenate(hiddens))
+                             np.concatenate(scores), statuses, np.concatenate(hiddens),
+                             None if covers[0] is None else np.concatenate(covers))
             report[f'{group}/{label}'] = dict(pooled, settings=list(settings))
             print(f'{group} {label}: {json.dumps(pooled)}', flush=True)
     if args.json:

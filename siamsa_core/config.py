@@ -378,6 +378,10 @@ class TrackerConfig:
             and ``exp(+step)`` (a similar object at another range scores best at its own
             size; the network's regressed size follows a size change only part of the way).
             Two more network steps on a frame with a candidate.
+        reacquire_scale_margin: how much higher (score units) a probe of the scale test
+            must score to refuse the candidate (0: any higher). The score is nearly the same
+            over a scale step (the scale-equivariant network), so the probe one step smaller
+            often wins by a hundredth on the target itself.
         reacquire_max_growth: a candidate that scores higher at the larger size grows the
             searched size by half a step (the target grew while lost: the vehicle drifts on),
             up to this, ln, over the size at the loss (0: never).
@@ -392,6 +396,8 @@ class TrackerConfig:
             searched for, then sizes up to ``reacquire_max_growth`` over the size at the loss
             in equal steps (the target may have grown while lost: an open-loop approach flies
             on); >= 1 (1: the size searched for only).
+        reacquire_windows: windows of the wide search's grid searched per lost frame (in
+            turn, after the search around the loss); >= 1. Each is one network step more.
         appearance_ratio: the appearance cue (0 = off): the cosine similarity of the backbone
             template features (the first part of the backend's) at the box to the init's, on
             every tracked frame (one template forward more per frame). Its reference is its
@@ -440,9 +446,11 @@ class TrackerConfig:
     reacquire_size_tolerance: float = 0.1
     reacquire_frames: int = 2
     reacquire_scale_step: float = 0.5
+    reacquire_scale_margin: float = 0.0
     reacquire_max_growth: float = 0.7
     reacquire_growth_step: float = 0.0
     reacquire_wide_scales: int = 1
+    reacquire_windows: int = 1
     appearance_ratio: float = 0.0
     appearance_frames: int = 5
     reacquire_rescale: bool = True
@@ -463,8 +471,11 @@ class TrackerConfig:
                                            'max_size_rate', 'flow_turn_frames',
                                            'max_flow_turn', 'max_jump', 'max_scale_jump',
                                            'reacquire_score', 'reacquire_size_tolerance',
-                                           'reacquire_scale_step', 'reacquire_max_growth',
+                                           'reacquire_scale_step', 'reacquire_scale_margin',
+                                           'reacquire_max_growth',
                                            'reacquire_growth_step', 'appearance_ratio'))
+        if self.reacquire_windows < 1:
+            raise ConfigError(f'reacquire_windows must be >= 1, got {self.reacquire_windows}')
         if self.reacquire_wide_scales < 1:
             raise ConfigError(f'reacquire_wide_scales must be >= 1, got '
                               f'{self.reacquire_wide_scales}')

@@ -71,7 +71,10 @@ APPROACH_PARAMS: Dict[str, Any] = {'object_width_m': 0.3, 'object_height_m': 0.2
                                    'appearance_ratio': 0.85, 'cue_patience': 2,
                                    'reacquire_wide_scales': 3, 'reacquire_frames': 1,
                                    'reacquire_growth_step': 0.4,
-                                   'reacquire_max_growth': 1.2}
+                                   'reacquire_max_growth': 1.2,
+                                   # the third round (docs/closing_the_loop.md, A held box,
+                                   # the scale test's margin and the look in a shadow)
+                                   'reacquire_scale_margin': 0.1}
 
 
 def approach_tracker_settings() -> Dict[str, Any]:

@@ -169,6 +169,9 @@ PARAMETERS = (
     ParamSpec('reacquire_scale_step', _TRACKER_DEFAULTS.reacquire_scale_step, 'the '
               'verifier\'s scale test: a candidate must not score higher at the size at the '
               'loss times exp(-step) or exp(+step); 0 = off', 'ln', minimum=0.0, maximum=5.0),
+    ParamSpec('reacquire_scale_margin', _TRACKER_DEFAULTS.reacquire_scale_margin, 'how much '
+              'higher a probe of the scale test must score to refuse the candidate; 0 = any '
+              'higher', 'score', minimum=0.0, maximum=1e3),
     ParamSpec('reacquire_max_growth', _TRACKER_DEFAULTS.reacquire_max_growth, 'a candidate '
               'that scores higher larger grows the searched size by half a step, up to this '
               'over the size at the loss (the target grew while lost); 0 = never', 'ln',
@@ -182,6 +185,9 @@ PARAMETERS = (
               'wide search\'s grid passes cycle over, from the size searched for up to '
               'reacquire_max_growth over the size at the loss; 1 = that size only', 'sizes',
               minimum=1, maximum=10),
+    ParamSpec('reacquire_windows', _TRACKER_DEFAULTS.reacquire_windows, 'windows of the '
+              'wide search\'s grid searched per lost frame, in turn (one network step each)',
+              'windows', minimum=1, maximum=100),
     ParamSpec('cue_patience', _TRACKER_DEFAULTS.cue_patience, 'consecutive frames the jump '
               'or appearance cues must find the box wrong before lost; before, the box is held '
               'and the status is low_confidence; 1 = lost at once', 'frames', minimum=1,
@@ -258,9 +264,11 @@ class NodeSettings:
     reacquire_size_tolerance: float = DEFAULTS['reacquire_size_tolerance']
     reacquire_frames: int = DEFAULTS['reacquire_frames']
     reacquire_scale_step: float = DEFAULTS['reacquire_scale_step']
+    reacquire_scale_margin: float = DEFAULTS['reacquire_scale_margin']
     reacquire_max_growth: float = DEFAULTS['reacquire_max_growth']
     reacquire_growth_step: float = DEFAULTS['reacquire_growth_step']
     reacquire_wide_scales: int = DEFAULTS['reacquire_wide_scales']
+    reacquire_windows: int = DEFAULTS['reacquire_windows']
     cue_patience: int = DEFAULTS['cue_patience']
     appearance_ratio: float = DEFAULTS['appearance_ratio']
     appearance_frames: int = DEFAULTS['appearance_frames']
@@ -377,10 +385,12 @@ def tracker_config(settings: NodeSettings, backend: Any) -> TrackerConfig:
                                 reacquire_size_tolerance=settings.reacquire_size_tolerance,
                                 reacquire_frames=settings.reacquire_frames,
                                 reacquire_scale_step=settings.reacquire_scale_step,
+                                reacquire_scale_margin=settings.reacquire_scale_margin,
                                 reacquire_max_growth=settings.reacquire_max_growth,
                                 reacquire_rescale=settings.reacquire_rescale,
                                 reacquire_growth_step=settings.reacquire_growth_step,
                                 reacquire_wide_scales=settings.reacquire_wide_scales,
+                                reacquire_windows=settings.reacquire_windows,
                                 cue_patience=settings.cue_patience,
                                 appearance_ratio=settings.appearance_ratio,
                                 appearance_frames=settings.appearance_frames,

@@ -149,7 +149,11 @@ class SimFrame:
         image_bgr: ``(H, W, 3)`` uint8.
         box_xywh: the object's box clipped to the image, px; NaN when it is out of view.
         position_m: object centre ``(X, Y, Z)`` in the camera optical frame, m.
-        visible_fraction: share of the object's projected area inside the image.
+        visible_fraction: share of the object's projected area inside the image (0 while
+            the full occlusion hides it; the partial occluder does not count here).
+        occluded_fraction: share of the object's box covered by an occluder: the partial
+            occluder's (0.25 to 0.6 of its width, the whole height), 1 under the full
+            occlusion, else 0.
     """
 
     index: int
@@ -158,6 +162,7 @@ class SimFrame:
     box_xywh: np.ndarray
     position_m: np.ndarray
     visible_fraction: float
+    occluded_fraction: float = 0.0
 
 
 def box_from_position(position_m: Sequence[float], object_size_m: Sequence[float],
@@ -399,12 +404,14 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
         corners = corners_obj @ rotation_y(yaw).T + position
         projected = project_points(corners, cam)
         composite(frame, scene.target, projected)
+        covered = 0.0
         if occlusion is not None and occlusion.phase(index) is not None:
             box = box_from_position(position, config.object_size_m, cam)
             cover = 0.25 + 0.35 * np.sin(np.pi * occlusion.phase(index))
             _paste(frame, scene.occluder, int(box[0] + box[2] * (1 - cover)),
                    int(box[1] - 0.2 * box[3]), int(box[0] + 1.3 * box[2]),
                    int(box[1] + 1.2 * box[3]))
+            covered = float(cover)
         hidden = full_occlusion is not None and full_occlusion.phase(index) is not None
         if hidden:
             # A pillar in front of the whole target (and a margin around it).
@@ -437,8 +444,9 @@ def render_approach(config: ApproachConfig) -> Iterator[SimFrame]:
         frame = cv2.GaussianBlur(frame, (3, 3), 0.5)
         box, visible = _clipped_box(projected, cam)
         if hidden:
-            visible = 0.0
-        yield SimFrame(index, index / config.rate_hz, frame, box, position.copy(), visible)
+            visible, covered = 0.0, 1.0
+        yield SimFrame(index, index / config.rate_hz, frame, box, position.copy(), visible,
+                       covered)
 
 
 def render_wall(scene: _Scene, position, wall_z: float, cam: CameraIntrinsics) -> np.ndarray:

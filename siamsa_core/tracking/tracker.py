@@ -85,6 +85,8 @@ class TrackerState:
         appearance_sum: their sum.
         cue_frames: consecutive frames the jump or appearance cues found the box wrong
             (``TrackerConfig.cue_patience``).
+        init_brightness: the init box's mean intensity, 0..255 over its BGR pixels: the
+            appearance test brings a box's crop to it before comparing (a shadow's gain).
     """
 
     center_xy: np.ndarray
@@ -116,6 +118,7 @@ class TrackerState:
     appearance_count: int = 0
     appearance_sum: float = 0.0
     cue_frames: int = 0
+    init_brightness: float = 0.0
 
     def copy(self) -> 'TrackerState':
         """Return an independent copy (the template features and the grey frames are shared:
@@ -174,22 +177,43 @@ def blend_features(first: Any, second: Any, rate: float) -> Any:
     return first * (1.0 - rate) + second * rate
 
 
-def _first_array(features: Any) -> np.ndarray:
+def _first_array(features: Any, core: bool = False) -> np.ndarray:
     """The first array of a backend's template features (an array or tensor, or a tuple /
-    named tuple / list / dict of them), flattened to float64."""
+    named tuple / list / dict of them), flattened to float64.
+
+    ``core``: of a map ``(..., H, W)`` only its central cells, a quarter of each side in
+    from every edge (the template crop's box: its context fills the rest)."""
     while isinstance(features, (dict, tuple, list)):
         features = next(iter(features.values())) if isinstance(features, dict) else features[0]
     if hasattr(features, 'detach'):
         features = features.detach().cpu().numpy()
-    return np.asarray(features, np.float64).ravel()
+    array = np.asarray(features, np.float64)
+    if core and array.ndim >= 2:
+        dy, dx = array.shape[-2] // 4, array.shape[-1] // 4
+        array = array[..., dy:array.shape[-2] - dy, dx:array.shape[-1] - dx]
+    return array.ravel()
 
 
-def appearance_similarity(first: Any, second: Any) -> float:
+def appearance_similarity(first: Any, second: Any, core: bool = False) -> float:
     """Cosine similarity of the first parts (the backbone's map) of two template features
-    of one backend; 0 when either is all zero."""
-    a, b = _first_array(first), _first_array(second)
+    of one backend; 0 when either is all zero. ``core``: of the map's central cells only
+    (the box without its context, :func:`_first_array`)."""
+    a, b = _first_array(first, core), _first_array(second, core)
     norm = float(np.linalg.norm(a) * np.linalg.norm(b))
     return float(a @ b) / norm if norm > 0 else 0.0
+
+
+def _box_brightness(image: np.ndarray, center_xy: np.ndarray, size_wh: np.ndarray) -> float:
+    """Mean intensity (0..255, over B, G and R) of the box at ``center_xy`` with ``size_wh``
+    (image px) inside ``image``; 0 when the box holds no pixel."""
+    img_h, img_w = image.shape[:2]
+    x0 = int(max(0, round(center_xy[0] - size_wh[0] / 2)))
+    y0 = int(max(0, round(center_xy[1] - size_wh[1] / 2)))
+    x1 = int(min(img_w, round(center_xy[0] + size_wh[0] / 2)))
+    y1 = int(min(img_h, round(center_xy[1] + size_wh[1] / 2)))
+    if x1 <= x0 or y1 <= y0:
+        return 0.0
+    return float(image[y0:y1, x0:x1].mean())
 
 
 def _softmax_foreground(logits: np.ndarray) -> np.ndarray:
@@ -258,7 +282,8 @@ class SiamSATracker:
         pad_color = np.mean(image, axis=(0, 1))
         features = self._template_features(image, center, size, pad_color)
         state = TrackerState(center, size, pad_color, features, gray=self._gray(image),
-                             init_scale=float(np.sqrt(w * h)), init_features=features)
+                             init_scale=float(np.sqrt(w * h)), init_features=features,
+                             init_brightness=_box_brightness(image, center, size))
         if self.config.size_calibration > 0:
             state.size_bias_log = self._size_bias_log(state, image)
         return state
@@ -394,18 +419,23 @@ class SiamSATracker:
                                    candidate_hits=0)
 
     def _jumped(self, state: TrackerState, size_wh: np.ndarray, new_state: TrackerState) -> bool:
-        """``max_jump`` / ``max_scale_jump``: did the box move or rescale implausibly in one
-        frame? ``size_wh`` is the size the step searched at (the predicted one)."""
+        """``max_jump`` / ``max_scale_jump``: did the box move or rescale implausibly since
+        ``state``'s box? ``size_wh`` is the size the step searched at (the predicted one).
+
+        A box held by the cues (``state.cue_frames`` frames, ``cue_patience``) is that many
+        frames old, so the bounds are per frame: ``cue_frames + 1`` times each.
+        """
         cfg = self.config
+        frames = 1 + state.cue_frames
         side = float(np.sqrt(state.size_wh[0] * state.size_wh[1]))
         if cfg.max_jump > 0 and side > 0:
             moved = float(np.hypot(*(new_state.center_xy - state.center_xy)))
-            if moved > cfg.max_jump * side:
+            if moved > cfg.max_jump * side * frames:
                 return True
         if cfg.max_scale_jump > 0:
             change = 0.5 * float(np.log(new_state.size_wh[0] * new_state.size_wh[1]
                                         / (size_wh[0] * size_wh[1])))
-            if abs(change) > cfg.max_scale_jump:
+            if abs(change) > cfg.max_scale_jump * frames:
                 return True
         return False
 
@@ -413,7 +443,8 @@ class SiamSATracker:
                         expected_wh: np.ndarray, score: float) -> str:
         """``reacquire_scale_step``: does the candidate at ``center_xy`` score best at the size
         at the loss? Searches around it at that size times ``exp(-step)`` and ``exp(+step)``;
-        ``'same'`` when neither scores higher than ``score`` (the candidate passes), else
+        ``'same'`` when neither scores higher than ``score`` by more than
+        ``reacquire_scale_margin`` (the candidate passes), else
         ``'smaller'`` / ``'larger'``, the first that does (a similar object at another range
         looks best at another size; the network's size regression alone follows a size change
         only part of the way)."""
@@ -426,7 +457,7 @@ class SiamSATracker:
             with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
                 _, scores, _, _, cell = self._search(probe, image, size,
                                                      self._size_correction_log(state, size))
-            if float(scores[cell]) > score:
+            if float(scores[cell]) > score + self.config.reacquire_scale_margin:
                 return name
         return 'same'
 
@@ -463,11 +494,15 @@ class SiamSATracker:
         cfg = self.config
         expected = state.lost_size_wh
         img_h, img_w = image.shape[:2]
-        wide_center, wide_size, next_window = self._wide_window(state, (img_w, img_h))
+        searches = [(True, state.center_xy, expected)]
+        next_window = state.search_index
+        for _ in range(cfg.reacquire_windows):
+            wide_center, wide_size, next_window = self._wide_window(
+                dataclasses.replace(state, search_index=next_window), (img_w, img_h))
+            searches.append((False, wide_center, wide_size))
         best = None
         growing = None  # the best candidate whose regressed scale is larger (growth_step)
-        for local, center, size_wh in ((True, state.center_xy, expected),
-                                       (False, wide_center, wide_size)):
+        for local, center, size_wh in searches:
             probe = dataclasses.replace(state, center_xy=np.asarray(center, np.float64))
             with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
                 box, score, _, _, cell = self._search(
@@ -554,10 +589,35 @@ class SiamSATracker:
     def _appearance(self, state: TrackerState, image: np.ndarray, center_xy: np.ndarray,
                     size_wh: np.ndarray) -> float:
         """Cosine similarity of the backbone template features at ``center_xy`` with
-        ``size_wh`` (image px) to the init's (``TrackerConfig.appearance_ratio``)."""
-        features = self._template_features(image, np.asarray(center_xy, np.float64),
-                                           np.asarray(size_wh, np.float64), state.pad_color_bgr)
-        return appearance_similarity(state.init_features, features)
+        ``size_wh`` (image px) to the init's (``TrackerConfig.appearance_ratio``).
+
+        The template crop is first brought to the init box's brightness (a gain, from the
+        box's mean intensity, bounded to ``[1/4, 4]``): the look is compared, not the light
+        (in a shadow the cosine of the raw crop falls below the cue's ratio on the target).
+        """
+        center = np.asarray(center_xy, np.float64)
+        size = np.asarray(size_wh, np.float64)
+        now = _box_brightness(image, center, size)
+        gain = 1.0
+        if state.init_brightness > 0 and now > 0:
+            gain = float(np.clip(state.init_brightness / now, 0.25, 4.0))
+        pad = state.pad_color_bgr
+        if abs(gain - 1.0) > 0.05:
+            # Only the template crop's extent is rescaled (outside the image it is padded
+            # with the pad colour, rescaled too, as before).
+            half = 0.5 * self._context_size(size) + 2.0
+            img_h, img_w = image.shape[:2]
+            x0 = int(max(0, np.floor(center[0] - half)))
+            y0 = int(max(0, np.floor(center[1] - half)))
+            x1 = int(min(img_w, np.ceil(center[0] + half) + 1))
+            y1 = int(min(img_h, np.ceil(center[1] + half) + 1))
+            if x1 > x0 and y1 > y0:
+                part = image[y0:y1, x0:x1].astype(np.float32) * np.float32(gain)
+                image = np.clip(part, 0, 255).astype(np.uint8)
+                center = center - np.array([x0, y0], np.float64)
+                pad = np.clip(pad * gain, 0, 255)
+        features = self._template_features(image, center, size, pad)
+        return appearance_similarity(state.init_features, features, core=True)
 
     def _appearance_checked(self, state: TrackerState, image: np.ndarray
                             ) -> Tuple[TrackerState, bool]:
@@ -575,12 +635,18 @@ class SiamSATracker:
 
     def _appearance_passes(self, state: TrackerState, image: np.ndarray,
                            center_xy: np.ndarray, size_wh: np.ndarray) -> bool:
-        """The verifier's appearance test of a candidate (True when the cue is off or its
-        reference is not formed yet)."""
-        if self.config.appearance_ratio <= 0 or state.appearance_ref is None:
+        """The verifier's appearance test of a candidate (True when the cue is off).
+
+        Before the reference has formed (a loss in the first ``appearance_frames`` frames) the
+        candidate is held to the init's own similarity, 1: the most demanding reference (a
+        formed one is 0.9 to 0.95), so that a loss right after the init does not re-lock on
+        whatever scores well (over DDS, default profile, seed 35 re-locked on a card 0.8 m
+        away on frame 6 and approached it)."""
+        if self.config.appearance_ratio <= 0:
             return True
+        reference = 1.0 if state.appearance_ref is None else state.appearance_ref
         value = self._appearance(state, image, center_xy, size_wh)
-        return value >= self.config.appearance_ratio * state.appearance_ref
+        return value >= self.config.appearance_ratio * reference
 
     def _wide_window(self, state: TrackerState, image_wh: Tuple[int, int]
                      ) -> Tuple[np.ndarray, np.ndarray, int]:

@@ -213,5 +213,25 @@ def test_full_occlusion_hides_the_target_and_leaves_the_rest_as_it_was():
     changed = np.any(frame.image_bgr[y:y + h, x:x + w] != before.image_bgr[y:y + h, x:x + w],
                      axis=2)
     assert changed.mean() > 0.95
+    assert [f.occluded_fraction for f in hidden if f.index in covered] == [1.0] * 5
+    assert all(f.occluded_fraction == 0 for f in hidden if f.index not in covered)
     with pytest.raises(ConfigError):
         ApproachConfig(frames=10, full_occlusion_frames=10)
+
+
+def test_the_partial_occluders_cover_is_in_the_truth():
+    config = ApproachConfig(frames=40, start_range_m=3.0, end_range_m=1.5, seed=4,
+                            disturbances=dataclasses.replace(Disturbances.none(),
+                                                             occlusion=True))
+    frames = list(render_approach(config))
+    covered = [f for f in frames if f.occluded_fraction > 0]
+    assert 8 <= len(covered) <= 14  # one episode of 8 to 14 frames
+    assert all(0.25 <= f.occluded_fraction <= 0.6 for f in covered)
+    assert all(f.visible_fraction == 1.0 for f in covered)  # in view: counted visible
+    # the covered share of the box's width is painted over (the occluder's right part)
+    clear = list(render_approach(dataclasses.replace(config, disturbances=Disturbances.none())))
+    frame = max(covered, key=lambda f: f.occluded_fraction)
+    x, y, w, h = (int(round(v)) for v in frame.box_xywh)
+    changed = np.any(frame.image_bgr[y:y + h, x:x + w]
+                     != clear[frame.index].image_bgr[y:y + h, x:x + w], axis=2)
+    assert abs(changed.mean() - frame.occluded_fraction) < 0.1

@@ -266,9 +266,19 @@ def test_cue_patience_holds_the_box_as_low_confidence_before_lost():
                                            TrackStatus.TRACKING]
     assert results[1].box_xywh == results[0].box_xywh  # held, not followed
     two = [(CENTRE, 3.0, 0.0), (FAR, 3.0, 0.0), (FAR, 3.0, 0.0), (CENTRE, 3.0, 0.0)]
-    _, _, results = _run(two, 3, max_jump=0.3, cue_patience=2)
+    _, _, results = _run(two, 3, max_jump=0.25, cue_patience=2)
     assert [r.status for r in results] == [TrackStatus.TRACKING, TrackStatus.LOW_CONFIDENCE,
                                            TrackStatus.LOST]
+
+
+def test_a_held_box_allows_the_motion_of_the_frames_it_was_held():
+    # FAR is 0.57 box sides from the search centre. Held for one frame, the box is two frames
+    # old on the next, so max_jump 0.3 allows 0.6 sides there: the target moved on meanwhile.
+    two = [(CENTRE, 3.0, 0.0), (FAR, 3.0, 0.0), (FAR, 3.0, 0.0), (CENTRE, 3.0, 0.0)]
+    _, state, results = _run(two, 3, max_jump=0.3, cue_patience=2)
+    assert [r.status for r in results] == [TrackStatus.TRACKING, TrackStatus.LOW_CONFIDENCE,
+                                           TrackStatus.TRACKING]
+    assert results[2].box_xywh != results[1].box_xywh and state.cue_frames == 0
 
 
 @pytest.mark.parametrize('step', [0.0, 0.2])
@@ -315,3 +325,63 @@ def test_bad_cue_settings_fail():
                     {'reacquire_wide_scales': 0}, {'reacquire_growth_step': float('nan')}):
         with pytest.raises(ConfigError):
             TrackerConfig(**changes)
+
+
+def test_a_scale_probe_must_beat_the_candidate_by_the_margin():
+    # frame 4's calls: the local search, the wide window, the scale test smaller then larger;
+    # the larger probe scores a little higher (cls3 3.1 against 3.0).
+    low, back, slightly = (CENTRE, -3.0, 0.0), (CENTRE, 3.0, 0.0), (CENTRE, 3.1, 0.0)
+    settings = dict(reacquire_score=0.8, reacquire_size_tolerance=0.5, reacquire_frames=1,
+                    reacquire_scale_step=0.5)
+    script = [low] * 3 + [back, back, back, slightly] + [back] * 10
+    _, refused, results = _run(script, 4, **settings)
+    assert results[3].status == TrackStatus.LOST and refused.searching
+    w3 = TrackerConfig.preset('iros22').score_weights[2]
+    _, state, results = _run(script, 4, reacquire_scale_margin=0.2 * w3 / 3, **settings)
+    assert results[3].status == TrackStatus.REACQUIRED and not state.searching
+    with pytest.raises(ConfigError):
+        TrackerConfig(reacquire_scale_margin=-0.1)
+
+
+def test_the_appearance_compares_the_box_cells_and_the_look_not_the_light():
+    from siamsa_core.tracking.tracker import appearance_similarity
+
+    # core: only the central cells of a map (a quarter of each side in from the edges)
+    a = np.zeros((1, 2, 8, 8))
+    a[..., 2:6, 2:6] = 1.0
+    b = a.copy()
+    b[..., 0, :] = 5.0  # context only
+    assert appearance_similarity((a,), (b,)) < 0.9
+    assert appearance_similarity((a,), (b,), core=True) == pytest.approx(1.0)
+    # the same target at half the light: the crop is brought to the init's brightness first
+    tracker = SiamSATracker(LookingSequence([(CENTRE, 3.0, 0.0)]),
+                            TrackerConfig.preset('iros22', appearance_ratio=0.9))
+    lit = _textured()
+    state = tracker.start(lit, BOX)
+    centre = np.array([BOX[0] + (BOX[2] - 1) / 2, BOX[1] + (BOX[3] - 1) / 2])
+    dark = (lit * 0.5).astype(np.uint8)
+    assert tracker._appearance(state, lit, centre, np.array(BOX[2:])) == pytest.approx(1.0)
+    assert tracker._appearance(state, dark, centre, np.array(BOX[2:])) > 0.99
+    raw = appearance_similarity(state.init_features, tracker._template_features(
+        dark, centre, np.array(BOX[2:]), state.pad_color_bgr))
+    assert raw < 0.9  # the double's raw look of the dark crop differs
+
+
+def test_more_wide_windows_per_lost_frame():
+    _, state, _ = _run([(CENTRE, -3.0, 0.0)] * 10, 6, reacquire_score=0.8, reacquire_windows=3)
+    assert state.searching and state.search_index == 9  # 3 lost steps, 3 windows each
+    with pytest.raises(ConfigError):
+        TrackerConfig(reacquire_windows=0)
+
+
+def test_a_loss_before_the_look_is_known_holds_candidates_to_the_init_look():
+    # lost on the first frames (appearance_frames 10: no reference yet); the dark occluder
+    # scores like the target and is refused, the target itself re-locks
+    low, back = (CENTRE, -3.0, 0.0), (CENTRE, 3.0, 0.0)
+    script = [low] * 3 + [back] * 10
+    settings = dict(reacquire_score=0.8, reacquire_size_tolerance=0.5, reacquire_frames=1,
+                    reacquire_scale_step=0.0, appearance_ratio=0.9, appearance_frames=10)
+    images = [_target_frame()] * 3 + [_target_frame(occluded=True)] * 3 + [_target_frame()]
+    _, state, results = _run_images(LookingSequence(script), images, **settings)
+    assert state.appearance_ref is None
+    assert [r.status for r in results[2:]] == [TrackStatus.LOST] * 4 + [TrackStatus.REACQUIRED]
