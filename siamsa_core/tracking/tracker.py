@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Dict, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -494,12 +494,9 @@ class SiamSATracker:
         cfg = self.config
         expected = state.lost_size_wh
         img_h, img_w = image.shape[:2]
-        searches = [(True, state.center_xy, expected)]
-        next_window = state.search_index
-        for _ in range(cfg.reacquire_windows):
-            wide_center, wide_size, next_window = self._wide_window(
-                dataclasses.replace(state, search_index=next_window), (img_w, img_h))
-            searches.append((False, wide_center, wide_size))
+        windows, next_window = self._wide_windows(state, (img_w, img_h), cfg.reacquire_windows)
+        searches = [(True, state.center_xy, expected)] + [
+            (False, centre, size) for centre, size in windows]
         best = None
         growing = None  # the best candidate whose regressed scale is larger (growth_step)
         for local, center, size_wh in searches:
@@ -651,9 +648,17 @@ class SiamSATracker:
     def _wide_window(self, state: TrackerState, image_wh: Tuple[int, int]
                      ) -> Tuple[np.ndarray, np.ndarray, int]:
         """The wide search's window for this lost frame: ``(centre (2,), size (w, h), next
-        search_index)``, image px. The grid passes cycle over ``reacquire_wide_scales`` sizes
-        from the size searched for to ``reacquire_max_growth`` over the size at the loss
-        (one pass of :meth:`search_windows` per size; a larger size has fewer windows)."""
+        search_index)``, image px (:meth:`_wide_windows` with one window)."""
+        windows, following = self._wide_windows(state, image_wh, 1)
+        return windows[0][0], windows[0][1], following
+
+    def _wide_windows(self, state: TrackerState, image_wh: Tuple[int, int], count: int
+                      ) -> Tuple[List[Tuple[np.ndarray, np.ndarray]], int]:
+        """The wide search's next ``count`` windows from ``state.search_index``: ``([(centre
+        (2,), size (w, h)), ...], next search_index)``, image px. The grid passes cycle over
+        ``reacquire_wide_scales`` sizes from the size searched for to
+        ``reacquire_max_growth`` over the size at the loss (one pass of
+        :meth:`search_windows` per size; a larger size has fewer windows)."""
         cfg = self.config
         expected = np.asarray(state.lost_size_wh, np.float64)
         sizes = [expected]
@@ -662,14 +667,10 @@ class SiamSATracker:
             for k in range(1, cfg.reacquire_wide_scales):
                 sizes.append(base * np.exp(cfg.reacquire_max_growth * k
                                            / (cfg.reacquire_wide_scales - 1)))
-        passes = [self.search_windows(size, image_wh) for size in sizes]
-        total = sum(len(p) for p in passes)
-        position = state.search_index % total
-        for size, windows in zip(sizes, passes):
-            if position < len(windows):
-                return windows[position], size, (state.search_index + 1) % total
-            position -= len(windows)
-        raise AssertionError('unreachable: position is below the total')
+        grid = [(centre, size) for size in sizes
+                for centre in self.search_windows(size, image_wh)]
+        chosen = [grid[(state.search_index + k) % len(grid)] for k in range(count)]
+        return chosen, (state.search_index + count) % len(grid)
 
     def _growth_factor(self, state: TrackerState, expected_wh: np.ndarray,
                        size_log: float) -> float:
