@@ -645,13 +645,6 @@ class SiamSATracker:
         value = self._appearance(state, image, center_xy, size_wh)
         return value >= self.config.appearance_ratio * reference
 
-    def _wide_window(self, state: TrackerState, image_wh: Tuple[int, int]
-                     ) -> Tuple[np.ndarray, np.ndarray, int]:
-        """The wide search's window for this lost frame: ``(centre (2,), size (w, h), next
-        search_index)``, image px (:meth:`_wide_windows` with one window)."""
-        windows, following = self._wide_windows(state, image_wh, 1)
-        return windows[0][0], windows[0][1], following
-
     def _wide_windows(self, state: TrackerState, image_wh: Tuple[int, int], count: int
                       ) -> Tuple[List[Tuple[np.ndarray, np.ndarray]], int]:
         """The wide search's next ``count`` windows from ``state.search_index``: ``([(centre

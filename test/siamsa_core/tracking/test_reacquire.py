@@ -312,7 +312,7 @@ def test_the_wide_search_cycles_over_larger_sizes():
     for index in range(sum(counts) + 1):
         probe = state.copy()
         probe.search_index = index
-        _, searched, following = tracker._wide_window(probe, (320, 240))
+        [(_, searched)], following = tracker._wide_windows(probe, (320, 240), 1)
         seen.append(round(float(np.sqrt(np.prod(searched / size))), 6))
         assert following == (index + 1) % sum(counts)
     expected = [round(float(np.exp(g)), 6) for g, n in zip((0, 0.3, 0.6), counts)
