@@ -100,9 +100,10 @@ def reacquire_cost(backend: str, steps: int) -> int:
 
     Times ``steps`` steps each on one closed-loop frame (800x600, the card at 2 m): a normal
     step, a lost step whose searches find nothing (two network steps: around the loss and one
-    grid window) and a lost step with a candidate (four: the scale test's two more), with the
-    node's settings of the closed loop and ``backend``, one thread. Prints p50 / p90 in ms and
-    the number of grid windows for the init box.
+    grid window), a lost step with a candidate (four: the scale test's two more) and one with a
+    candidate that grew while lost (the growth's searches more), with the node's settings of
+    the closed loop and ``backend``, one thread. Prints p50 / p90 in ms and the number of grid
+    windows for the init box.
     """
     import dataclasses
     import time
@@ -135,9 +136,15 @@ def reacquire_cost(backend: str, steps: int) -> int:
     here = tracker._start_search(state, state)  # lost at the card: a search state
     nowhere = dataclasses.replace(here, lost_center_xy=np.array([50.0, 50.0]),
                                   center_xy=np.array([50.0, 50.0]))
+    # Lost when the card was e^0.35 smaller (it grew while hidden): the candidate regresses
+    # larger, and the search grows towards it (reacquire_growth_rounds times in the frame).
+    small = here.lost_size_wh * np.exp(-0.35)
+    growing = dataclasses.replace(here, size_wh=small.copy(), lost_size_wh=small.copy(),
+                                  lost_scale0=float(np.sqrt(small[0] * small[1])))
     print(json.dumps({'tracked_step_ms_p50_p90': timed(state),
                       'lost_step_no_candidate_ms_p50_p90': timed(nowhere),
                       'lost_step_with_candidate_ms_p50_p90': timed(here),
+                      'lost_step_growing_candidate_ms_p50_p90': timed(growing),
                       'grid_windows_800x600': len(tracker.search_windows(state.size_wh,
                                                                          (800, 600)))}))
     return 0

@@ -392,6 +392,12 @@ class TrackerConfig:
             moves to it and its size grows towards the regressed one by at most this, ln, per
             frame, up to ``reacquire_max_growth`` over the size at the loss; it re-locks once a
             search at the grown size passes the verifier. 0: such a candidate is refused.
+        reacquire_growth_rounds: growths of ``reacquire_growth_step`` per lost frame: after a
+            growth the search is repeated at once around the candidate at the grown size (one
+            network step and one template forward more each), up to this many growths in the
+            frame, so that a target that grew by several steps while hidden re-locks on the
+            frame it reappears instead of a step a frame; >= 1 (1: one growth a frame, the
+            grown size searched on the next).
         reacquire_wide_scales: sizes the wide search's grid passes cycle over: the size
             searched for, then sizes up to ``reacquire_max_growth`` over the size at the loss
             in equal steps (the target may have grown while lost: an open-loop approach flies
@@ -449,6 +455,7 @@ class TrackerConfig:
     reacquire_scale_margin: float = 0.0
     reacquire_max_growth: float = 0.7
     reacquire_growth_step: float = 0.0
+    reacquire_growth_rounds: int = 1
     reacquire_wide_scales: int = 1
     reacquire_windows: int = 1
     appearance_ratio: float = 0.0
@@ -474,6 +481,9 @@ class TrackerConfig:
                                            'reacquire_scale_step', 'reacquire_scale_margin',
                                            'reacquire_max_growth',
                                            'reacquire_growth_step', 'appearance_ratio'))
+        if self.reacquire_growth_rounds < 1:
+            raise ConfigError(f'reacquire_growth_rounds must be >= 1, got '
+                              f'{self.reacquire_growth_rounds}')
         if self.reacquire_windows < 1:
             raise ConfigError(f'reacquire_windows must be >= 1, got {self.reacquire_windows}')
         if self.reacquire_wide_scales < 1:

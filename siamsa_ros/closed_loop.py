@@ -64,7 +64,7 @@ APPROACH_PARAMS: Dict[str, Any] = {'object_width_m': 0.3, 'object_height_m': 0.2
                                    'target_scale_bias': 0.05,
                                    # knowing when the track is wrong, and re-acquisition
                                    # (docs/closing_the_loop.md, Approach under stress)
-                                   'max_jump': 0.5, 'max_scale_jump': 0.2,
+                                   'max_jump': 1.5, 'max_scale_jump': 0.2,
                                    'reacquire_score': 0.8,
                                    # the look, patience and growth while lost (issue 35's
                                    # second round: docs/closing_the_loop.md, Knowing when)
@@ -74,7 +74,10 @@ APPROACH_PARAMS: Dict[str, Any] = {'object_width_m': 0.3, 'object_height_m': 0.2
                                    'reacquire_max_growth': 1.2,
                                    # the third round (docs/closing_the_loop.md, A held box,
                                    # the scale test's margin and the look in a shadow)
-                                   'reacquire_scale_margin': 0.1}
+                                   'reacquire_scale_margin': 0.1,
+                                   # the fourth round (docs/closing_the_loop.md, Growing
+                                   # within the frame)
+                                   'reacquire_growth_rounds': 3}
 
 
 def approach_tracker_settings() -> Dict[str, Any]:

@@ -181,6 +181,10 @@ PARAMETERS = (
               'the search to it and grows the size towards it by at most this per frame, up to '
               'reacquire_max_growth (the target grew while lost); 0 = refused', 'ln',
               minimum=0.0, maximum=5.0),
+    ParamSpec('reacquire_growth_rounds', _TRACKER_DEFAULTS.reacquire_growth_rounds,
+              'growths of reacquire_growth_step per lost frame (after a growth the search is '
+              'repeated at once around the candidate at the grown size, one network step '
+              'more); 1 = one growth a frame', 'growths', minimum=1, maximum=10),
     ParamSpec('reacquire_wide_scales', _TRACKER_DEFAULTS.reacquire_wide_scales, 'sizes the '
               'wide search\'s grid passes cycle over, from the size searched for up to '
               'reacquire_max_growth over the size at the loss; 1 = that size only', 'sizes',
@@ -267,6 +271,7 @@ class NodeSettings:
     reacquire_scale_margin: float = DEFAULTS['reacquire_scale_margin']
     reacquire_max_growth: float = DEFAULTS['reacquire_max_growth']
     reacquire_growth_step: float = DEFAULTS['reacquire_growth_step']
+    reacquire_growth_rounds: int = DEFAULTS['reacquire_growth_rounds']
     reacquire_wide_scales: int = DEFAULTS['reacquire_wide_scales']
     reacquire_windows: int = DEFAULTS['reacquire_windows']
     cue_patience: int = DEFAULTS['cue_patience']
@@ -389,6 +394,7 @@ def tracker_config(settings: NodeSettings, backend: Any) -> TrackerConfig:
                                 reacquire_max_growth=settings.reacquire_max_growth,
                                 reacquire_rescale=settings.reacquire_rescale,
                                 reacquire_growth_step=settings.reacquire_growth_step,
+                                reacquire_growth_rounds=settings.reacquire_growth_rounds,
                                 reacquire_wide_scales=settings.reacquire_wide_scales,
                                 reacquire_windows=settings.reacquire_windows,
                                 cue_patience=settings.cue_patience,

@@ -45,18 +45,24 @@ def crop_in_format(image_bgr: np.ndarray, center_xy: Sequence[float], out_size: 
                    crop_size: float, pad_color_bgr: np.ndarray,
                    crop_format: str = CROP_NCHW_FLOAT32,
                    max_canvas_px: int = MAX_CANVAS_PX,
-                   context_dim: float = 0.0, box_wh_out: Sequence[float] = (0.0, 0.0)
-                   ) -> np.ndarray:
+                   context_dim: float = 0.0, box_wh_out: Sequence[float] = (0.0, 0.0),
+                   gain: float = 1.0) -> np.ndarray:
     """The crop of :func:`crop_patch_bgr` in ``crop_format``, one of :data:`CROP_FORMATS`.
 
-    With ``context_dim > 0`` the pixels outside a ``box_wh_out`` (output px) box at the crop
-    centre are dimmed first (:func:`dim_outside_box`). Returns ``(1, 3, S, S)`` float32 (the
+    With ``gain != 1`` the crop's pixels (the pad colour's too) are multiplied by it and
+    clipped to 0..255 (uint8, truncated) first: the crop of the image in another light. With
+    ``context_dim > 0`` the pixels outside a ``box_wh_out`` (output px) box at the crop centre
+    are dimmed then (:func:`dim_outside_box`). Returns ``(1, 3, S, S)`` float32 (the
     network's input, the default) or ``(1, S, S, 3)`` uint8 (contiguous): the same values.
     """
     if crop_format not in CROP_FORMATS:
         raise ValueError(f'crop_format must be one of {CROP_FORMATS}, got {crop_format!r}')
     patch = crop_patch_bgr(image_bgr, center_xy, out_size, crop_size, pad_color_bgr,
                            max_canvas_px)
+    if gain != 1.0:
+        if not (math.isfinite(gain) and gain > 0):
+            raise ValueError(f'gain must be positive and finite, got {gain}')
+        patch = np.clip(patch.astype(np.float32) * np.float32(gain), 0, 255).astype(np.uint8)
     if context_dim > 0:
         patch = dim_outside_box(patch, (0.0, 0.0, box_wh_out[0], box_wh_out[1]), context_dim)
     if crop_format == CROP_NHWC_UINT8:

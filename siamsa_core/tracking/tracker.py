@@ -289,9 +289,9 @@ class SiamSATracker:
         return state
 
     def _template_features(self, image: np.ndarray, center: np.ndarray, size: np.ndarray,
-                           pad_color: np.ndarray) -> Any:
+                           pad_color: np.ndarray, gain: float = 1.0) -> Any:
         """The backend's template features of the target at ``center`` ``(cx, cy)`` with
-        ``size`` ``(w, h)`` (image px) in ``image``."""
+        ``size`` ``(w, h)`` (image px) in ``image``, its crop's pixels times ``gain``."""
         s_z = self._context_size(size)
         # max(1, .) only matters for sub-pixel boxes, where the release would crash.
         crop_size = max(1, round(s_z))
@@ -299,7 +299,7 @@ class SiamSATracker:
         box_wh_out = size * (self.config.exemplar_size / s_z)
         z_crop = crop_in_format(image, center, self.config.exemplar_size, crop_size, pad_color,
                                 self.crop_format, context_dim=self.template_context_dim,
-                                box_wh_out=box_wh_out)
+                                box_wh_out=box_wh_out, gain=gain)
         return self.backend.template(z_crop)
 
     def _updated_template(self, state: TrackerState, image: np.ndarray,
@@ -489,7 +489,9 @@ class SiamSATracker:
         candidate's) and in the next window of :meth:`search_windows`. The verifier passes the
         better search whose score is at least ``reacquire_score`` and whose regressed scale is
         within ``reacquire_size_tolerance`` of the size at the loss; ``reacquire_frames``
-        passes in a row (the later ones around the candidate) re-lock the target.
+        passes in a row (the later ones around the candidate) re-lock the target. A candidate
+        regressed larger grows the size searched for (``reacquire_growth_step``), up to
+        ``reacquire_growth_rounds`` times in the frame (:meth:`_grown_in_frame`).
         """
         cfg = self.config
         expected = state.lost_size_wh
@@ -500,23 +502,14 @@ class SiamSATracker:
         best = None
         growing = None  # the best candidate whose regressed scale is larger (growth_step)
         for local, center, size_wh in searches:
-            probe = dataclasses.replace(state, center_xy=np.asarray(center, np.float64))
-            with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
-                box, score, _, _, cell = self._search(
-                    probe, image, size_wh, self._size_correction_log(state, size_wh))
-            value = float(score[cell])
-            if not (np.all(np.isfinite(box)) and np.isfinite(value)) or min(box[2:]) <= 0:
+            hit = self._lost_probe(state, image, center, size_wh)
+            if hit is None:
                 continue
-            if value < cfg.reacquire_score:
-                continue
-            size_log = 0.5 * float(np.log(box[2] * box[3] / (size_wh[0] * size_wh[1])))
-            found = np.array([min(max(float(center[0] + box[0]), 0.0), img_w),
-                              min(max(float(center[1] + box[1]), 0.0), img_h)])
-            regressed = np.array(self._clipped_size(float(box[2]), float(box[3]), img_w, img_h))
+            value, found, size_log, regressed = hit
             if abs(size_log) > cfg.reacquire_size_tolerance:
                 if (size_log > 0 and cfg.reacquire_growth_step > 0
                         and (growing is None or value > growing[0])):
-                    growing = (value, found, size_log, regressed, size_wh)
+                    growing = (value, found, size_log, regressed, size_wh, local)
                 continue
             if best is None or value > best[1]:
                 best = (local, value, found, regressed, size_wh)
@@ -526,6 +519,7 @@ class SiamSATracker:
         if (best is None and growing is not None
                 and not self._appearance_passes(state, image, growing[1], growing[3])):
             growing = None
+        best, growing = self._grown_in_frame(state, image, best, growing)
         if best is None and growing is not None:
             grown = self._grown_search_size(state, growing[4], growing[2])
             if grown is not None:
@@ -583,6 +577,55 @@ class SiamSATracker:
             trusted_center_xy=found.copy(), trusted_size_wh=size.copy(), trusted_gray=gray)
         return new_state, TrackResult(new_state.box_xywh, value, TrackStatus.REACQUIRED, index)
 
+    def _lost_probe(self, state: TrackerState, image: np.ndarray, center_xy: np.ndarray,
+                    size_wh: np.ndarray) -> Optional[Tuple[float, np.ndarray, float, np.ndarray]]:
+        """One search of a lost frame around ``center_xy`` at ``size_wh`` (image px):
+        ``(score, found centre (2,), ln(regressed scale / size_wh's), regressed (w, h))``,
+        or ``None`` when the box is not finite or the score is below ``reacquire_score``."""
+        img_h, img_w = image.shape[:2]
+        probe = dataclasses.replace(state, center_xy=np.asarray(center_xy, np.float64))
+        with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
+            box, score, _, _, cell = self._search(
+                probe, image, size_wh, self._size_correction_log(state, size_wh))
+        value = float(score[cell])
+        if not (np.all(np.isfinite(box)) and np.isfinite(value)) or min(box[2:]) <= 0:
+            return None
+        if value < self.config.reacquire_score:
+            return None
+        size_log = 0.5 * float(np.log(box[2] * box[3] / (size_wh[0] * size_wh[1])))
+        found = np.array([min(max(float(center_xy[0] + box[0]), 0.0), img_w),
+                          min(max(float(center_xy[1] + box[1]), 0.0), img_h)])
+        regressed = np.array(self._clipped_size(float(box[2]), float(box[3]), img_w, img_h))
+        return value, found, size_log, regressed
+
+    def _grown_in_frame(self, state: TrackerState, image: np.ndarray, best: Optional[tuple],
+                        growing: Optional[tuple]) -> Tuple[Optional[tuple], Optional[tuple]]:
+        """``reacquire_growth_rounds``: while there is no candidate but one regressed larger
+        (``growing``, which passed the look), search again around it at the grown size, up to
+        ``reacquire_growth_rounds`` searches in all. Returns the new ``(best, growing)``: a
+        search within the size tolerance that passes the look becomes ``best`` (at the grown
+        size); one regressed larger again the next ``growing``; otherwise ``growing`` stays the
+        last one (the next frame grows towards it)."""
+        cfg = self.config
+        for _ in range(cfg.reacquire_growth_rounds - 1):
+            if best is not None or growing is None:
+                break
+            grown = self._grown_search_size(state, growing[4], growing[2])
+            if grown is None:
+                break
+            hit = self._lost_probe(state, image, growing[1], grown)
+            if hit is None:
+                break
+            value, found, size_log, regressed = hit
+            if abs(size_log) <= cfg.reacquire_size_tolerance:
+                if self._appearance_passes(state, image, found, regressed):
+                    best = (growing[5], value, found, regressed, grown)
+                break
+            if size_log < 0 or not self._appearance_passes(state, image, found, regressed):
+                break
+            growing = (value, found, size_log, regressed, grown, growing[5])
+        return best, growing
+
     def _appearance(self, state: TrackerState, image: np.ndarray, center_xy: np.ndarray,
                     size_wh: np.ndarray) -> float:
         """Cosine similarity of the backbone template features at ``center_xy`` with
@@ -598,22 +641,9 @@ class SiamSATracker:
         gain = 1.0
         if state.init_brightness > 0 and now > 0:
             gain = float(np.clip(state.init_brightness / now, 0.25, 4.0))
-        pad = state.pad_color_bgr
-        if abs(gain - 1.0) > 0.05:
-            # Only the template crop's extent is rescaled (outside the image it is padded
-            # with the pad colour, rescaled too, as before).
-            half = 0.5 * self._context_size(size) + 2.0
-            img_h, img_w = image.shape[:2]
-            x0 = int(max(0, np.floor(center[0] - half)))
-            y0 = int(max(0, np.floor(center[1] - half)))
-            x1 = int(min(img_w, np.ceil(center[0] + half) + 1))
-            y1 = int(min(img_h, np.ceil(center[1] + half) + 1))
-            if x1 > x0 and y1 > y0:
-                part = image[y0:y1, x0:x1].astype(np.float32) * np.float32(gain)
-                image = np.clip(part, 0, 255).astype(np.uint8)
-                center = center - np.array([x0, y0], np.float64)
-                pad = np.clip(pad * gain, 0, 255)
-        features = self._template_features(image, center, size, pad)
+        if abs(gain - 1.0) <= 0.05:
+            gain = 1.0
+        features = self._template_features(image, center, size, state.pad_color_bgr, gain)
         return appearance_similarity(state.init_features, features, core=True)
 
     def _appearance_checked(self, state: TrackerState, image: np.ndarray

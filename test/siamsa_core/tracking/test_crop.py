@@ -129,3 +129,17 @@ def test_a_crop_of_any_size_costs_no_more_than_its_output(image):
 def test_an_unknown_crop_format_is_an_error(image):
     with pytest.raises(ValueError, match='crop_format'):
         crop_in_format(image, (80.0, 60.0), 127, 127, np.zeros(3), 'nchw_uint8')
+
+
+@pytest.mark.parametrize('crop_format', [CROP_NCHW_FLOAT32, CROP_NHWC_UINT8])
+def test_a_gain_scales_the_crop_and_its_padding(image, crop_format):
+    pad = np.array([100.4, 20.0, 250.0])
+    plain = crop_in_format(image, (10.0, 60.0), 127, 63, pad, CROP_NHWC_UINT8)[0]
+    gained = crop_in_format(image, (10.0, 60.0), 127, 63, pad, crop_format, gain=2.0)
+    gained = gained[0].transpose(1, 2, 0) if crop_format == CROP_NCHW_FLOAT32 else gained[0]
+    np.testing.assert_array_equal(gained, np.clip(plain.astype(np.float32) * 2, 0, 255))
+    assert plain[0, 0].tolist() == [100, 20, 250]  # the pad (off the image's left edge) too
+    assert gained[0, 0].tolist() == [200, 40, 255]
+    for bad in (0.0, -1.0, float('nan'), float('inf')):
+        with pytest.raises(ValueError, match='gain'):
+            crop_in_format(image, (80.0, 60.0), 127, 63, pad, crop_format, gain=bad)

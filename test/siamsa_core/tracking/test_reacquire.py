@@ -302,6 +302,32 @@ def test_a_larger_candidate_grows_the_search_towards_its_size(step):
                                np.array(at_loss.lost_size_wh) * np.exp(0.2))
 
 
+def test_growth_rounds_search_again_at_the_grown_size_in_the_same_frame():
+    # Frame 4 (lost since frame 3): two searches see a candidate regressed e^0.5 larger; with
+    # reacquire_growth_rounds 2 a third search around it at the size grown by the 0.2 step
+    # follows in that frame. When it fits, frame 4 re-locks at the grown size.
+    low, larger, fits = (CENTRE, -3.0, 0.0), (CENTRE, 3.0, 0.5), (CENTRE, 3.0, 0.0)
+    settings = dict(reacquire_score=0.8, reacquire_size_tolerance=0.2, reacquire_frames=1,
+                    reacquire_scale_step=0.0, reacquire_growth_step=0.2)
+    _, at_loss, _ = _run([low] * 3, 3, **settings)
+    grown = np.array(at_loss.lost_size_wh) * np.exp(0.2)
+    script = [low] * 3 + [larger] * 2 + [fits] * 4
+    _, _, once = _run(script, 4, **settings)
+    assert once[3].status == TrackStatus.LOST  # one growth a frame: the fit is searched later
+    _, _, twice = _run(script, 4, reacquire_growth_rounds=2, **settings)
+    assert twice[3].status == TrackStatus.REACQUIRED
+    np.testing.assert_allclose(twice[3].box_xywh[2:], grown)
+    # Still larger at the grown size: grown once more for the next frame, which re-locks.
+    _, state, later = _run([low] * 3 + [larger] * 3 + [fits] * 4, 4, reacquire_growth_rounds=2,
+                           **settings)
+    assert later[3].status == TrackStatus.LOST
+    np.testing.assert_allclose(state.lost_size_wh, grown * np.exp(0.2))
+    _, _, after = _run([low] * 3 + [larger] * 3 + [fits] * 4, 5, reacquire_growth_rounds=2,
+                       **settings)
+    assert after[4].status == TrackStatus.REACQUIRED
+    np.testing.assert_allclose(after[4].box_xywh[2:], grown * np.exp(0.2))
+
+
 def test_the_wide_search_cycles_over_larger_sizes():
     tracker = SiamSATracker(ScriptedSequence([(CENTRE, -3.0, 0.0)]), TrackerConfig.preset(
         'iros22', reacquire_score=0.8, reacquire_wide_scales=3, reacquire_max_growth=0.6))
@@ -322,7 +348,8 @@ def test_the_wide_search_cycles_over_larger_sizes():
 
 def test_bad_cue_settings_fail():
     for changes in ({'cue_patience': 0}, {'appearance_frames': 0}, {'appearance_ratio': -0.5},
-                    {'reacquire_wide_scales': 0}, {'reacquire_growth_step': float('nan')}):
+                    {'reacquire_wide_scales': 0}, {'reacquire_growth_step': float('nan')},
+                    {'reacquire_growth_rounds': 0}):
         with pytest.raises(ConfigError):
             TrackerConfig(**changes)
 
