@@ -29,6 +29,19 @@ correlation is the cosine of the template with each window (``normalised``), sin
 features the dot product follows the feature energy, not the match. The score reported is the
 winning peak (the cosine; with ``normalised`` off, the dot product over the template's own
 energy ``sum(z * z)``); the status is always ``tracking`` (no cue for a lost target).
+
+``discriminative`` replaces step 2's correlation by a discriminative correlation filter learnt
+online on the same features (the multichannel filter of Bolme et al., *Visual Object
+Tracking using Adaptive Correlation Filters*, CVPR 2010, in Danelljan et al.'s form, *Accurate
+Scale Estimation for Robust Visual Tracking*, BMVC 2014): on the init frame's search crop
+``x`` (features per crop scaled to a mean cell energy of 1, times a Hanning window) and a
+Gaussian label ``y`` on the target (``dcf_sigma`` of its side), ``A_c = conj(Y) X_c`` and
+``B = sum_c conj(X_c) X_c``; a search map ``z`` responds ``F^-1(sum_c conj(A_c) Z_c / (B +
+dcf_lambda mean(B)))``, which is high on the target and low on the background it was learnt
+against (the template correlation is high on anything that looks alike). After each frame
+``A`` and ``B`` move ``dcf_rate`` of the way to those of the winning scale's crop with the
+label on the new position (no feature pass more). The response has the search map's side; its
+centre is the crop's. The score is the filter's peak (1: the label's).
 """
 
 from __future__ import annotations
@@ -79,6 +92,12 @@ class CorrelationConfig:
             ``template_update_rate``); one template feature pass per update.
         template_update_score: the peak (cosine with ``normalised``) a frame needs to update.
         template_update_every: frames between updates, >= 1.
+        discriminative: a correlation filter learnt online (module docstring) instead of the
+            template correlation (not in SiamFC; the template is then unused).
+        dcf_lambda: the filter's regularisation, relative to the mean of its denominator.
+        dcf_sigma: the label's standard deviation, fraction of the target's side
+            ``sqrt(w h)`` on the search map.
+        dcf_rate: how far the filter moves towards each new frame's, (0, 1].
     """
 
     exemplar_size: int = 127
@@ -98,6 +117,10 @@ class CorrelationConfig:
     template_update_rate: float = 0.0
     template_update_score: float = 0.6
     template_update_every: int = 5
+    discriminative: bool = False
+    dcf_lambda: float = 0.01
+    dcf_sigma: float = 0.1
+    dcf_rate: float = 0.01
 
     def __post_init__(self) -> None:
         if not (self.instance_size > self.exemplar_size > 0 and self.stride > 0
@@ -114,6 +137,10 @@ class CorrelationConfig:
                 and np.isfinite(self.template_update_score)):
             raise ConfigError('template_update_rate must be in [0, 1], template_update_every '
                               f'>= 1 and template_update_score finite, got {self}')
+        if not (self.dcf_lambda > 0 and self.dcf_sigma > 0 and 0 < self.dcf_rate <= 1.0
+                and np.isfinite(self.dcf_lambda) and np.isfinite(self.dcf_sigma)):
+            raise ConfigError('need dcf_lambda > 0, dcf_sigma > 0 and dcf_rate in (0, 1], got '
+                              f'{self.dcf_lambda}, {self.dcf_sigma}, {self.dcf_rate}')
 
     @property
     def scales(self) -> np.ndarray:
@@ -135,6 +162,9 @@ class CorrelationState:
         frame_index: frames tracked since init.
         init_template: the first frame's template features (None: ``template`` is them).
         template_updates: template updates since init (``template_update_rate > 0``).
+        filter_num: ``discriminative``: the filter's numerator ``A`` ``(C, H, W // 2 + 1)``
+            complex (the search map's real FFT); None otherwise.
+        filter_den: its denominator ``B`` ``(H, W // 2 + 1)`` float.
     """
 
     center_xy: np.ndarray
@@ -145,6 +175,8 @@ class CorrelationState:
     frame_index: int = 0
     init_template: Optional[np.ndarray] = None
     template_updates: int = 0
+    filter_num: Optional[np.ndarray] = None
+    filter_den: Optional[np.ndarray] = None
 
     def copy(self) -> 'CorrelationState':
         """An independent copy (the template is shared: it is never changed in place)."""
@@ -198,6 +230,36 @@ def xcorr(template: np.ndarray, search: np.ndarray, normalised: bool = True) -> 
     return out
 
 
+def gaussian_label(shape_hw: Tuple[int, int], center_yx: Sequence[float],
+                   sigma: float) -> np.ndarray:
+    """``(H, W)`` float64: ``exp(-d^2 / (2 sigma^2))``, ``d`` the cell distance to
+    ``center_yx``, taken circularly (the filter's correlation is circular)."""
+    axes = []
+    for extent, centre in zip(shape_hw, center_yx):
+        offset = (np.arange(extent) - centre + extent / 2) % extent - extent / 2
+        axes.append(np.exp(-offset ** 2 / (2 * sigma ** 2)))
+    return np.outer(axes[0], axes[1])
+
+
+def filter_terms(search: np.ndarray, label: np.ndarray, window: np.ndarray
+                 ) -> Tuple[np.ndarray, np.ndarray]:
+    """The filter's ``(A (C, H, W // 2 + 1) complex, B (H, W // 2 + 1))`` from one search map
+    ``(C, H, W)`` and its label ``(H, W)`` (module docstring); the map is windowed first."""
+    spectrum = np.fft.rfft2(search * window)
+    num = np.conj(np.fft.rfft2(label))[np.newaxis] * spectrum
+    den = (spectrum.real ** 2 + spectrum.imag ** 2).sum(axis=0)
+    return num, den
+
+
+def filter_response(num: np.ndarray, den: np.ndarray, search: np.ndarray, window: np.ndarray,
+                    regularisation: float) -> np.ndarray:
+    """``(H, W)`` float32: the filter's response on one search map ``(C, H, W)``: the label
+    where the target is (on the map it was learnt from, the label itself)."""
+    spectrum = np.fft.rfft2(search * window)
+    total = (np.conj(num) * spectrum).sum(axis=0) / (den + regularisation)
+    return np.fft.irfft2(total, s=search.shape[-2:]).astype(np.float32)
+
+
 class CorrelationTracker:
     """The SiamFC-3s tracker (module docstring) over a feature function.
 
@@ -213,6 +275,7 @@ class CorrelationTracker:
         self.config = config if config is not None else CorrelationConfig()
         self.state: Optional[CorrelationState] = None
         self._window: Optional[np.ndarray] = None
+        self._map_window: Optional[np.ndarray] = None
 
     def _hanning(self, side: int) -> np.ndarray:
         if self._window is None or self._window.shape[0] != side:
@@ -223,6 +286,27 @@ class CorrelationTracker:
 
     def _context_size(self, size_wh: np.ndarray) -> float:
         return float(context_size(size_wh[0], size_wh[1], self.config.context_amount))
+
+    def _filter_window(self, shape_hw: Tuple[int, int]) -> np.ndarray:
+        if self._map_window is None or self._map_window.shape != tuple(shape_hw):
+            self._map_window = np.outer(np.hanning(shape_hw[0]), np.hanning(shape_hw[1]))
+        return self._map_window
+
+    @staticmethod
+    def _energy_normalised(maps: np.ndarray) -> np.ndarray:
+        """``(N, C, H, W)`` maps each scaled to a mean cell energy ``sum_c f^2`` of 1."""
+        energy = (maps.astype(np.float64) ** 2).sum(axis=1).mean(axis=(1, 2))
+        return maps / np.sqrt(np.maximum(energy, 1e-12))[:, None, None, None]
+
+    def _label(self, shape_hw: Tuple[int, int], size_wh: np.ndarray, s_x: float,
+               shift_cells: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+        """The Gaussian label on a search map of ``shape_hw`` cells for a target of ``size_wh``
+        image px in a crop of side ``s_x`` image px, its centre moved ``shift_cells`` (y, x)
+        from the map's centre."""
+        cfg = self.config
+        side_cells = float(np.sqrt(size_wh[0] * size_wh[1])) * cfg.instance_size / s_x / cfg.stride
+        centre = [(n - 1) / 2 + d for n, d in zip(shape_hw, shift_cells)]
+        return gaussian_label(shape_hw, centre, max(cfg.dcf_sigma * side_cells, 0.25))
 
     def _feature_map(self, crops: np.ndarray) -> np.ndarray:
         out = np.asarray(self.features(crops), dtype=np.float32)
@@ -240,8 +324,18 @@ class CorrelationTracker:
         size = np.array([w, h], np.float64)
         pad_color = np.mean(image, axis=(0, 1))
         template = self._template(image, center, size, pad_color)
-        return CorrelationState(center, size, size.copy(), pad_color, template,
-                                init_template=template)
+        state = CorrelationState(center, size, size.copy(), pad_color, template,
+                                 init_template=template)
+        if self.config.discriminative:
+            cfg = self.config
+            s_x = self._context_size(size) * cfg.instance_size / cfg.exemplar_size
+            crop = to_network_input(crop_patch_bgr(image, center, cfg.instance_size,
+                                                   max(1, round(s_x)), pad_color))
+            search = self._energy_normalised(self._feature_map(crop))[0]
+            shape = search.shape[-2:]
+            state.filter_num, state.filter_den = filter_terms(
+                search, self._label(shape, size, s_x), self._filter_window(shape))
+        return state
 
     def _template(self, image: np.ndarray, center: np.ndarray, size: np.ndarray,
                   pad_color: np.ndarray) -> np.ndarray:
@@ -278,7 +372,15 @@ class CorrelationTracker:
             to_network_input(crop_patch_bgr(image, state.center_xy, cfg.instance_size,
                                             max(1, round(s_x * k)), state.pad_color_bgr))
             for k in scales])
-        responses = xcorr(state.template, self._feature_map(crops), cfg.normalised)
+        maps = self._feature_map(crops)
+        if cfg.discriminative:
+            maps = self._energy_normalised(maps)
+            window = self._filter_window(maps.shape[-2:])
+            regularisation = cfg.dcf_lambda * float(state.filter_den.mean())
+            responses = np.stack([filter_response(state.filter_num, state.filter_den, search,
+                                                  window, regularisation) for search in maps])
+        else:
+            responses = xcorr(state.template, maps, cfg.normalised)
         side = responses.shape[-1] * cfg.response_up
         up = np.stack([cv2.resize(r, (side, side), interpolation=cv2.INTER_CUBIC)
                        for r in responses])
@@ -299,9 +401,18 @@ class CorrelationTracker:
         center = state.center_xy + move_px
         height, width = image.shape[:2]
         center = np.clip(center, [0, 0], [width - 1, height - 1])
-        energy = 1.0 if cfg.normalised else max(float((state.template ** 2).sum()), 1e-12)
+        energy = 1.0 if (cfg.normalised or cfg.discriminative) else max(
+            float((state.template ** 2).sum()), 1e-12)
         new = dataclasses.replace(state, center_xy=center, size_wh=size,
                                   frame_index=state.frame_index + 1)
+        if cfg.discriminative:
+            # The winning crop, its label on the new position (cells of that crop's map).
+            shift = (np.array([row, col], np.float64) - centre) / cfg.response_up
+            num, den = filter_terms(maps[best], self._label(
+                maps.shape[-2:], state.size_wh / scales[best], s_x, shift), window)
+            rate = cfg.dcf_rate
+            new.filter_num = (1 - rate) * state.filter_num + rate * num
+            new.filter_den = (1 - rate) * state.filter_den + rate * den
         result = TrackResult(new.box_xywh, float(peaks[best]) / energy, TrackStatus.TRACKING,
                              new.frame_index)
         return self._updated_template(new, image, result.score), result
