@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from siamsa_core.errors import ConfigError, InvalidInputError, NotInitializedError
-from siamsa_core.tracking.correlation import CorrelationConfig, CorrelationTracker, xcorr
+from siamsa_core.tracking.correlation import (CorrelationConfig, CorrelationTracker,
+                                              filter_response, filter_terms, gaussian_label,
+                                              xcorr)
 
 RNG = np.random.default_rng(3)
 # A blocky random texture: the object; the background is flat grey with weak noise.
@@ -154,3 +156,41 @@ def test_template_update_blends_the_first_template_with_the_latest():
         CorrelationConfig(template_update_rate=1.5)
     with pytest.raises(ConfigError):
         CorrelationConfig(template_update_every=0)
+
+
+def test_the_gaussian_label_peaks_at_its_centre_and_wraps_around():
+    label = gaussian_label((8, 10), (3.0, 9.0), 1.0)
+    assert np.unravel_index(int(np.argmax(label)), label.shape) == (3, 9) and label[3, 9] == 1
+    assert label[3, 0] == pytest.approx(np.exp(-0.5))  # one cell to the right, circularly
+    half = gaussian_label((8, 8), (3.5, 3.5), 1.0)
+    assert half[3, 3] == pytest.approx(half[4, 4]) == pytest.approx(np.exp(-0.25))
+
+
+def test_the_filter_answers_its_own_map_with_its_label_and_a_shifted_map_shifted():
+    maps = RNG.normal(size=(6, 16, 16))
+    window = np.ones((16, 16))
+    label = gaussian_label((16, 16), (7.5, 7.5), 1.0)
+    num, den = filter_terms(maps, label, window)
+    np.testing.assert_allclose(filter_response(num, den, maps, window, 1e-9), label, atol=1e-4)
+    moved = filter_response(num, den, np.roll(maps, (3, -2), axis=(1, 2)), window, 1e-9)
+    np.testing.assert_allclose(moved, np.roll(label, (3, -2), axis=(0, 1)), atol=1e-4)
+
+
+def test_the_discriminative_filter_follows_a_moving_target_and_learns_online():
+    config = CorrelationConfig(discriminative=True, dcf_rate=0.5)
+    tracker = CorrelationTracker(block_features, config)
+    state = tracker.start(frame(200, 150), (200, 150, 64, 64))
+    first = state.filter_num.copy()
+    assert first.shape[0] == 5 and state.filter_den.shape == first.shape[1:]
+    for k in range(1, 7):
+        state, result = tracker.step(state, frame(200 + 6 * k, 150 + 3 * k))
+        x, y, w, h = result.box_xywh
+        assert abs(x - (200 + 6 * k)) <= 4 and abs(y - (150 + 3 * k)) <= 4, (k, result)
+        assert 0 < result.score <= 1.5
+    assert not np.allclose(state.filter_num, first)  # moved towards the later frames
+    assert CorrelationTracker(block_features).start(
+        frame(200, 150), (200, 150, 64, 64)).filter_num is None  # off by default
+    for bad in ({'dcf_lambda': 0.0}, {'dcf_sigma': -1.0}, {'dcf_rate': 0.0},
+                {'dcf_rate': 1.5}, {'dcf_lambda': float('nan')}):
+        with pytest.raises(ConfigError):
+            CorrelationConfig(**bad)
