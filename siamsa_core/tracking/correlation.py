@@ -98,6 +98,9 @@ class CorrelationConfig:
         dcf_sigma: the label's standard deviation, fraction of the target's side
             ``sqrt(w h)`` on the search map.
         dcf_rate: how far the filter moves towards each new frame's, (0, 1].
+        dcf_blend: with ``discriminative``, the filter's weight in a blend with the template
+            correlation, ``(1 - b) xcorr + b filter`` on the correlation's grid (the filter's
+            response sampled at the same centres); 1: the filter alone, on the whole map.
     """
 
     exemplar_size: int = 127
@@ -121,6 +124,7 @@ class CorrelationConfig:
     dcf_lambda: float = 0.01
     dcf_sigma: float = 0.1
     dcf_rate: float = 0.01
+    dcf_blend: float = 1.0
 
     def __post_init__(self) -> None:
         if not (self.instance_size > self.exemplar_size > 0 and self.stride > 0
@@ -138,9 +142,11 @@ class CorrelationConfig:
             raise ConfigError('template_update_rate must be in [0, 1], template_update_every '
                               f'>= 1 and template_update_score finite, got {self}')
         if not (self.dcf_lambda > 0 and self.dcf_sigma > 0 and 0 < self.dcf_rate <= 1.0
-                and np.isfinite(self.dcf_lambda) and np.isfinite(self.dcf_sigma)):
-            raise ConfigError('need dcf_lambda > 0, dcf_sigma > 0 and dcf_rate in (0, 1], got '
-                              f'{self.dcf_lambda}, {self.dcf_sigma}, {self.dcf_rate}')
+                and np.isfinite(self.dcf_lambda) and np.isfinite(self.dcf_sigma)
+                and 0.0 <= self.dcf_blend <= 1.0):
+            raise ConfigError('need dcf_lambda > 0, dcf_sigma > 0, dcf_rate in (0, 1] and '
+                              f'dcf_blend in [0, 1], got {self.dcf_lambda}, {self.dcf_sigma}, '
+                              f'{self.dcf_rate}, {self.dcf_blend}')
 
     @property
     def scales(self) -> np.ndarray:
@@ -252,11 +258,18 @@ def filter_terms(search: np.ndarray, label: np.ndarray, window: np.ndarray
 
 
 def filter_response(num: np.ndarray, den: np.ndarray, search: np.ndarray, window: np.ndarray,
-                    regularisation: float) -> np.ndarray:
+                    regularisation: float, shift: float = 0.0) -> np.ndarray:
     """``(H, W)`` float32: the filter's response on one search map ``(C, H, W)``: the label
-    where the target is (on the map it was learnt from, the label itself)."""
+    where the target is (on the map it was learnt from, the label itself). ``shift``: the
+    response at cell ``(i + shift, j + shift)`` instead (a sub-cell resampling, exact for the
+    circular response)."""
     spectrum = np.fft.rfft2(search * window)
     total = (np.conj(num) * spectrum).sum(axis=0) / (den + regularisation)
+    if shift:
+        height, width = search.shape[-2:]
+        ky = np.fft.fftfreq(height)[:, None]
+        kx = np.fft.rfftfreq(width)[None, :]
+        total = total * np.exp(2j * np.pi * shift * (ky + kx))
     return np.fft.irfft2(total, s=search.shape[-2:]).astype(np.float32)
 
 
@@ -296,7 +309,8 @@ class CorrelationTracker:
     def _energy_normalised(maps: np.ndarray) -> np.ndarray:
         """``(N, C, H, W)`` maps each scaled to a mean cell energy ``sum_c f^2`` of 1."""
         energy = (maps.astype(np.float64) ** 2).sum(axis=1).mean(axis=(1, 2))
-        return maps / np.sqrt(np.maximum(energy, 1e-12))[:, None, None, None]
+        return (maps / np.sqrt(np.maximum(energy, 1e-12))[:, None, None, None]).astype(
+            np.float32)
 
     def _label(self, shape_hw: Tuple[int, int], size_wh: np.ndarray, s_x: float,
                shift_cells: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
@@ -373,12 +387,28 @@ class CorrelationTracker:
                                             max(1, round(s_x * k)), state.pad_color_bgr))
             for k in scales])
         maps = self._feature_map(crops)
+        correlation_peaks = None  # the template correlation's, when it is blended
         if cfg.discriminative:
             maps = self._energy_normalised(maps)
             window = self._filter_window(maps.shape[-2:])
             regularisation = cfg.dcf_lambda * float(state.filter_den.mean())
-            responses = np.stack([filter_response(state.filter_num, state.filter_den, search,
-                                                  window, regularisation) for search in maps])
+            if cfg.dcf_blend < 1.0:
+                # The template correlation's centres: output j is the template centred on map
+                # cell j + (k - 1) / 2.
+                correlation = xcorr(state.template, maps, cfg.normalised)
+                offset = (state.template.shape[-1] - 1) / 2
+                first, shift = int(np.floor(offset)), offset - np.floor(offset)
+                size = correlation.shape[-1]
+                responses = np.stack([filter_response(
+                    state.filter_num, state.filter_den, search, window, regularisation,
+                    shift)[first:first + size, first:first + size] for search in maps])
+                responses = ((1 - cfg.dcf_blend) * correlation
+                             + cfg.dcf_blend * responses).astype(np.float32)
+                correlation_peaks = correlation.reshape(len(scales), -1).max(axis=1)
+            else:
+                responses = np.stack([filter_response(state.filter_num, state.filter_den,
+                                                      search, window, regularisation)
+                                      for search in maps])
         else:
             responses = xcorr(state.template, maps, cfg.normalised)
         side = responses.shape[-1] * cfg.response_up
@@ -415,7 +445,10 @@ class CorrelationTracker:
             new.filter_den = (1 - rate) * state.filter_den + rate * den
         result = TrackResult(new.box_xywh, float(peaks[best]) / energy, TrackStatus.TRACKING,
                              new.frame_index)
-        return self._updated_template(new, image, result.score), result
+        # The template memory's test is the template correlation's cosine, also when blended.
+        update_score = result.score if correlation_peaks is None else float(
+            correlation_peaks[best])
+        return self._updated_template(new, image, update_score), result
 
     # -- stateful convenience: SiamSATracker's, which only needs start / step / state -----
     init = SiamSATracker.init

@@ -169,11 +169,15 @@ def test_the_gaussian_label_peaks_at_its_centre_and_wraps_around():
 def test_the_filter_answers_its_own_map_with_its_label_and_a_shifted_map_shifted():
     maps = RNG.normal(size=(6, 16, 16))
     window = np.ones((16, 16))
-    label = gaussian_label((16, 16), (7.5, 7.5), 1.0)
+    label = gaussian_label((16, 16), (7.5, 7.5), 2.0)
     num, den = filter_terms(maps, label, window)
     np.testing.assert_allclose(filter_response(num, den, maps, window, 1e-9), label, atol=1e-4)
     moved = filter_response(num, den, np.roll(maps, (3, -2), axis=(1, 2)), window, 1e-9)
     np.testing.assert_allclose(moved, np.roll(label, (3, -2), axis=(0, 1)), atol=1e-4)
+    # sampled half a cell on: the label centred half a cell back (a wide label: nearly
+    # band-limited, so the Fourier resampling is exact to 1e-3)
+    half = filter_response(num, den, maps, window, 1e-9, shift=0.5)
+    np.testing.assert_allclose(half, gaussian_label((16, 16), (7.0, 7.0), 2.0), atol=1e-3)
 
 
 def test_the_discriminative_filter_follows_a_moving_target_and_learns_online():
@@ -191,6 +195,22 @@ def test_the_discriminative_filter_follows_a_moving_target_and_learns_online():
     assert CorrelationTracker(block_features).start(
         frame(200, 150), (200, 150, 64, 64)).filter_num is None  # off by default
     for bad in ({'dcf_lambda': 0.0}, {'dcf_sigma': -1.0}, {'dcf_rate': 0.0},
-                {'dcf_rate': 1.5}, {'dcf_lambda': float('nan')}):
+                {'dcf_rate': 1.5}, {'dcf_lambda': float('nan')}, {'dcf_blend': 1.5}):
         with pytest.raises(ConfigError):
             CorrelationConfig(**bad)
+
+
+def test_the_blend_of_filter_and_correlation_follows_and_keeps_the_template_memory():
+    config = CorrelationConfig(discriminative=True, dcf_blend=0.5, template_update_rate=0.25,
+                               template_update_score=0.5, template_update_every=1)
+    tracker = CorrelationTracker(block_features, config)
+    state = tracker.start(frame(200, 150), (200, 150, 64, 64))
+    for k in range(1, 6):
+        state, result = tracker.step(state, frame(200 - 5 * k, 150 + 4 * k))
+        x, y, w, h = result.box_xywh
+        assert abs(x - (200 - 5 * k)) <= 4 and abs(y - (150 + 4 * k)) <= 4, (k, result)
+    # the memory's test is the correlation's cosine (near 1 here), not the blended peak
+    assert state.template_updates == 5
+    still = tracker.start(frame(200, 150), (200, 150, 64, 64))
+    moved, _ = tracker.step(still, frame(200, 150))
+    assert np.allclose(moved.center_xy, still.center_xy, atol=1.0)
