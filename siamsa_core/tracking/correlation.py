@@ -41,7 +41,9 @@ dcf_lambda mean(B)))``, which is high on the target and low on the background it
 against (the template correlation is high on anything that looks alike). After each frame
 ``A`` and ``B`` move ``dcf_rate`` of the way to those of the winning scale's crop with the
 label on the new position (no feature pass more). The response has the search map's side; its
-centre is the crop's. The score is the filter's peak (1: the label's).
+centre is the crop's. The score is the filter's peak (1: the label's). With ``dcf_blend`` below
+1 the filter's response is sampled at the template correlation's centres and averaged with it
+(``(1 - b) xcorr + b filter``); the template memory's test stays the correlation's cosine.
 """
 
 from __future__ import annotations
@@ -397,11 +399,11 @@ class CorrelationTracker:
                 # cell j + (k - 1) / 2.
                 correlation = xcorr(state.template, maps, cfg.normalised)
                 offset = (state.template.shape[-1] - 1) / 2
-                first, shift = int(np.floor(offset)), offset - np.floor(offset)
-                size = correlation.shape[-1]
+                first, sub_cell = int(np.floor(offset)), offset - np.floor(offset)
+                cells = correlation.shape[-1]
                 responses = np.stack([filter_response(
                     state.filter_num, state.filter_den, search, window, regularisation,
-                    shift)[first:first + size, first:first + size] for search in maps])
+                    sub_cell)[first:first + cells, first:first + cells] for search in maps])
                 responses = ((1 - cfg.dcf_blend) * correlation
                              + cfg.dcf_blend * responses).astype(np.float32)
                 correlation_peaks = correlation.reshape(len(scales), -1).max(axis=1)
