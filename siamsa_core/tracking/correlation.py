@@ -253,7 +253,11 @@ def filter_terms(search: np.ndarray, label: np.ndarray, window: np.ndarray
                  ) -> Tuple[np.ndarray, np.ndarray]:
     """The filter's ``(A (C, H, W // 2 + 1) complex, B (H, W // 2 + 1))`` from one search map
     ``(C, H, W)`` and its label ``(H, W)`` (module docstring); the map is windowed first."""
-    spectrum = np.fft.rfft2(search * window)
+    return spectrum_terms(np.fft.rfft2(search * window), label)
+
+
+def spectrum_terms(spectrum: np.ndarray, label: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """:func:`filter_terms` from the windowed map's real FFT ``(C, H, W // 2 + 1)``."""
     num = np.conj(np.fft.rfft2(label))[np.newaxis] * spectrum
     den = (spectrum.real ** 2 + spectrum.imag ** 2).sum(axis=0)
     return num, den
@@ -265,14 +269,20 @@ def filter_response(num: np.ndarray, den: np.ndarray, search: np.ndarray, window
     where the target is (on the map it was learnt from, the label itself). ``shift``: the
     response at cell ``(i + shift, j + shift)`` instead (a sub-cell resampling, exact for the
     circular response)."""
-    spectrum = np.fft.rfft2(search * window)
+    return spectrum_response(num, den, np.fft.rfft2(search * window), search.shape[-2:],
+                             regularisation, shift)
+
+
+def spectrum_response(num: np.ndarray, den: np.ndarray, spectrum: np.ndarray,
+                      shape_hw: Tuple[int, int], regularisation: float,
+                      shift: float = 0.0) -> np.ndarray:
+    """:func:`filter_response` from the windowed map's real FFT ``(C, H, W // 2 + 1)``."""
     total = (np.conj(num) * spectrum).sum(axis=0) / (den + regularisation)
     if shift:
-        height, width = search.shape[-2:]
-        ky = np.fft.fftfreq(height)[:, None]
-        kx = np.fft.rfftfreq(width)[None, :]
+        ky = np.fft.fftfreq(shape_hw[0])[:, None]
+        kx = np.fft.rfftfreq(shape_hw[1])[None, :]
         total = total * np.exp(2j * np.pi * shift * (ky + kx))
-    return np.fft.irfft2(total, s=search.shape[-2:]).astype(np.float32)
+    return np.fft.irfft2(total, s=tuple(shape_hw)).astype(np.float32)
 
 
 class CorrelationTracker:
@@ -392,7 +402,9 @@ class CorrelationTracker:
         correlation_peaks = None  # the template correlation's, when it is blended
         if cfg.discriminative:
             maps = self._energy_normalised(maps)
-            window = self._filter_window(maps.shape[-2:])
+            shape = maps.shape[-2:]
+            # One FFT per scale: the responses and the update of the winning scale share it.
+            spectra = np.fft.rfft2(maps * self._filter_window(shape))
             regularisation = cfg.dcf_lambda * float(state.filter_den.mean())
             if cfg.dcf_blend < 1.0:
                 # The template correlation's centres: output j is the template centred on map
@@ -401,16 +413,16 @@ class CorrelationTracker:
                 offset = (state.template.shape[-1] - 1) / 2
                 first, sub_cell = int(np.floor(offset)), offset - np.floor(offset)
                 cells = correlation.shape[-1]
-                responses = np.stack([filter_response(
-                    state.filter_num, state.filter_den, search, window, regularisation,
-                    sub_cell)[first:first + cells, first:first + cells] for search in maps])
+                responses = np.stack([spectrum_response(
+                    state.filter_num, state.filter_den, spectrum, shape, regularisation,
+                    sub_cell)[first:first + cells, first:first + cells] for spectrum in spectra])
                 responses = ((1 - cfg.dcf_blend) * correlation
                              + cfg.dcf_blend * responses).astype(np.float32)
                 correlation_peaks = correlation.reshape(len(scales), -1).max(axis=1)
             else:
-                responses = np.stack([filter_response(state.filter_num, state.filter_den,
-                                                      search, window, regularisation)
-                                      for search in maps])
+                responses = np.stack([spectrum_response(state.filter_num, state.filter_den,
+                                                        spectrum, shape, regularisation)
+                                      for spectrum in spectra])
         else:
             responses = xcorr(state.template, maps, cfg.normalised)
         side = responses.shape[-1] * cfg.response_up
@@ -440,8 +452,8 @@ class CorrelationTracker:
         if cfg.discriminative:
             # The winning crop, its label on the new position (cells of that crop's map).
             shift = (np.array([row, col], np.float64) - centre) / cfg.response_up
-            num, den = filter_terms(maps[best], self._label(
-                maps.shape[-2:], state.size_wh / scales[best], s_x, shift), window)
+            num, den = spectrum_terms(spectra[best], self._label(
+                shape, state.size_wh / scales[best], s_x, shift))
             rate = cfg.dcf_rate
             new.filter_num = (1 - rate) * state.filter_num + rate * num
             new.filter_den = (1 - rate) * state.filter_den + rate * den
