@@ -502,17 +502,11 @@ class SiamSATracker:
         best = None
         growing = None  # the best candidate whose regressed scale is larger (growth_step)
         for local, center, size_wh in searches:
-            hit = self._lost_probe(state, image, center, size_wh)
-            if hit is None:
-                continue
-            value, found, size_log, regressed = hit
-            if abs(size_log) > cfg.reacquire_size_tolerance:
-                if (size_log > 0 and cfg.reacquire_growth_step > 0
-                        and (growing is None or value > growing[0])):
-                    growing = (value, found, size_log, regressed, size_wh, local)
-                continue
-            if best is None or value > best[1]:
-                best = (local, value, found, regressed, size_wh)
+            kind, candidate = self._lost_candidate(state, image, center, size_wh, local)
+            if kind == 'larger' and (growing is None or candidate[0] > growing[0]):
+                growing = candidate
+            elif kind == 'fits' and (best is None or candidate[1] > best[1]):
+                best = candidate
         index = state.frame_index + 1
         if best is not None and not self._appearance_passes(state, image, best[2], best[3]):
             best = None
@@ -598,6 +592,23 @@ class SiamSATracker:
         regressed = np.array(self._clipped_size(float(box[2]), float(box[3]), img_w, img_h))
         return value, found, size_log, regressed
 
+    def _lost_candidate(self, state: TrackerState, image: np.ndarray, center_xy: np.ndarray,
+                        size_wh: np.ndarray, local: bool) -> Tuple[Optional[str], tuple]:
+        """One search of a lost frame (:meth:`_lost_probe`), classed: ``('fits', (local, score,
+        found, regressed, size_wh))`` within ``reacquire_size_tolerance``, ``('larger', (score,
+        found, size_log, regressed, size_wh, local))`` regressed larger beyond it with
+        ``reacquire_growth_step`` on, else ``(None, ())``."""
+        cfg = self.config
+        hit = self._lost_probe(state, image, center_xy, size_wh)
+        if hit is None:
+            return None, ()
+        value, found, size_log, regressed = hit
+        if abs(size_log) <= cfg.reacquire_size_tolerance:
+            return 'fits', (local, value, found, regressed, size_wh)
+        if size_log > 0 and cfg.reacquire_growth_step > 0:
+            return 'larger', (value, found, size_log, regressed, size_wh, local)
+        return None, ()
+
     def _grown_in_frame(self, state: TrackerState, image: np.ndarray, best: Optional[tuple],
                         growing: Optional[tuple]) -> Tuple[Optional[tuple], Optional[tuple]]:
         """``reacquire_growth_rounds``: while there is no candidate but one regressed larger
@@ -613,17 +624,17 @@ class SiamSATracker:
             grown = self._grown_search_size(state, growing[4], growing[2])
             if grown is None:
                 break
-            hit = self._lost_probe(state, image, growing[1], grown)
-            if hit is None:
+            kind, candidate = self._lost_candidate(state, image, growing[1], grown, growing[5])
+            if kind is None:
                 break
-            value, found, size_log, regressed = hit
-            if abs(size_log) <= cfg.reacquire_size_tolerance:
-                if self._appearance_passes(state, image, found, regressed):
-                    best = (growing[5], value, found, regressed, grown)
+            found, regressed = (candidate[2], candidate[3]) if kind == 'fits' else (
+                candidate[1], candidate[3])
+            if not self._appearance_passes(state, image, found, regressed):
                 break
-            if size_log < 0 or not self._appearance_passes(state, image, found, regressed):
+            if kind == 'fits':
+                best = candidate
                 break
-            growing = (value, found, size_log, regressed, grown, growing[5])
+            growing = candidate
         return best, growing
 
     def _appearance(self, state: TrackerState, image: np.ndarray, center_xy: np.ndarray,
