@@ -15,17 +15,23 @@ from siamsa_core.errors import SiamSAError
 
 
 def ignore_rclpy_teardown_artefact(unraisable: 'sys.UnraisableHookArgs') -> None:
-    """``sys.unraisablehook`` that drops one known rclpy teardown artefact, reports the rest.
+    """``sys.unraisablehook`` that drops two known SIGINT teardown artefacts, reports the rest.
 
     A SIGINT that lands while the executor constructs a callback ``Task`` leaves a half-built
     object, and its ``Future.__del__`` then raises ``AttributeError: ... '_exception'`` during
-    garbage collection, printed as "Exception ignored in ..." with a traceback after a clean
-    exit. Nothing is lost (the node was stopping); everything else goes to the default hook.
+    garbage collection. A SIGINT that lands while a ``Future.__del__`` runs raises the
+    ``KeyboardInterrupt`` inside it (one CI fuzz run, 2026-12-25). Either is printed as
+    "Exception ignored in ..." with a traceback. Nothing is lost: rclpy's SIGINT handler has
+    already shut the context down, so the node stops all the same. Everything else goes to
+    the default hook.
     """
     function = getattr(unraisable.object, '__qualname__', '')
-    if (function == 'Future.__del__' and isinstance(unraisable.exc_value, AttributeError)
-            and "'_exception'" in str(unraisable.exc_value)):
-        return
+    if function == 'Future.__del__':
+        if (isinstance(unraisable.exc_value, AttributeError)
+                and "'_exception'" in str(unraisable.exc_value)):
+            return
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            return
     sys.__unraisablehook__(unraisable)
 
 

@@ -67,6 +67,8 @@ def test_only_the_rclpy_teardown_artefact_is_silenced(monkeypatch):
     artefact = unraisable(Future.__del__,
                           AttributeError("'Task' object has no attribute '_exception'"))
     ignore_rclpy_teardown_artefact(artefact)
+    interrupted = unraisable(Future.__del__, KeyboardInterrupt())
+    ignore_rclpy_teardown_artefact(interrupted)
     assert reported == []
     assert Future.__del__.__qualname__ == 'Future.__del__'  # what the filter matches
     other = unraisable(Future.__del__, ValueError('something else'))
@@ -74,4 +76,7 @@ def test_only_the_rclpy_teardown_artefact_is_silenced(monkeypatch):
     elsewhere = unraisable(test_only_the_rclpy_teardown_artefact_is_silenced,
                            AttributeError("'Task' object has no attribute '_exception'"))
     ignore_rclpy_teardown_artefact(elsewhere)
-    assert reported == [other, elsewhere]
+    interrupted_elsewhere = unraisable(test_only_the_rclpy_teardown_artefact_is_silenced,
+                                       KeyboardInterrupt())
+    ignore_rclpy_teardown_artefact(interrupted_elsewhere)
+    assert reported == [other, elsewhere, interrupted_elsewhere]
