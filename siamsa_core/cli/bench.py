@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+import numpy as np
+
 from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments, load_cli_backend,
                                     parse_overrides, tracker_config)
 from siamsa_core.errors import ConfigError
@@ -23,6 +25,21 @@ def register(commands: argparse._SubParsersAction) -> None:
                        'default 1)')
     bench.add_argument('--no-baseline', action='store_true', help='skip the release baseline')
     bench.add_argument('--json', help='write the figures as JSON here')
+    xcorr = bench.add_argument_group('training-free correlation tracker')
+    xcorr.add_argument('--xcorr', action='store_true',
+                       help='time the correlation tracker on frozen ImageNet features '
+                       '(siamsa_core.tracking.correlation) instead of a SiamSA model')
+    xcorr.add_argument('--xcorr-set', action='append', default=[], metavar='KEY=JSON',
+                       help='change one CorrelationConfig setting (repeatable)')
+    xcorr.add_argument('--xcorr-against', action='append', default=[], metavar='KEY=JSON',
+                       help='also time the same settings with this change (repeatable), in '
+                       'alternating rounds on the same frames; prints the ratio')
+    xcorr.add_argument('--xcorr-runtime', default='auto',
+                       choices=('auto', 'openvino', 'onnx', 'torch'),
+                       help='runtime of the frozen features (default auto: OpenVINO where '
+                       'installed, else ONNX Runtime)')
+    xcorr.add_argument('--rounds', type=int, default=3,
+                       help='alternating rounds with --xcorr (default 3)')
     add_model_arguments(bench)
     add_tracker_arguments(bench)
     bench.set_defaults(func=run)
@@ -31,7 +48,6 @@ def register(commands: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the command."""
     from siamsa_core.deploy.bench import run_bench
-    from siamsa_core.datasets import UAMTDataset, read_image_bgr
     from siamsa_core.runs.ope import release_init_box
 
     if args.steps < 1:
@@ -46,20 +62,12 @@ def run(args: argparse.Namespace) -> int:
             args.checkpoint = default_checkpoint()
         except ConfigError:
             args.random_weights = True
+    if args.xcorr:
+        return _run_xcorr(args)
     model, backend = load_cli_backend(args)
     runtime = {'onnx': 'onnxruntime'}.get(args.backend, args.backend)
     label = f'{runtime}-{args.precision}'
-    if args.dataset is None:
-        import tempfile
-
-        from siamsa_core.sim.demo import render_demo_sequence
-
-        args.dataset = render_demo_sequence(tempfile.mkdtemp(prefix='siamsa_demo_'))
-    dataset = UAMTDataset(args.dataset, [args.video] if args.video else None)
-    video = dataset.video(dataset.video_names[0])
-    frames = [read_image_bgr(p) for p in video.frame_paths[:min(len(video), 101)]]
-    if len(frames) < 2:
-        raise ConfigError(f'{video.name} needs at least 2 frames')
+    video, frames = _frames(args)
     report = run_bench(model, frames, release_init_box(video.gt_xywh[0]), args.steps, backend,
                        baseline=not args.no_baseline, label=label, warmup_s=args.warmup_s,
                        config=tracker_config(model, args.tracker_set))
@@ -81,6 +89,74 @@ def run(args: argparse.Namespace) -> int:
               f'{report["baseline_ms_p90"]:7.1f}  p99 {report["baseline_ms_p99"]:7.1f}  '
               f'{report["baseline_fps"]:6.1f} FPS  -> speed-up {report["speedup_p50"]:.2f}x')
     print(f'  peak RSS {report["peak_rss_mb"]:.0f} MB')
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as handle:
+            json.dump(report, handle, indent=2)
+    return 0
+
+
+def _frames(args: argparse.Namespace):
+    """``(video, frames)``: up to 101 frames of ``--dataset`` / ``--video`` (default: the
+    simulated demo clip, rendered to a temporary folder)."""
+    from siamsa_core.datasets import UAMTDataset, read_image_bgr
+
+    if args.dataset is None:
+        import tempfile
+
+        from siamsa_core.sim.demo import render_demo_sequence
+
+        args.dataset = render_demo_sequence(tempfile.mkdtemp(prefix='siamsa_demo_'))
+    dataset = UAMTDataset(args.dataset, [args.video] if args.video else None)
+    video = dataset.video(dataset.video_names[0])
+    frames = [read_image_bgr(p) for p in video.frame_paths[:min(len(video), 101)]]
+    if len(frames) < 2:
+        raise ConfigError(f'{video.name} needs at least 2 frames')
+    return video, frames
+
+
+def _run_xcorr(args: argparse.Namespace) -> int:
+    """``siamsa bench --xcorr``: the correlation tracker's step, and with ``--xcorr-against``
+    a second setting's, timed in alternating rounds on the same frames."""
+    from siamsa_core.cli.common import dataclass_overrides
+    from siamsa_core.deploy.bench import cpu_model, summarize, time_tracker
+    from siamsa_core.network.frozen import imagenet_features
+    from siamsa_core.runs.ope import release_init_box
+    from siamsa_core.tracking.correlation import CorrelationConfig, CorrelationTracker
+
+    if args.rounds < 1:
+        raise ConfigError('--rounds must be >= 1')
+    base = dataclass_overrides(CorrelationConfig, args.xcorr_set, 'xcorr setting')
+    configs = {'settings': CorrelationConfig(**base)}
+    if args.xcorr_against:
+        changed = dataclass_overrides(CorrelationConfig, args.xcorr_against, 'xcorr setting')
+        configs['against'] = CorrelationConfig(**dict(base, **changed))
+    video, frames = _frames(args)
+    features = imagenet_features(args.threads, args.xcorr_runtime)
+    init_box = release_init_box(video.gt_xywh[0])
+    times = {name: [] for name in configs}
+    for _ in range(args.rounds):
+        for name, config in configs.items():
+            times[name].append(time_tracker(CorrelationTracker(features, config), frames,
+                                            init_box, args.steps, warmup_s=args.warmup_s))
+    threads = 'the runtime\'s default' if args.threads is None else args.threads
+    print(f'correlation tracker on {video.name} {frames[0].shape[1]}x{frames[0].shape[0]}, '
+          f'{features.runtime}, threads {threads}, {args.rounds} rounds of {args.steps} steps')
+    print(f'  CPU {cpu_model()}')
+    report = {'video': video.name, 'runtime': features.runtime, 'threads': args.threads,
+              'cpu_model': cpu_model(), 'rounds': args.rounds, 'steps': args.steps}
+    for name, config in configs.items():
+        figures = summarize(np.concatenate(times[name]))
+        rounds_p50 = [float(np.percentile(t, 50)) for t in times[name]]
+        changes = {k: v for k, v in config.__dict__.items()
+                   if v != getattr(CorrelationConfig, k)}
+        report[name] = dict(figures, rounds_ms_p50=rounds_p50, changes=changes)
+        print(f'  {name:8s} p50 {figures["ms_p50"]:7.2f} ms  p90 {figures["ms_p90"]:7.2f}  '
+              f'{figures["fps_p50"]:6.1f} FPS (p50); rounds p50 '
+              + ' / '.join(f'{v:.1f}' for v in rounds_p50) + f'  {changes}')
+    if 'against' in report:
+        ratio = report['against']['ms_p50'] / report['settings']['ms_p50']
+        report['ratio_p50'] = ratio
+        print(f'  against / settings p50: {ratio:.3f}')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as handle:
             json.dump(report, handle, indent=2)

@@ -44,6 +44,13 @@ label on the new position (no feature pass more). The response has the search ma
 centre is the crop's. The score is the filter's peak (1: the label's). With ``dcf_blend`` below
 1 the filter's response is sampled at the template correlation's centres and averaged with it
 (``(1 - b) xcorr + b filter``); the template memory's test stays the correlation's cosine.
+
+``scale_search='template'`` moves the scale search from the search crops to the template (one
+feature pass a frame instead of ``scale_count``): one search crop of side ``s_x``, correlated
+with the template taken at every scale ``k`` (crops of side ``s_z / k``, where the target shows
+``k`` times as large as in the plain template); the peak of scale ``k`` says the target grew by
+``k`` as in SiamFC, and the move is read at the crop's own scale. The filter's response (one
+search map) is shared by the scales.
 """
 
 from __future__ import annotations
@@ -64,6 +71,7 @@ from siamsa_core.tracking.validation import check_box_xywh, check_image_bgr
 
 # ``features(crops)``: ``(N, 3, S, S)`` float32 BGR 0..255 -> ``(N, C, h, w)`` float32.
 FeatureFunction = Callable[[np.ndarray], np.ndarray]
+SCALE_SEARCHES = ('search', 'template')
 
 
 @dataclass(frozen=True)
@@ -103,6 +111,9 @@ class CorrelationConfig:
         dcf_blend: with ``discriminative``, the filter's weight in a blend with the template
             correlation, ``(1 - b) xcorr + b filter`` on the correlation's grid (the filter's
             response sampled at the same centres); 1: the filter alone, on the whole map.
+        scale_search: where the scales are searched: ``search`` (SiamFC: one search crop and
+            feature pass per scale) or ``template`` (one search crop, the template at every
+            scale; module docstring).
     """
 
     exemplar_size: int = 127
@@ -127,6 +138,7 @@ class CorrelationConfig:
     dcf_sigma: float = 0.1
     dcf_rate: float = 0.01
     dcf_blend: float = 1.0
+    scale_search: str = 'search'
 
     def __post_init__(self) -> None:
         if not (self.instance_size > self.exemplar_size > 0 and self.stride > 0
@@ -149,6 +161,12 @@ class CorrelationConfig:
             raise ConfigError('need dcf_lambda > 0, dcf_sigma > 0, dcf_rate in (0, 1] and '
                               f'dcf_blend in [0, 1], got {self.dcf_lambda}, {self.dcf_sigma}, '
                               f'{self.dcf_rate}, {self.dcf_blend}')
+        if self.scale_search not in SCALE_SEARCHES:
+            raise ConfigError(f'scale_search must be one of {SCALE_SEARCHES}, got '
+                              f'{self.scale_search!r}')
+        if self.scale_search == 'template' and self.discriminative and self.dcf_blend == 1.0:
+            raise ConfigError("scale_search='template' searches the scales with the template "
+                              'correlation: the filter alone (dcf_blend 1) has no scales')
 
     @property
     def scales(self) -> np.ndarray:
@@ -166,7 +184,8 @@ class CorrelationState:
         size_wh: size ``(w, h)``, image px, float64 ``(2,)``.
         init_size_wh: the size at init, image px ``(2,)`` (bounds the size).
         pad_color_bgr: the init image's per-channel mean ``(3,)``, the fill beyond the image.
-        template: the template's features in use ``(1, C, k, k)`` float32.
+        template: the template's features in use ``(T, C, k, k)`` float32: ``T`` 1, or
+            with ``scale_search='template'`` one per scale (smallest scale first).
         frame_index: frames tracked since init.
         init_template: the first frame's template features (None: ``template`` is them).
         template_updates: template updates since init (``template_update_rate > 0``).
@@ -212,29 +231,32 @@ def central_cells(feature_map: np.ndarray, keep: int) -> np.ndarray:
 
 def xcorr(template: np.ndarray, search: np.ndarray, normalised: bool = True) -> np.ndarray:
     """Valid cross-correlation of ``template (1, C, k, k)`` with each of ``search (N, C, H, W)``:
-    ``(N, H - k + 1, W - k + 1)`` float32, channels summed.
+    ``(N, H - k + 1, W - k + 1)`` float32, channels summed. With ``T`` templates
+    ``(T, C, k, k)`` and one search map ``(1, C, H, W)``: each template with it, ``(T, ...)``.
 
     ``normalised``: the cosine of the template with each ``C x k x k`` window (in [-1, 1]);
     else the plain dot product, which frozen features make follow the feature energy rather
     than the match (on real frames the peak ran to the brightest texture).
     """
-    _, channels, kh, kw = template.shape
+    t, channels, kh, kw = template.shape
     n, c2, h, w = search.shape
-    if c2 != channels or h < kh or w < kw:
+    if c2 != channels or h < kh or w < kw or (t > 1 and n > 1):
         raise ConfigError(f'cannot correlate a {template.shape} template with {search.shape}')
-    out = np.zeros((n, h - kh + 1, w - kw + 1), np.float32)
-    for index in range(n):
+    pairs = [(i if t > 1 else 0, i if n > 1 else 0) for i in range(max(t, n))]
+    out = np.zeros((len(pairs), h - kh + 1, w - kw + 1), np.float32)
+    for index, (zi, xi) in enumerate(pairs):
         for channel in range(channels):
-            out[index] += cv2.matchTemplate(search[index, channel], template[0, channel],
+            out[index] += cv2.matchTemplate(search[xi, channel], template[zi, channel],
                                             cv2.TM_CCORR)
     if not normalised:
         return out
     ones = np.ones((kh, kw), np.float32)
-    z_norm = float(np.sqrt((template * template).sum()))
-    for index in range(n):
-        energy = cv2.matchTemplate(np.ascontiguousarray((search[index] ** 2).sum(axis=0)), ones,
-                                   cv2.TM_CCORR)
-        out[index] /= np.sqrt(np.maximum(energy, 0.0)) * z_norm + 1e-6
+    z_norms = np.sqrt((template.astype(np.float64) ** 2).sum(axis=(1, 2, 3)))
+    x_norms = [np.sqrt(np.maximum(cv2.matchTemplate(
+        np.ascontiguousarray((search[xi] ** 2).sum(axis=0)), ones, cv2.TM_CCORR), 0.0))
+        for xi in range(n)]
+    for index, (zi, xi) in enumerate(pairs):
+        out[index] /= x_norms[xi] * float(z_norms[zi]) + 1e-6
     return out
 
 
@@ -365,12 +387,16 @@ class CorrelationTracker:
 
     def _template(self, image: np.ndarray, center: np.ndarray, size: np.ndarray,
                   pad_color: np.ndarray) -> np.ndarray:
-        """The template features ``(1, C, k, k)`` of the target at ``center`` with ``size``
-        (image px) in ``image``: its central ``template_cells``."""
-        crop_size = max(1, round(self._context_size(size)))
-        patch = crop_patch_bgr(image, center, self.config.exemplar_size, crop_size, pad_color)
-        return central_cells(self._feature_map(to_network_input(patch)),
-                             self.config.template_cells)
+        """The template features ``(T, C, k, k)`` of the target at ``center`` with ``size``
+        (image px) in ``image``: their central ``template_cells``; ``T`` 1, or one per scale
+        ``k`` (crops of side ``s_z / k``) with ``scale_search='template'``."""
+        cfg = self.config
+        s_z = self._context_size(size)
+        factors = cfg.scales if cfg.scale_search == 'template' else [1.0]
+        crops = np.concatenate([to_network_input(crop_patch_bgr(
+            image, center, cfg.exemplar_size, max(1, round(s_z / k)), pad_color))
+            for k in factors])
+        return central_cells(self._feature_map(crops), cfg.template_cells)
 
     def _updated_template(self, state: CorrelationState, image: np.ndarray,
                           score: float) -> CorrelationState:
@@ -394,10 +420,13 @@ class CorrelationTracker:
         image = check_image_bgr(image_bgr)
         scales = cfg.scales
         s_x = self._context_size(state.size_wh) * cfg.instance_size / cfg.exemplar_size
+        # Crop side per scale: one crop per scale, or with the scales in the template one crop.
+        in_search = cfg.scale_search == 'search'
+        crop_scales = scales if in_search else np.ones(1)
         crops = np.concatenate([
             to_network_input(crop_patch_bgr(image, state.center_xy, cfg.instance_size,
                                             max(1, round(s_x * k)), state.pad_color_bgr))
-            for k in scales])
+            for k in crop_scales])
         maps = self._feature_map(crops)
         correlation_peaks = None  # the template correlation's, when it is blended
         if cfg.discriminative:
@@ -416,6 +445,8 @@ class CorrelationTracker:
                 responses = np.stack([spectrum_response(
                     state.filter_num, state.filter_den, spectrum, shape, regularisation,
                     sub_cell)[first:first + cells, first:first + cells] for spectrum in spectra])
+                # one search map: its filter response is every template scale's
+                responses = np.broadcast_to(responses, correlation.shape)
                 responses = ((1 - cfg.dcf_blend) * correlation
                              + cfg.dcf_blend * responses).astype(np.float32)
                 correlation_peaks = correlation.reshape(len(scales), -1).max(axis=1)
@@ -438,7 +469,8 @@ class CorrelationTracker:
         row, col = np.unravel_index(int(np.argmax(response)), response.shape)
         centre = (side - 1) / 2
         move_crop_px = (np.array([col, row], np.float64) - centre) / cfg.response_up * cfg.stride
-        move_px = move_crop_px * (s_x * scales[best] / cfg.instance_size)
+        move_px = move_crop_px * (s_x * crop_scales[best if in_search else 0]
+                                  / cfg.instance_size)
         factor = 1.0 + cfg.scale_lr * (scales[best] - 1.0)
         size = np.clip(state.size_wh * factor, cfg.min_scale * state.init_size_wh,
                        cfg.max_scale * state.init_size_wh)
@@ -446,14 +478,16 @@ class CorrelationTracker:
         height, width = image.shape[:2]
         center = np.clip(center, [0, 0], [width - 1, height - 1])
         energy = 1.0 if (cfg.normalised or cfg.discriminative) else max(
-            float((state.template ** 2).sum()), 1e-12)
+            float((state.template[best if len(state.template) > 1 else 0] ** 2).sum()), 1e-12)
         new = dataclasses.replace(state, center_xy=center, size_wh=size,
                                   frame_index=state.frame_index + 1)
         if cfg.discriminative:
             # The winning crop, its label on the new position (cells of that crop's map).
             shift = (np.array([row, col], np.float64) - centre) / cfg.response_up
-            num, den = spectrum_terms(spectra[best], self._label(
-                shape, state.size_wh / scales[best], s_x, shift))
+            # the crop of scale k shows the tracked size as size / k would show in one of s_x
+            winner, shown = (best, scales[best]) if in_search else (0, 1.0)
+            num, den = spectrum_terms(spectra[winner], self._label(
+                shape, state.size_wh / shown, s_x, shift))
             rate = cfg.dcf_rate
             new.filter_num = (1 - rate) * state.filter_num + rate * num
             new.filter_den = (1 - rate) * state.filter_den + rate * den

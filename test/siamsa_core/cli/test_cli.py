@@ -1,5 +1,6 @@
 """The ``siamsa`` command end to end, in subprocesses, as a user runs it."""
 
+import json
 import os
 import subprocess
 import sys
@@ -111,6 +112,8 @@ def test_random_weights_and_info(converted_checkpoint, tmp_path):
     (['run-ope', '--dataset', VAL_DATASET, '--out', '/tmp/x', '--random-weights', '--set',
       'window=0.3'], 'not a tracker setting'),
     (['bench', '--random-weights', '--set', 'lr=fast'], 'expected float'),
+    (['bench', '--xcorr', '--xcorr-set', 'scale_search=image'], 'scale_search must be'),
+    (['bench', '--xcorr', '--xcorr-against', 'window=0.3'], 'not a xcorr setting'),
 ])
 def test_clear_errors(args, message):
     proc = siamsa(*args, check=False)
@@ -156,6 +159,19 @@ def test_export_then_onnx_backend_matches_torch(converted_checkpoint, tmp_path):
     bench = siamsa('bench', '--checkpoint', converted_checkpoint, '--steps', '2',
                    '--json', str(tmp_path / 'bench.json'))
     assert 'speed-up' in bench.stdout
+
+
+def test_bench_times_the_correlation_tracker_against_a_second_setting(tmp_path):
+    root = make_dataset(tmp_path / 'data', {'clip': 5})
+    out = tmp_path / 'xcorr.json'
+    bench = siamsa('bench', '--xcorr', '--dataset', root, '--steps', '2', '--rounds', '2',
+                   '--warmup-s', '0', '--threads', '1', '--xcorr-set', 'scale_step=1.1',
+                   '--xcorr-against', 'scale_search=template', '--json', str(out))
+    assert 'against / settings p50' in bench.stdout
+    report = json.loads(out.read_text())
+    assert len(report['settings']['rounds_ms_p50']) == 2
+    assert report['against']['changes'] == {'scale_step': 1.1, 'scale_search': 'template'}
+    assert report['ratio_p50'] > 0
 
 
 def test_export_int8_then_bench_and_ope_with_it(converted_checkpoint, tmp_path):

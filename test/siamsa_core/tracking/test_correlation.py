@@ -80,6 +80,52 @@ def test_the_size_follows_a_growing_and_a_shrinking_target():
     assert np.array_equal(start.size_wh, [64, 64])  # steps return new states
 
 
+def test_the_scales_searched_in_the_template_follow_size_and_position_with_one_pass():
+    from siamsa_core.network.frozen import imagenet_features
+
+    features = imagenet_features(threads=1)
+    calls = []
+
+    def counted(crops):
+        calls.append(crops.shape)
+        return features(crops)
+
+    config = CorrelationConfig(scale_search='template', scale_step=1.1, discriminative=True,
+                               dcf_blend=0.5)
+    tracker = CorrelationTracker(counted, config)
+    start = tracker.start(frame(200, 150), (200, 150, 64, 64))
+    assert start.template.shape[0] == 3  # one template per scale
+    calls.clear()
+    sizes = {}
+    for name, sides in (('grown', (70, 77, 85, 94, 100)), ('shrunk', (58, 53, 48, 44, 41))):
+        state = start
+        for k, side in enumerate(sides, 1):
+            x, y = 200 + 3 * k + (64 - side) // 2, 150 - 2 * k + (64 - side) // 2
+            state, result = tracker.step(state, frame(x, y, side))
+            bx, by, bw, bh = result.box_xywh
+            centre = (bx + bw / 2, by + bh / 2)
+            assert abs(centre[0] - (x + side / 2)) <= 8 and abs(centre[1] - (y + side / 2)) <= 8
+        sizes[name] = state.size_wh[0] / 64
+    assert sizes['grown'] > 1.1 and sizes['shrunk'] < 0.9, sizes
+    assert calls == [(1, 3, 255, 255)] * 10  # one search crop a frame, no template pass
+
+
+def test_templates_at_several_scales_correlate_with_one_search_map():
+    search = RNG.random((1, 4, 12, 12)).astype(np.float32)
+    templates = np.stack([search[0, :, 3:8, 5:10], search[0, :, 1:6, 2:7]])
+    cosine = xcorr(templates, search)
+    assert cosine.shape == (2, 8, 8)
+    assert cosine[0, 3, 5] == pytest.approx(1.0, abs=1e-5)
+    assert cosine[1, 1, 2] == pytest.approx(1.0, abs=1e-5)
+    assert np.allclose(cosine[1], xcorr(templates[1:], search)[0])
+    with pytest.raises(ConfigError):
+        xcorr(templates, np.concatenate([search, search]))  # T templates need one map
+    with pytest.raises(ConfigError):
+        CorrelationConfig(scale_search='image')
+    with pytest.raises(ConfigError, match='no scales'):
+        CorrelationConfig(scale_search='template', discriminative=True)
+
+
 def test_the_size_stays_within_its_bounds():
     config = CorrelationConfig(min_scale=0.9, max_scale=1.05)
     tracker = CorrelationTracker(block_features, config)
