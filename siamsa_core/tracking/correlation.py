@@ -50,7 +50,11 @@ feature pass a frame instead of ``scale_count``): one search crop of side ``s_x`
 with the template taken at every scale ``k`` (crops of side ``s_z / k``, where the target shows
 ``k`` times as large as in the plain template); the peak of scale ``k`` says the target grew by
 ``k`` as in SiamFC, and the move is read at the crop's own scale. The filter's response (one
-search map) is shared by the scales.
+search map) is shared by the scales. ``scale_search='features'`` keeps SiamFC's structure (one
+template, a search map per scale, the filter on each) but makes the maps from the one map of
+the scale-1 crop: map ``k`` is that map zoomed by ``1 / k`` about its centre (separable
+bilinear resampling of the cells, zero beyond the map; :func:`zoom_matrix`), what a crop of
+side ``s_x k`` gives where the features follow a small change of scale.
 """
 
 from __future__ import annotations
@@ -71,7 +75,7 @@ from siamsa_core.tracking.validation import check_box_xywh, check_image_bgr
 
 # ``features(crops)``: ``(N, 3, S, S)`` float32 BGR 0..255 -> ``(N, C, h, w)`` float32.
 FeatureFunction = Callable[[np.ndarray], np.ndarray]
-SCALE_SEARCHES = ('search', 'template')
+SCALE_SEARCHES = ('search', 'template', 'features')
 
 
 @dataclass(frozen=True)
@@ -112,8 +116,9 @@ class CorrelationConfig:
             correlation, ``(1 - b) xcorr + b filter`` on the correlation's grid (the filter's
             response sampled at the same centres); 1: the filter alone, on the whole map.
         scale_search: where the scales are searched: ``search`` (SiamFC: one search crop and
-            feature pass per scale) or ``template`` (one search crop, the template at every
-            scale; module docstring).
+            feature pass per scale), ``template`` (one search crop, the template at every
+            scale) or ``features`` (one search crop, its map zoomed per scale; module
+            docstring).
     """
 
     exemplar_size: int = 127
@@ -260,6 +265,23 @@ def xcorr(template: np.ndarray, search: np.ndarray, normalised: bool = True) -> 
     return out
 
 
+def zoom_matrix(cells: int, factor: float) -> np.ndarray:
+    """``(cells, cells)`` float32 ``Z``: ``Z @ v`` samples ``v`` (``cells`` long) bilinearly at
+    ``c + (i - c) factor`` for output cell ``i``, ``c = (cells - 1) / 2`` (zero beyond the
+    ends). ``Z @ m @ Z.T`` zooms a map out by ``factor`` about its centre (``factor`` > 1: the
+    content shrinks, as in a crop ``factor`` times as wide)."""
+    centre = (cells - 1) / 2
+    where = centre + (np.arange(cells) - centre) * factor
+    low = np.floor(where).astype(int)
+    weight = where - low
+    out = np.zeros((cells, cells), np.float64)
+    for index, (cell, w) in enumerate(zip(low, weight)):
+        for source, value in ((cell, 1.0 - w), (cell + 1, w)):
+            if 0 <= source < cells and value > 0:
+                out[index, source] += value
+    return out.astype(np.float32)
+
+
 def gaussian_label(shape_hw: Tuple[int, int], center_yx: Sequence[float],
                    sigma: float) -> np.ndarray:
     """``(H, W)`` float64: ``exp(-d^2 / (2 sigma^2))``, ``d`` the cell distance to
@@ -323,6 +345,7 @@ class CorrelationTracker:
         self.state: Optional[CorrelationState] = None
         self._window: Optional[np.ndarray] = None
         self._map_window: Optional[np.ndarray] = None
+        self._zooms: Optional[Tuple[Tuple[int, int], list]] = None
 
     def _hanning(self, side: int) -> np.ndarray:
         if self._window is None or self._window.shape[0] != side:
@@ -345,6 +368,16 @@ class CorrelationTracker:
         energy = (maps.astype(np.float64) ** 2).sum(axis=1).mean(axis=(1, 2))
         return (maps / np.sqrt(np.maximum(energy, 1e-12))[:, None, None, None]).astype(
             np.float32)
+
+    def _zoomed(self, search_map: np.ndarray) -> np.ndarray:
+        """``(S, C, H, W)``: the one search map ``(C, H, W)`` zoomed out by every scale."""
+        height, width = search_map.shape[-2:]
+        key = (height, width)
+        if self._zooms is None or self._zooms[0] != key:
+            self._zooms = (key, [(zoom_matrix(height, k), zoom_matrix(width, k))
+                                 for k in self.config.scales])
+        return np.stack([np.einsum('ij,cjk,lk->cil', rows, search_map, cols, optimize=True)
+                         for rows, cols in self._zooms[1]]).astype(np.float32)
 
     def _label(self, shape_hw: Tuple[int, int], size_wh: np.ndarray, s_x: float,
                shift_cells: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
@@ -421,13 +454,15 @@ class CorrelationTracker:
         scales = cfg.scales
         s_x = self._context_size(state.size_wh) * cfg.instance_size / cfg.exemplar_size
         # Crop side per scale: one crop per scale, or with the scales in the template one crop.
-        in_search = cfg.scale_search == 'search'
+        in_search = cfg.scale_search != 'template'  # a search map per scale
         crop_scales = scales if in_search else np.ones(1)
         crops = np.concatenate([
             to_network_input(crop_patch_bgr(image, state.center_xy, cfg.instance_size,
                                             max(1, round(s_x * k)), state.pad_color_bgr))
-            for k in crop_scales])
+            for k in (scales if cfg.scale_search == 'search' else [1.0])])
         maps = self._feature_map(crops)
+        if cfg.scale_search == 'features':
+            maps = self._zoomed(maps[0])
         correlation_peaks = None  # the template correlation's, when it is blended
         if cfg.discriminative:
             maps = self._energy_normalised(maps)

@@ -80,7 +80,8 @@ def test_the_size_follows_a_growing_and_a_shrinking_target():
     assert np.array_equal(start.size_wh, [64, 64])  # steps return new states
 
 
-def test_the_scales_searched_in_the_template_follow_size_and_position_with_one_pass():
+@pytest.mark.parametrize('scale_search', ['template', 'features'])
+def test_one_feature_pass_a_frame_follows_size_and_position(scale_search):
     from siamsa_core.network.frozen import imagenet_features
 
     features = imagenet_features(threads=1)
@@ -90,11 +91,12 @@ def test_the_scales_searched_in_the_template_follow_size_and_position_with_one_p
         calls.append(crops.shape)
         return features(crops)
 
-    config = CorrelationConfig(scale_search='template', scale_step=1.1, discriminative=True,
+    config = CorrelationConfig(scale_search=scale_search, scale_step=1.1, discriminative=True,
                                dcf_blend=0.5)
     tracker = CorrelationTracker(counted, config)
     start = tracker.start(frame(200, 150), (200, 150, 64, 64))
-    assert start.template.shape[0] == 3  # one template per scale
+    # one template per scale, or one template and the search map zoomed per scale
+    assert start.template.shape[0] == (3 if scale_search == 'template' else 1)
     calls.clear()
     sizes = {}
     for name, sides in (('grown', (70, 77, 85, 94, 100)), ('shrunk', (58, 53, 48, 44, 41))):
@@ -108,6 +110,20 @@ def test_the_scales_searched_in_the_template_follow_size_and_position_with_one_p
         sizes[name] = state.size_wh[0] / 64
     assert sizes['grown'] > 1.1 and sizes['shrunk'] < 0.9, sizes
     assert calls == [(1, 3, 255, 255)] * 10  # one search crop a frame, no template pass
+
+
+def test_the_zoom_matrix_resamples_about_the_centre():
+    from siamsa_core.tracking.correlation import zoom_matrix
+
+    assert np.allclose(zoom_matrix(9, 1.0), np.eye(9))
+    ramp = np.arange(9, dtype=np.float32)
+    zoomed = zoom_matrix(9, 1.5) @ ramp  # samples at 4 + (i - 4) 1.5, zero beyond the ends
+    assert np.allclose(zoomed[2:7], 4 + (np.arange(2, 7) - 4) * 1.5)
+    assert zoomed[0] == 0 and zoomed[8] == 0  # -2 and 10 lie beyond the map
+    square = RNG.random((3, 9, 9)).astype(np.float32)
+    rows = zoom_matrix(9, 1.1)
+    assert np.allclose(np.einsum('ij,cjk,lk->cil', rows, square, rows)[:, 4, 4],
+                       square[:, 4, 4])  # the centre stays
 
 
 def test_templates_at_several_scales_correlate_with_one_search_map():
