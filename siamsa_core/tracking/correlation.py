@@ -376,8 +376,9 @@ class CorrelationTracker:
         if self._zooms is None or self._zooms[0] != key:
             self._zooms = (key, [(zoom_matrix(height, k), zoom_matrix(width, k))
                                  for k in self.config.scales])
-        return np.stack([np.einsum('ij,cjk,lk->cil', rows, search_map, cols, optimize=True)
-                         for rows, cols in self._zooms[1]]).astype(np.float32)
+        return np.stack([search_map if k == 1.0 else rows @ search_map @ cols.T
+                         for k, (rows, cols) in zip(self.config.scales, self._zooms[1])]
+                        ).astype(np.float32)
 
     def _label(self, shape_hw: Tuple[int, int], size_wh: np.ndarray, s_x: float,
                shift_cells: Sequence[float] = (0.0, 0.0)) -> np.ndarray:

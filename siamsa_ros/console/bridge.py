@@ -62,6 +62,9 @@ CONSOLE_PARAMETERS = (
               minimum=10, maximum=100),
     ParamSpec('history_s', 20.0, 'seconds of score and X / Y / Z the page plots', 's',
               minimum=1.0, maximum=600.0),
+    ParamSpec('nice', 10, 'niceness added to the console process at start (os.nice): on a '
+              'saturated CPU the tracker\'s step gets the cores first and the console\'s '
+              'images wait; 0 = unchanged', minimum=0, maximum=19),
 )
 
 
@@ -79,6 +82,7 @@ class ConsoleSettings:
     max_width_px: int = 640
     jpeg_quality: int = 80
     history_s: float = 20.0
+    nice: int = 10
 
     def __post_init__(self) -> None:
         if self.token and len(self.token) < MIN_TOKEN_CHARS:

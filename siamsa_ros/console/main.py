@@ -2,17 +2,33 @@
 
 The ROS executor spins the bridge in a thread of its own; the web server runs in the main
 thread's event loop. Ctrl-C (SIGINT) or SIGTERM stops both and exits 0; bad parameters exit 2
-with one line on stderr.
+with one line on stderr. The process lowers its own CPU priority first (``nice``, 10 by
+default), so that on a saturated robot CPU the tracker's step is not the one that waits.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
-from typing import List, Optional
+from typing import Any, List, Optional
 
 from siamsa_core.errors import SiamSAError
 from siamsa_ros.console.bridge import CONSOLE_NODE_NAME
+
+
+def lower_priority(increment: int, logger: Any) -> int:
+    """Add ``increment`` to this process's niceness (``os.nice``; 0: leave it); the niceness
+    after. Raising it needs no privilege; where the OS refuses, a warning, and it runs on."""
+    if increment <= 0 or not hasattr(os, 'nice'):
+        return os.nice(0) if hasattr(os, 'nice') else 0
+    try:
+        niceness = os.nice(increment)
+    except OSError as exc:
+        logger.warning(f'could not lower the console\'s priority (nice {increment}): {exc}')
+        return os.nice(0)
+    logger.info(f'running at niceness {niceness}: the tracker\'s step comes first on a busy CPU')
+    return niceness
 
 
 def main(args: Optional[List[str]] = None) -> int:
@@ -32,6 +48,7 @@ def main(args: Optional[List[str]] = None) -> int:
     try:
         node = ConsoleBridge()
         settings = node.settings
+        lower_priority(settings.nice, node.get_logger())
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spinner = threading.Thread(target=executor.spin, name='ros-spin', daemon=True)

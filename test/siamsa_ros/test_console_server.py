@@ -344,3 +344,20 @@ def test_the_compressed_transport_shows_the_cameras_jpeg_stream():
         rclpy.shutdown(context=context)
     with pytest.raises(ConfigError, match='image_transport'):
         ConsoleSettings(image_transport='theora')
+
+
+def test_the_console_lowers_its_own_priority_and_zero_leaves_it():
+    import subprocess
+    import sys
+
+    code = ('import os, logging; from siamsa_ros.console.main import lower_priority; '
+            'log = logging.getLogger("x"); before = os.nice(0); '
+            'same = lower_priority(0, log); after = lower_priority(10, log); '
+            'print(before, same, after)')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    before, same, after = (int(v) for v in out)
+    assert same == before and after == min(before + 10, 19)
+    from siamsa_ros.console.bridge import ConsoleSettings
+
+    assert ConsoleSettings().nice == 10
