@@ -138,6 +138,17 @@ class SocketViewer:
 PHASES = ('without', 'idle', 'server', 'browser')
 
 
+def paired_change(without, phase):
+    """``(mean, standard error, per round)`` of each round's step p50 change in %, that
+    round's phase against the same round's "without" (rounds with no steps dropped); None
+    with fewer than two rounds. Pairing by round takes out a load that drifts between rounds."""
+    each = [100.0 * (np.median(b) - np.median(a)) / np.median(a)
+            for a, b in zip(without, phase) if len(a) and len(b)]
+    if len(each) < 2:
+        return None
+    return float(np.mean(each)), float(np.std(each, ddof=1) / np.sqrt(len(each))), each
+
+
 def median_ms(function, repeat: int) -> float:
     """Median wall time of ``function()`` over ``repeat`` calls, ms."""
     times = []
@@ -221,6 +232,7 @@ def main() -> int:
     work = tempfile.mkdtemp(prefix='console_bench_')
     ros = RosSide(rate_hz=args.rate, compressed=args.compressed)
     steps = {phase: [] for phase in PHASES}
+    round_steps = {phase: [] for phase in PHASES}  # each round's steps, for paired figures
     latencies = {'server': [], 'browser': []}
     shown = {'server': [0, 0], 'browser': [0, 0]}  # images drawn / received, published
     cpu = {phase: {'console': 0.0, 'browser': 0.0, 'seconds': 0.0} for phase in PHASES[1:]}
@@ -252,7 +264,9 @@ def main() -> int:
                     before = ([cpu_s(p) for p in consoles], [cpu_s(p) for p in browsers])
                     start = time.monotonic()
                 ros.wait_for(lambda: False, args.phase_s)
-                steps[phase] += [s for _, s in ros.recorder.statuses[first:] if s > 0]
+                taken = [s for _, s in ros.recorder.statuses[first:] if s > 0]
+                steps[phase] += taken
+                round_steps[phase].append(taken)
                 if console_pid is not None:
                     cpu[phase]['seconds'] += time.monotonic() - start
                     cpu[phase]['console'] += sum(cpu_s(p) for p in consoles) - sum(before[0])
@@ -323,6 +337,12 @@ def main() -> int:
         print(f'tracker step p50 with the console, {phase}: {median:.2f} ms '
               f'({len(steps[phase])} steps): {100 * (median - without) / without:+.1f} % '
               '(target within 5 %)')
+        paired = paired_change(round_steps['without'], round_steps[phase])
+        if paired is not None:
+            mean, error, each = paired
+            print(f'  paired by round (that round\'s p50 against its own "without"): '
+                  f'{mean:+.1f} +- {error:.1f} % (mean +- standard error over '
+                  f'{len(each)} rounds: ' + ', '.join(f'{v:+.1f}' for v in each) + ')')
         seconds = max(cpu[phase]['seconds'], 1e-9)
         line = (f'  CPU in that phase: console process '
                 f'{100 * cpu[phase]["console"] / seconds:.0f} % of a core')
