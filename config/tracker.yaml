@@ -2,6 +2,7 @@
 # --params-file tracker.yaml). Every parameter, its unit and range: msg_conventions.md.
 siamsa_tracker:
   ros__parameters:
+    tracker_kind: siamsa        # siamsa (the model) | xcorr (training-free, needs torch)
     checkpoint: ''              # path of a converted checkpoint (siamsa convert) or model.pth
     variant: ''                 # iros22 | tii22 (needed for the authors' model.pth)
     device: cpu                 # cpu | cuda | cuda:N | auto

@@ -5,12 +5,13 @@ Chromium showing the page, all in one run.
 
 A camera publishes 800x600 bgr8 frames at ``--rate`` Hz (stamps = the wall clock); the
 tracker (``siamsa node``, the bundled model, 1 thread) tracks a target started with an init
-ROI; the three phases alternate (``--rounds`` each, ``--phase-s`` seconds each, the first
-``--warmup-s`` of every phase dropped):
+ROI; the four phases alternate (``--rounds`` each, ``--phase-s`` seconds each, the first
+``--warmup-s`` of every phase dropped; odd rounds in reverse order, so that the figures paired
+by round cancel a drift within a round):
 
 - ``without``: no console process;
-- ``idle``: the console running with no viewer (it receives the images over DDS and encodes
-  none): the cost of the subscription alone;
+- ``idle``: the console running with no viewer (it subscribes to the camera only while a page
+  is connected, so it receives no image);
 - ``server``: the console with one viewer that is not a browser: a WebSocket client in this
   script that receives every image and acks it as the page does, without decoding or drawing
   (what the robot carries when the browser runs on the ground station);
@@ -272,39 +273,46 @@ def main() -> int:
                     cpu[phase]['console'] += sum(cpu_s(p) for p in consoles) - sum(before[0])
                     cpu[phase]['browser'] += sum(cpu_s(p) for p in browsers) - sum(before[1])
 
-            for _ in range(args.rounds):
-                collect('without')
-                for phase in PHASES[1:]:
-                    console_cmd = siamsa_command('console', '--ros-args', '-p', 'port:=0',
-                                                 *console_params)
-                    console, url = start_console(console_cmd,
-                                                 os.path.join(work, 'console.log'), None)
-                    with console:
-                        if phase == 'idle':
+            def run_phase(phase):
+                if phase == 'without':
+                    collect(phase)
+                    return
+                console_cmd = siamsa_command('console', '--ros-args', '-p', 'port:=0',
+                                             *console_params)
+                console, url = start_console(console_cmd,
+                                             os.path.join(work, 'console.log'), None)
+                with console:
+                    if phase == 'idle':
+                        collect(phase, console.proc.pid)
+                    elif phase == 'server':
+                        with SocketViewer(url) as viewer:
+                            ros.wait_for(lambda: viewer.received > 0, 30)
+                            sent_before, got_before = ros.camera.sent, viewer.received
+                            del viewer.latencies_ms[:]
                             collect(phase, console.proc.pid)
-                        elif phase == 'server':
-                            with SocketViewer(url) as viewer:
-                                ros.wait_for(lambda: viewer.received > 0, 30)
-                                sent_before, got_before = ros.camera.sent, viewer.received
-                                del viewer.latencies_ms[:]
-                                collect(phase, console.proc.pid)
-                                latencies[phase] += viewer.latencies_ms
-                                shown[phase][0] += viewer.received - got_before
-                                shown[phase][1] += ros.camera.sent - sent_before
-                        else:
-                            with chromium_page(os.path.join(work, 'profile')) as page:
-                                page.goto(url)
-                                ros.wait_for(
-                                    lambda: page.evaluate('window.siamsaConsole.drawn') > 0, 30)
-                                sent_before = ros.camera.sent
-                                page.evaluate('window.siamsaConsole.latencies.length = 0; '
-                                              'window.siamsaConsole.drawn = 0')
-                                collect(phase, console.proc.pid)
-                                latencies[phase] += page.evaluate(
-                                    'window.siamsaConsole.latencies')
-                                shown[phase][0] += page.evaluate('window.siamsaConsole.drawn')
-                                shown[phase][1] += ros.camera.sent - sent_before
-                        console.interrupt()
+                            latencies[phase] += viewer.latencies_ms
+                            shown[phase][0] += viewer.received - got_before
+                            shown[phase][1] += ros.camera.sent - sent_before
+                    else:
+                        with chromium_page(os.path.join(work, 'profile')) as page:
+                            page.goto(url)
+                            ros.wait_for(
+                                lambda: page.evaluate('window.siamsaConsole.drawn') > 0, 30)
+                            sent_before = ros.camera.sent
+                            page.evaluate('window.siamsaConsole.latencies.length = 0; '
+                                          'window.siamsaConsole.drawn = 0')
+                            collect(phase, console.proc.pid)
+                            latencies[phase] += page.evaluate(
+                                'window.siamsaConsole.latencies')
+                            shown[phase][0] += page.evaluate('window.siamsaConsole.drawn')
+                            shown[phase][1] += ros.camera.sent - sent_before
+                    console.interrupt()
+
+            # Odd rounds run the phases in reverse (ABBA): a drift within a round (load,
+            # the scene) then cancels in the round-paired figures.
+            for index in range(args.rounds):
+                for phase in (PHASES if index % 2 == 0 else PHASES[::-1]):
+                    run_phase(phase)
             statuses = [s for s, _ in ros.recorder.statuses]
             ros.camera.stop()
             tracker.interrupt()

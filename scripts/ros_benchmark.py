@@ -157,6 +157,9 @@ def main():
     parser.add_argument('--onnx-dir', help='graphs from siamsa export (int8 needs one)')
     parser.add_argument('--qos', default='sensor_data', choices=('sensor_data', 'reliable'))
     parser.add_argument('--json', help='write the summary here')
+    parser.add_argument('--tracker-kind', default='siamsa', choices=('siamsa', 'xcorr'),
+                        help='the node\'s tracker_kind (xcorr: the training-free correlation '
+                        'tracker; --backend is then its features\' runtime, no checkpoint)')
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.lower().split('x'))
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -176,15 +179,17 @@ def main():
         from siamsa_core.errors import ConfigError
 
         checkpoint, untrained = args.checkpoint, False
-        if not checkpoint:
+        if not checkpoint and args.tracker_kind == 'siamsa':
             try:
                 checkpoint = default_checkpoint()
             except ConfigError:  # no default model installed: speed needs no trained weights
                 checkpoint, untrained = make_checkpoint(work), True
+        model = (['-p', f'checkpoint:={checkpoint}', '-p', f'precision:={args.precision}']
+                 if args.tracker_kind == 'siamsa' else ['-p', 'tracker_kind:=xcorr'])
         command = [os.path.join(os.path.dirname(sys.executable), 'siamsa'), 'node',
-                   '--ros-args', '-p', f'checkpoint:={checkpoint}', '-p',
+                   '--ros-args', *model, '-p',
                    f'threads:={args.threads}', '-p', f'image_qos:={args.qos}', '-p',
-                   f'backend:={args.backend}', '-p', f'precision:={args.precision}', '-p',
+                   f'backend:={args.backend}', '-p',
                    'object_width_m:=0.3', '-p',
                    f'image_transport:={"raw" if args.raw else "compressed"}']
         if args.onnx_dir:
@@ -230,7 +235,9 @@ def main():
                         'rss_mb_start': first, 'rss_mb_end': rss_end,
                         'rss_mb_series': [round(v, 1) for v in tracked[::every]],
                         'rss_mb_max': max(tracked) if tracked else None,
-                        'model': 'UNTRAINED iros22 w0.25' if untrained else checkpoint})
+                        'tracker_kind': args.tracker_kind,
+                        'model': ('xcorr (no trained weights)' if args.tracker_kind == 'xcorr'
+                                  else 'UNTRAINED iros22 w0.25' if untrained else checkpoint)})
         text = json.dumps(summary, indent=2)
         print(text)
         if args.json:

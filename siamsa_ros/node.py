@@ -317,6 +317,10 @@ class TrackerNode(Node):
 
     def _start(self, frame: Frame, box, source: str, received_s: float) -> bool:
         if isinstance(box, ClickInit):
+            if self.settings.tracker_kind != 'siamsa':
+                self._reject('init', f'{source} ({box.u}, {box.v}) rejected: a click needs '
+                             'tracker_kind siamsa (the proposal uses the network); send a box')
+                return False
             try:
                 proposed = propose_box(frame.image, (box.u, box.v), self.tracker)
             except SiamSAError as exc:

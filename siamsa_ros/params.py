@@ -12,7 +12,7 @@ import dataclasses
 import os
 import sys
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Optional, Tuple
+from typing import TYPE_CHECKING, Any, Callable, Optional, Tuple, Union
 
 from siamsa_core.config import (AUTO_BACKEND, AUTO_PRECISION, BACKEND_CHOICES,
                                 BACKEND_PRECISIONS, PRECISION_CHOICES, RANDOM_MODEL_WIDTH,
@@ -24,12 +24,20 @@ if TYPE_CHECKING:  # annotations only: the table imports neither rclpy nor torch
 
     from siamsa_core.control.estimator import EstimatorConfig
     from siamsa_core.deploy.builder import ModelChoice
+    from siamsa_core.tracking.correlation import CorrelationTracker
     from siamsa_core.tracking.tracker import SiamSATracker
 
 # The node's default name (``ros2 run siamsa_ros tracker``); the bag tools and the CLI use it.
 NODE_NAME = 'siamsa_tracker'
 IMAGE_TRANSPORTS = ('raw', 'compressed')
 IMAGE_QOS_PROFILES = ('sensor_data', 'reliable')
+TRACKER_KINDS = ('siamsa', 'xcorr')
+# The parameters that apply with tracker_kind xcorr; every other one must keep its default.
+XCORR_PARAMETERS = ('tracker_kind', 'backend', 'precision', 'cache_dir', 'threads', 'device',
+                    'image_transport', 'image_qos', 'object_width_m', 'initial_range_m',
+                    'object_height_m', 'target_child_frame_id', 'target_accel_noise_mps2',
+                    'target_range_noise', 'target_scale_bias', 'frame_buffer_size',
+                    'max_image_pixels', 'frame_buffer_mb', 'publish_marker', 'log_throttle_s')
 # The status thresholds are the tracker's own defaults (TrackerConfig), not a second copy.
 _TRACKER_DEFAULTS = TrackerConfig()
 # Default of the tracker parameters whose value a model may record (its checkpoint's or
@@ -55,6 +63,14 @@ class ParamSpec:
 
 
 PARAMETERS = (
+    ParamSpec('tracker_kind', 'siamsa', 'siamsa: the SiamSA model (checkpoint, backend, the '
+              'tracker settings below); xcorr: the training-free correlation tracker on frozen '
+              'ImageNet EfficientNet-Lite0 features (siamsa_core.tracking.correlation, '
+              'CorrelationConfig.floor: no trained tracking weights, for objects unlike the '
+              'training data; needs torch; status always tracking; no click proposals; about 3 '
+              'times the step time of siamsa). With xcorr only backend (its feature runtime), '
+              'threads and the topic, range, ~/target and buffer parameters apply',
+              choices=TRACKER_KINDS),
     ParamSpec('checkpoint', '', 'checkpoint file: this project\'s format (siamsa convert) or '
               'the authors\' model.pth (then set variant); empty: the bundled default model '
               '($SIAMSA_DEFAULT_WEIGHTS replaces it)', 'path'),
@@ -232,6 +248,7 @@ class NodeSettings:
     One field per parameter, in the table's order, with the table's default.
     """
 
+    tracker_kind: str = DEFAULTS['tracker_kind']
     checkpoint: str = DEFAULTS['checkpoint']
     variant: str = DEFAULTS['variant']
     random_weights: bool = DEFAULTS['random_weights']
@@ -318,6 +335,15 @@ class NodeSettings:
         if self.precision == 'int8' and not self.onnx_dir:
             raise ConfigError('precision int8 needs onnx_dir: graphs from `siamsa export --int8 '
                               '--calibration-dataset DIR --out DIR`')
+        if self.tracker_kind == 'xcorr':
+            changed = [spec.name for spec in PARAMETERS if spec.name not in XCORR_PARAMETERS
+                       and getattr(self, spec.name) != spec.default]
+            if changed:
+                raise ConfigError('tracker_kind xcorr runs no SiamSA model: '
+                                  f'{", ".join(changed)} do not apply to it (leave them unset)')
+            if self.precision not in (AUTO_PRECISION, 'fp32') or self.device != 'cpu':
+                raise ConfigError('tracker_kind xcorr runs its features in fp32 on the CPU: '
+                                  f'got precision {self.precision!r}, device {self.device!r}')
 
     @property
     def depth_source(self) -> Optional[str]:
@@ -432,8 +458,10 @@ def model_choice(settings: NodeSettings) -> ModelChoice:
 
 
 def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] = None
-                  ) -> Tuple[SiamSATracker, str]:
+                  ) -> Tuple[Union['SiamSATracker', 'CorrelationTracker'], str]:
     """Load the model that ``settings`` select and return ``(SiamSATracker, description)``.
+
+    With ``tracker_kind`` xcorr: ``(CorrelationTracker, description)`` (:func:`build_xcorr`).
 
     The description's first line is what a user needs at start-up (the model, the backend and
     its precision); the lines after it say why (how ``auto`` resolved) and which tracker
@@ -443,6 +471,8 @@ def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] =
         ConfigError: no checkpoint and no bundled default, bad device, bad variant.
         ModelLoadError: the checkpoint cannot be loaded.
     """
+    if settings.tracker_kind == 'xcorr':
+        return build_xcorr(settings)
     import siamsa_core
     from siamsa_core import bundled
     from siamsa_core.deploy.builder import load_inference
@@ -485,6 +515,36 @@ def build_tracker(settings: NodeSettings, log: Optional[Callable[[str], None]] =
         if replaced:
             description += ' (node parameters replaced the recorded ' + ', '.join(replaced) + ')'
     return siamsa_core.SiamSATracker(backend, config), description
+
+
+def build_xcorr(settings: NodeSettings) -> Tuple['CorrelationTracker', str]:
+    """Build ``(CorrelationTracker, description)``: the training-free floor.
+
+    :meth:`~siamsa_core.tracking.correlation.CorrelationConfig.floor` on frozen ImageNet
+    features run by ``settings.backend`` (auto: OpenVINO, else ONNX Runtime; torch) with
+    ``settings.threads`` threads (0: the runtime's default).
+
+    Raises:
+        ConfigError: torch (which exports the features at start-up) is not installed.
+    """
+    try:
+        import torch  # noqa: F401  the features are exported from its weights at start-up
+    except ImportError:
+        raise ConfigError('tracker_kind xcorr needs torch: its frozen features are exported '
+                          'from the EfficientNet-Lite0 weights at start-up; install the '
+                          '\'torch\' extra (pip install \'.[torch]\' in the source tree, the '
+                          'CPU build of torch first)') from None
+    from siamsa_core.network.frozen import imagenet_features
+    from siamsa_core.tracking.correlation import CorrelationConfig, CorrelationTracker
+
+    runtime = 'auto' if settings.backend == AUTO_BACKEND else settings.backend
+    features = imagenet_features(settings.threads or None, runtime)
+    threads = settings.threads or 'the runtime\'s default'
+    description = (f'the training-free correlation tracker (xcorr: frozen ImageNet '
+                   f'EfficientNet-Lite0 features, {features.runtime} fp32, threads {threads}; '
+                   'no trained tracking weights)\n'
+                   f'features: {features.provenance()}')
+    return CorrelationTracker(features, CorrelationConfig.floor()), description
 
 
 def settings_with(**changes: Any) -> NodeSettings:

@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Callable, Optional, Sequence, Tuple
+from typing import Any, Callable, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -76,6 +76,9 @@ from siamsa_core.tracking.validation import check_box_xywh, check_image_bgr
 # ``features(crops)``: ``(N, 3, S, S)`` float32 BGR 0..255 -> ``(N, C, h, w)`` float32.
 FeatureFunction = Callable[[np.ndarray], np.ndarray]
 SCALE_SEARCHES = ('search', 'template', 'features')
+# The floor's settings over SiamFC-3s's (``siamsa cv --trackers xcorr --xcorr-set ...``).
+FLOOR_SETTINGS = {'scale_step': 1.1, 'discriminative': True, 'dcf_blend': 0.5,
+                  'template_update_rate': 0.2}
 
 
 @dataclass(frozen=True)
@@ -173,6 +176,15 @@ class CorrelationConfig:
             raise ConfigError("scale_search='template' searches the scales with the template "
                               'correlation: the filter alone (dcf_blend 1) has no scales')
 
+    @classmethod
+    def floor(cls, **changes: Any) -> 'CorrelationConfig':
+        """The training-free floor of docs/evaluation.md (*A training-free floor*): SiamFC-3s
+        with ``scale_step`` 1.1, the discriminative filter blended half and half with the
+        template correlation, and the template memory at rate 0.2; ``changes`` on top. On the
+        cross-validation folds (60 tracks, 7 inits) it scores AUC 0.542 +- 0.081 against
+        NanoTrack v2's 0.550 +- 0.038, with no trained tracking weight."""
+        return cls(**dict(FLOOR_SETTINGS, **changes))
+
     @property
     def scales(self) -> np.ndarray:
         """The search scale factors ``(scale_count,)``, smallest first (1 in the middle)."""
@@ -197,6 +209,8 @@ class CorrelationState:
         filter_num: ``discriminative``: the filter's numerator ``A`` ``(C, H, W // 2 + 1)``
             complex (the search map's real FFT); None otherwise.
         filter_den: its denominator ``B`` ``(H, W // 2 + 1)`` float.
+        score: the last frame's score (:class:`TrackResult`'s; 1 at init, the template's
+            cosine with itself).
     """
 
     center_xy: np.ndarray
@@ -209,6 +223,7 @@ class CorrelationState:
     template_updates: int = 0
     filter_num: Optional[np.ndarray] = None
     filter_den: Optional[np.ndarray] = None
+    score: float = 1.0
 
     def copy(self) -> 'CorrelationState':
         """An independent copy (the template is shared: it is never changed in place)."""
@@ -516,7 +531,8 @@ class CorrelationTracker:
         energy = 1.0 if (cfg.normalised or cfg.discriminative) else max(
             float((state.template[best if len(state.template) > 1 else 0] ** 2).sum()), 1e-12)
         new = dataclasses.replace(state, center_xy=center, size_wh=size,
-                                  frame_index=state.frame_index + 1)
+                                  frame_index=state.frame_index + 1,
+                                  score=float(peaks[best]) / energy)
         if cfg.discriminative:
             # The winning crop, its label on the new position (cells of that crop's map).
             shift = (np.array([row, col], np.float64) - centre) / cfg.response_up
@@ -527,8 +543,7 @@ class CorrelationTracker:
             rate = cfg.dcf_rate
             new.filter_num = (1 - rate) * state.filter_num + rate * num
             new.filter_den = (1 - rate) * state.filter_den + rate * den
-        result = TrackResult(new.box_xywh, float(peaks[best]) / energy, TrackStatus.TRACKING,
-                             new.frame_index)
+        result = TrackResult(new.box_xywh, new.score, TrackStatus.TRACKING, new.frame_index)
         # The template memory's test is the template correlation's cosine, also when blended.
         update_score = result.score if correlation_peaks is None else float(
             correlation_peaks[best])

@@ -18,8 +18,11 @@ from siamsa_ros.console.bridge import CONSOLE_NODE_NAME
 
 
 def lower_priority(increment: int, logger: Any) -> int:
-    """Add ``increment`` to this process's niceness (``os.nice``; 0: leave it); the niceness
-    after. Raising it needs no privilege; where the OS refuses, a warning, and it runs on."""
+    """Add ``increment`` to this process's niceness (``os.nice``); return the niceness after.
+
+    0 leaves it. Raising it needs no privilege; where the OS refuses, a warning, and it runs
+    on.
+    """
     if increment <= 0 or not hasattr(os, 'nice'):
         return os.nice(0) if hasattr(os, 'nice') else 0
     try:

@@ -674,3 +674,44 @@ def test_the_default_backend_gives_the_torch_boxes_of_the_bundled_model(env, val
     # Measured (AMD EPYC, OpenVINO fp32, 2026-12-24): at most 5e-5 px over all 67 frames,
     # float32 box corners of ~/bbox included.
     assert deviation.max() <= 1e-3, deviation
+
+
+def test_the_training_free_tracker_runs_in_the_node(env):
+    from siamsa_core.tracking.correlation import CorrelationConfig, CorrelationTracker
+
+    harness = env(tracker_kind='xcorr', checkpoint='', object_width_m=0.4)
+    assert isinstance(harness.node.tracker, CorrelationTracker)
+    assert harness.node.tracker.config == CorrelationConfig.floor()
+    images = frames(5, step_px=3)
+    harness.node._on_camera_info(make_camera_info(FX, FY, CX, CY, 320, 240))
+    start_tracking(harness, images)
+    feed(harness, images[1:], start=1)
+    boxes = [box_of(m) for m in wait_outputs(harness, 5)]
+    assert boxes[0] == INIT
+    x, y, w, h = boxes[-1]  # the target moved (12, 4) px
+    assert abs(x - (INIT[0] + 12)) <= 4 and abs(y - (INIT[1] + 4)) <= 4, boxes
+    wait_outputs(harness, 5, 'position')
+    statuses = [{kv.key: kv.value for kv in m.status[0].values}
+                for m in harness.recorder.received['status']]
+    assert {s['status'] for s in statuses} <= {'idle', 'tracking'}
+    # a click needs the network's proposal: refused with the reason, tracking goes on
+    from geometry_msgs.msg import PointStamped
+
+    click = PointStamped()
+    click.point.x, click.point.y = 140.0, 110.0
+    harness.node._on_init_point(click)
+    assert 'tracker_kind siamsa' in harness.node.last_warning['init']
+    assert harness.node.tracking
+
+
+@pytest.mark.parametrize('overrides,message', [
+    ({'size_source': 'flow'}, 'size_source do not apply'),
+    ({'checkpoint': 'x.pt'}, 'checkpoint do not apply'),
+    ({'lost_score': 0.1, 'reacquire_score': 0.8}, 'lost_score, reacquire_score do not apply'),
+    ({'precision': 'bf16', 'backend': 'openvino'}, 'fp32 on the CPU'),
+])
+def test_settings_the_training_free_tracker_cannot_honour_are_refused(overrides, message):
+    from siamsa_ros.params import settings_with
+
+    with pytest.raises(ConfigError, match=message):
+        settings_with(tracker_kind='xcorr', **overrides)
