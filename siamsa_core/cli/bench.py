@@ -38,6 +38,11 @@ def register(commands: argparse._SubParsersAction) -> None:
                        choices=('auto', 'openvino', 'onnx', 'torch'),
                        help='runtime of the frozen features (default auto: OpenVINO where '
                        'installed, else ONNX Runtime)')
+    xcorr.add_argument('--xcorr-stage', type=int, default=4, choices=(3, 4),
+                       help='feature cut: after EfficientNet-Lite0 stage 4 (default) or 3')
+    xcorr.add_argument('--xcorr-against-stage', type=int, choices=(3, 4),
+                       help='the cut of the --xcorr-against setting (default: --xcorr-stage); '
+                       'alone, it times the same settings on that cut')
     xcorr.add_argument('--rounds', type=int, default=3,
                        help='alternating rounds with --xcorr (default 3)')
     add_model_arguments(bench)
@@ -126,29 +131,35 @@ def _run_xcorr(args: argparse.Namespace) -> int:
     if args.rounds < 1:
         raise ConfigError('--rounds must be >= 1')
     base = dataclass_overrides(CorrelationConfig, args.xcorr_set, 'xcorr setting')
-    configs = {'settings': CorrelationConfig(**base)}
-    if args.xcorr_against:
+    configs = {'settings': (CorrelationConfig(**base), args.xcorr_stage)}
+    if args.xcorr_against or args.xcorr_against_stage is not None:
         changed = dataclass_overrides(CorrelationConfig, args.xcorr_against, 'xcorr setting')
-        configs['against'] = CorrelationConfig(**dict(base, **changed))
+        stage = args.xcorr_stage if args.xcorr_against_stage is None else args.xcorr_against_stage
+        configs['against'] = (CorrelationConfig(**dict(base, **changed)), stage)
     video, frames = _frames(args)
-    features = imagenet_features(args.threads, args.xcorr_runtime)
+    features = {stage: imagenet_features(args.threads, args.xcorr_runtime, stage)
+                for _, stage in configs.values()}
     init_box = release_init_box(video.gt_xywh[0])
     times = {name: [] for name in configs}
     for _ in range(args.rounds):
-        for name, config in configs.items():
-            times[name].append(time_tracker(CorrelationTracker(features, config), frames,
-                                            init_box, args.steps, warmup_s=args.warmup_s))
+        for name, (config, stage) in configs.items():
+            times[name].append(time_tracker(CorrelationTracker(features[stage], config),
+                                            frames, init_box, args.steps,
+                                            warmup_s=args.warmup_s))
     threads = 'the runtime\'s default' if args.threads is None else args.threads
+    runtime = next(iter(features.values())).runtime
     print(f'correlation tracker on {video.name} {frames[0].shape[1]}x{frames[0].shape[0]}, '
-          f'{features.runtime}, threads {threads}, {args.rounds} rounds of {args.steps} steps')
+          f'{runtime}, threads {threads}, {args.rounds} rounds of {args.steps} steps')
     print(f'  CPU {cpu_model()}')
-    report = {'video': video.name, 'runtime': features.runtime, 'threads': args.threads,
+    report = {'video': video.name, 'runtime': runtime, 'threads': args.threads,
               'cpu_model': cpu_model(), 'rounds': args.rounds, 'steps': args.steps}
-    for name, config in configs.items():
+    for name, (config, stage) in configs.items():
         figures = summarize(np.concatenate(times[name]))
         rounds_p50 = [float(np.percentile(t, 50)) for t in times[name]]
         changes = {k: v for k, v in config.__dict__.items()
                    if v != getattr(CorrelationConfig, k)}
+        if stage != 4:
+            changes['features_stage'] = stage
         report[name] = dict(figures, rounds_ms_p50=rounds_p50, changes=changes)
         print(f'  {name:8s} p50 {figures["ms_p50"]:7.2f} ms  p90 {figures["ms_p90"]:7.2f}  '
               f'{figures["fps_p50"]:6.1f} FPS (p50); rounds p50 '

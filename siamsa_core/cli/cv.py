@@ -93,6 +93,10 @@ def register(commands: argparse._SubParsersAction) -> None:
                         help='change one setting of the xcorr tracker (siamsa_core.tracking.'
                         'correlation.CorrelationConfig; repeatable); its label becomes '
                         'xcorr+<hash of the settings>, so variants keep their own results')
+    parser.add_argument('--xcorr-stage', type=int, default=4, choices=(3, 4),
+                        help='the xcorr tracker\'s feature cut: after EfficientNet-Lite0 stage '
+                        '4 (112 channels, default) or stage 3 (80; cheaper); 3 is part of the '
+                        'label\'s hash'),
     parser.add_argument('--generic-prior', type=float, metavar='W',
                         help='score SiamSA models (checkpoints and recipe fold models) with '
                         'the frozen-feature correlation mixed into their foreground scores at '
@@ -114,15 +118,18 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def _xcorr_suffix(items: Optional[List[str]]) -> str:
-    """``''``, or ``+<hash>`` of the ``--xcorr-set`` options (a variant's label)."""
+def _xcorr_suffix(items: Optional[List[str]], stage: int = 4) -> str:
+    """``''``, or ``+<hash>`` of the ``--xcorr-set`` options and a cut other than stage 4 (a
+    variant's label; the default cut adds nothing, so earlier labels stay)."""
+    items = list(items or []) + ([f'features_stage={stage}'] if stage != 4 else [])
     if not items:
         return ''
     return '+' + hashlib.sha256(json.dumps(sorted(items)).encode('utf-8')).hexdigest()[:10]
 
 
 def _tracker_specs(text: str, checkpoint: Optional[str],
-                   xcorr_set: Optional[List[str]] = None) -> List[Dict[str, Any]]:
+                   xcorr_set: Optional[List[str]] = None, xcorr_stage: int = 4
+                   ) -> List[Dict[str, Any]]:
     specs = []
     for item in (t.strip() for t in text.split(',')):
         if not item:
@@ -136,7 +143,7 @@ def _tracker_specs(text: str, checkpoint: Optional[str],
             label = label or os.path.splitext(os.path.basename(path))[0]
             specs.append({'kind': 'siamsa', 'label': label, 'checkpoint': path})
         elif item == XCORR:
-            specs.append({'kind': XCORR, 'label': item + _xcorr_suffix(xcorr_set)})
+            specs.append({'kind': XCORR, 'label': item + _xcorr_suffix(xcorr_set, xcorr_stage)})
         else:
             specs.append({'kind': 'peer', 'label': item})
     if not specs:
@@ -176,13 +183,13 @@ def _siamsa_entry(spec: Dict[str, Any], args: argparse.Namespace, tracks):
 
 
 @functools.lru_cache(maxsize=None)
-def _shared_features(threads: Optional[int], runtime: str):
-    """One frozen ImageNet feature network per (threads, runtime) for the whole run
+def _shared_features(threads: Optional[int], runtime: str, last_stage: int = 4):
+    """One frozen ImageNet feature network per (threads, runtime, cut) for the whole run
     (:func:`siamsa_core.network.frozen.imagenet_features`; its graphs are built per crop shape
     and kept)."""
     from siamsa_core.network.frozen import imagenet_features
 
-    return imagenet_features(threads, runtime)
+    return imagenet_features(threads, runtime, last_stage)
 
 
 def _with_generic_prior(backend, fingerprint: Dict[str, Any], args: argparse.Namespace):
@@ -207,7 +214,7 @@ def _xcorr_entry(spec: Dict[str, Any], args: argparse.Namespace):
 
     config = CorrelationConfig(**dataclass_overrides(CorrelationConfig, args.xcorr_set,
                                                      'xcorr setting'))
-    features = _shared_features(args.threads, args.backend)
+    features = _shared_features(args.threads, args.backend, args.xcorr_stage)
     fingerprint = {'tracker': XCORR, 'runtime': features.runtime,
                    'config': plain_data(config.__dict__), 'features': features.provenance()}
     print(f'{spec["label"]}: SiamFC-3s on frozen ImageNet features ({features.runtime}), no '
@@ -540,7 +547,8 @@ def run(args: argparse.Namespace) -> int:
     tracks = _select_tracks(all_tracks, args.tracks)
     perturbations = perturbations_by_name(None if args.inits == 'all'
                                           else [n for n in args.inits.split(',') if n])
-    specs = (_tracker_specs(args.trackers, args.checkpoint, args.xcorr_set) if args.trackers
+    specs = (_tracker_specs(args.trackers, args.checkpoint, args.xcorr_set, args.xcorr_stage)
+             if args.trackers
              else [])
     recipes = _recipe_specs(args.recipe)
     labels = [s['label'] for s in specs] + [r['label'] for r in recipes]

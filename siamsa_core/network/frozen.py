@@ -26,6 +26,7 @@ from siamsa_core.network.efficientnet import EfficientNetLiteFeatures
 from siamsa_core.network.pretrained import PRETRAINED, imagenet_classifier
 
 LAST_STAGE = 4
+LAST_STAGES = (3, 4)  # the cuts offered: after stage 3 (80 channels) or 4 (112)
 DILATE_FROM = 3
 STRIDE = 8
 RUNTIMES = ('auto', 'openvino', 'onnx', 'torch')
@@ -40,24 +41,31 @@ def _available(module: str) -> bool:
 
 
 class ImageNetFeatures:
-    """``(N, 3, S, S)`` float32 BGR 0..255 crops -> ``(N, 112, ceil(S / 8), ceil(S / 8))``.
+    """``(N, 3, S, S)`` float32 BGR 0..255 crops -> ``(N, C, ceil(S / 8), ceil(S / 8))``.
 
     Args:
         threads: threads of the runtime (None: its default).
         runtime: ``auto`` (OpenVINO where installed, else ONNX Runtime, else torch),
             ``openvino``, ``onnx`` or ``torch``.
+        last_stage: the cut: after stage 4 (``C`` 112, the default) or stage 3 (``C`` 80,
+            about half the multiply-adds at 255 px: stage 4's 5 x 5 depthwise blocks are
+            the dearest); stride 8 either way.
     """
 
-    def __init__(self, threads: Optional[int] = None, runtime: str = 'auto') -> None:
+    def __init__(self, threads: Optional[int] = None, runtime: str = 'auto',
+                 last_stage: int = LAST_STAGE) -> None:
         if runtime not in RUNTIMES:
             raise ConfigError(f'runtime must be one of {RUNTIMES}, got {runtime!r}')
+        if last_stage not in LAST_STAGES:
+            raise ConfigError(f'last_stage must be one of {LAST_STAGES}, got {last_stage!r}')
         if runtime == 'auto':
             installed = [name for name, module in (('openvino', 'openvino'),
                                                    ('onnx', 'onnxruntime'))
                          if _available(module)]
             runtime = (installed + ['torch'])[0]
         self.runtime = runtime
-        self.network = EfficientNetLiteFeatures(LAST_STAGE, DILATE_FROM)
+        self.last_stage = last_stage
+        self.network = EfficientNetLiteFeatures(last_stage, DILATE_FROM)
         source = imagenet_classifier('efficientnet_lite0').state_dict()
         wanted = self.network.state_dict()
         self.network.load_state_dict({k: source[k] for k in wanted}, strict=True)
@@ -71,7 +79,8 @@ class ImageNetFeatures:
         info = PRETRAINED['efficientnet_lite0']
         return {'weights': info.requirement + ':' + info.relative_path,
                 'weights_sha256': info.sha256, 'licence': info.licence,
-                'cut': f'stage {LAST_STAGE}, dilated from stage {DILATE_FROM}, stride {STRIDE}'}
+                'cut': f'stage {self.last_stage}, dilated from stage {DILATE_FROM}, '
+                       f'stride {STRIDE}'}
 
     def _onnx(self, shape: Tuple[int, ...]) -> bytes:
         buffer = io.BytesIO()
@@ -118,6 +127,7 @@ class ImageNetFeatures:
         return np.array(run(crops), dtype=np.float32)
 
 
-def imagenet_features(threads: Optional[int] = None, runtime: str = 'auto') -> ImageNetFeatures:
+def imagenet_features(threads: Optional[int] = None, runtime: str = 'auto',
+                      last_stage: int = LAST_STAGE) -> ImageNetFeatures:
     """The frozen feature function of the correlation tracker (module docstring)."""
-    return ImageNetFeatures(threads, runtime)
+    return ImageNetFeatures(threads, runtime, last_stage)

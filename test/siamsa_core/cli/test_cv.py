@@ -180,3 +180,14 @@ def test_an_xcorr_variant_gets_its_own_label_and_bad_settings_fail(tmp_path):
     assert label.startswith('xcorr+') and (tmp_path / 'cv' / label / 'release').is_dir()
     assert main(base + ['--xcorr-set', 'wobble=1']) == 2
     assert main(base + ['--xcorr-set', 'scale_lr=0']) == 2
+
+
+def test_the_xcorr_label_keeps_earlier_results_and_names_another_cut():
+    from siamsa_core.cli.cv import _tracker_specs, _xcorr_suffix
+
+    assert _xcorr_suffix([]) == '' and _xcorr_suffix(None, 4) == ''
+    floor = ['scale_step=1.1', 'discriminative=true']
+    assert _xcorr_suffix(floor) == _xcorr_suffix(list(reversed(floor)), 4)
+    assert _xcorr_suffix(floor, 3) != _xcorr_suffix(floor)
+    labels = [s['label'] for s in _tracker_specs('xcorr', None, floor, 3)]
+    assert labels == ['xcorr' + _xcorr_suffix(floor, 3)]

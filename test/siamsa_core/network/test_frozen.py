@@ -37,3 +37,14 @@ def test_bad_runtime_and_crops_are_refused(torch_features):
         imagenet_features(runtime='tpu')
     with pytest.raises(InvalidInputError):
         torch_features(np.zeros((3, 127, 127), np.float32))
+
+
+def test_the_stage_3_cut_gives_80_channels_at_stride_8_and_other_cuts_are_refused(
+        torch_features):
+    cut = imagenet_features(threads=1, runtime='torch', last_stage=3)
+    crops = RNG.uniform(0, 255, (1, 3, 127, 127)).astype(np.float32)
+    assert cut.stride == 8 and cut(crops).shape == (1, 80, 16, 16)
+    assert cut.provenance()['cut'].startswith('stage 3') != torch_features.provenance()[
+        'cut'].startswith('stage 3')
+    with pytest.raises(ConfigError, match='last_stage'):
+        imagenet_features(last_stage=5)
