@@ -271,12 +271,12 @@ def xcorr(template: np.ndarray, search: np.ndarray, normalised: bool = True) -> 
     if not normalised:
         return out
     ones = np.ones((kh, kw), np.float32)
-    z_norms = np.sqrt((template.astype(np.float64) ** 2).sum(axis=(1, 2, 3)))
+    z_norms = [float(np.sqrt((z * z).sum())) for z in template]  # float32 sums, as before
     x_norms = [np.sqrt(np.maximum(cv2.matchTemplate(
         np.ascontiguousarray((search[xi] ** 2).sum(axis=0)), ones, cv2.TM_CCORR), 0.0))
         for xi in range(n)]
     for index, (zi, xi) in enumerate(pairs):
-        out[index] /= x_norms[xi] * float(z_norms[zi]) + 1e-6
+        out[index] /= x_norms[xi] * z_norms[zi] + 1e-6
     return out
 
 
