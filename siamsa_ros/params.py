@@ -67,7 +67,7 @@ PARAMETERS = (
               'tracker settings below); xcorr: the training-free correlation tracker on frozen '
               'ImageNet EfficientNet-Lite0 features (siamsa_core.tracking.correlation, '
               'CorrelationConfig.floor: no trained tracking weights, for objects unlike the '
-              'training data; needs torch; status always tracking; no click proposals; about 3 '
+              'training data; needs torch and onnx; status always tracking; no click proposals; about 6 '
               'times the step time of siamsa). With xcorr only backend (its feature runtime), '
               'threads and the topic, range, ~/target and buffer parameters apply',
               choices=TRACKER_KINDS),
@@ -524,27 +524,44 @@ def build_xcorr(settings: NodeSettings) -> Tuple['CorrelationTracker', str]:
     features run by ``settings.backend`` (auto: OpenVINO, else ONNX Runtime; torch) with
     ``settings.threads`` threads (0: the runtime's default).
 
+    Both crop shapes are exported and compiled here, before the first image.
+
     Raises:
-        ConfigError: torch (which exports the features at start-up) is not installed.
+        ConfigError: torch or onnx (which export the features) is not installed.
+        ModelLoadError: the ImageNet weights' wheel is missing or damaged.
     """
-    try:
-        import torch  # noqa: F401  the features are exported from its weights at start-up
-    except ImportError:
-        raise ConfigError('tracker_kind xcorr needs torch: its frozen features are exported '
-                          'from the EfficientNet-Lite0 weights at start-up; install the '
-                          '\'torch\' extra (pip install \'.[torch]\' in the source tree, the '
-                          'CPU build of torch first)') from None
+    needed = ('torch',) if settings.backend == 'torch' else ('torch', 'onnx')
+    missing = []
+    for module in needed:
+        try:
+            __import__(module)
+        except ImportError:
+            missing.append(module)
+    if missing:
+        raise ConfigError(f'tracker_kind xcorr needs {" and ".join(missing)}: its frozen '
+                          'features are exported from the EfficientNet-Lite0 weights at '
+                          'start-up; install the \'torch\' and \'export\' extras (pip install '
+                          '\'.[torch,export]\' in the source tree, the CPU build of torch '
+                          'first)')
+    import numpy as np
+
     from siamsa_core.network.frozen import imagenet_features
     from siamsa_core.tracking.correlation import CorrelationConfig, CorrelationTracker
 
     runtime = 'auto' if settings.backend == AUTO_BACKEND else settings.backend
     features = imagenet_features(settings.threads or None, runtime)
+    config = CorrelationConfig.floor()
+    # Export and compile both crop shapes now: a failure stops the start, not every frame,
+    # and the first frames do not wait seconds for it.
+    for shape in ((1, 3, config.exemplar_size, config.exemplar_size),
+                  (config.scale_count, 3, config.instance_size, config.instance_size)):
+        features(np.zeros(shape, np.float32))
     threads = settings.threads or 'the runtime\'s default'
     description = (f'the training-free correlation tracker (xcorr: frozen ImageNet '
                    f'EfficientNet-Lite0 features, {features.runtime} fp32, threads {threads}; '
                    'no trained tracking weights)\n'
                    f'features: {features.provenance()}')
-    return CorrelationTracker(features, CorrelationConfig.floor()), description
+    return CorrelationTracker(features, config), description
 
 
 def settings_with(**changes: Any) -> NodeSettings:

@@ -717,11 +717,14 @@ def test_settings_the_training_free_tracker_cannot_honour_are_refused(overrides,
         settings_with(tracker_kind='xcorr', **overrides)
 
 
-def test_the_training_free_tracker_without_torch_is_one_clear_error(monkeypatch):
+def test_the_training_free_tracker_without_torch_or_onnx_is_one_clear_error(monkeypatch):
     import sys
 
     from siamsa_ros.params import build_tracker, settings_with
 
-    monkeypatch.setitem(sys.modules, 'torch', None)  # import torch raises ImportError
-    with pytest.raises(ConfigError, match='tracker_kind xcorr needs torch'):
+    monkeypatch.setitem(sys.modules, 'onnx', None)  # import onnx raises ImportError
+    with pytest.raises(ConfigError, match='tracker_kind xcorr needs onnx: '):
+        build_tracker(settings_with(tracker_kind='xcorr'))
+    monkeypatch.setitem(sys.modules, 'torch', None)
+    with pytest.raises(ConfigError, match='tracker_kind xcorr needs torch and onnx'):
         build_tracker(settings_with(tracker_kind='xcorr'))
