@@ -67,9 +67,10 @@ PARAMETERS = (
               'tracker settings below); xcorr: the training-free correlation tracker on frozen '
               'ImageNet EfficientNet-Lite0 features (siamsa_core.tracking.correlation, '
               'CorrelationConfig.floor: no trained tracking weights, for objects unlike the '
-              'training data; needs torch and onnx; status always tracking; no click proposals; about 6 '
-              'times the step time of siamsa). With xcorr only backend (its feature runtime), '
-              'threads and the topic, range, ~/target and buffer parameters apply',
+              'training data; needs torch and onnx; status always tracking; no click '
+              'proposals; about 6 times the step time of siamsa). With xcorr only backend (its '
+              'feature runtime), threads and the topic, range, ~/target and buffer parameters '
+              'apply',
               choices=TRACKER_KINDS),
     ParamSpec('checkpoint', '', 'checkpoint file: this project\'s format (siamsa convert) or '
               'the authors\' model.pth (then set variant); empty: the bundled default model '
