@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -139,6 +139,26 @@ class TrackerState:
         """Current box ``(cx - w/2, cy - h/2, w, h)``, image px."""
         (cx, cy), (w, h) = self.center_xy, self.size_wh
         return float(cx - w / 2), float(cy - h / 2), float(w), float(h)
+
+
+class LostCandidate(NamedTuple):
+    """One search of a lost frame that found something (:meth:`SiamSATracker._lost_candidate`).
+
+    Attributes:
+        local: the search around the present centre (not a window of the wide search).
+        score: the searched cell's score.
+        found_xy: the regressed box's centre, image px ``(2,)``.
+        regressed_wh: the regressed box's size, image px ``(2,)`` (clipped to the image).
+        searched_wh: the size searched for, image px ``(2,)``.
+        size_log: ``ln`` of the regressed scale over the searched one.
+    """
+
+    local: bool
+    score: float
+    found_xy: np.ndarray
+    regressed_wh: np.ndarray
+    searched_wh: np.ndarray
+    size_log: float
 
 
 @dataclass(frozen=True)
@@ -503,21 +523,23 @@ class SiamSATracker:
         growing = None  # the best candidate whose regressed scale is larger (growth_step)
         for local, center, size_wh in searches:
             kind, candidate = self._lost_candidate(state, image, center, size_wh, local)
-            if kind == 'larger' and (growing is None or candidate[0] > growing[0]):
+            if kind == 'larger' and (growing is None or candidate.score > growing.score):
                 growing = candidate
-            elif kind == 'fits' and (best is None or candidate[1] > best[1]):
+            elif kind == 'fits' and (best is None or candidate.score > best.score):
                 best = candidate
         index = state.frame_index + 1
-        if best is not None and not self._appearance_passes(state, image, best[2], best[3]):
+        if best is not None and not self._appearance_passes(state, image, best.found_xy,
+                                                            best.regressed_wh):
             best = None
         if (best is None and growing is not None
-                and not self._appearance_passes(state, image, growing[1], growing[3])):
+                and not self._appearance_passes(state, image, growing.found_xy,
+                                                growing.regressed_wh)):
             growing = None
         best, growing = self._grown_in_frame(state, image, best, growing)
         if best is None and growing is not None:
-            grown = self._grown_search_size(state, growing[4], growing[2])
+            grown = self._grown_search_size(state, growing.searched_wh, growing.size_log)
             if grown is not None:
-                value, found = growing[:2]
+                value, found = growing.score, growing.found_xy
                 new_state = dataclasses.replace(
                     state, center_xy=found, size_wh=grown, lost_size_wh=grown.copy(),
                     score=value, frame_index=index, gray=gray, search_index=next_window,
@@ -531,7 +553,7 @@ class SiamSATracker:
                 candidate_hits=0)
             return new_state, TrackResult(new_state.box_xywh, float('nan'), TrackStatus.LOST,
                                           index)
-        local, value, found, size, searched = best
+        local, value, found, searched = best.local, best.score, best.found_xy, best.searched_wh
         if searched is not expected:
             # A window of the wide search at another size: that size is the one looked for.
             state = dataclasses.replace(state, lost_size_wh=np.array(searched, np.float64))
@@ -593,24 +615,26 @@ class SiamSATracker:
         return value, found, size_log, regressed
 
     def _lost_candidate(self, state: TrackerState, image: np.ndarray, center_xy: np.ndarray,
-                        size_wh: np.ndarray, local: bool) -> Tuple[Optional[str], tuple]:
-        """One search of a lost frame (:meth:`_lost_probe`), classed: ``('fits', (local, score,
-        found, regressed, size_wh))`` within ``reacquire_size_tolerance``, ``('larger', (score,
-        found, size_log, regressed, size_wh, local))`` regressed larger beyond it with
-        ``reacquire_growth_step`` on, else ``(None, ())``."""
+                        size_wh: np.ndarray, local: bool
+                        ) -> Tuple[Optional[str], Optional[LostCandidate]]:
+        """One search of a lost frame (:meth:`_lost_probe`), classed: ``('fits', candidate)``
+        within ``reacquire_size_tolerance``, ``('larger', candidate)`` regressed larger beyond
+        it with ``reacquire_growth_step`` on, else ``(None, None)``."""
         cfg = self.config
         hit = self._lost_probe(state, image, center_xy, size_wh)
         if hit is None:
-            return None, ()
+            return None, None
         value, found, size_log, regressed = hit
+        candidate = LostCandidate(local, value, found, regressed, size_wh, size_log)
         if abs(size_log) <= cfg.reacquire_size_tolerance:
-            return 'fits', (local, value, found, regressed, size_wh)
+            return 'fits', candidate
         if size_log > 0 and cfg.reacquire_growth_step > 0:
-            return 'larger', (value, found, size_log, regressed, size_wh, local)
-        return None, ()
+            return 'larger', candidate
+        return None, None
 
-    def _grown_in_frame(self, state: TrackerState, image: np.ndarray, best: Optional[tuple],
-                        growing: Optional[tuple]) -> Tuple[Optional[tuple], Optional[tuple]]:
+    def _grown_in_frame(self, state: TrackerState, image: np.ndarray,
+                        best: Optional[LostCandidate], growing: Optional[LostCandidate]
+                        ) -> Tuple[Optional[LostCandidate], Optional[LostCandidate]]:
         """``reacquire_growth_rounds``: while there is no candidate but one regressed larger
         (``growing``, which passed the look), search again around it at the grown size, up to
         ``reacquire_growth_rounds`` searches in all. Returns the new ``(best, growing)``: a
@@ -621,15 +645,15 @@ class SiamSATracker:
         for _ in range(cfg.reacquire_growth_rounds - 1):
             if best is not None or growing is None:
                 break
-            grown = self._grown_search_size(state, growing[4], growing[2])
+            grown = self._grown_search_size(state, growing.searched_wh, growing.size_log)
             if grown is None:
                 break
-            kind, candidate = self._lost_candidate(state, image, growing[1], grown, growing[5])
+            kind, candidate = self._lost_candidate(state, image, growing.found_xy, grown,
+                                                   growing.local)
             if kind is None:
                 break
-            found, regressed = (candidate[2], candidate[3]) if kind == 'fits' else (
-                candidate[1], candidate[3])
-            if not self._appearance_passes(state, image, found, regressed):
+            if not self._appearance_passes(state, image, candidate.found_xy,
+                                           candidate.regressed_wh):
                 break
             if kind == 'fits':
                 best = candidate
