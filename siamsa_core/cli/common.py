@@ -197,3 +197,49 @@ def tracker_config(model: Any, items: Optional[Sequence[str]] = None) -> 'Tracke
               + ', '.join(f'{k}={json.dumps(v)}' for k, v in sorted(recorded.items())),
               file=sys.stderr)
     return model_tracker_config(backend, **overrides)
+
+
+def add_tracker_kind_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--tracker-kind siamsa|xcorr`` and ``--xcorr-runtime`` (``run-ope``, ``track``)."""
+    group = parser.add_argument_group('training-free tracker')
+    group.add_argument('--tracker-kind', default='siamsa', choices=('siamsa', 'xcorr'),
+                       help='siamsa (a SiamSA model, default) or xcorr: the training-free '
+                       'correlation tracker on frozen ImageNet features '
+                       '(CorrelationConfig.floor(); needs torch and onnx; model options and '
+                       '--set do not apply, --threads does)')
+    group.add_argument('--xcorr-runtime', default='auto',
+                       choices=('auto', 'openvino', 'onnx', 'torch'),
+                       help='with --tracker-kind xcorr: the features\' runtime (default auto: '
+                       'OpenVINO where installed, else ONNX Runtime)')
+
+
+def tracker_factory(args: argparse.Namespace) -> Tuple[Any, str]:
+    """``(make_tracker, description)`` for ``--tracker-kind``: a SiamSA tracker on the model
+    options and ``--set``, or the training-free correlation tracker (one shared feature
+    network, a new tracker per call).
+
+    Raises:
+        ConfigError: a model option or ``--set`` given with ``--tracker-kind xcorr``.
+    """
+    if getattr(args, 'tracker_kind', 'siamsa') == 'xcorr':
+        from siamsa_core.errors import ConfigError
+
+        given = [name for name, value in (('--checkpoint', args.checkpoint),
+                                          ('--random-weights', args.random_weights),
+                                          ('--onnx-dir', args.onnx_dir),
+                                          ('--set', args.tracker_set)) if value]
+        if given:
+            raise ConfigError(f'--tracker-kind xcorr runs no SiamSA model: {", ".join(given)} '
+                              'do not apply to it')
+        from siamsa_core.network.frozen import imagenet_features
+        from siamsa_core.tracking.correlation import CorrelationConfig, CorrelationTracker
+
+        features = imagenet_features(args.threads, args.xcorr_runtime)
+        config = CorrelationConfig.floor()
+        return (lambda: CorrelationTracker(features, config),
+                f'the training-free correlation tracker ({features.runtime})')
+    import siamsa_core
+
+    _, backend = load_cli_backend(args)
+    config = tracker_config(backend, args.tracker_set)
+    return lambda: siamsa_core.SiamSATracker(backend, config), f'SiamSA {backend.variant}'

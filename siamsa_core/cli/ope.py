@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments, load_cli_backend,
-                                    tracker_config, video_list)
+from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments,
+                                    add_tracker_kind_arguments, tracker_factory, video_list)
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -18,20 +18,19 @@ def register(commands: argparse._SubParsersAction) -> None:
     ope.add_argument('--no-progress', action='store_true', help='no progress bars')
     add_model_arguments(ope)
     add_tracker_arguments(ope)
+    add_tracker_kind_arguments(ope)
     ope.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the command."""
-    import siamsa_core
     from siamsa_core.datasets import UAMTDataset
     from siamsa_core.runs.ope import run_ope
 
     videos = video_list(args.videos)
     dataset = UAMTDataset(args.dataset, videos)
-    _, backend = load_cli_backend(args)
-    config = tracker_config(backend, args.tracker_set)
-    print(f'OPE on {dataset.root}: {len(dataset)} videos -> {args.out}', file=sys.stderr)
-    run_ope(lambda: siamsa_core.SiamSATracker(backend, config), dataset, args.out,
-            progress=not args.no_progress, log=print)
+    make_tracker, description = tracker_factory(args)
+    print(f'OPE on {dataset.root}: {len(dataset)} videos -> {args.out} ({description})',
+          file=sys.stderr)
+    run_ope(make_tracker, dataset, args.out, progress=not args.no_progress, log=print)
     return 0

@@ -10,8 +10,8 @@ from typing import Iterator, Optional, Tuple
 
 import numpy as np
 
-from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments, load_cli_backend,
-                                    parse_box, tracker_config)
+from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments,
+                                    add_tracker_kind_arguments, parse_box, tracker_factory)
 from siamsa_core.errors import ConfigError
 
 
@@ -26,6 +26,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     track.add_argument('--fps', type=float, default=10.0, help='fps of --video-out')
     add_model_arguments(track)
     add_tracker_arguments(track)
+    add_tracker_kind_arguments(track)
     track.set_defaults(func=run)
 
 
@@ -58,11 +59,10 @@ def run(args: argparse.Namespace) -> int:
     """Run the command."""
     import cv2
 
-    import siamsa_core
     from siamsa_core.runs.ope import format_box_line
 
-    _, backend = load_cli_backend(args)
-    tracker = siamsa_core.SiamSATracker(backend, tracker_config(backend, args.tracker_set))
+    make_tracker, _ = tracker_factory(args)
+    tracker = make_tracker()
     writer = None
     lines, step_s = [], []
     colors = {'tracking': (0, 255, 0), 'low_confidence': (0, 200, 255), 'lost': (0, 0, 255)}

@@ -114,6 +114,8 @@ def test_random_weights_and_info(converted_checkpoint, tmp_path):
     (['bench', '--random-weights', '--set', 'lr=fast'], 'expected float'),
     (['bench', '--xcorr', '--xcorr-set', 'scale_search=image'], 'scale_search must be'),
     (['bench', '--xcorr', '--xcorr-against', 'window=0.3'], 'not a xcorr setting'),
+    (['track', '--input', '.', '--init', '1,2,3,4', '--tracker-kind', 'xcorr', '--set',
+      'lr=0.3'], '--set do not apply'),
 ])
 def test_clear_errors(args, message):
     proc = siamsa(*args, check=False)
@@ -172,6 +174,21 @@ def test_bench_times_the_correlation_tracker_against_a_second_setting(tmp_path):
     assert len(report['settings']['rounds_ms_p50']) == 2
     assert report['against']['changes'] == {'scale_step': 1.1, 'scale_search': 'template'}
     assert report['ratio_p50'] > 0
+
+
+def test_the_training_free_tracker_runs_ope_and_tracks_a_folder(tmp_path):
+    root = make_dataset(tmp_path / 'data', {'clip': 4})
+    out = str(tmp_path / 'xcorr')
+    proc = siamsa('run-ope', '--dataset', root, '--out', out, '--tracker-kind', 'xcorr',
+                  '--threads', '1', '--no-progress')
+    assert 'training-free correlation tracker' in proc.stderr
+    boxes = read_boxes_xywh(os.path.join(out, 'clip.txt'))
+    assert len(boxes) == 4 and np.isfinite(boxes).all()
+    video = UAMTDataset(root).video('clip')
+    track = siamsa('track', '--input', os.path.dirname(video.frame_paths[0]), '--init',
+                   ','.join(str(v) for v in release_init_box(video.gt_xywh[0])),
+                   '--tracker-kind', 'xcorr', '--threads', '1')
+    assert len(track.stdout.strip().splitlines()) == 4
 
 
 def test_export_int8_then_bench_and_ope_with_it(converted_checkpoint, tmp_path):
