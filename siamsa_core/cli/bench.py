@@ -31,6 +31,9 @@ def register(commands: argparse._SubParsersAction) -> None:
                        '(siamsa_core.tracking.correlation) instead of a SiamSA model')
     xcorr.add_argument('--xcorr-set', action='append', default=[], metavar='KEY=JSON',
                        help='change one CorrelationConfig setting (repeatable)')
+    xcorr.add_argument('--xcorr-floor', action='store_true',
+                       help='start from the floor\'s settings (CorrelationConfig.floor(); '
+                       '--xcorr-set changes go on top)')
     xcorr.add_argument('--xcorr-against', action='append', default=[], metavar='KEY=JSON',
                        help='also time the same settings with this change (repeatable), in '
                        'alternating rounds on the same frames; prints the ratio')
@@ -122,7 +125,7 @@ def _frames(args: argparse.Namespace):
 def _run_xcorr(args: argparse.Namespace) -> int:
     """``siamsa bench --xcorr``: the correlation tracker's step, and with ``--xcorr-against``
     a second setting's, timed in alternating rounds on the same frames."""
-    from siamsa_core.cli.common import dataclass_overrides
+    from siamsa_core.cli.common import dataclass_overrides, xcorr_floor_items
     from siamsa_core.deploy.bench import cpu_model, summarize, time_tracker
     from siamsa_core.network.frozen import imagenet_features
     from siamsa_core.runs.ope import release_init_box
@@ -130,7 +133,8 @@ def _run_xcorr(args: argparse.Namespace) -> int:
 
     if args.rounds < 1:
         raise ConfigError('--rounds must be >= 1')
-    base = dataclass_overrides(CorrelationConfig, args.xcorr_set, 'xcorr setting')
+    items = xcorr_floor_items(args.xcorr_set) if args.xcorr_floor else args.xcorr_set
+    base = dataclass_overrides(CorrelationConfig, items, 'xcorr setting')
     configs = {'settings': (CorrelationConfig(**base), args.xcorr_stage)}
     if args.xcorr_against or args.xcorr_against_stage is not None:
         changed = dataclass_overrides(CorrelationConfig, args.xcorr_against, 'xcorr setting')

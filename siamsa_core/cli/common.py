@@ -243,3 +243,17 @@ def tracker_factory(args: argparse.Namespace) -> Tuple[Any, str]:
     _, backend = load_cli_backend(args)
     config = tracker_config(backend, args.tracker_set)
     return lambda: siamsa_core.SiamSATracker(backend, config), f'SiamSA {backend.variant}'
+
+
+def xcorr_floor_items(items: Optional[Sequence[str]] = None) -> List[str]:
+    """``--xcorr-floor``: the floor's settings (:data:`FLOOR_SETTINGS
+    <siamsa_core.tracking.correlation.FLOOR_SETTINGS>`) as ``KEY=JSON`` items, each one that
+    ``items`` also sets left to ``items`` (appended after them). Written as
+    ``--xcorr-set`` would write them, so ``siamsa cv`` labels the floor as before
+    (``xcorr+fe152793d7``)."""
+    from siamsa_core.tracking.correlation import FLOOR_SETTINGS
+
+    items = list(items or [])
+    given = {item.partition('=')[0].strip() for item in items}
+    return [f'{key}={json.dumps(value)}' for key, value in FLOOR_SETTINGS.items()
+            if key not in given] + items

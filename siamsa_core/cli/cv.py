@@ -17,7 +17,7 @@ import os
 import sys
 from typing import Any, Dict, List, Optional
 
-from siamsa_core.cli.common import add_tracker_arguments, parse_overrides
+from siamsa_core.cli.common import add_tracker_arguments, parse_overrides, xcorr_floor_items
 from siamsa_core.config import BACKEND_PRECISIONS, RUNTIME_PRECISIONS
 from siamsa_core.errors import ConfigError
 
@@ -93,6 +93,9 @@ def register(commands: argparse._SubParsersAction) -> None:
                         help='change one setting of the xcorr tracker (siamsa_core.tracking.'
                         'correlation.CorrelationConfig; repeatable); its label becomes '
                         'xcorr+<hash of the settings>, so variants keep their own results')
+    parser.add_argument('--xcorr-floor', action='store_true',
+                        help='the xcorr tracker with the floor\'s settings '
+                        '(CorrelationConfig.floor(); --xcorr-set changes go on top)')
     parser.add_argument('--xcorr-stage', type=int, default=4, choices=(3, 4),
                         help='the xcorr tracker\'s feature cut: after EfficientNet-Lite0 stage '
                         '4 (112 channels, default) or stage 3 (80; cheaper); 3 is part of the '
@@ -535,6 +538,8 @@ def run(args: argparse.Namespace) -> int:
     from siamsa_core.runtime import configure_threads
 
     parse_overrides(args.tracker_set)  # a malformed --set fails before any work
+    if args.xcorr_floor:
+        args.xcorr_set = xcorr_floor_items(args.xcorr_set)
     collections = [c for c in args.collections.split(',') if c]
     all_tracks = list_tracks(args.datasets, collections)
     folds = make_folds(all_tracks, args.folds, args.fold_seed)

@@ -14,6 +14,7 @@ from siamsa_core.network.checkpoint import to_release_state_dict
 from siamsa_core.datasets import UAMTDataset, read_boxes_xywh
 from siamsa_core.runs.ope import release_init_box
 from siamsa_core.network.random_model import build_random_model
+from siamsa_core.tracking.correlation import FLOOR_SETTINGS
 from test.conftest import VAL_DATASET
 from test.siamsa_core.datasets.test_datasets import make_dataset
 
@@ -167,12 +168,15 @@ def test_bench_times_the_correlation_tracker_against_a_second_setting(tmp_path):
     root = make_dataset(tmp_path / 'data', {'clip': 5})
     out = tmp_path / 'xcorr.json'
     bench = siamsa('bench', '--xcorr', '--dataset', root, '--steps', '2', '--rounds', '2',
-                   '--warmup-s', '0', '--threads', '1', '--xcorr-set', 'scale_step=1.1',
-                   '--xcorr-against', 'scale_search=template', '--json', str(out))
+                   '--warmup-s', '0', '--threads', '1', '--xcorr-floor', '--xcorr-set',
+                   'dcf_blend=0.3', '--xcorr-against', 'scale_search=template',
+                   '--json', str(out))
     assert 'against / settings p50' in bench.stdout
     report = json.loads(out.read_text())
     assert len(report['settings']['rounds_ms_p50']) == 2
-    assert report['against']['changes'] == {'scale_step': 1.1, 'scale_search': 'template'}
+    floor = dict(FLOOR_SETTINGS, dcf_blend=0.3)  # --xcorr-set on top of --xcorr-floor
+    assert report['settings']['changes'] == floor
+    assert report['against']['changes'] == dict(floor, scale_search='template')
     assert report['ratio_p50'] > 0
 
 

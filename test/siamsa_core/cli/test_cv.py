@@ -180,6 +180,26 @@ def test_an_xcorr_variant_gets_its_own_label_and_bad_settings_fail(tmp_path):
     assert label.startswith('xcorr+') and (tmp_path / 'cv' / label / 'release').is_dir()
     assert main(base + ['--xcorr-set', 'wobble=1']) == 2
     assert main(base + ['--xcorr-set', 'scale_lr=0']) == 2
+    assert main(base + ['--xcorr-floor', '--json', str(tmp_path / 'f.json')]) == 0
+    assert list(json.loads((tmp_path / 'f.json').read_text())['trackers']) == \
+        ['xcorr+fe152793d7']
+
+
+def test_xcorr_floor_is_the_floor_under_its_stored_label_and_takes_changes():
+    from siamsa_core.cli.common import dataclass_overrides, xcorr_floor_items
+    from siamsa_core.cli.cv import _xcorr_suffix
+    from siamsa_core.tracking.correlation import CorrelationConfig
+
+    items = xcorr_floor_items([])
+    # the label of the floor's stored scores (archive/cv_scores/fixed/xcorr+fe152793d7.json)
+    assert _xcorr_suffix(items) == '+fe152793d7'
+    assert CorrelationConfig(**dataclass_overrides(CorrelationConfig, items, 'x')) == \
+        CorrelationConfig.floor()
+    changed = xcorr_floor_items(['dcf_blend=0.3'])
+    assert dataclass_overrides(CorrelationConfig, changed, 'x')['dcf_blend'] == 0.3
+    written_out = ['scale_step=1.1', 'discriminative=true', 'dcf_blend=0.3',
+                   'template_update_rate=0.2']
+    assert _xcorr_suffix(changed) == _xcorr_suffix(written_out)
 
 
 def test_the_xcorr_label_keeps_earlier_results_and_names_another_cut():
