@@ -462,6 +462,43 @@ class CorrelationTracker:
         return dataclasses.replace(state, template=blended,
                                    template_updates=state.template_updates + 1)
 
+    def _responses(self, state: CorrelationState, maps: np.ndarray
+                   ) -> Tuple[np.ndarray, Optional[np.ndarray], Optional[np.ndarray]]:
+        """The response per scale on the search maps ``(S, C, H, W)`` (one map with
+        ``scale_search='template'``): ``(responses (S, R, R) float32, spectra, peaks)``.
+
+        ``spectra``: with ``discriminative``, the windowed maps' real FFTs ``(S, C, H,
+        W // 2 + 1)`` (the winning scale's updates the filter), else None; ``peaks``: with the
+        blend, the template correlation's peak per scale ``(S,)`` (the template memory's test),
+        else None.
+        """
+        cfg = self.config
+        if not cfg.discriminative:
+            return xcorr(state.template, maps, cfg.normalised), None, None
+        maps = self._energy_normalised(maps)
+        shape = maps.shape[-2:]
+        # One FFT per scale: the responses and the update of the winning scale share it.
+        spectra = np.fft.rfft2(maps * self._filter_window(shape))
+        regularisation = cfg.dcf_lambda * float(state.filter_den.mean())
+        if cfg.dcf_blend == 1.0:
+            return np.stack([spectrum_response(state.filter_num, state.filter_den, spectrum,
+                                               shape, regularisation)
+                             for spectrum in spectra]), spectra, None
+        # The template correlation's centres: output j is the template centred on map cell
+        # j + (k - 1) / 2.
+        correlation = xcorr(state.template, maps, cfg.normalised)
+        offset = (state.template.shape[-1] - 1) / 2
+        first, sub_cell = int(np.floor(offset)), offset - np.floor(offset)
+        cells = correlation.shape[-1]
+        filtered = np.stack([spectrum_response(
+            state.filter_num, state.filter_den, spectrum, shape, regularisation,
+            sub_cell)[first:first + cells, first:first + cells] for spectrum in spectra])
+        # one search map: its filter response is every template scale's
+        filtered = np.broadcast_to(filtered, correlation.shape)
+        responses = ((1 - cfg.dcf_blend) * correlation
+                     + cfg.dcf_blend * filtered).astype(np.float32)
+        return responses, spectra, correlation.reshape(len(correlation), -1).max(axis=1)
+
     def step(self, state: CorrelationState, image_bgr: np.ndarray
              ) -> Tuple[CorrelationState, TrackResult]:
         """Track ``state``'s target into ``image_bgr``; the new state and the frame's result."""
@@ -479,34 +516,7 @@ class CorrelationTracker:
         maps = self._feature_map(crops)
         if cfg.scale_search == 'features':
             maps = self._zoomed(maps[0])
-        correlation_peaks = None  # the template correlation's, when it is blended
-        if cfg.discriminative:
-            maps = self._energy_normalised(maps)
-            shape = maps.shape[-2:]
-            # One FFT per scale: the responses and the update of the winning scale share it.
-            spectra = np.fft.rfft2(maps * self._filter_window(shape))
-            regularisation = cfg.dcf_lambda * float(state.filter_den.mean())
-            if cfg.dcf_blend < 1.0:
-                # The template correlation's centres: output j is the template centred on map
-                # cell j + (k - 1) / 2.
-                correlation = xcorr(state.template, maps, cfg.normalised)
-                offset = (state.template.shape[-1] - 1) / 2
-                first, sub_cell = int(np.floor(offset)), offset - np.floor(offset)
-                cells = correlation.shape[-1]
-                responses = np.stack([spectrum_response(
-                    state.filter_num, state.filter_den, spectrum, shape, regularisation,
-                    sub_cell)[first:first + cells, first:first + cells] for spectrum in spectra])
-                # one search map: its filter response is every template scale's
-                responses = np.broadcast_to(responses, correlation.shape)
-                responses = ((1 - cfg.dcf_blend) * correlation
-                             + cfg.dcf_blend * responses).astype(np.float32)
-                correlation_peaks = correlation.reshape(len(scales), -1).max(axis=1)
-            else:
-                responses = np.stack([spectrum_response(state.filter_num, state.filter_den,
-                                                        spectrum, shape, regularisation)
-                                      for spectrum in spectra])
-        else:
-            responses = xcorr(state.template, maps, cfg.normalised)
+        responses, spectra, correlation_peaks = self._responses(state, maps)
         side = responses.shape[-1] * cfg.response_up
         up = np.stack([cv2.resize(r, (side, side), interpolation=cv2.INTER_CUBIC)
                        for r in responses])
@@ -539,7 +549,7 @@ class CorrelationTracker:
             # the crop of scale k shows the tracked size as size / k would show in one of s_x
             winner, shown = (best, scales[best]) if in_search else (0, 1.0)
             num, den = spectrum_terms(spectra[winner], self._label(
-                shape, state.size_wh / shown, s_x, shift))
+                maps.shape[-2:], state.size_wh / shown, s_x, shift))
             rate = cfg.dcf_rate
             new.filter_num = (1 - rate) * state.filter_num + rate * num
             new.filter_den = (1 - rate) * state.filter_den + rate * den
