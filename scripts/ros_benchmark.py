@@ -140,7 +140,7 @@ def make_checkpoint(folder):
 
 def main():
     """Run the benchmark and print a JSON summary."""
-    from siamsa_core.config import BACKEND_PRECISIONS, PRECISION_CHOICES
+    from siamsa_core.config import BACKEND_PRECISIONS, PRECISION_CHOICES, TRACKER_KINDS
 
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--frames', type=int, default=1000)
@@ -157,7 +157,7 @@ def main():
     parser.add_argument('--onnx-dir', help='graphs from siamsa export (int8 needs one)')
     parser.add_argument('--qos', default='sensor_data', choices=('sensor_data', 'reliable'))
     parser.add_argument('--json', help='write the summary here')
-    parser.add_argument('--tracker-kind', default='siamsa', choices=('siamsa', 'xcorr'),
+    parser.add_argument('--tracker-kind', default='siamsa', choices=TRACKER_KINDS,
                         help='the node\'s tracker_kind (xcorr: the training-free correlation '
                         'tracker; --backend is then its features\' runtime, no checkpoint)')
     args = parser.parse_args()

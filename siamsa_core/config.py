@@ -27,6 +27,11 @@ BACKEND_PRECISIONS = {'torch': ('fp32', 'bf16'), 'onnx': ('fp32', 'int8'),
 # 'auto' (backend and precision): the fastest measured choice on this machine (OpenVINO bf16
 # where OpenVINO is installed and the CPU runs bf16 natively; siamsa_core.deploy.builder).
 AUTO_BACKEND = 'auto'
+# The trackers a node / run-ope / track can run: a SiamSA model, or the training-free
+# correlation tracker (siamsa_core.tracking.correlation), whose frozen features run in one
+# of XCORR_RUNTIMES (siamsa_core.network.frozen; 'auto': OpenVINO, else ONNX Runtime).
+TRACKER_KINDS = ('siamsa', 'xcorr')
+XCORR_RUNTIMES = ('auto', 'openvino', 'onnx', 'torch')
 AUTO_PRECISION = 'auto'
 # Every precision some backend runs (the CLI's choices), and with 'auto' (the node's).
 RUNTIME_PRECISIONS = tuple(dict.fromkeys(p for ps in BACKEND_PRECISIONS.values() for p in ps))

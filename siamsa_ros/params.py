@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, Callable, Optional, Tuple, Union
 
 from siamsa_core.config import (AUTO_BACKEND, AUTO_PRECISION, BACKEND_CHOICES,
                                 BACKEND_PRECISIONS, PRECISION_CHOICES, RANDOM_MODEL_WIDTH,
-                                SIZE_SOURCES, VARIANTS, TrackerConfig)
+                                SIZE_SOURCES, TRACKER_KINDS, VARIANTS, TrackerConfig)
 from siamsa_core.errors import ConfigError
 
 if TYPE_CHECKING:  # annotations only: the table imports neither rclpy nor torch
@@ -31,7 +31,6 @@ if TYPE_CHECKING:  # annotations only: the table imports neither rclpy nor torch
 NODE_NAME = 'siamsa_tracker'
 IMAGE_TRANSPORTS = ('raw', 'compressed')
 IMAGE_QOS_PROFILES = ('sensor_data', 'reliable')
-TRACKER_KINDS = ('siamsa', 'xcorr')
 # The parameters that apply with tracker_kind xcorr; every other one must keep its default.
 XCORR_PARAMETERS = ('tracker_kind', 'backend', 'precision', 'cache_dir', 'threads', 'device',
                     'image_transport', 'image_qos', 'object_width_m', 'initial_range_m',

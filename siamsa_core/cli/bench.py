@@ -9,6 +9,7 @@ import numpy as np
 
 from siamsa_core.cli.common import (add_model_arguments, add_tracker_arguments, load_cli_backend,
                                     parse_overrides, tracker_config)
+from siamsa_core.config import XCORR_RUNTIMES
 from siamsa_core.errors import ConfigError
 
 
@@ -38,7 +39,7 @@ def register(commands: argparse._SubParsersAction) -> None:
                        help='also time the same settings with this change (repeatable), in '
                        'alternating rounds on the same frames; prints the ratio')
     xcorr.add_argument('--xcorr-runtime', default='auto',
-                       choices=('auto', 'openvino', 'onnx', 'torch'),
+                       choices=XCORR_RUNTIMES,
                        help='runtime of the frozen features (default auto: OpenVINO where '
                        'installed, else ONNX Runtime)')
     xcorr.add_argument('--xcorr-stage', type=int, default=4, choices=(3, 4),

@@ -9,7 +9,7 @@ import sys
 from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple
 
 from siamsa_core.config import (BACKEND_PRECISIONS, RANDOM_MODEL_WIDTH, RUNTIME_PRECISIONS,
-                                VARIANTS)
+                                TRACKER_KINDS, VARIANTS, XCORR_RUNTIMES)
 
 if TYPE_CHECKING:  # torch-free at import: the CLI registers its commands fast
     from siamsa_core.config import TrackerConfig
@@ -202,13 +202,13 @@ def tracker_config(model: Any, items: Optional[Sequence[str]] = None) -> 'Tracke
 def add_tracker_kind_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--tracker-kind siamsa|xcorr`` and ``--xcorr-runtime`` (``run-ope``, ``track``)."""
     group = parser.add_argument_group('training-free tracker')
-    group.add_argument('--tracker-kind', default='siamsa', choices=('siamsa', 'xcorr'),
+    group.add_argument('--tracker-kind', default='siamsa', choices=TRACKER_KINDS,
                        help='siamsa (a SiamSA model, default) or xcorr: the training-free '
                        'correlation tracker on frozen ImageNet features '
                        '(CorrelationConfig.floor(); needs torch and onnx; model options and '
                        '--set do not apply, --threads does)')
     group.add_argument('--xcorr-runtime', default='auto',
-                       choices=('auto', 'openvino', 'onnx', 'torch'),
+                       choices=XCORR_RUNTIMES,
                        help='with --tracker-kind xcorr: the features\' runtime (default auto: '
                        'OpenVINO where installed, else ONNX Runtime)')
 

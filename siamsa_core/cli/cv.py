@@ -99,7 +99,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     parser.add_argument('--xcorr-stage', type=int, default=4, choices=(3, 4),
                         help='the xcorr tracker\'s feature cut: after EfficientNet-Lite0 stage '
                         '4 (112 channels, default) or stage 3 (80; cheaper); 3 is part of the '
-                        'label\'s hash'),
+                        'label\'s hash')
     parser.add_argument('--generic-prior', type=float, metavar='W',
                         help='score SiamSA models (checkpoints and recipe fold models) with '
                         'the frozen-feature correlation mixed into their foreground scores at '

@@ -21,6 +21,7 @@ from typing import Any, Dict, Optional, Tuple
 import numpy as np
 import torch
 
+from siamsa_core.config import XCORR_RUNTIMES
 from siamsa_core.errors import ConfigError, InvalidInputError
 from siamsa_core.network.efficientnet import EfficientNetLiteFeatures
 from siamsa_core.network.pretrained import PRETRAINED, imagenet_classifier
@@ -29,7 +30,7 @@ LAST_STAGE = 4
 LAST_STAGES = (3, 4)  # the cuts offered: after stage 3 (80 channels) or 4 (112)
 DILATE_FROM = 3
 STRIDE = 8
-RUNTIMES = ('auto', 'openvino', 'onnx', 'torch')
+RUNTIMES = XCORR_RUNTIMES
 
 
 def _available(module: str) -> bool:
